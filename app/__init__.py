@@ -1,0 +1,1 @@
+"""shapeservo application: the control loop, the experiment runner, the CLI (and the UI)."""

@@ -1,0 +1,69 @@
+"""Command line: `python -m app <command>` (or the `shapeservo` console script).
+
+Exit status: 0 done, 1 the run failed (e.g. a fault), 2 invalid input (the message names the key).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from app.config import ConfigError, load_config
+
+
+def _experiment(args) -> int:
+    from app.experiment import run_experiment, write_outputs
+
+    cfg = load_config(args.scenario, need_reference=True)
+    result = run_experiment(cfg)
+    out = Path(args.out)
+    write_outputs(cfg, result, out, Path(args.scenario).stem)
+    m = result.metrics
+    ss = m["steady_state"]
+    print(f"{Path(args.scenario).name}: converged={m['converged']} "
+          f"task {ss['task_px']:.2f} px / {ss['task_mm']:.2f} mm, "
+          f"settling {m['settling_time_s']['stringent']} s, "
+          f"truth tip {m['truth']['tip_error_mm']:.2f} mm, "
+          f"{m['sim_seconds'] / max(m['wall_seconds'], 1e-9):.1f}x real time")
+    print(f"wrote {out / 'metrics.json'}, {out / 'log.csv'}, {out / 'plot.png'}")
+    if result.fault:
+        print(f"fault: {result.fault}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _paper(args) -> int:
+    from app.paper_protocol import main as paper_main
+
+    return paper_main(out_dir=Path(args.out), trials=args.trials)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="shapeservo", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    exp = sub.add_parser("experiment", help="run one servo experiment in simulation")
+    exp.add_argument("scenario", help="scenario TOML file")
+    exp.add_argument("--out", required=True, help="output folder")
+    exp.set_defaults(func=_experiment)
+    paper = sub.add_parser("paper", help="run the paper's protocol and print its tables beside ours")
+    paper.add_argument("--out", default="runs/paper", help="output folder")
+    paper.add_argument("--trials", type=int, default=6, help="references per section count")
+    paper.set_defaults(func=_paper)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,288 @@
+"""Typed configuration (dataclasses) loaded from TOML. Unknown keys and invalid values are errors
+that name the key (e.g. ``camera.fx: must be > 0``).
+
+One schema serves scenario files (experiments) and robot files (the app): sections robot, camera,
+sim, controller, reference, run. Every key has a default except [reference] in a scenario.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+class ConfigError(ValueError):
+    """An invalid configuration; the message names the offending key."""
+
+
+@dataclass
+class RobotConfig:
+    sections: int = 2
+    tendon_radius_m: float = 0.02
+    length_min_m: float = 0.08
+    length_max_m: float = 0.20
+    body_radius_m: float = 0.025
+    marker_size_m: float = 0.03
+    # Marker centre in each section's tip frame: on the body surface, facing the camera at rest.
+    marker_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.027, 0.0])
+
+
+@dataclass
+class CameraConfig:
+    width: int = 1280
+    height: int = 720
+    fx: float = 910.0
+    fy: float = 910.0
+    cx: float = 640.0
+    cy: float = 360.0
+    base_position_m: list[float] = field(default_factory=lambda: [0.0, -0.25, 0.7])
+    base_wxyz: list[float] = field(default_factory=lambda: [0.7071068, -0.7071068, 0.0, 0.0])
+
+
+@dataclass
+class SimConfig:
+    seed: int = 0
+    tendon_radius_error: float = 0.10
+    actuator_time_constant_s: float = 0.3
+    image_noise_std: float = 2.0
+    depth_subpixel_std: float = 0.08
+    depth_dropout: float = 0.01
+    gravity_sag: float = 0.0
+
+
+@dataclass
+class ControllerConfig:
+    gain: float = 0.5
+    rate_hz: float = 10.0
+    max_tendon_speed_mps: float = 0.02
+    settle_threshold_px: float = 3.0      # "settled": every section's pixel error below this
+    settle_threshold_mm: float = 3.0      # ... and every depth error below this
+
+
+@dataclass
+class ArcSpec:
+    length_m: float
+    curvature_per_m: float
+    direction_deg: float
+
+
+@dataclass
+class ReferenceConfig:
+    arcs: list[ArcSpec] | None = None
+    tendon_lengths_m: list[list[float]] | None = None
+
+
+@dataclass
+class RunConfig:
+    duration_s: float = 30.0
+    start: str = "retracted"
+    start_tendon_lengths_m: list[list[float]] | None = None
+
+
+@dataclass
+class Config:
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    reference: ReferenceConfig | None = None
+    run: RunConfig = field(default_factory=RunConfig)
+
+
+START_MODES = ("retracted", "given")
+
+# ---------------------------------------------------------------- generic strict loading
+
+
+def _type_name(tp) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _coerce(value, tp, key: str):
+    """Check `value` against annotation `tp`; ints are accepted for floats."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        options = typing.get_args(tp)
+        if value is None and type(None) in options:
+            return None
+        inner = [o for o in options if o is not type(None)]
+        return _coerce(value, inner[0], key)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a table")
+        return build(tp, value, key)
+    if origin is list:
+        (item,) = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise ConfigError(f"{key}: expected a list")
+        return [_coerce(v, item, f"{key}[{i}]") for i, v in enumerate(value)]
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{key}: must be finite")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key}: expected an integer, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true or false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
+        return value
+    raise ConfigError(f"{key}: unsupported type {_type_name(tp)}")
+
+
+def build(cls, data: dict, prefix: str = ""):
+    """Construct dataclass `cls` from a dict, refusing unknown keys and wrong types."""
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in names:
+            where = f"{prefix}.{key}" if prefix else key
+            known = ", ".join(sorted(names))
+            raise ConfigError(f"{where}: unknown key (known here: {known})")
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        where = f"{prefix}.{f.name}" if prefix else f.name
+        if f.name in data:
+            kwargs[f.name] = _coerce(data[f.name], hints[f.name], where)
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(f"{where}: required")
+    return cls(**kwargs)
+
+
+# ---------------------------------------------------------------- validation
+
+
+def _require(cond: bool, key: str, message: str) -> None:
+    if not cond:
+        raise ConfigError(f"{key}: {message}")
+
+
+def validate(cfg: Config, *, need_reference: bool) -> Config:
+    """Check values and cross-key consistency. Returns cfg for chaining."""
+    r, c, s, k, run = cfg.robot, cfg.camera, cfg.sim, cfg.controller, cfg.run
+    _require(1 <= r.sections <= 8, "robot.sections", "must be between 1 and 8")
+    _require(r.tendon_radius_m > 0, "robot.tendon_radius_m", "must be > 0")
+    _require(0 < r.length_min_m < r.length_max_m, "robot.length_min_m",
+             "must be > 0 and below robot.length_max_m")
+    _require(r.body_radius_m > 0, "robot.body_radius_m", "must be > 0")
+    _require(r.marker_size_m > 0, "robot.marker_size_m", "must be > 0")
+    _require(len(r.marker_offset_m) == 3, "robot.marker_offset_m", "must have 3 numbers")
+    _require(c.width > 0 and c.height > 0, "camera.width", "image size must be positive")
+    _require(c.fx > 0, "camera.fx", "must be > 0")
+    _require(c.fy > 0, "camera.fy", "must be > 0")
+    _require(len(c.base_position_m) == 3, "camera.base_position_m", "must have 3 numbers")
+    _require(c.base_position_m[2] > 0, "camera.base_position_m",
+             "the robot base must be in front of the camera (z > 0)")
+    _require(len(c.base_wxyz) == 4 and np.linalg.norm(c.base_wxyz) > 1e-6, "camera.base_wxyz",
+             "must be a non-zero quaternion (w, x, y, z)")
+    _require(-0.5 < s.tendon_radius_error < 1.0, "sim.tendon_radius_error",
+             "must be in (-0.5, 1.0)")
+    _require(s.actuator_time_constant_s >= 0, "sim.actuator_time_constant_s", "must be >= 0")
+    _require(s.image_noise_std >= 0, "sim.image_noise_std", "must be >= 0")
+    _require(s.depth_subpixel_std >= 0, "sim.depth_subpixel_std", "must be >= 0")
+    _require(0 <= s.depth_dropout < 0.5, "sim.depth_dropout", "must be in [0, 0.5)")
+    _require(0 <= s.gravity_sag < 1, "sim.gravity_sag", "must be in [0, 1)")
+    _require(k.gain > 0, "controller.gain", "must be > 0")
+    _require(k.rate_hz > 0, "controller.rate_hz", "must be > 0")
+    _require(k.rate_hz <= 200, "controller.rate_hz", "must be at most 200")
+    _require(k.max_tendon_speed_mps > 0, "controller.max_tendon_speed_mps", "must be > 0")
+    _require(k.settle_threshold_px > 0, "controller.settle_threshold_px", "must be > 0")
+    _require(k.settle_threshold_mm > 0, "controller.settle_threshold_mm", "must be > 0")
+    _require(run.duration_s > 0, "run.duration_s", "must be > 0")
+    _require(run.start in START_MODES, "run.start", f"must be one of {', '.join(START_MODES)}")
+    if run.start == "given":
+        _require(run.start_tendon_lengths_m is not None, "run.start_tendon_lengths_m",
+                 'required when run.start = "given"')
+        _check_lengths(run.start_tendon_lengths_m, cfg, "run.start_tendon_lengths_m")
+    if need_reference:
+        _require(cfg.reference is not None, "reference", "required")
+    if cfg.reference is not None:
+        reference_lengths_m(cfg)  # raises with the key on a bad reference
+    return cfg
+
+
+def _check_lengths(lengths, cfg: Config, key: str) -> np.ndarray:
+    r = cfg.robot
+    _require(len(lengths) == r.sections, key,
+             f"needs one entry per section ({r.sections}), got {len(lengths)}")
+    arr = np.array(lengths, float)
+    _require(arr.shape == (r.sections, 3), key, "each entry must be [l1, l2, l3]")
+    tol = 1e-9
+    bad = np.argwhere((arr < r.length_min_m - tol) | (arr > r.length_max_m + tol))
+    if len(bad):
+        i, j = bad[0]
+        raise ConfigError(
+            f"{key}: section {i + 1} tendon {j + 1} length {arr[i, j]:.4f} m is outside the limits "
+            f"[{r.length_min_m}, {r.length_max_m}] m")
+    return arr
+
+
+def reference_lengths_m(cfg: Config) -> np.ndarray:
+    """The reference as tendon lengths (N, 3) by the model's tendon radius, validated."""
+    from core.tendons import lengths_from_arc
+
+    ref = cfg.reference
+    if ref is None:
+        raise ConfigError("reference: required")
+    given = [name for name in ("arcs", "tendon_lengths_m") if getattr(ref, name) is not None]
+    _require(len(given) == 1, "reference", "give exactly one of arcs, tendon_lengths_m")
+    if ref.tendon_lengths_m is not None:
+        return _check_lengths(ref.tendon_lengths_m, cfg, "reference.tendon_lengths_m")
+    arcs = ref.arcs
+    _require(len(arcs) == cfg.robot.sections, "reference.arcs",
+             f"needs one arc per section ({cfg.robot.sections}), got {len(arcs)}")
+    for i, a in enumerate(arcs):
+        _require(a.length_m > 0, f"reference.arcs[{i}].length_m", "must be > 0")
+        _require(a.curvature_per_m >= 0, f"reference.arcs[{i}].curvature_per_m", "must be >= 0")
+    lengths = lengths_from_arc(
+        np.array([a.length_m for a in arcs]), np.array([a.curvature_per_m for a in arcs]),
+        np.deg2rad([a.direction_deg for a in arcs]), cfg.robot.tendon_radius_m)
+    return _check_lengths(lengths.tolist(), cfg, "reference.arcs")
+
+
+def load_config(path: str | Path | None, *, need_reference: bool = False) -> Config:
+    """Load and validate a TOML file (None: all defaults)."""
+    if path is None:
+        return validate(Config(), need_reference=need_reference)
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{path}: no such file") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from exc
+    return validate(build(Config, data), need_reference=need_reference)
+
+
+def loads_config(text: str, *, need_reference: bool = False) -> Config:
+    """Load and validate TOML text."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"not valid TOML ({exc})") from exc
+    return validate(build(Config, data), need_reference=need_reference)
+
+
+def to_dict(cfg: Config) -> dict:
+    """Plain dict of the configuration (None values dropped), for JSON records."""
+    def strip(v):
+        if isinstance(v, dict):
+            return {k: strip(x) for k, x in v.items() if x is not None}
+        if isinstance(v, list):
+            return [strip(x) for x in v]
+        return v
+    return strip(dataclasses.asdict(cfg))

@@ -1,0 +1,219 @@
+"""The one control loop. The experiment runner, the app's background thread and the task runner all
+drive this code; they differ only in the clock (simulated or wall) and in who sends commands.
+
+A cycle: read a frame -> detect markers -> fit PCC arcs (state estimate) -> servo law -> send the
+tendon setpoint. Operator commands arrive through a thread-safe queue and are applied at the start
+of a cycle; if a batch holds a Stop, the loop ends the cycle holding, whatever else came with it.
+
+Safety: a missing or stale frame (older than two control periods), a marker lost longer than
+marker_loss_timeout_s, or an exception inside the cycle makes the loop hold the tendons and enter
+FAULT with the reason; only an operator Start leaves it. A marker missing for a shorter time
+holds the tendons for that cycle (the error of that section is unknown).
+"""
+
+from __future__ import annotations
+
+import enum
+import queue
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from app.model import RobotModel
+from core.perception import make_detector, observe
+from core.servo_law import servo_step
+from core.state_estimation import estimate_shape
+from core.tendons import bend_from_lengths, lengths_from_bend
+from drivers.interfaces import Camera, Frame, TendonActuator
+
+
+class Mode(enum.Enum):
+    IDLE = "idle"          # no reference, or never started
+    RUNNING = "running"    # servoing to the reference
+    HOLDING = "holding"    # stopped by the operator: tendons hold
+    FAULT = "fault"        # stopped by the loop itself: tendons hold, operator must Start
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    gain: float = 0.5
+    rate_hz: float = 10.0
+    marker_loss_timeout_s: float = 1.0
+    frame_timeout_s: float | None = None   # None: one control period
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True)
+class CycleRecord:
+    """What one cycle saw and did. Arrays are (N, 3) unless said otherwise."""
+
+    time_s: float
+    frame_time_s: float | None
+    mode: Mode
+    message: str | None
+    features: np.ndarray            # NaN rows for unseen markers
+    visible: np.ndarray             # (N,) bool
+    reference: np.ndarray | None
+    estimated_lengths_m: np.ndarray
+    estimated_bend: np.ndarray
+    setpoint_m: np.ndarray          # what the actuator accepted this cycle
+    commanded: bool                 # a new servo setpoint was sent this cycle
+    timings_ms: dict = field(default_factory=dict)   # detect, estimate, control
+    color_bgr: np.ndarray | None = None
+
+
+class ControlLoop:
+    """Not thread-safe by itself: one thread calls step(); others talk to it via submit()."""
+
+    def __init__(self, model: RobotModel, camera: Camera, actuator: TendonActuator, clock,
+                 settings: LoopSettings):
+        self.model = model
+        self.camera = camera
+        self.actuator = actuator
+        self.clock = clock
+        self.settings = settings
+        self.mode = Mode.IDLE
+        self.message: str | None = None
+        self.reference: np.ndarray | None = None
+        self._commands: queue.SimpleQueue = queue.SimpleQueue()
+        self._detector = make_detector()
+        n = model.sections
+        self.bend = bend_from_lengths(model.retracted_lengths(), model.tendon_radius_m)
+        self._last_seen_s = np.full(n, -np.inf)
+        self._last_features = np.full((n, 3), np.nan)
+
+    # ------------------------------------------------------------ operator side (any thread)
+
+    def submit(self, command: str, payload=None) -> None:
+        """Queue an operator command: "start", "stop", "set_reference" (features (N, 3) or None)."""
+        if command not in ("start", "stop", "set_reference"):
+            raise ValueError(f"unknown command {command!r}")
+        self._commands.put((command, payload))
+
+    # ------------------------------------------------------------ loop side
+
+    def _apply_commands(self) -> bool:
+        """Drain the queue; returns True if a Stop was among the commands."""
+        stop = False
+        while True:
+            try:
+                command, payload = self._commands.get_nowait()
+            except queue.Empty:
+                break
+            if command == "stop":
+                stop = True
+            elif command == "set_reference":
+                self._set_reference(payload)
+            elif command == "start":
+                if self.reference is None:
+                    self.message = "no reference to servo to: set a goal first"
+                else:
+                    self.mode, self.message = Mode.RUNNING, None
+        if stop:
+            self.mode, self.message = Mode.HOLDING, "stopped by the operator"
+        return stop
+
+    def _set_reference(self, features) -> None:
+        if features is None:
+            self.reference = None
+            if self.mode is Mode.RUNNING:
+                self.mode, self.message = Mode.HOLDING, "reference cleared"
+            return
+        ref = np.asarray(features, float)
+        if ref.shape != (self.model.sections, 3) or not np.all(np.isfinite(ref)):
+            self.message = f"reference refused: needs finite ({self.model.sections}, 3) features"
+            return
+        self.reference = ref
+
+    def _hold(self, mode: Mode, message: str) -> None:
+        self.actuator.hold()
+        self.mode, self.message = mode, message
+
+    def step(self) -> CycleRecord:
+        """Run one control cycle now."""
+        stopped = self._apply_commands()
+        if stopped:
+            self.actuator.hold()
+        now = self.clock.now()
+        timings: dict[str, float] = {}
+        try:
+            frame = self.camera.read(self.settings.frame_timeout_s or self.settings.period_s)
+            return self._cycle(frame, now, timings)
+        except Exception as exc:  # noqa: BLE001 - the robot must hold whatever went wrong
+            self._hold(Mode.FAULT, f"error in the control loop: {type(exc).__name__}: {exc}")
+            return self._record(now, None, np.zeros(self.model.sections, bool), False, timings)
+
+    def _cycle(self, frame: Frame | None, now: float, timings: dict) -> CycleRecord:
+        n = self.model.sections
+        if frame is None:
+            if self.mode is Mode.RUNNING:
+                self._hold(Mode.FAULT, "no camera frame: the camera stopped or is too slow")
+            return self._record(now, None, np.zeros(n, bool), False, timings)
+        age = now - frame.timestamp_s
+        if age > 2 * self.settings.period_s and self.mode is Mode.RUNNING:
+            self._hold(Mode.FAULT, f"stale camera frame ({age * 1e3:.0f} ms old)")
+
+        t0 = time.perf_counter()
+        obs = observe(frame.color_bgr, frame.depth_raw, frame.depth_scale_m, n, self._detector,
+                      self.model.intrinsics)
+        t1 = time.perf_counter()
+        est = estimate_shape(obs.features, obs.visible, self.bend,
+                             intrinsics=self.model.intrinsics, base_T_cam=self.model.base_T_cam,
+                             tendon_radius_m=self.model.tendon_radius_m,
+                             marker_offset_m=self.model.marker_offset_m)
+        self.bend = est.bend
+        t2 = time.perf_counter()
+        timings["detect"] = (t1 - t0) * 1e3
+        timings["estimate"] = (t2 - t1) * 1e3
+        self._last_seen_s[obs.visible] = frame.timestamp_s
+        self._last_features[obs.visible] = obs.features[obs.visible]
+
+        commanded = False
+        if self.mode is Mode.RUNNING:
+            lost = ~obs.visible
+            lost_for = frame.timestamp_s - self._last_seen_s
+            if np.any(lost & (lost_for > self.settings.marker_loss_timeout_s)):
+                ids = ", ".join(str(i) for i in np.flatnonzero(lost))
+                self._hold(Mode.FAULT, f"marker {ids} lost for more than "
+                                       f"{self.settings.marker_loss_timeout_s:g} s")
+            elif np.any(lost):
+                self.actuator.hold()
+                self.message = "marker " + ", ".join(str(i) for i in np.flatnonzero(lost)) + \
+                    " not seen: holding this cycle"
+            else:
+                step = servo_step(
+                    obs.features, self.reference, est.lengths_m, self.actuator.accepted(),
+                    intrinsics=self.model.intrinsics, cam_R_base=self.model.cam_R_base,
+                    tendon_radius_m=self.model.tendon_radius_m,
+                    marker_offset_m=self.model.marker_offset_m, gain=self.settings.gain,
+                    dt_s=self.settings.period_s, limits=self.model.limits)
+                if step.held:
+                    self.actuator.hold()
+                    self.message = "servo law inputs not finite: holding this cycle"
+                else:
+                    report = self.actuator.command(step.setpoint_m)
+                    if report.rejected:
+                        self._hold(Mode.FAULT, f"actuator refused the command: {report.reason}")
+                    else:
+                        commanded = True
+                        self.message = None
+        timings["control"] = (time.perf_counter() - t2) * 1e3
+        return self._record(now, frame, obs.visible, commanded, timings, obs.features,
+                            est.lengths_m)
+
+    def _record(self, now, frame, visible, commanded, timings, features=None, lengths=None):
+        n = self.model.sections
+        return CycleRecord(
+            time_s=now, frame_time_s=None if frame is None else frame.timestamp_s,
+            mode=self.mode, message=self.message,
+            features=np.full((n, 3), np.nan) if features is None else features,
+            visible=visible, reference=None if self.reference is None else self.reference.copy(),
+            estimated_lengths_m=(lengths_from_bend(self.bend, self.model.tendon_radius_m)
+                                 if lengths is None else lengths),
+            estimated_bend=self.bend.copy(), setpoint_m=self.actuator.accepted(),
+            commanded=commanded, timings_ms=timings,
+            color_bgr=None if frame is None else frame.color_bgr)

@@ -1,0 +1,41 @@
+"""Builds the simulated robot, camera and actuator from a configuration."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.config import Config
+from app.model import RobotModel
+from drivers.sim_actuator import SimTendonActuator
+from drivers.sim_camera import SimCamera
+from drivers.sim_render import RenderParams, SceneRenderer
+from drivers.sim_world import SimRobotParams, SimWorld
+
+
+@dataclass
+class SimDevices:
+    world: SimWorld
+    camera: SimCamera
+    actuator: SimTendonActuator
+    renderer: SceneRenderer
+
+
+def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
+                     start_lengths_m: np.ndarray | None = None) -> SimDevices:
+    r, s = cfg.robot, cfg.sim
+    world = SimWorld(SimRobotParams(
+        sections=r.sections, model_tendon_radius_m=r.tendon_radius_m,
+        tendon_radius_error=s.tendon_radius_error,
+        actuator_time_constant_s=s.actuator_time_constant_s,
+        max_tendon_speed_mps=cfg.controller.max_tendon_speed_mps,
+        length_min_m=r.length_min_m, length_max_m=r.length_max_m, gravity_sag=s.gravity_sag,
+    ), start_lengths_m)
+    renderer = SceneRenderer(model.intrinsics, model.cam_T_base, r.sections, RenderParams(
+        body_radius_m=r.body_radius_m, marker_size_m=r.marker_size_m,
+        marker_offset_m=tuple(r.marker_offset_m), image_noise_std=s.image_noise_std,
+        depth_subpixel_std=s.depth_subpixel_std, depth_dropout=s.depth_dropout, seed=s.seed))
+    return SimDevices(world, SimCamera(world, renderer, now), SimTendonActuator(world, now),
+                      renderer)

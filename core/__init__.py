@@ -1,0 +1,1 @@
+"""Pure math of shape servoing: numpy arrays in, numpy arrays out. No I/O, no threads."""

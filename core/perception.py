@@ -1,0 +1,91 @@
+"""Features from an RGB-D frame: ArUco marker centres (u, v) and the depth there -> [u, v, log Z].
+
+Marker k is on the tip of section k (ids 0..N-1 of DICT_4X4_50). The centre is the intersection of
+the marker's diagonals, the exact image of the square's centre under perspective (the mean of the
+corners is not). The depth is the median of the valid depth pixels inside the inner part of the
+marker, so holes (0), NaN and a few wild pixels do not move it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from core.camera_model import Intrinsics
+
+ARUCO_DICTIONARY = cv2.aruco.DICT_4X4_50
+
+
+@dataclass(frozen=True)
+class Observation:
+    features: np.ndarray   # (N, 3) rows [u, v, log Z]; NaN rows where not visible
+    visible: np.ndarray    # (N,) bool: marker found and depth valid
+    corners: np.ndarray    # (N, 4, 2) detected corners (NaN if not found)
+    depth_missing: np.ndarray  # (N,) bool: marker found but no valid depth at it
+
+
+def make_detector() -> cv2.aruco.ArucoDetector:
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    return cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY), params)
+
+
+def diagonal_intersection(corners) -> np.ndarray:
+    """Intersection of the diagonals 0-2 and 1-3 of a quad (4, 2)."""
+    c = np.asarray(corners, float)
+    p, r = c[0], c[2] - c[0]
+    q, s = c[1], c[3] - c[1]
+    denom = r[0] * s[1] - r[1] * s[0]
+    if abs(denom) < 1e-12:
+        return c.mean(axis=0)
+    t = ((q[0] - p[0]) * s[1] - (q[1] - p[1]) * s[0]) / denom
+    return p + t * r
+
+
+def depth_at_marker(depth_raw: np.ndarray, depth_scale_m: float, corners,
+                    shrink: float = 0.5) -> float:
+    """Median of the valid (finite, > 0) depths inside the marker shrunk about its centre, in m.
+
+    depth_raw: (H, W) sensor units (uint16 z16, or float); metres = raw * depth_scale_m.
+    Returns NaN when no valid pixel is there."""
+    c = np.asarray(corners, float)
+    centre = diagonal_intersection(c)
+    inner = centre + shrink * (c - centre)
+    h, w = depth_raw.shape
+    x0, y0 = np.floor(inner.min(axis=0)).astype(int)
+    x1, y1 = np.ceil(inner.max(axis=0)).astype(int) + 1
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if x0 >= x1 or y0 >= y1:
+        return float("nan")
+    mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.fillConvexPoly(mask, np.round(inner - [x0, y0]).astype(np.int32), 1)
+    values = depth_raw[y0:y1, x0:x1][mask.astype(bool)].astype(np.float64)
+    values = values[np.isfinite(values) & (values > 0)]
+    return float(np.median(values)) * depth_scale_m if values.size else float("nan")
+
+
+def observe(color_bgr: np.ndarray, depth_raw: np.ndarray, depth_scale_m: float, sections: int,
+            detector: cv2.aruco.ArucoDetector, intrinsics: Intrinsics) -> Observation:
+    """Detect the tip markers and build the features of every section."""
+    gray = cv2.cvtColor(color_bgr, cv2.COLOR_BGR2GRAY) if color_bgr.ndim == 3 else color_bgr
+    corners, ids, _ = detector.detectMarkers(gray)
+    feats = np.full((sections, 3), np.nan)
+    quad = np.full((sections, 4, 2), np.nan)
+    visible = np.zeros(sections, bool)
+    no_depth = np.zeros(sections, bool)
+    if ids is not None:
+        for c, marker_id in zip(corners, ids.ravel(), strict=True):
+            k = int(marker_id)
+            if not 0 <= k < sections or visible[k] or no_depth[k]:
+                continue  # another tag in view, or a duplicate id: ignore
+            quad[k] = c.reshape(4, 2)
+            uv = diagonal_intersection(quad[k])
+            z = depth_at_marker(depth_raw, depth_scale_m, quad[k])
+            if np.isfinite(z) and intrinsics.contains(uv):
+                feats[k] = [uv[0], uv[1], np.log(z)]
+                visible[k] = True
+            else:
+                no_depth[k] = True
+    return Observation(feats, visible, quad, no_depth)

@@ -1,0 +1,94 @@
+"""Random reachable reference shapes, for the paper's protocol and the convergence sweeps.
+
+A reference is accepted when every tendon length is inside the limits (with a margin), every
+section's bending angle is at most max_bend_rad, every marker lands inside the image (with a
+margin) facing the camera within max_marker_tilt_rad, and the backbone stays below the base.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.camera_model import Intrinsics, project, transform_points
+from core.pcc import backbone_points, chain_transforms
+from core.tendons import lengths_from_arc
+
+
+@dataclass(frozen=True)
+class ReferenceSpace:
+    sections: int
+    tendon_radius_m: float
+    length_min_m: float
+    length_max_m: float
+    marker_offset_m: tuple
+    intrinsics: Intrinsics
+    cam_T_base: np.ndarray
+    max_bend_rad: float = np.deg2rad(70.0)
+    max_marker_tilt_rad: float = np.deg2rad(55.0)
+    image_margin_px: float = 40.0
+    length_margin_m: float = 0.002
+
+
+def marker_view(bends, space: ReferenceSpace):
+    """Pixels (N, 2) of the markers and the angle (N,) between each marker's normal and the
+    direction to the camera."""
+    poses = space.cam_T_base @ chain_transforms(bends)
+    m = np.asarray(space.marker_offset_m, float)
+    centres = poses[:, :3, 3] + poses[:, :3, :3] @ m
+    normals = poses[:, :3, :3] @ (m / np.linalg.norm(m))
+    to_cam = -centres / np.linalg.norm(centres, axis=1, keepdims=True)
+    tilt = np.arccos(np.clip(np.sum(normals * to_cam, axis=1), -1, 1))
+    return project(centres, space.intrinsics), tilt
+
+
+def is_acceptable(lengths_m, bends, space: ReferenceSpace) -> bool:
+    lo = space.length_min_m + space.length_margin_m
+    hi = space.length_max_m - space.length_margin_m
+    if np.any(lengths_m < lo) or np.any(lengths_m > hi):
+        return False
+    if np.any(np.hypot(bends[:, 1], bends[:, 2]) > space.max_bend_rad):
+        return False
+    uv, tilt = marker_view(bends, space)
+    mg = space.image_margin_px
+    intr = space.intrinsics
+    if np.any(uv < mg) or np.any(uv[:, 0] > intr.width - mg) or np.any(uv[:, 1] > intr.height - mg):
+        return False
+    if np.any(tilt > space.max_marker_tilt_rad):
+        return False
+    pts = backbone_points(bends, 10)
+    if np.any(pts[1:, 2] <= 0.0):
+        return False  # would fold up above the mounting bar
+    centres = transform_points(space.cam_T_base, pts)
+    return bool(np.all(centres[:, 2] > 0.2))
+
+
+def sample_reference(rng: np.random.Generator, space: ReferenceSpace, *, s_shape: bool = False,
+                     near_limit: bool = False, max_tries: int = 10000):
+    """A random acceptable reference: returns (tendon lengths (N, 3), bends (N, 3)).
+
+    s_shape: consecutive sections bend in opposite directions. near_limit: one tendon of each
+    section within 5 mm of a stop."""
+    from core.tendons import bend_from_lengths
+
+    n = space.sections
+    for _ in range(max_tries):
+        s = rng.uniform(space.length_min_m + 0.01, space.length_max_m - 0.01, n)
+        theta = rng.uniform(0.0, space.max_bend_rad, n)
+        phi = rng.uniform(-np.pi, np.pi, n)
+        if s_shape:
+            phi = phi[0] + np.pi * np.arange(n) + rng.normal(0, 0.15, n)
+            theta = np.maximum(theta, 0.25 * space.max_bend_rad)
+        lengths = lengths_from_arc(s, theta / s, phi, space.tendon_radius_m)
+        if near_limit:
+            for k in range(n):
+                at_max = rng.random() < 0.5
+                target = (space.length_max_m - rng.uniform(space.length_margin_m, 0.005) if at_max
+                          else space.length_min_m + rng.uniform(space.length_margin_m, 0.005))
+                j = int(np.argmax(lengths[k]) if at_max else np.argmin(lengths[k]))
+                lengths[k] += target - lengths[k, j]   # shift the section's length, keep its bend
+        bends = bend_from_lengths(lengths, space.tendon_radius_m)
+        if is_acceptable(lengths, bends, space):
+            return lengths, bends
+    raise RuntimeError("no acceptable reference found: is the camera looking at the robot?")

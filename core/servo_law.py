@@ -1,0 +1,104 @@
+"""The 2-1/2-D shape visual-servo law (paper, eq. control-law) with the safety limits.
+
+    v_cable = -gain * J_shape^+ J_img'^+ e,   e = f - f*
+
+J_img' is block-diagonal and invertible (Z > 0), so J_img'^+ e is solved block by block.
+J_shape^+ is a damped least-squares inverse whose damping rises only as the smallest singular
+value falls below a threshold (Nakamura & Hanafusa / Chiaverini), so it is the exact inverse away
+from singular shapes and stays bounded near them.
+With this sign, de/dt = -gain e (DESIGN.md); the eye-in-hand sign would diverge.
+
+Limits: the velocity is scaled uniformly (direction kept) to the tendon speed limit, and the next
+setpoint is clipped to [length_min, length_max]. Every setpoint this returns is finite, inside
+the limits, and within one period's travel at the speed limit of the previous setpoint (clipped
+into the limits: the stops are physical, so a previous setpoint beyond one means the tendon is at
+the stop), whatever the inputs (NaN included: it then holds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.camera_model import Intrinsics
+from core.image_jacobian import image_jacobian_blocks, solve_blocks
+from core.shape_jacobian import shape_jacobian
+
+
+@dataclass(frozen=True)
+class TendonLimits:
+    length_min_m: float = 0.08
+    length_max_m: float = 0.20
+    max_speed_mps: float = 0.02
+
+
+@dataclass(frozen=True)
+class Damping:
+    """DLS damping: lambda^2 = max_damping^2 (1 - (sigma_min/threshold)^2) when sigma_min < threshold."""
+
+    threshold: float = 0.02
+    max_damping: float = 0.02
+
+
+@dataclass(frozen=True)
+class ServoStep:
+    setpoint_m: np.ndarray        # (N, 3) next tendon length setpoint
+    velocity_mps: np.ndarray      # (N, 3) (setpoint - previous setpoint) / dt
+    raw_velocity_mps: np.ndarray  # (N, 3) the law's velocity before limits (zeros if held)
+    speed_scale: float            # <= 1: uniform scaling applied for the speed limit
+    at_length_limit: bool         # some tendon was clipped at a length stop
+    sigma_min: float              # smallest singular value of J_shape
+    held: bool                    # the inputs were not usable (non-finite): setpoint unchanged
+
+
+def dls_pinv(matrix: np.ndarray, damping: Damping) -> tuple[np.ndarray, float]:
+    """Damped least-squares pseudo-inverse and the smallest singular value."""
+    u, s, vt = np.linalg.svd(matrix)
+    s_min = float(s[-1])
+    lam2 = 0.0
+    if s_min < damping.threshold:
+        lam2 = damping.max_damping**2 * (1 - (s_min / damping.threshold) ** 2)
+    return (vt.T * (s / (s**2 + lam2))) @ u.T, s_min
+
+
+def limit_setpoint(previous_m, velocity_mps, dt_s: float, limits: TendonLimits):
+    """Apply the speed and length limits to a tendon velocity; returns (setpoint, scale, clipped)."""
+    prev = np.clip(np.asarray(previous_m, float), limits.length_min_m, limits.length_max_m)
+    vel = np.asarray(velocity_mps, float)
+    peak = float(np.max(np.abs(vel))) if vel.size else 0.0
+    scale = 1.0 if peak <= limits.max_speed_mps else limits.max_speed_mps / peak
+    target = prev + np.clip(vel * scale, -limits.max_speed_mps, limits.max_speed_mps) * dt_s
+    setpoint = np.clip(target, limits.length_min_m, limits.length_max_m)
+    return setpoint, scale, bool(np.any(setpoint != target))
+
+
+def servo_step(
+    features, reference, estimated_lengths_m, previous_setpoint_m, *,
+    intrinsics: Intrinsics, cam_R_base, tendon_radius_m: float, marker_offset_m,
+    gain: float, dt_s: float, limits: TendonLimits, damping: Damping = Damping(),
+) -> ServoStep:
+    """One control cycle. features, reference: (N, 3) rows [u, v, log Z]; lengths (N, 3) in m."""
+    prev = np.asarray(previous_setpoint_m, float)
+    f = np.asarray(features, float)
+    f_ref = np.asarray(reference, float)
+    lengths = np.asarray(estimated_lengths_m, float)
+    usable = (np.all(np.isfinite(f)) and np.all(np.isfinite(f_ref)) and np.all(np.isfinite(lengths))
+              and np.all(np.isfinite(prev)) and np.isfinite(gain) and dt_s > 0)
+    if not usable:
+        # NaN in the previous setpoint has no safe meaning; the retracted stop is the one length
+        # every tendon can take.
+        hold = np.clip(np.nan_to_num(prev, nan=limits.length_min_m), limits.length_min_m,
+                       limits.length_max_m)
+        zeros = np.zeros_like(hold)
+        return ServoStep(hold, zeros, zeros, 0.0, False, float("nan"), True)
+
+    error = f - f_ref
+    blocks = image_jacobian_blocks(f, intrinsics, cam_R_base)
+    point_velocity = solve_blocks(blocks, error)
+    j_shape = shape_jacobian(lengths, tendon_radius_m, marker_offset_m)
+    j_pinv, s_min = dls_pinv(j_shape, damping)
+    raw = (-gain * (j_pinv @ point_velocity)).reshape(prev.shape)
+    setpoint, scale, clipped = limit_setpoint(prev, raw, dt_s, limits)
+    start = np.clip(prev, limits.length_min_m, limits.length_max_m)
+    return ServoStep(setpoint, (setpoint - start) / dt_s, raw, scale, clipped, s_min, False)

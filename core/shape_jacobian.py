@@ -1,0 +1,52 @@
+"""The robot-shape Jacobian: tendon velocities (3N) -> velocities of every section's feature
+point (3N), in the robot base frame. Analytical, block lower-triangular (paper, eq. shape-Jacobian).
+
+Feature point k is P_k = p_k + R_k m (the tip of section k displaced by the marker offset m, fixed
+in that tip's frame; m = 0 gives the paper's tip velocities). For a section j <= k with base pose
+(R_b, o_b) and tip position p_j (base frame), a change dq_j of its bend coordinates moves P_k by
+    dP_k = R_b [ Jp(q_j) dq_j + (A(q_j) dq_j) x (R_b^T (P_k - p_j)) ]
+where Jp = dp/dq of the section tip (core.pcc.section_position_jacobian) and A the spatial angular
+Jacobian (core.pcc.section_angular_jacobian). dq_j = B dl_j is linear (core.tendons).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core.pcc import (
+    chain_transforms,
+    section_angular_jacobian,
+    section_position_jacobian,
+)
+from core.rotations import skew
+from core.tendons import bend_from_lengths, bend_from_lengths_matrix
+
+
+def feature_point_jacobian_bend(qs, marker_offset_m=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """d P / d q: (3N, 3N) Jacobian of the feature points w.r.t. bend coordinates."""
+    qs = np.atleast_2d(np.asarray(qs, float))
+    n = len(qs)
+    poses = chain_transforms(qs)
+    m = np.asarray(marker_offset_m, float)
+    points = poses[:, :3, 3] + poses[:, :3, :3] @ m
+    jac = np.zeros((3 * n, 3 * n))
+    base_rot = np.eye(3)
+    for j in range(n):
+        jp = section_position_jacobian(qs[j])
+        ang = section_angular_jacobian(qs[j])
+        tip_j = poses[j, :3, 3]
+        for k in range(j, n):
+            lever = base_rot.T @ (points[k] - tip_j)
+            jac[3 * k:3 * k + 3, 3 * j:3 * j + 3] = base_rot @ (jp - skew(lever) @ ang)
+        base_rot = poses[j, :3, :3]
+    return jac
+
+
+def shape_jacobian(lengths_m, radius_m: float, marker_offset_m=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """J_shape (3N, 3N): tendon velocities (m/s, section-major) -> feature point velocities (m/s)
+    in the base frame. lengths_m: (N, 3) tendon lengths."""
+    lengths = np.atleast_2d(np.asarray(lengths_m, float))
+    qs = bend_from_lengths(lengths, radius_m)
+    n = len(qs)
+    b = bend_from_lengths_matrix(radius_m)
+    return feature_point_jacobian_bend(qs, marker_offset_m) @ np.kron(np.eye(n), b)

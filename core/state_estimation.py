@@ -1,0 +1,92 @@
+"""Robot state from the image: PCC arcs fitted to the observed feature points, section by section.
+
+Pixel + depth -> 3-D point in the camera frame -> robot base frame -> the base frame of each
+section in turn (given the arcs already fitted below it) -> the arc whose feature point lands
+there -> tendon lengths (core.tendons, with the model's tendon radius).
+
+An arc starts tangent to its base z axis, so a tip point alone fixes it (DESIGN.md):
+    r = hypot(x, y), theta = 2 atan2(r, z), w = theta (x, y) / r, s = theta (r^2 + z^2) / (2 r).
+When the marker sits off the backbone (offset m in the tip frame) the point is p(q) + R(q) m; the
+closed form of p - m seeds a few Newton steps on that exact equation (3 equations, 3 unknowns,
+analytic Jacobian from core.pcc).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.camera_model import points_from_features, transform_points
+from core.pcc import (
+    section_angular_jacobian,
+    section_position_jacobian,
+    section_transform,
+)
+from core.rotations import invert_transform, skew
+from core.tendons import lengths_from_bend
+
+
+def bend_from_tip_point(point) -> np.ndarray:
+    """The arc (bend coordinates) whose tip is at `point` (3,) in its base frame."""
+    x, y, z = (float(c) for c in point)
+    r = np.hypot(x, y)
+    if r < 1e-12 * max(abs(z), 1e-12):
+        theta_over_r = 2.0 / z if z > 0 else 0.0
+    else:
+        theta_over_r = 2.0 * np.arctan2(r, z) / r
+    return np.array([0.5 * (r * r + z * z) * theta_over_r, theta_over_r * x, theta_over_r * y])
+
+
+def bend_from_feature_point(point, marker_offset_m, iterations: int = 8,
+                            tol_m: float = 1e-10) -> tuple[np.ndarray, float]:
+    """The arc whose marker point p(q) + R(q) m is at `point`; returns (q, residual in m)."""
+    target = np.asarray(point, float)
+    m = np.asarray(marker_offset_m, float)
+    q = bend_from_tip_point(target - m)
+    if not np.any(m):
+        return q, 0.0
+    residual = np.inf
+    for _ in range(iterations):
+        pose = section_transform(q)
+        rm = pose[:3, :3] @ m
+        diff = pose[:3, 3] + rm - target
+        residual = float(np.linalg.norm(diff))
+        if residual < tol_m:
+            break
+        jac = section_position_jacobian(q) - skew(rm) @ section_angular_jacobian(q)
+        step = np.linalg.lstsq(jac, diff, rcond=None)[0]
+        q = q - step
+        q[0] = max(q[0], 1e-6)
+    return q, residual
+
+
+@dataclass(frozen=True)
+class ShapeEstimate:
+    bend: np.ndarray          # (N, 3) bend coordinates per section
+    lengths_m: np.ndarray     # (N, 3) tendon lengths by the model's radius
+    stale: np.ndarray         # (N,) bool: marker not seen this frame, previous arc kept
+    fit_residual_m: np.ndarray  # (N,) distance left between the fitted and observed point
+
+
+def estimate_shape(features, visible, previous_bend, *, intrinsics, base_T_cam,
+                   tendon_radius_m: float, marker_offset_m) -> ShapeEstimate:
+    """Fit the PCC arcs to the observed features.
+
+    features: (N, 3) rows [u, v, log Z] (rows of unseen markers are ignored); visible: (N,) bool;
+    previous_bend: (N, 3), kept for sections whose marker is not visible; base_T_cam: 4x4 mapping
+    camera coordinates to base coordinates."""
+    f = np.asarray(features, float)
+    seen = np.asarray(visible, bool) & np.all(np.isfinite(f), axis=1)
+    points_base = transform_points(base_T_cam, points_from_features(np.where(seen[:, None], f, 0.0),
+                                                                    intrinsics))
+    bends = np.array(previous_bend, float, copy=True)
+    residual = np.zeros(len(f))
+    acc = np.eye(4)  # base frame of the current section
+    for k in range(len(f)):
+        if seen[k]:
+            local = transform_points(invert_transform(acc), points_base[k])
+            bends[k], residual[k] = bend_from_feature_point(local, marker_offset_m)
+        acc = acc @ section_transform(bends[k])
+    return ShapeEstimate(bends, lengths_from_bend(bends, tendon_radius_m), ~seen, residual)
+

@@ -1,0 +1,1 @@
+"""Devices, real or simulated, behind the small interfaces in drivers.interfaces."""

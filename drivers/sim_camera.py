@@ -1,0 +1,41 @@
+"""Simulated RGB-D camera: renders the true robot of a SimWorld at the clock's time."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from core.camera_model import Intrinsics
+from drivers.interfaces import Frame
+from drivers.sim_render import SceneRenderer
+from drivers.sim_world import SimWorld
+
+
+class SimCamera:
+    """Implements drivers.interfaces.Camera. `now` is the clock of the loop that reads it; the
+    world is advanced to that time before each render. stop_after_frames simulates a camera that
+    stops delivering (read then returns None)."""
+
+    def __init__(self, world: SimWorld, renderer: SceneRenderer, now: Callable[[], float],
+                 stop_after_frames: int | None = None):
+        self._world = world
+        self._renderer = renderer
+        self._now = now
+        self._frames = 0
+        self.stop_after_frames = stop_after_frames
+        self.last_render_s = 0.0
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        return self._renderer.intr
+
+    def read(self, timeout_s: float) -> Frame | None:
+        if self.stop_after_frames is not None and self._frames >= self.stop_after_frames:
+            return None
+        t = self._now()
+        self._world.advance_to(t)
+        color, depth = self._renderer.render(self._world.true_bend())
+        self._frames += 1
+        return Frame(t, color, depth, self._renderer.params.depth_scale_m, self._renderer.intr)
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,285 @@
+"""Rendering of the simulated RGB-D camera with OpenCV and numpy: a z-buffered software rasteriser.
+
+The robot body is a sphere-swept tube along the true backbone (shaded spheres from a sprite cache,
+light and dark rings like the Yoshimura creases), each section tip carries a printed ArUco marker
+(a textured plane on the body surface, warped with cv2.warpPerspective), and the static world
+(a wall, a table, the mounting bar) is rendered once. Colour gets sensor noise; depth gets a
+RealSense-like error that grows with Z^2, 1 mm quantisation and holes (dropout and edges).
+
+Hand-written because no listed library rasterises with a depth buffer on the CPU; OpenCV does the
+2-D work (warps, noise), numpy the per-pixel depth test.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from core.camera_model import Intrinsics, project, transform_points
+from core.pcc import frames_along_backbone
+
+ARUCO_DICTIONARY = cv2.aruco.DICT_4X4_50
+_MARKER_CELLS = 6          # 4x4 bits + a black border cell each side
+_QUIET_CELLS = 1           # white margin printed around the black border, in cells
+_TEXTURE_PX_PER_CELL = 16
+
+
+@dataclass(frozen=True)
+class RenderParams:
+    body_radius_m: float = 0.025
+    marker_size_m: float = 0.03                      # side of the black square
+    marker_offset_m: tuple = (0.0, 0.027, 0.0)       # marker centre in the tip frame
+    image_noise_std: float = 2.0                     # colour noise, grey levels
+    depth_subpixel_std: float = 0.08                 # disparity noise (px): sigma_Z = Z^2 s/(f b)
+    depth_baseline_m: float = 0.05                   # stereo baseline of a D435
+    depth_correlated_std: float = 1.0                # low-frequency error, in units of sigma_Z
+    depth_dropout: float = 0.01                      # fraction of pixels with no depth
+    depth_edge_holes: float = 0.5                    # chance of a hole at a depth edge pixel
+    depth_scale_m: float = 0.001                     # z16 units
+    sphere_spacing_m: float = 0.006
+    wall_distance_m: float = 1.6
+    table_height_below_base_m: float = 0.58
+    seed: int = 0
+
+
+class SceneRenderer:
+    """Renders (colour BGR uint8, depth uint16) frames of the robot for a camera at a fixed pose."""
+
+    def __init__(self, intrinsics: Intrinsics, cam_T_base: np.ndarray, sections: int,
+                 params: RenderParams = RenderParams()):
+        self.intr = intrinsics
+        self.cam_T_base = np.asarray(cam_T_base, float)
+        self.params = params
+        self.sections = sections
+        self._rng = np.random.default_rng(params.seed)
+        h, w = intrinsics.height, intrinsics.width
+        # Unit-Z ray for every pixel (x/z, y/z), used for plane depths.
+        self._ray_x = ((np.arange(w) - intrinsics.cx) / intrinsics.fx).astype(np.float32)
+        self._ray_y = ((np.arange(h) - intrinsics.cy) / intrinsics.fy).astype(np.float32)
+        self._sprites: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._textures = [self._marker_texture(i) for i in range(sections)]
+        self._background_color, self._background_depth = self._render_background()
+        self._background_edges = cv2.morphologyEx(
+            self._background_depth, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)) > 0.03
+        pad = 64
+        self._noise_pad = pad
+        # A bank of noise frames, cropped at random offsets per frame: generating ~3 M normal
+        # samples per frame would cost more than the rest of the render.
+        self._color_noise = [
+            (self._rng.normal(0, 1, (h + pad, w + pad, 3)) * params.image_noise_std)
+            .astype(np.int16) for _ in range(3)]
+        self._depth_noise = [self._rng.normal(0, 1, (h + pad, w + pad)).astype(np.float32)
+                             for _ in range(3)]
+        self._uniform = [self._rng.random((h + pad, w + pad), dtype=np.float32)
+                         for _ in range(3)]
+
+    # ------------------------------------------------------------------ assets
+
+    def _marker_texture(self, marker_id: int) -> np.ndarray:
+        dictionary = cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY)
+        px = _MARKER_CELLS * _TEXTURE_PX_PER_CELL
+        marker = cv2.aruco.generateImageMarker(dictionary, marker_id, px)
+        q = _QUIET_CELLS * _TEXTURE_PX_PER_CELL
+        return cv2.copyMakeBorder(marker, q, q, q, q, cv2.BORDER_CONSTANT, value=255)
+
+    def _sprite(self, radius_px: int):
+        """Shading, depth fraction and mask of a sphere of the given pixel radius."""
+        if radius_px not in self._sprites:
+            r = radius_px
+            yy, xx = np.mgrid[-r:r + 1, -r:r + 1].astype(np.float32)
+            d2 = (xx**2 + yy**2) / max(r, 1) ** 2
+            mask = d2 <= 1.0
+            nz = np.sqrt(np.clip(1.0 - d2, 0.0, 1.0))
+            light = np.array([-0.35, -0.55, -0.76], np.float32)
+            light /= np.linalg.norm(light)
+            # Surface normal points back at the camera: (x, y, -nz).
+            lambert = np.clip(xx / max(r, 1) * light[0] + yy / max(r, 1) * light[1]
+                              - nz * light[2], 0.0, 1.0)
+            shade = (0.35 + 0.65 * lambert).astype(np.float32)
+            self._sprites[radius_px] = (shade, nz.astype(np.float32), mask)
+        return self._sprites[radius_px]
+
+    def _render_background(self):
+        p, intr = self.params, self.intr
+        h, w = intr.height, intr.width
+        rng = np.random.default_rng(p.seed + 1)
+        depth = np.full((h, w), p.wall_distance_m, np.float32)
+        color = np.empty((h, w, 3), np.float32)
+        # Wall: warm grey with a vertical light gradient and faint panel seams.
+        grad = np.linspace(1.05, 0.85, h, dtype=np.float32)[:, None]
+        color[:] = np.array([168, 176, 182], np.float32) * grad[..., None]
+        for x in range(90, w, 260):
+            color[:, x:x + 2] *= 0.9
+        # A few posters / shelves on the wall for texture.
+        for _ in range(5):
+            x0, y0 = int(rng.integers(0, w - 200)), int(rng.integers(0, h // 2))
+            cw, ch = int(rng.integers(80, 200)), int(rng.integers(40, 140))
+            tint = rng.uniform(80, 220, 3).astype(np.float32)
+            color[y0:y0 + ch, x0:x0 + cw] = tint
+        # Table top: horizontal plane below the base, seen where its ray hits before the wall.
+        base_in_cam = self.cam_T_base[:3, 3]
+        down = self.cam_T_base[:3, 2]
+        table_point = base_in_cam + down * p.table_height_below_base_m
+        normal = -down
+        rays = np.stack(np.broadcast_arrays(self._ray_x[None, :], self._ray_y[:, None],
+                                            np.float32(1.0)), axis=-1)
+        denom = rays @ normal.astype(np.float32)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z_table = (table_point @ normal) / denom
+        table = (z_table > 0.2) & (z_table < depth)
+        depth[table] = z_table[table]
+        wood = np.array([70, 110, 150], np.float32)
+        stripes = 1.0 + 0.06 * np.sin(self._ray_x[None, :] * 60.0 * np.ones((h, 1), np.float32))
+        color[table] = (wood * stripes[table][:, None])
+        color = np.clip(color, 0, 255).astype(np.uint8)
+        # Mounting bar: a dark horizontal rod through the base, along base x.
+        bar_r = 0.012
+        xs = np.arange(-0.8, 0.8, bar_r * 0.7)
+        centres = base_in_cam + np.outer(xs, self.cam_T_base[:3, 0]) - down * bar_r
+        self._draw_spheres(color, depth, centres, bar_r, np.array([60, 60, 66], np.float32))
+        return color, depth
+
+    # ------------------------------------------------------------------ rasterising
+
+    def _draw_spheres(self, color, depth, centres_cam, radius_m, rgb, ring_phase=None):
+        """Z-buffered shaded spheres. centres_cam (M, 3); rgb: base colour (3,) float."""
+        intr = self.intr
+        h, w = depth.shape
+        uv = project(centres_cam, intr)
+        box = [w, h, 0, 0]
+        for i, (c, (u, v)) in enumerate(zip(centres_cam, uv, strict=True)):
+            z = c[2]
+            if z <= 0.05:
+                continue
+            r_px = int(round(intr.fx * radius_m / z))
+            if r_px < 1:
+                continue
+            ui, vi = int(round(u)), int(round(v))
+            x0, x1 = max(ui - r_px, 0), min(ui + r_px + 1, w)
+            y0, y1 = max(vi - r_px, 0), min(vi + r_px + 1, h)
+            if x0 >= x1 or y0 >= y1:
+                continue
+            shade, nz, mask = self._sprite(r_px)
+            sx, sy = x0 - (ui - r_px), y0 - (vi - r_px)
+            sl = (slice(sy, sy + y1 - y0), slice(sx, sx + x1 - x0))
+            cand = z - radius_m * nz[sl]
+            region = depth[y0:y1, x0:x1]
+            hit = mask[sl] & (cand < region)
+            if not hit.any():
+                continue
+            region[hit] = cand[hit]
+            tone = rgb if ring_phase is None else rgb * (0.9 if ring_phase[i] else 1.0)
+            color[y0:y1, x0:x1][hit] = (shade[sl][hit][:, None] * tone).astype(np.uint8)
+            box = [min(box[0], x0), min(box[1], y0), max(box[2], x1), max(box[3], y1)]
+        return box
+
+    def _draw_marker(self, color, depth, base_T_tip, marker_id):
+        p, intr = self.params, self.intr
+        cam_T_tip = self.cam_T_base @ base_T_tip
+        rot = cam_T_tip[:3, :3]
+        offset = np.asarray(p.marker_offset_m, float)
+        centre = transform_points(cam_T_tip, offset)
+        normal = rot @ (offset / np.linalg.norm(offset))
+        if normal @ (-centre) <= 0.1 * np.linalg.norm(centre):
+            return  # faces away from the camera (or nearly edge-on): not visible
+        right, down = rot[:, 0], rot[:, 2]
+        half = 0.5 * p.marker_size_m * (_MARKER_CELLS + 2 * _QUIET_CELLS) / _MARKER_CELLS
+        corners = np.array([centre + half * (-right - down), centre + half * (right - down),
+                            centre + half * (right + down), centre + half * (-right + down)])
+        if np.any(corners[:, 2] <= 0.05):
+            return
+        uv = project(corners, intr).astype(np.float32)
+        x0, y0 = np.floor(uv.min(axis=0)).astype(int)
+        x1, y1 = np.ceil(uv.max(axis=0)).astype(int) + 1
+        x0, y0 = max(x0, 0), max(y0, 0)
+        x1, y1 = min(x1, intr.width), min(y1, intr.height)
+        if x0 >= x1 or y0 >= y1:
+            return
+        tex = self._textures[marker_id]
+        n = tex.shape[0]
+        # Texture pixel centres are at integers, so its outer edges are at -0.5 and n - 0.5.
+        src = np.array([[0, 0], [n, 0], [n, n], [0, n]], np.float32) - 0.5
+        homography = cv2.getPerspectiveTransform(src, uv - np.array([x0, y0], np.float32))
+        size = (x1 - x0, y1 - y0)
+        warped = cv2.warpPerspective(tex, homography, size, flags=cv2.INTER_AREA,
+                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        inside = cv2.warpPerspective(np.full_like(tex, 255), homography, size,
+                                     flags=cv2.INTER_NEAREST, borderValue=0) > 127
+        # Plane depth along each pixel's ray: Z = (n . c) / (n . [x/z, y/z, 1]).
+        rx = self._ray_x[x0:x1][None, :]
+        ry = self._ray_y[y0:y1][:, None]
+        z_plane = (normal @ centre) / (normal[0] * rx + normal[1] * ry + normal[2])
+        region = depth[y0:y1, x0:x1]
+        hit = inside & (z_plane < region) & (z_plane > 0)
+        region[hit] = z_plane[hit]
+        # Printed paper under the scene light: a little darker than pure white.
+        facing = float(normal @ (-centre) / np.linalg.norm(centre))
+        tone = (0.55 + 0.4 * facing) * warped[hit].astype(np.float32)
+        color[y0:y1, x0:x1][hit] = np.clip(tone + 8.0, 0, 255)[:, None].astype(np.uint8)
+        return x0, y0, x1, y1
+
+    # ------------------------------------------------------------------ frames
+
+    def render(self, true_bend: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Colour (H, W, 3) uint8 BGR and depth (H, W) uint16 (0 = no depth) of the true shape."""
+        p = self.params
+        color = self._background_color.copy()
+        depth = self._background_depth.copy()
+        q = np.atleast_2d(true_bend)
+        samples = max(4, int(np.ceil(np.max(q[:, 0]) / p.sphere_spacing_m)))
+        frames = frames_along_backbone(q, samples)
+        centres = transform_points(self.cam_T_base, frames[:, :3, 3])
+        # Yoshimura-like crease rings, every ~12 mm of arc, so the body reads as origami.
+        arc = np.concatenate([[0.0], np.cumsum(np.repeat(q[:, 0] / samples, samples))])
+        rings = (np.floor(arc / 0.012).astype(int) % 2) == 1
+        dirty = self._draw_spheres(color, depth, centres, p.body_radius_m,
+                                   np.array([205, 222, 232], np.float32), rings)
+        tips = frames[samples::samples]
+        for k, pose in enumerate(tips):
+            box = self._draw_marker(color, depth, pose, k)
+            if box is not None:
+                dirty = [min(dirty[0], box[0]), min(dirty[1], box[1]),
+                         max(dirty[2], box[2]), max(dirty[3], box[3])]
+        return self._add_color_noise(color), self._depth_to_sensor(depth, dirty)
+
+    def _crop(self, bank):
+        pad = self._noise_pad
+        k = int(self._rng.integers(len(bank)))
+        oy, ox = (int(v) for v in self._rng.integers(0, pad, 2))
+        h, w = self.intr.height, self.intr.width
+        return bank[k][oy:oy + h, ox:ox + w]
+
+    def _add_color_noise(self, color: np.ndarray) -> np.ndarray:
+        if self.params.image_noise_std <= 0:
+            return color
+        return cv2.add(color, self._crop(self._color_noise), dtype=cv2.CV_8U)
+
+    def _depth_to_sensor(self, depth: np.ndarray, dirty) -> np.ndarray:
+        """Metric depth -> z16 with noise and holes. dirty: (x0, y0, x1, y1) drawn this frame."""
+        p = self.params
+        k = p.depth_subpixel_std / (self.intr.fx * p.depth_baseline_m)
+        # sigma_Z = k Z^2; in z16 units: Z/scale + (k/scale) Z^2 n
+        # Per-pixel noise plus a smooth per-frame error field: stereo depth errors are spatially
+        # correlated, so averaging over a marker does not remove them.
+        h, w = depth.shape
+        coarse = self._rng.normal(0.0, p.depth_correlated_std, (6, 10)).astype(np.float32)
+        field = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
+        noise = cv2.multiply(cv2.multiply(depth, depth),
+                             cv2.add(self._crop(self._depth_noise), field),
+                             scale=k / p.depth_scale_m)
+        raw = cv2.scaleAdd(depth, 1.0 / p.depth_scale_m, noise)
+        holes = self._crop(self._uniform) < p.depth_dropout
+        if p.depth_edge_holes > 0:
+            edges = self._background_edges.copy()
+            x0, y0, x1, y1 = dirty
+            if x0 < x1 and y0 < y1:
+                x0, y0 = max(x0 - 2, 0), max(y0 - 2, 0)
+                grad = cv2.morphologyEx(depth[y0:y1 + 2, x0:x1 + 2], cv2.MORPH_GRADIENT,
+                                        np.ones((3, 3), np.uint8))
+                edges[y0:y1 + 2, x0:x1 + 2] = grad > 0.03
+            holes |= edges & (self._crop(self._uniform) > 1.0 - p.depth_edge_holes)
+        raw[holes] = 0
+        # float -> uint16 conversion rounds and saturates.
+        return raw.astype(np.float32).round().clip(0, 65535).astype(np.uint16)

@@ -1,0 +1,82 @@
+"""The simulated robot: the truth that only the simulation knows.
+
+It is deliberately not the controller's model: the true tendon radius differs from the model's
+(tendon_radius_error), each tendon follows its setpoint with a first-order lag (time constant
+tau) under the motor's speed limit and the section's length stops, and an optional gravity sag
+straightens bent sections in proportion to the load they carry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.pcc import chain_transforms
+from core.tendons import bend_from_lengths
+
+
+@dataclass(frozen=True)
+class SimRobotParams:
+    sections: int = 2
+    model_tendon_radius_m: float = 0.02
+    tendon_radius_error: float = 0.10      # true radius = model radius * (1 + error)
+    actuator_time_constant_s: float = 0.3
+    max_tendon_speed_mps: float = 0.02     # the motors' own limit
+    length_min_m: float = 0.08
+    length_max_m: float = 0.20
+    gravity_sag: float = 0.0               # fraction of bending lost at the most loaded section
+
+    @property
+    def true_tendon_radius_m(self) -> float:
+        return self.model_tendon_radius_m * (1.0 + self.tendon_radius_error)
+
+
+class SimWorld:
+    """True tendon lengths evolving in simulated time. Not thread-safe: one owner advances it."""
+
+    _SUBSTEP_S = 0.005
+
+    def __init__(self, params: SimRobotParams, start_lengths_m: np.ndarray | None = None):
+        self.params = params
+        n = params.sections
+        start = (np.full((n, 3), params.length_min_m) if start_lengths_m is None
+                 else np.array(start_lengths_m, float).reshape(n, 3))
+        self.time_s = 0.0
+        self.lengths_m = np.clip(start, params.length_min_m, params.length_max_m)
+        self.setpoint_m = self.lengths_m.copy()
+
+    def reset(self, lengths_m: np.ndarray | None = None) -> None:
+        p = self.params
+        start = np.full((p.sections, 3), p.length_min_m) if lengths_m is None else lengths_m
+        self.lengths_m = np.clip(np.array(start, float), p.length_min_m, p.length_max_m)
+        self.setpoint_m = self.lengths_m.copy()
+
+    def set_setpoint(self, setpoint_m: np.ndarray) -> None:
+        self.setpoint_m = np.array(setpoint_m, float)
+
+    def advance_to(self, time_s: float) -> None:
+        """Integrate the actuator dynamics up to time_s (no-op if it is in the past)."""
+        p = self.params
+        while self.time_s < time_s - 1e-12:
+            h = min(self._SUBSTEP_S, time_s - self.time_s)
+            alpha = 1.0 - np.exp(-h / p.actuator_time_constant_s) if p.actuator_time_constant_s > 0 else 1.0
+            step = (self.setpoint_m - self.lengths_m) * alpha
+            cap = p.max_tendon_speed_mps * h
+            self.lengths_m = np.clip(self.lengths_m + np.clip(step, -cap, cap),
+                                     p.length_min_m, p.length_max_m)
+            self.time_s += h
+
+    def true_bend(self) -> np.ndarray:
+        """True bend coordinates (N, 3) of every section, sag included."""
+        p = self.params
+        q = bend_from_lengths(self.lengths_m, p.true_tendon_radius_m)
+        if p.gravity_sag:
+            load = (p.sections - np.arange(p.sections)) / p.sections
+            q = q.copy()
+            q[:, 1:] *= (1.0 - p.gravity_sag * load)[:, None]
+        return q
+
+    def true_tip_poses(self) -> np.ndarray:
+        """base_T_tip (N, 4, 4) of the true shape."""
+        return chain_transforms(self.true_bend())

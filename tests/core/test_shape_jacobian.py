@@ -1,0 +1,47 @@
+"""The analytical shape Jacobian against central finite differences of the forward kinematics."""
+
+import numpy as np
+from hypothesis import given, strategies as st
+
+from core.pcc import feature_points
+from core.shape_jacobian import shape_jacobian
+from core.tendons import bend_from_lengths, lengths_from_arc
+from tests.conftest import RADIUS, arcs_strategy
+
+OFFSETS = st.sampled_from([(0.0, 0.0, 0.0), (0.0, 0.027, 0.0), (0.01, -0.02, 0.005)])
+
+
+def finite_difference(lengths, offset, h=1e-7):
+    flat = lengths.ravel()
+
+    def points(v):
+        return feature_points(bend_from_lengths(v.reshape(-1, 3), RADIUS), offset).ravel()
+
+    cols = []
+    for i in range(flat.size):
+        d = np.zeros_like(flat)
+        d[i] = h
+        cols.append((points(flat + d) - points(flat - d)) / (2 * h))
+    return np.stack(cols, axis=1)
+
+
+@given(st.integers(1, 4).flatmap(lambda n: arcs_strategy(n, max_theta=2.5)), OFFSETS)
+def test_matches_finite_differences(arcs, offset):
+    lengths = lengths_from_arc(*arcs.T, RADIUS)
+    jac = shape_jacobian(lengths, RADIUS, offset)
+    np.testing.assert_allclose(jac, finite_difference(lengths, offset), atol=2e-6)
+
+
+def test_straight_and_fully_retracted():
+    for lengths in (np.full((3, 3), 0.08), np.full((2, 3), 0.2)):
+        for offset in ((0, 0, 0), (0, 0.027, 0)):
+            np.testing.assert_allclose(shape_jacobian(lengths, RADIUS, offset),
+                                       finite_difference(lengths, offset), atol=2e-6)
+
+
+@given(st.integers(2, 4).flatmap(lambda n: arcs_strategy(n)))
+def test_block_lower_triangular(arcs):
+    n = len(arcs)
+    jac = shape_jacobian(lengths_from_arc(*arcs.T, RADIUS), RADIUS)
+    for k in range(n):
+        assert np.all(jac[3 * k:3 * k + 3, 3 * (k + 1):] == 0.0)
