@@ -6,7 +6,6 @@ Exit status: 0 done, 1 the run failed (e.g. a fault), 2 invalid input (the messa
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -47,7 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("scenario", help="scenario TOML file")
     exp.add_argument("--out", required=True, help="output folder")
     exp.set_defaults(func=_experiment)
-    paper = sub.add_parser("paper", help="run the paper's protocol and print its tables beside ours")
+    paper = sub.add_parser("paper",
+                           help="run the paper's protocol and print its tables beside ours")
     paper.add_argument("--out", default="runs/paper", help="output folder")
     paper.add_argument("--trials", type=int, default=6, help="references per section count")
     paper.set_defaults(func=_paper)

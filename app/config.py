@@ -30,8 +30,9 @@ class RobotConfig:
     length_max_m: float = 0.20
     body_radius_m: float = 0.025
     marker_size_m: float = 0.03
-    # Marker centre in each section's tip frame: on the body surface, facing the camera at rest.
-    marker_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.027, 0.0])
+    # Marker centre in each section's tip frame: on a 10 mm stand-off from the body surface (so
+    # that the next section cannot hide it), facing the camera at rest.
+    marker_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.035, 0.0])
 
 
 @dataclass

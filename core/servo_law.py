@@ -35,7 +35,8 @@ class TendonLimits:
 
 @dataclass(frozen=True)
 class Damping:
-    """DLS damping: lambda^2 = max_damping^2 (1 - (sigma_min/threshold)^2) when sigma_min < threshold."""
+    """DLS damping: lambda^2 = max_damping^2 (1 - (sigma_min / threshold)^2) while
+    sigma_min < threshold, else 0."""
 
     threshold: float = 0.02
     max_damping: float = 0.02
@@ -63,7 +64,9 @@ def dls_pinv(matrix: np.ndarray, damping: Damping) -> tuple[np.ndarray, float]:
 
 
 def limit_setpoint(previous_m, velocity_mps, dt_s: float, limits: TendonLimits):
-    """Apply the speed and length limits to a tendon velocity; returns (setpoint, scale, clipped)."""
+    """Apply the speed and length limits to a tendon velocity.
+
+    Returns (setpoint, scale, clipped)."""
     prev = np.clip(np.asarray(previous_m, float), limits.length_min_m, limits.length_max_m)
     vel = np.asarray(velocity_mps, float)
     peak = float(np.max(np.abs(vel))) if vel.size else 0.0

@@ -19,7 +19,8 @@ _M = np.stack([np.cos(TENDON_ANGLES_RAD), np.sin(TENDON_ANGLES_RAD)], axis=1)  #
 
 
 def lengths_from_arc(length_m, curvature_per_m, direction_rad, radius_m: float) -> np.ndarray:
-    """The paper's equation: [s(1 - kd sin phi), s(1 + kd sin(pi/3 + phi)), s(1 - kd cos(pi/6 + phi))].
+    """The paper's equation:
+    [s(1 - kd sin phi), s(1 + kd sin(pi/3 + phi)), s(1 - kd cos(pi/6 + phi))].
 
     Broadcasts over sections; returns (..., 3) in metres."""
     s = np.asarray(length_m, float)
@@ -33,7 +34,9 @@ def lengths_from_arc(length_m, curvature_per_m, direction_rad, radius_m: float) 
 
 
 def arc_from_lengths(lengths_m, radius_m: float):
-    """Closed-form inverse (Jones & Walker): lengths (..., 3) -> (s, kappa, phi); phi = 0 if straight."""
+    """Closed-form inverse (Jones & Walker): lengths (..., 3) -> (s, kappa, phi).
+
+    phi = 0 on a straight section."""
     l = np.asarray(lengths_m, float)
     l1, l2, l3 = l[..., 0], l[..., 1], l[..., 2]
     g = l1**2 + l2**2 + l3**2 - l1 * l2 - l2 * l3 - l1 * l3

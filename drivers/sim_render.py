@@ -30,7 +30,7 @@ _TEXTURE_PX_PER_CELL = 16
 class RenderParams:
     body_radius_m: float = 0.025
     marker_size_m: float = 0.03                      # side of the black square
-    marker_offset_m: tuple = (0.0, 0.027, 0.0)       # marker centre in the tip frame
+    marker_offset_m: tuple = (0.0, 0.035, 0.0)       # marker centre in the tip frame
     image_noise_std: float = 2.0                     # colour noise, grey levels
     depth_subpixel_std: float = 0.08                 # disparity noise (px): sigma_Z = Z^2 s/(f b)
     depth_baseline_m: float = 0.05                   # stereo baseline of a D435

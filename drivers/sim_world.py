@@ -60,7 +60,8 @@ class SimWorld:
         p = self.params
         while self.time_s < time_s - 1e-12:
             h = min(self._SUBSTEP_S, time_s - self.time_s)
-            alpha = 1.0 - np.exp(-h / p.actuator_time_constant_s) if p.actuator_time_constant_s > 0 else 1.0
+            tau = p.actuator_time_constant_s
+            alpha = 1.0 - np.exp(-h / tau) if tau > 0 else 1.0
             step = (self.setpoint_m - self.lengths_m) * alpha
             cap = p.max_tendon_speed_mps * h
             self.lengths_m = np.clip(self.lengths_m + np.clip(step, -cap, cap),

@@ -1,5 +1,6 @@
 import numpy as np
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from core.camera_model import Intrinsics, features_from_points, points_from_features
 from core.image_jacobian import image_jacobian, solve_blocks

@@ -1,9 +1,11 @@
-"""PCC chain against two independent models: the paper's PUP D-H chain and DESIGN.md's closed form."""
+"""PCC chain against two independent models: the paper's PUP D-H chain and DESIGN.md's
+closed form."""
 
 from decimal import Decimal, localcontext
 
 import numpy as np
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from core.pcc import (
     arc_from_bend,

@@ -1,7 +1,8 @@
 """The analytical shape Jacobian against central finite differences of the forward kinematics."""
 
 import numpy as np
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from core.pcc import feature_points
 from core.shape_jacobian import shape_jacobian

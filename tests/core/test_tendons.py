@@ -1,13 +1,13 @@
 import numpy as np
 from hypothesis import given
 
+from core.pcc import bend_from_arc
 from core.tendons import (
     arc_from_lengths,
     bend_from_lengths,
     lengths_from_arc,
     lengths_from_bend,
 )
-from core.pcc import bend_from_arc
 from tests.conftest import RADIUS, arcs_strategy
 
 
