@@ -23,6 +23,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) tests/benchmarks/bench_cycle.py
+	$(PY) tests/benchmarks/bench_amorph.py
 
 bench-paper: $(STAMP)
 	$(PY) -m app paper --out runs/paper

@@ -33,6 +33,12 @@ def _experiment(args) -> int:
     return 0
 
 
+def _amorph(args) -> int:
+    from app.amorph_cli import run
+
+    return run(args)
+
+
 def _paper(args) -> int:
     from app.paper_protocol import main as paper_main
 
@@ -46,6 +52,27 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("scenario", help="scenario TOML file")
     exp.add_argument("--out", required=True, help="output folder")
     exp.set_defaults(func=_experiment)
+    am = sub.add_parser("amorph", help="solve a reference shape for an end-effector goal")
+    am.add_argument("--scenario", help="robot and camera (scenario TOML; defaults if omitted)")
+    goal = am.add_mutually_exclusive_group(required=True)
+    goal.add_argument("--goal-point-m", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                      help="goal in the camera frame (m)")
+    goal.add_argument("--goal-pixel", nargs=2, type=float, metavar=("U", "V"),
+                      help="goal pixel; needs --goal-depth-m or --plane")
+    depth = am.add_mutually_exclusive_group()
+    depth.add_argument("--goal-depth-m", type=float, metavar="Z", help="depth Z of the pixel (m)")
+    depth.add_argument("--plane", action="store_true",
+                       help="intersect the pixel's ray with the robot's plane")
+    am.add_argument("--balance", choices=["curvature", "length", "none"], default="curvature")
+    am.add_argument("--tangent", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                    help="desired end-effector direction in the camera frame")
+    am.add_argument("--tangent-weight", type=float,
+                    help="weight of the tangent (default: a hard constraint)")
+    am.add_argument("--obstacles", help="obstacle file (TOML)")
+    am.add_argument("--clearance-m", type=float, default=0.035)
+    am.add_argument("--max-bend-deg", type=float, default=90.0)
+    am.add_argument("--json", action="store_true", help="print one JSON object")
+    am.set_defaults(func=_amorph)
     paper = sub.add_parser("paper",
                            help="run the paper's protocol and print its tables beside ours")
     paper.add_argument("--out", default="runs/paper", help="output folder")

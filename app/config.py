@@ -76,8 +76,25 @@ class ArcSpec:
 
 @dataclass
 class ReferenceConfig:
+    """One of: arcs, tendon_lengths_m, or a goal for the reference-shape solver (goal_point_m in
+    the camera frame, or goal_pixel with goal_depth_m or plane = true) with its options."""
+
     arcs: list[ArcSpec] | None = None
     tendon_lengths_m: list[list[float]] | None = None
+    goal_point_m: list[float] | None = None
+    goal_pixel: list[float] | None = None
+    goal_depth_m: float | None = None
+    plane: bool = False
+    balance: str = "curvature"
+    tangent: list[float] | None = None
+    tangent_weight: float | None = None     # none: the tangent is a hard constraint
+    obstacles: str | None = None            # obstacle file, relative to the scenario file
+    clearance_m: float = 0.035
+    max_bend_deg: float = 90.0
+
+    @property
+    def is_goal(self) -> bool:
+        return self.goal_point_m is not None or self.goal_pixel is not None
 
 
 @dataclass
@@ -212,8 +229,40 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     if need_reference:
         _require(cfg.reference is not None, "reference", "required")
     if cfg.reference is not None:
-        reference_lengths_m(cfg)  # raises with the key on a bad reference
+        if cfg.reference.is_goal:
+            _check_goal(cfg.reference)
+        else:
+            reference_lengths_m(cfg)  # raises with the key on a bad reference
     return cfg
+
+
+BALANCE_MODES = ("curvature", "length", "none")
+
+
+def _check_goal(ref: ReferenceConfig) -> None:
+    kinds = [n for n in ("arcs", "tendon_lengths_m", "goal_point_m", "goal_pixel")
+             if getattr(ref, n) is not None]
+    _require(len(kinds) == 1, "reference",
+             "give exactly one of arcs, tendon_lengths_m, goal_point_m, goal_pixel")
+    if ref.goal_point_m is not None:
+        _require(len(ref.goal_point_m) == 3, "reference.goal_point_m", "must have 3 numbers")
+        _require(ref.goal_depth_m is None and not ref.plane, "reference.goal_point_m",
+                 "a 3-D goal takes no goal_depth_m or plane")
+    else:
+        _require(len(ref.goal_pixel) == 2, "reference.goal_pixel", "must have 2 numbers")
+        _require((ref.goal_depth_m is not None) != ref.plane, "reference.goal_pixel",
+                 "needs either goal_depth_m or plane = true")
+        if ref.goal_depth_m is not None:
+            _require(ref.goal_depth_m > 0, "reference.goal_depth_m", "must be > 0")
+    _require(ref.balance in BALANCE_MODES, "reference.balance",
+             f"must be one of {', '.join(BALANCE_MODES)}")
+    if ref.tangent is not None:
+        _require(len(ref.tangent) == 3 and np.linalg.norm(ref.tangent) > 0, "reference.tangent",
+                 "must be a non-zero 3-vector")
+    if ref.tangent_weight is not None:
+        _require(ref.tangent_weight >= 0, "reference.tangent_weight", "must be >= 0")
+    _require(ref.clearance_m >= 0, "reference.clearance_m", "must be >= 0")
+    _require(0 < ref.max_bend_deg < 180, "reference.max_bend_deg", "must be in (0, 180)")
 
 
 def _check_lengths(lengths, cfg: Config, key: str) -> np.ndarray:
@@ -239,8 +288,11 @@ def reference_lengths_m(cfg: Config) -> np.ndarray:
     ref = cfg.reference
     if ref is None:
         raise ConfigError("reference: required")
+    if ref.is_goal:
+        raise ConfigError("reference: a goal needs the solver (app.reference.reference_lengths)")
     given = [name for name in ("arcs", "tendon_lengths_m") if getattr(ref, name) is not None]
-    _require(len(given) == 1, "reference", "give exactly one of arcs, tendon_lengths_m")
+    _require(len(given) == 1, "reference",
+             "give exactly one of arcs, tendon_lengths_m, goal_point_m, goal_pixel")
     if ref.tendon_lengths_m is not None:
         return _check_lengths(ref.tendon_lengths_m, cfg, "reference.tendon_lengths_m")
     arcs = ref.arcs
@@ -266,7 +318,10 @@ def load_config(path: str | Path | None, *, need_reference: bool = False) -> Con
         raise ConfigError(f"{path}: no such file") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from exc
-    return validate(build(Config, data), need_reference=need_reference)
+    cfg = build(Config, data)
+    if cfg.reference is not None and cfg.reference.obstacles is not None:
+        cfg.reference.obstacles = str((path.parent / cfg.reference.obstacles).resolve())
+    return validate(cfg, need_reference=need_reference)
 
 
 def loads_config(text: str, *, need_reference: bool = False) -> Config:

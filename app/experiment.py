@@ -19,9 +19,10 @@ import cv2
 import numpy as np
 
 from app.clock import SimClock
-from app.config import Config, ConfigError, reference_lengths_m, to_dict
+from app.config import Config, ConfigError, to_dict
 from app.control_loop import ControlLoop, CycleRecord, LoopSettings, Mode
 from app.model import RobotModel, model_from_config
+from app.reference import reference_lengths
 from app.report_plot import experiment_figure
 from app.sim_devices import make_sim_devices
 from core.camera_model import transform_points
@@ -41,9 +42,9 @@ class ExperimentResult:
     fault: str | None
 
 
-def reference_features(cfg: Config, model: RobotModel) -> np.ndarray:
+def reference_features(cfg: Config, model: RobotModel, lengths=None) -> np.ndarray:
     """Reference features of the configured reference shape, checked to be visible."""
-    lengths = reference_lengths_m(cfg)
+    lengths = reference_lengths(cfg, model) if lengths is None else lengths
     feats = model.features_of_lengths(lengths)
     points = model.feature_points_camera(lengths)
     for k, (f, p) in enumerate(zip(feats, points, strict=True)):
@@ -62,8 +63,8 @@ def start_lengths(cfg: Config, model: RobotModel) -> np.ndarray:
 def run_experiment(cfg: Config, keep_images: bool = False) -> ExperimentResult:
     """Run one servo experiment in simulation and compute its metrics."""
     model = model_from_config(cfg)
-    ref_feats = reference_features(cfg, model)
-    ref_lengths = reference_lengths_m(cfg)
+    ref_lengths = reference_lengths(cfg, model)
+    ref_feats = reference_features(cfg, model, ref_lengths)
     ref_tips = model.tips_camera(ref_lengths)
     clock = SimClock()
     devices = make_sim_devices(cfg, model, clock.now, start_lengths(cfg, model))

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.config import Config
+from core.amorph import RobotGeometry
 from core.camera_model import Intrinsics, features_from_points, transform_points
 from core.pcc import feature_points, tip_positions
 from core.rotations import invert_transform, make_transform, wxyz_to_matrix
@@ -27,10 +28,17 @@ class RobotModel:
     intrinsics: Intrinsics
     cam_T_base: np.ndarray           # 4x4: base coordinates -> camera coordinates
     base_T_cam: np.ndarray           # 4x4: camera coordinates -> base coordinates
+    body_radius_m: float = 0.025
 
     @property
     def cam_R_base(self) -> np.ndarray:
         return self.cam_T_base[:3, :3]
+
+    def geometry(self) -> RobotGeometry:
+        """What the reference-shape solver needs to know."""
+        return RobotGeometry(self.sections, self.tendon_radius_m, self.limits.length_min_m,
+                             self.limits.length_max_m, tuple(self.marker_offset_m),
+                             self.intrinsics, self.cam_T_base, self.body_radius_m)
 
     def retracted_lengths(self) -> np.ndarray:
         return np.full((self.sections, 3), self.limits.length_min_m)
@@ -63,4 +71,5 @@ def model_from_config(cfg: Config) -> RobotModel:
         intrinsics=Intrinsics(c.width, c.height, c.fx, c.fy, c.cx, c.cy),
         cam_T_base=cam_T_base,
         base_T_cam=invert_transform(cam_T_base),
+        body_radius_m=r.body_radius_m,
     )

@@ -17,6 +17,8 @@ Frames are chained twist-free: section k's base frame is section k-1's tip frame
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from core.rotations import rotvec_to_matrix, skew
@@ -68,6 +70,26 @@ def g1(theta):
                       lambda t: -1 / 12 + t**2 / 180 - t**4 / 6720 + t**6 / 453600)
 
 
+def scalar_coefficients(theta: float) -> tuple[float, float, float, float, float]:
+    """(f0, f1, f2, g0, g1) at one angle, as Python floats.
+
+    The control loop and the solver evaluate single sections thousands of times; the array
+    versions above cost ~20 us a call in numpy overhead, these ~1 us."""
+    if theta < _SMALL_THETA:
+        t2 = theta * theta
+        t4 = t2 * t2
+        t6 = t4 * t2
+        return (1 - t2 / 6 + t4 / 120 - t6 / 5040,
+                0.5 - t2 / 24 + t4 / 720 - t6 / 40320,
+                1 / 6 - t2 / 120 + t4 / 5040 - t6 / 362880,
+                -1 / 3 + t2 / 30 - t4 / 840 + t6 / 45360,
+                -1 / 12 + t2 / 180 - t4 / 6720 + t6 / 453600)
+    s, c = math.sin(theta), math.cos(theta)
+    t2 = theta * theta
+    return (s / theta, (1 - c) / t2, (theta - s) / (t2 * theta), (theta * c - s) / (t2 * theta),
+            (theta * s - 2 * (1 - c)) / (t2 * t2))
+
+
 # ---------------------------------------------------------------- arc <-> bend coordinates
 
 
@@ -114,32 +136,52 @@ def section_rotation_vector(q) -> np.ndarray:
 
 
 def section_transform(q) -> np.ndarray:
-    """4x4 homogeneous transform base_T_tip of one section (maps tip coords to base coords)."""
-    out = np.eye(4)
-    out[:3, :3] = rotvec_to_matrix(section_rotation_vector(q))
-    out[:3, 3] = section_tip_position(q)
-    return out
+    """4x4 homogeneous transform base_T_tip of one section (maps tip coords to base coords).
+
+    Rodrigues' formula R = I + f0 [omega]x + f1 [omega]x^2 written out here rather than
+    scipy's Rotation: it shares the series-accurate coefficients with the Jacobians and is ~10x
+    faster for one rotation (scipy's batched form is used where arrays of frames are built)."""
+    s, wx, wy = float(q[0]), float(q[1]), float(q[2])
+    a0, a1 = scalar_coefficients(math.hypot(wx, wy))[:2]
+    # omega = (-wy, wx, 0): [omega]x^2 = omega omega^T - theta^2 I
+    return np.array([
+        [1 - a1 * wx * wx, -a1 * wx * wy, a0 * wx, s * wx * a1],
+        [-a1 * wx * wy, 1 - a1 * wy * wy, a0 * wy, s * wy * a1],
+        [-a0 * wx, -a0 * wy, 1 - a1 * (wx * wx + wy * wy), s * a0],
+        [0.0, 0.0, 0.0, 1.0],
+    ])
 
 
 def section_position_jacobian(q) -> np.ndarray:
     """d p / d q (3x3) of the tip position in the section base frame."""
-    s, wx, wy = (float(v) for v in q)
-    theta = np.hypot(wx, wy)
-    a, b = float(f1(theta)), float(g1(theta))
-    c = float(g0(theta))
+    s, wx, wy = float(q[0]), float(q[1]), float(q[2])
+    a0, a1, _, c, b = scalar_coefficients(math.hypot(wx, wy))
     return np.array([
-        [wx * a, s * (a + wx * wx * b), s * wx * wy * b],
-        [wy * a, s * wx * wy * b, s * (a + wy * wy * b)],
-        [float(f0(theta)), s * wx * c, s * wy * c],
+        [wx * a1, s * (a1 + wx * wx * b), s * wx * wy * b],
+        [wy * a1, s * wx * wy * b, s * (a1 + wy * wy * b)],
+        [a0, s * wx * c, s * wy * c],
     ])
+
+
+def section_position_jacobians(q) -> np.ndarray:
+    """section_position_jacobian for many sections at once: (M, 3) -> (M, 3, 3)."""
+    q = np.asarray(q, float)
+    s, wx, wy = q[:, 0], q[:, 1], q[:, 2]
+    theta = np.hypot(wx, wy)
+    a1, b, c = f1(theta), g1(theta), g0(theta)
+    out = np.empty((len(q), 3, 3))
+    out[:, 0] = np.stack([wx * a1, s * (a1 + wx * wx * b), s * wx * wy * b], axis=1)
+    out[:, 1] = np.stack([wy * a1, s * wx * wy * b, s * (a1 + wy * wy * b)], axis=1)
+    out[:, 2] = np.stack([f0(theta), s * wx * c, s * wy * c], axis=1)
+    return out
 
 
 def so3_left_jacobian(omega) -> np.ndarray:
     """Left Jacobian of SO(3): exp([omega + d]x) = exp([J_l d]x) exp([omega]x) to first order."""
     omega = np.asarray(omega, float)
-    theta = np.linalg.norm(omega)
+    _, a1, a2, _, _ = scalar_coefficients(math.sqrt(float(omega @ omega)))
     k = skew(omega)
-    return np.eye(3) + float(f1(theta)) * k + float(f2(theta)) * (k @ k)
+    return np.eye(3) + a1 * k + a2 * (k @ k)
 
 
 # d omega / d q: omega = (-wy, wx, 0), q = (s, wx, wy).

@@ -17,6 +17,8 @@ from core.pcc import (
     chain_transforms,
     section_angular_jacobian,
     section_position_jacobian,
+    section_position_jacobians,
+    section_tip_position,
 )
 from core.rotations import skew
 from core.tendons import bend_from_lengths, bend_from_lengths_matrix
@@ -50,3 +52,48 @@ def shape_jacobian(lengths_m, radius_m: float, marker_offset_m=(0.0, 0.0, 0.0)) 
     n = len(qs)
     b = bend_from_lengths_matrix(radius_m)
     return feature_point_jacobian_bend(qs, marker_offset_m) @ np.kron(np.eye(n), b)
+
+
+def end_effector_angular_jacobian_bend(qs) -> np.ndarray:
+    """(3, 3N): spatial angular velocity of the last tip frame (base frame) per unit dq."""
+    qs = np.atleast_2d(np.asarray(qs, float))
+    poses = chain_transforms(qs)
+    out = np.zeros((3, 3 * len(qs)))
+    base_rot = np.eye(3)
+    for j, q in enumerate(qs):
+        out[:, 3 * j:3 * j + 3] = base_rot @ section_angular_jacobian(q)
+        base_rot = poses[j, :3, :3]
+    return out
+
+
+def backbone_point_jacobians_bend(qs, fractions) -> tuple[np.ndarray, np.ndarray]:
+    """Points along the backbone and their Jacobians w.r.t. the bend coordinates.
+
+    fractions: per section, the arc fractions (0, 1] at which to sample. Returns points (M, 3) in
+    the base frame and Jacobians (M, 3, 3N), section-major order of the samples."""
+    qs = np.atleast_2d(np.asarray(qs, float))
+    n = len(qs)
+    fr = np.asarray(fractions, float)
+    m = len(fr)
+    poses = chain_transforms(qs)
+    bases = np.concatenate([np.eye(4)[None], poses[:-1]])
+    points = np.empty((n * m, 3))
+    jac = np.zeros((n * m, 3, 3 * n))
+    for k in range(n):
+        r_b, o_b = bases[k, :3, :3], bases[k, :3, 3]
+        cut = qs[k][None, :] * fr[:, None]
+        rows = slice(k * m, (k + 1) * m)
+        points[rows] = section_tip_position(cut) @ r_b.T + o_b
+        # d p(f q) / dq = f Jp(f q)
+        jac[rows, :, 3 * k:3 * k + 3] = np.einsum(
+            "ij,mjl->mil", r_b, fr[:, None, None] * section_position_jacobians(cut))
+    for j in range(n - 1):
+        rj = bases[j, :3, :3]
+        ang = section_angular_jacobian(qs[j])
+        fixed = rj @ section_position_jacobian(qs[j])
+        rows = slice((j + 1) * m, n * m)
+        lever = (points[rows] - poses[j, :3, 3]) @ rj        # R_j^T (p - tip_j), (M', 3)
+        # skew(lever) @ ang = lever x (columns of ang)
+        cross = np.cross(lever[:, None, :], ang.T[None, :, :]).transpose(0, 2, 1)
+        jac[rows, :, 3 * j:3 * j + 3] = fixed - np.einsum("ij,mjl->mil", rj, cross)
+    return points, jac

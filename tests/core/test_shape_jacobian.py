@@ -46,3 +46,38 @@ def test_block_lower_triangular(arcs):
     jac = shape_jacobian(lengths_from_arc(*arcs.T, RADIUS), RADIUS)
     for k in range(n):
         assert np.all(jac[3 * k:3 * k + 3, 3 * (k + 1):] == 0.0)
+
+
+@given(st.integers(1, 3).flatmap(lambda n: arcs_strategy(n, max_theta=2.0)))
+def test_end_effector_angular_jacobian_matches_finite_differences(arcs):
+    from core.pcc import bend_from_arc, chain_transforms
+    from core.shape_jacobian import end_effector_angular_jacobian_bend
+    q = bend_from_arc(*arcs.T)
+    jac = end_effector_angular_jacobian_bend(q)
+    r0 = chain_transforms(q)[-1, :3, :3]
+    h = 1e-7
+    for i in range(q.size):
+        d = np.zeros(q.size)
+        d[i] = h
+        rp = chain_transforms((q.ravel() + d).reshape(-1, 3))[-1, :3, :3]
+        rm = chain_transforms((q.ravel() - d).reshape(-1, 3))[-1, :3, :3]
+        dr = (rp - rm) / (2 * h) @ r0.T        # = [omega]x
+        np.testing.assert_allclose([dr[2, 1], dr[0, 2], dr[1, 0]], jac[:, i], atol=1e-6)
+
+
+@given(st.integers(1, 3).flatmap(lambda n: arcs_strategy(n, max_theta=2.0)))
+def test_backbone_point_jacobians_match_finite_differences(arcs):
+    from core.pcc import bend_from_arc
+    from core.shape_jacobian import backbone_point_jacobians_bend
+    q = bend_from_arc(*arcs.T)
+    fr = [0.25, 0.5, 1.0]
+    pts, jac = backbone_point_jacobians_bend(q, fr)
+    h = 1e-7
+    for i in range(q.size):
+        d = np.zeros(q.size)
+        d[i] = h
+        pp = backbone_point_jacobians_bend((q.ravel() + d).reshape(-1, 3), fr)[0]
+        pm = backbone_point_jacobians_bend((q.ravel() - d).reshape(-1, 3), fr)[0]
+        np.testing.assert_allclose(jac[:, :, i], (pp - pm) / (2 * h), atol=2e-6)
+    from core.pcc import backbone_points
+    np.testing.assert_allclose(pts[2::3], backbone_points(q, 1)[1:], atol=1e-12)

@@ -1,0 +1,131 @@
+"""Benchmark: reference-shape solve times (median, p99) for 2 and 3 sections, without and with
+obstacles in the way, and a plain baseline on the same goals: scipy.optimize.minimize over all
+arc parameters (s, kappa, phi per section) from a fixed straight start, minimising the squared
+distance to the goal within bounds on s and kappa, with its success rate and the time ratio.
+
+Targets: median <= 10 ms and p99 <= 50 ms without obstacles, median <= 50 ms with them.
+Run: `make bench` (or `python tests/benchmarks/bench_amorph.py [--goals N]`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+from scipy.optimize import minimize  # noqa: E402
+
+from core import obstacles as ob  # noqa: E402
+from core.amorph import Goal, RobotGeometry, SolverOptions, solve  # noqa: E402
+from core.camera_model import Intrinsics, transform_points  # noqa: E402
+from core.pcc import backbone_points, bend_from_arc, tip_positions  # noqa: E402
+from core.references import ReferenceSpace, sample_reference  # noqa: E402
+from core.rotations import invert_transform, make_transform, wxyz_to_matrix  # noqa: E402
+from core.tendons import lengths_from_arc  # noqa: E402
+
+INTR = Intrinsics()
+OFFSET = (0.0, 0.035, 0.0)
+
+
+def setup(n: int):
+    cam_T_base = make_transform(wxyz_to_matrix([0.7071068, -0.7071068, 0, 0]),
+                                [0, -0.25, 0.7] if n == 2 else [0, -0.3, 0.95])
+    robot = RobotGeometry(n, 0.02, 0.08, 0.2, OFFSET, INTR, cam_T_base)
+    space = ReferenceSpace(n, 0.02, 0.08, 0.2, OFFSET, INTR, cam_T_base)
+    return robot, space
+
+
+def goals_for(n: int, count: int, seed: int):
+    robot, space = setup(n)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        _, bends = sample_reference(rng, space, s_shape=rng.random() < 0.3)
+        out.append(transform_points(robot.cam_T_base, tip_positions(bends)[-1]))
+    return robot, out
+
+
+def obstacle_in_the_way(robot: RobotGeometry, goal_cam, i: int):
+    g = transform_points(invert_transform(robot.cam_T_base), goal_cam)
+    side = np.cross(g, [0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side)
+    if i % 2:
+        return ob.sphere(0.5 * g + 0.04 * side, 0.02)
+    return ob.box(0.5 * g + 0.05 * side, [0.03, 0.03, 0.03])
+
+
+def baseline(robot: RobotGeometry, goal_cam):
+    """scipy.optimize.minimize (L-BFGS-B, numerical gradients) over (s, kappa, phi) per section."""
+    n = robot.sections
+    goal = transform_points(invert_transform(robot.cam_T_base), goal_cam)
+    mid = 0.5 * (robot.length_min_m + robot.length_max_m)
+    x0 = np.tile([mid, 0.0, 0.0], n)                          # straight, fixed
+    bounds = [(robot.length_min_m, robot.length_max_m), (0.0, 20.0), (-np.pi, np.pi)] * n
+
+    def cost(x):
+        a = x.reshape(n, 3)
+        return float(np.sum((tip_positions(bend_from_arc(*a.T))[-1] - goal) ** 2)) * 1e4
+
+    t0 = time.perf_counter()
+    res = minimize(cost, x0, bounds=bounds)
+    ms = (time.perf_counter() - t0) * 1e3
+    a = res.x.reshape(n, 3)
+    residual = np.linalg.norm(tip_positions(bend_from_arc(*a.T))[-1] - goal)
+    lengths = lengths_from_arc(*a.T, robot.tendon_radius_m)
+    ok = residual < 0.5e-3 and np.all(lengths >= robot.length_min_m - 1e-9) and \
+        np.all(lengths <= robot.length_max_m + 1e-9)
+    return ms, bool(ok)
+
+
+def line(label, ms) -> str:
+    ms = np.asarray(ms)
+    return f"  {label:<38} median {np.median(ms):7.2f} ms   p99 {np.percentile(ms, 99):7.2f} ms"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--goals", type=int, default=100)
+    args = parser.parse_args()
+    for n in (2, 3):
+        robot, goals = goals_for(n, args.goals, seed=100 + n)
+        solve(Goal(point_camera_m=tuple(goals[0])), robot)            # warm-up
+        ours, ours_ok = [], 0
+        for g in goals:
+            sol = solve(Goal(point_camera_m=tuple(g)), robot)
+            ours.append(sol.solve_ms)
+            ours_ok += sol.reachable and sol.residual_mm < 0.5
+        with_obs, obs_ok, blocking, blocked_ms = [], 0, 0, []
+        for i, g in enumerate(goals):
+            obstacle = obstacle_in_the_way(robot, g, i)
+            opts = SolverOptions(obstacles=(obstacle,), clearance_m=0.03)
+            sol = solve(Goal(point_camera_m=tuple(g)), robot, opts)
+            with_obs.append(sol.solve_ms)
+            obs_ok += sol.reachable
+            # Was it really in the way: does the shape solved without it come too close?
+            free = solve(Goal(point_camera_m=tuple(g)), robot)
+            base_pts = backbone_points(free.bend, 80)
+            if ob.min_clearance(base_pts, (obstacle,)) < 0.03:
+                blocking += 1
+                blocked_ms.append(sol.solve_ms)
+        base, base_ok = zip(*(baseline(robot, g) for g in goals), strict=True)
+        print(f"\n{n} sections, {len(goals)} random reachable goals (3-D mode)")
+        print(line("ours, no obstacles", ours) + f"   reached {ours_ok}/{len(goals)}")
+        print(line("ours, an obstacle in the way", with_obs)
+              + f"   reached {obs_ok}/{len(goals)} (the rest: unreachable, with a reason)")
+        print(line(f"  of which it blocked the free shape ({blocking})", blocked_ms))
+        print(line("baseline: minimize from straight", base)
+              + f"   reached {sum(base_ok)}/{len(goals)}")
+        print(f"  time ratio baseline / ours (median): {np.median(base) / np.median(ours):.1f}x")
+        met = (np.median(ours) <= 10 and np.percentile(ours, 99) <= 50
+               and np.median(with_obs) <= 50 and np.median(blocked_ms) <= 50)
+        print(f"  targets (median <= 10 ms, p99 <= 50 ms; with obstacles median <= 50 ms, also "
+              f"over the goals it blocked): {'met' if met else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    main()
