@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench bench-paper clean
+.PHONY: run test lint bench bench-paper chromium clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -13,9 +13,18 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(PY) -m app experiment static/scenarios/two_sections.toml --out runs/demo
+	$(PY) -m app
 
-test: $(STAMP) lint
+# The browser tests drive Debian's chromium (no browser download): install it when missing.
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; \
+	  else \
+	    echo "the browser tests need Debian's chromium: sudo apt-get install chromium"; exit 1; \
+	  fi; }
+
+test: $(STAMP) lint chromium
 	$(PY) -m pytest -q
 
 lint: $(STAMP)
@@ -24,6 +33,8 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) tests/benchmarks/bench_cycle.py
 	$(PY) tests/benchmarks/bench_amorph.py
+	$(PY) tests/benchmarks/bench_app.py
+	$(PY) tests/benchmarks/bench_app.py --split-cores
 
 bench-paper: $(STAMP)
 	$(PY) -m app paper --out runs/paper

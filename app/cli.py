@@ -45,9 +45,38 @@ def _paper(args) -> int:
     return paper_main(out_dir=Path(args.out), trials=args.trials)
 
 
+def _serve(args) -> int:
+    import time
+
+    from app.operator_app import OperatorApp
+
+    cfg = load_config(args.config)
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"warning: serving on {args.host}: anyone who can reach this machine can move the "
+              "robot (there is no authentication)", file=sys.stderr)
+    app = OperatorApp(cfg, host=args.host, port=args.port)
+    print(f"shapeservo: open {app.url} in a browser (simulated robot and camera); Ctrl-C quits",
+          flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.close()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="shapeservo", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = argparse.ArgumentParser(
+        prog="shapeservo", description=__doc__.splitlines()[0],
+        epilog="Without a command: serve the operator app in the browser.")
+    parser.add_argument("--config", help="robot, camera and devices (TOML; see static/robots/)")
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="address to listen on (default 127.0.0.1: this machine only)")
+    parser.add_argument("--port", type=int, default=8080, help="port (an error if taken)")
+    parser.set_defaults(func=_serve)
+    sub = parser.add_subparsers(dest="command")
     exp = sub.add_parser("experiment", help="run one servo experiment in simulation")
     exp.add_argument("scenario", help="scenario TOML file")
     exp.add_argument("--out", required=True, help="output folder")

@@ -105,6 +105,22 @@ class RunConfig:
 
 
 @dataclass
+class DevicesConfig:
+    """Which drivers the app uses. Only the simulated twins exist so far."""
+
+    camera: str = "sim"
+    actuator: str = "sim"
+
+
+@dataclass
+class AppConfig:
+    marker_loss_timeout_s: float = 1.0   # a marker lost longer than this faults the loop
+    stream_fps: float = 15.0             # camera image to the browser
+    stream_scale: float = 0.5            # ... at this fraction of the camera's resolution
+    image_plane_distance_m: float = 1.5  # the clickable camera image stands behind the robot
+
+
+@dataclass
 class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -112,6 +128,8 @@ class Config:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     reference: ReferenceConfig | None = None
     run: RunConfig = field(default_factory=RunConfig)
+    devices: DevicesConfig = field(default_factory=DevicesConfig)
+    app: AppConfig = field(default_factory=AppConfig)
 
 
 START_MODES = ("retracted", "given")
@@ -221,6 +239,13 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     _require(k.settle_threshold_px > 0, "controller.settle_threshold_px", "must be > 0")
     _require(k.settle_threshold_mm > 0, "controller.settle_threshold_mm", "must be > 0")
     _require(run.duration_s > 0, "run.duration_s", "must be > 0")
+    for key in ("camera", "actuator"):
+        _require(getattr(cfg.devices, key) == "sim", f"devices.{key}",
+                 "only \"sim\" is available: no hardware driver has been written yet")
+    _require(cfg.app.marker_loss_timeout_s > 0, "app.marker_loss_timeout_s", "must be > 0")
+    _require(0 < cfg.app.stream_fps <= 60, "app.stream_fps", "must be in (0, 60]")
+    _require(0.1 <= cfg.app.stream_scale <= 1.0, "app.stream_scale", "must be in [0.1, 1]")
+    _require(cfg.app.image_plane_distance_m > 0, "app.image_plane_distance_m", "must be > 0")
     _require(run.start in START_MODES, "run.start", f"must be one of {', '.join(START_MODES)}")
     if run.start == "given":
         _require(run.start_tendon_lengths_m is not None, "run.start_tendon_lengths_m",

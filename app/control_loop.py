@@ -64,6 +64,7 @@ class CycleRecord:
     commanded: bool                 # a new servo setpoint was sent this cycle
     timings_ms: dict = field(default_factory=dict)   # detect, estimate, control
     color_bgr: np.ndarray | None = None
+    marker_corners: np.ndarray | None = None          # (N, 4, 2) as detected, NaN if not
 
 
 class ControlLoop:
@@ -203,9 +204,10 @@ class ControlLoop:
                         self.message = None
         timings["control"] = (time.perf_counter() - t2) * 1e3
         return self._record(now, frame, obs.visible, commanded, timings, obs.features,
-                            est.lengths_m)
+                            est.lengths_m, obs.corners)
 
-    def _record(self, now, frame, visible, commanded, timings, features=None, lengths=None):
+    def _record(self, now, frame, visible, commanded, timings, features=None, lengths=None,
+                corners=None):
         n = self.model.sections
         return CycleRecord(
             time_s=now, frame_time_s=None if frame is None else frame.timestamp_s,
@@ -216,4 +218,4 @@ class ControlLoop:
                                  if lengths is None else lengths),
             estimated_bend=self.bend.copy(), setpoint_m=self.actuator.accepted(),
             commanded=commanded, timings_ms=timings,
-            color_bgr=None if frame is None else frame.color_bgr)
+            color_bgr=None if frame is None else frame.color_bgr, marker_corners=corners)

@@ -244,3 +244,21 @@ def test_deterministic():
     b = solve(Goal(point_camera_m=goal), r)
     np.testing.assert_array_equal(a.bend, b.bend)
     np.testing.assert_array_equal(a.features, b.features)
+
+
+def test_warm_start_stays_close_to_the_current_shape():
+    r = robot(3)
+    space = ReferenceSpace(3, 0.02, 0.08, 0.2, OFFSET, INTR, r.cam_T_base)
+    rng = np.random.default_rng(77)
+    for _ in range(5):
+        _, current = sample_reference(rng, space)
+        _, other = sample_reference(rng, space)
+        goal = transform_points(r.cam_T_base, tip_positions(other)[-1])
+        cold = solve(Goal(point_camera_m=tuple(goal)), r)
+        warm = solve(Goal(point_camera_m=tuple(goal)), r,
+                     SolverOptions(warm_start_bend=current, warm_weight=1.0, balance="none"))
+        assert cold.reachable and warm.reachable
+        check_solution(warm, r, goal)
+        scale = np.array([0.1, 1.0, 1.0])
+        assert np.linalg.norm((warm.bend - current) / scale) <= \
+            np.linalg.norm((cold.bend - current) / scale) + 1e-9

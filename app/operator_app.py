@@ -1,0 +1,361 @@
+"""The operator app in the browser (viser): the live camera image with overlays, the 3-D scene
+(estimated shape as a tube, the camera and its clickable image, the reference ghost, the goal),
+goal setting by a click on the image or a 3-D gizmo, preview, Start and Stop, live status.
+
+Threads: the control thread (app.control_thread) owns the loop and the simulated devices; viser
+callbacks run in viser's thread pool and only solve previews (pure functions), update scene
+handles (thread-safe) and queue commands; a UI thread streams the image and the status. Nothing
+here blocks the control loop, and Stop goes through the same queue, where it always wins.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import socket
+import threading
+import time
+from collections import deque
+
+import numpy as np
+import viser
+
+from app.clock import WallClock
+from app.config import Config, ConfigError
+from app.control_loop import ControlLoop, LoopSettings, Mode
+from app.control_thread import ControlThread
+from app.model import model_from_config
+from app.overlay import draw_overlay
+from app.sim_devices import make_sim_devices
+from core.amorph import Goal, Solution, SolverOptions, solve
+from core.camera_model import transform_points
+from core.metrics import error_norms
+from core.pcc import frames_along_backbone
+from core.rotations import make_transform, matrix_to_wxyz
+from core.view_geometry import image_plane, ray_to_pixel, tube_mesh
+
+# The 3-D view's world frame: the robot base turned upside down, so that the world z axis points
+# up while the robot (base z) hangs down.
+WORLD_T_BASE = make_transform(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 0.0])
+PLANE_MODE, DEPTH_MODE = "robot plane (as in the paper)", "fixed depth Z"
+
+
+def check_port_free(host: str, port: int) -> None:
+    """viser silently moves to the next port when one is taken; refuse instead."""
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError as exc:
+            raise ConfigError(f"--port: {host}:{port} is not free ({exc.strerror})") from exc
+
+
+@dataclasses.dataclass
+class Preview:
+    solution: Solution
+    goal_pixel: tuple | None
+    goal_camera_m: np.ndarray | None
+
+
+class OperatorApp:
+    def __init__(self, cfg: Config, host: str = "127.0.0.1", port: int = 8080):
+        self.cfg = cfg
+        self.model = model_from_config(cfg)
+        self.clock = WallClock()
+        self.devices = make_sim_devices(cfg, self.model, self.clock.now)
+        self.loop = ControlLoop(self.model, self.devices.camera, self.devices.actuator, self.clock,
+                                LoopSettings(gain=cfg.controller.gain,
+                                             rate_hz=cfg.controller.rate_hz,
+                                             marker_loss_timeout_s=cfg.app.marker_loss_timeout_s))
+        self.thread = ControlThread(self.loop)
+        if port != 0:
+            check_port_free(host, port)
+        self.server = viser.ViserServer(host=host, port=port, label="shapeservo", verbose=False)
+        if port != 0 and self.server.get_port() != port:
+            self.server.stop()
+            raise ConfigError(f"--port: {port} is not free")
+        self.port = self.server.get_port()
+        self.host = host
+        self._lock = threading.Lock()
+        self.preview: Preview | None = None
+        self._preview_handles: list = []
+        self._run_started_s: float | None = None
+        self._trajectory: deque = deque(maxlen=600)
+        self._errors: deque = deque(maxlen=600)
+        self._last_record_time = None
+        self.frames_streamed = 0
+        self.last_click_ms: float | None = None   # server-side time of the last click's preview
+        self._halt = threading.Event()
+        self.world_T_cam = WORLD_T_BASE @ self.model.base_T_cam
+        self._build_scene()
+        self._build_gui()
+        self.thread.start()
+        self._ui_thread = threading.Thread(target=self._ui_loop, name="ui-stream", daemon=True)
+        self._ui_thread.start()
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}"
+
+    def close(self) -> None:
+        self._halt.set()
+        self.thread.shutdown()
+        self._ui_thread.join(2.0)
+        self.server.stop()
+
+    # ------------------------------------------------------------------ scene
+
+    def _build_scene(self) -> None:
+        scene = self.server.scene
+        scene.set_up_direction("+z")
+        intr = self.model.intrinsics
+        cam_pose = self.world_T_cam
+        fov = 2 * math.atan(intr.height / (2 * intr.fy))
+        scene.add_camera_frustum("/camera", fov=fov, aspect=intr.width / intr.height, scale=0.06,
+                                 thickness=0.002, color=(40, 40, 40),
+                                 wxyz=matrix_to_wxyz(cam_pose[:3, :3]), position=cam_pose[:3, 3])
+        self._plane_d = self.cfg.app.image_plane_distance_m
+        plane_pose, w_m, h_m = image_plane(cam_pose, intr, self._plane_d)
+        blank = np.full((intr.height // 4, intr.width // 4, 3), 90, np.uint8)
+        self.image_handle = scene.add_image(
+            "/camera_image", blank, w_m, h_m, format="jpeg", jpeg_quality=80,
+            wxyz=matrix_to_wxyz(plane_pose[:3, :3]), position=plane_pose[:3, 3])
+        self.image_handle.on_click(self._on_image_click)
+        bar = transform_points(WORLD_T_BASE, np.array([[-0.4, 0, -0.012], [0.4, 0, -0.012]]))
+        scene.add_spline_catmull_rom("/mounting_bar", bar, thickness=0.012, color=(70, 70, 80))
+        # A draggable 3-D goal, parked beside the robot until the operator uses it.
+        self.goal_gizmo = scene.add_transform_controls(
+            "/goal_gizmo", scale=0.06, disable_rotations=True,
+            position=transform_points(WORLD_T_BASE, np.array([0.15, 0.0, 0.2])))
+        self.goal_gizmo.on_update(self._on_gizmo)
+        # Initial view: through the camera, with its field of view. The image stands behind the
+        # robot as a backdrop, so the 3-D tube and the ghost lie on the robot in the image;
+        # orbit away to see the scene in 3-D.
+        self.server.initial_camera.position = tuple(cam_pose[:3, 3])
+        self.server.initial_camera.look_at = tuple(cam_pose[:3, 3] + cam_pose[:3, 2])
+        self.server.initial_camera.up = tuple(-cam_pose[:3, 1])
+        self.server.initial_camera.fov = fov
+
+    def _update_tube(self, name, bend, color, opacity=None):
+        frames = WORLD_T_BASE @ frames_along_backbone(bend, 16)
+        verts, faces = tube_mesh(frames, self.model.body_radius_m, 18)
+        return self.server.scene.add_mesh_simple(name, verts, faces, color=color,
+                                                 opacity=opacity,
+                                                 side="double" if opacity else "front")
+
+    # ------------------------------------------------------------------ GUI
+
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        gui.configure_theme(control_width="large")
+        self.status_md = gui.add_markdown("**mode:** starting")
+        with gui.add_folder("Goal"):
+            self.depth_mode = gui.add_dropdown("Goal depth", [PLANE_MODE, DEPTH_MODE],
+                                               initial_value=PLANE_MODE)
+            self.depth_z = gui.add_number("Depth Z (m)", 0.66, min=0.05, max=5.0, step=0.005)
+            self.balance = gui.add_dropdown("Balance", ["curvature", "length", "none"],
+                                            initial_value="curvature")
+            self.use_tangent = gui.add_checkbox("Tangent constraint", False)
+            self.tangent = gui.add_vector3("Tangent (camera frame)", (0.0, 1.0, 0.0), step=0.05)
+            self.preview_md = gui.add_markdown("Click the camera image to set a goal.")
+        with gui.add_folder("Control"):
+            self.start_button = gui.add_button("Start", color="green")
+            self.stop_button = gui.add_button("Stop", color="red")
+            self.clear_button = gui.add_button("Clear goal")
+        self.start_button.on_click(lambda _e: self.start())
+        self.stop_button.on_click(lambda _e: self.stop())
+        self.clear_button.on_click(lambda _e: self.clear_goal())
+        self.plot = gui.add_uplot(
+            data=(np.zeros(1), np.zeros(1), np.zeros(1)),
+            series=(viser.uplot.Series(label="time (s)"),
+                    viser.uplot.Series(label="all sections (px)", stroke="black", width=2),
+                    viser.uplot.Series(label="end effector (px)", stroke="purple", width=2)),
+            title="image error", aspect=2.0,
+            scales={"x": viser.uplot.Scale(time=False)})
+        with gui.add_folder("Simulation", expand_by_default=False):
+            self.reset_button = gui.add_button("Reset to retracted")
+            self.mismatch = gui.add_slider("Tendon radius error", -0.3, 0.3, 0.01,
+                                           self.cfg.sim.tendon_radius_error)
+            self.lag = gui.add_slider("Actuator lag tau (s)", 0.0, 1.0, 0.05,
+                                      self.cfg.sim.actuator_time_constant_s)
+        self.reset_button.on_click(lambda _e: self.reset_simulation())
+        self.mismatch.on_update(lambda _e: self._set_sim(tendon_radius_error=self.mismatch.value))
+        self.lag.on_update(lambda _e: self._set_sim(actuator_time_constant_s=self.lag.value))
+
+    # ------------------------------------------------------------------ operator actions
+
+    def _solver_options(self) -> SolverOptions:
+        bend = self.loop.bend.copy()
+        return SolverOptions(balance=self.balance.value, warm_start_bend=bend)
+
+    def _tangent(self):
+        if not self.use_tangent.value:
+            return None
+        return tuple(float(v) for v in self.tangent.value)
+
+    def _on_image_click(self, event) -> None:
+        t0 = time.perf_counter()
+        try:
+            self._handle_image_click(event)
+        finally:
+            self.last_click_ms = (time.perf_counter() - t0) * 1e3
+
+    def _handle_image_click(self, event) -> None:
+        uv = ray_to_pixel(event.ray_origin, event.ray_direction, self.world_T_cam,
+                          self.model.intrinsics, self._plane_d)
+        if uv is None:
+            self.preview_md.content = "The click missed the camera image."
+            return
+        self.preview_pixel(tuple(float(c) for c in uv))
+
+    def preview_pixel(self, uv) -> Preview:
+        """Solve and show a preview for a goal pixel (the click handler's work)."""
+        if self.depth_mode.value == PLANE_MODE:
+            goal = Goal(pixel=uv, plane=True, tangent_camera=self._tangent())
+        else:
+            goal = Goal(pixel=uv, depth_m=float(self.depth_z.value),
+                        tangent_camera=self._tangent())
+        return self._show_preview(goal, uv)
+
+    def _on_gizmo(self, _event) -> None:
+        world = np.asarray(self.goal_gizmo.position, float)
+        cam = transform_points(np.linalg.inv(self.world_T_cam), world)
+        self._show_preview(Goal(point_camera_m=tuple(cam), tangent_camera=self._tangent()), None)
+
+    def _show_preview(self, goal: Goal, uv) -> Preview:
+        sol = solve(goal, self.model.geometry(), self._solver_options())
+        preview = Preview(sol, uv, sol.goal_camera_m)
+        if sol.reachable:
+            with self._lock:
+                self.preview = preview
+            ghost = self._update_tube("/reference_ghost", sol.bend, (60, 200, 90), opacity=0.35)
+            goal_world = transform_points(self.world_T_cam, sol.goal_camera_m)
+            marker = self.server.scene.add_icosphere("/goal", radius=0.008, color=(230, 40, 230),
+                                                     position=goal_world)
+            with self._lock:
+                self._preview_handles = [ghost, marker]
+            warn = "".join(f"\n\n⚠ {w}" for w in sol.warnings)
+            self.preview_md.content = (
+                f"**Preview ready** (solved in {sol.solve_ms:.1f} ms, residual "
+                f"{sol.residual_mm:.2f} mm). Press **Start** to servo to it.{warn}")
+        else:
+            # An unreachable or invalid goal shows its reason; the running reference is untouched.
+            self.preview_md.content = f"**Goal refused:** {sol.reason}"
+        return preview
+
+    def start(self) -> None:
+        with self._lock:
+            preview = self.preview
+        if preview is None:
+            self.preview_md.content = "Set a goal first: click the camera image."
+            return
+        self._trajectory.clear()
+        self._errors.clear()
+        self._run_started_s = None
+        self.thread.submit("set_reference", preview.solution.features)
+        self.thread.submit("start")
+
+    def stop(self) -> None:
+        self.thread.submit("stop")
+
+    def clear_goal(self) -> None:
+        with self._lock:
+            self.preview = None
+        self.thread.submit("stop")
+        self.thread.submit("set_reference", None)
+        with self._lock:
+            handles, self._preview_handles = self._preview_handles, []
+        for handle in handles:
+            handle.remove()
+        self.preview_md.content = "Goal cleared. Click the camera image to set a goal."
+
+    def reset_simulation(self) -> None:
+        self.thread.submit("stop")
+        self.thread.call_in_loop(self.devices.world.reset)
+
+    def _set_sim(self, **changes) -> None:
+        world = self.devices.world
+
+        def apply():
+            world.params = dataclasses.replace(world.params, **changes)
+
+        self.thread.call_in_loop(apply)
+
+    # ------------------------------------------------------------------ streaming
+
+    def _ui_loop(self) -> None:
+        period = 1.0 / self.cfg.app.stream_fps
+        next_t = time.monotonic()
+        while not self._halt.is_set():
+            next_t += period
+            try:
+                self._refresh()
+            except Exception as exc:  # noqa: BLE001 - the stream must not die with one frame
+                self.status_md.content = f"**display error:** {exc}"
+            time.sleep(max(0.0, next_t - time.monotonic()))
+            next_t = max(next_t, time.monotonic() - period)
+
+    def _refresh(self) -> None:
+        status = self.thread.latest()
+        rec = status.record
+        if rec is None:
+            return
+        with self._lock:
+            preview = self.preview
+        new_cycle = rec.time_s != self._last_record_time
+        self._last_record_time = rec.time_s
+        if new_cycle and rec.mode is Mode.RUNNING and np.all(rec.visible):
+            if self._run_started_s is None:
+                self._run_started_s = rec.time_s
+            self._trajectory.append(rec.features.copy())
+            if rec.reference is not None:
+                n = error_norms(rec.features[None], rec.reference)
+                self._errors.append((rec.time_s - self._run_started_s,
+                                     float(n["config_px"][0]), float(n["task_px"][0])))
+        if rec.color_bgr is not None:
+            img = draw_overlay(
+                rec.color_bgr, self.model, corners=rec.marker_corners,
+                estimated_bend=rec.estimated_bend,
+                trajectories=list(self._trajectory) if rec.mode is not Mode.IDLE else None,
+                reference=rec.reference if rec.reference is not None else
+                (preview.solution.features if preview else None),
+                goal_pixel=preview.goal_pixel if preview else None,
+                preview_bend=preview.solution.bend if preview else None,
+                scale=self.cfg.app.stream_scale)
+            self.image_handle.image = img[:, :, ::-1]
+            self.frames_streamed += 1
+        # Semi-transparent: seen through the camera it lies on the robot in the image, and the
+        # markers must stay visible through it.
+        self._update_tube("/estimated_shape", rec.estimated_bend, (240, 200, 60), opacity=0.45)
+        if self._errors:
+            e = np.array(self._errors)
+            self.plot.data = (e[:, 0], e[:, 1], e[:, 2])
+        self.status_md.content = self._status_text(status, rec)
+
+    def _status_text(self, status, rec) -> str:
+        n = self.model.sections
+        age = (self.clock.now() - rec.frame_time_s) * 1e3 if rec.frame_time_s is not None else None
+        lines = [f"**mode:** {rec.mode.value}",
+                 f"control rate: {status.achieved_rate_hz:.1f} Hz "
+                 f"(nominal {self.cfg.controller.rate_hz:g} Hz)",
+                 f"frame age: {'none' if age is None else f'{age:.0f} ms'}",
+                 f"markers seen: {int(np.sum(rec.visible))} / {n}"]
+        if rec.reference is not None and np.all(rec.visible):
+            norms = error_norms(rec.features[None], rec.reference)
+            duv = np.linalg.norm(rec.features[:, :2] - rec.reference[:, :2], axis=1)
+            dz = np.abs(np.exp(rec.features[:, 2]) - np.exp(rec.reference[:, 2])) * 1e3
+            lines.append(f"error, end effector: {norms['task_px'][0]:.1f} px / "
+                         f"{norms['task_mm'][0]:.1f} mm")
+            lines.append(f"error, all sections: {norms['config_px'][0]:.1f} px / "
+                         f"{norms['config_mm'][0]:.1f} mm")
+            settled = (np.all(duv < self.cfg.controller.settle_threshold_px)
+                       and np.all(dz < self.cfg.controller.settle_threshold_mm))
+            if settled and rec.mode in (Mode.RUNNING, Mode.HOLDING):
+                lines.append("**✅ settled** (every section within "
+                             f"{self.cfg.controller.settle_threshold_px:g} px and "
+                             f"{self.cfg.controller.settle_threshold_mm:g} mm)")
+        if rec.message:
+            lines.append(f"**{rec.message}**" if rec.mode is Mode.FAULT else rec.message)
+        if rec.mode is Mode.FAULT:
+            lines.append("The robot holds. Press **Start** to resume.")
+        return "  \n".join(lines)

@@ -1,0 +1,82 @@
+"""The operator app in a real browser (headless Chromium): click the camera image, see the preview,
+Start, see the error fall and "settled", Stop, see the robot hold. Screenshots go to
+test-artifacts/browser/."""
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from app.config import load_config
+from app.control_loop import Mode
+from app.operator_app import OperatorApp
+from tests.app.browser import browser_page, screen_point_of_pixel
+
+ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "browser"
+W, H = 1600, 900
+
+
+def wait_for(predicate, timeout_s):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_click_preview_start_settle_stop():
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    app = OperatorApp(load_config(None), port=0)
+    try:
+        with browser_page(app.url, W, H) as page:
+            page.get_by_text("mode:").first.wait_for(timeout=30_000)
+            assert wait_for(lambda: len(app.server.get_clients()) == 1, 30)
+            time.sleep(3.0)                                    # let the image stream in
+            page.screenshot(path=str(ARTIFACTS / "01_loaded.png"))
+
+            # Click where pixel (700, 430) of the camera image is on screen.
+            x, y = screen_point_of_pixel(700, 430, app.model.intrinsics, W, H)
+            page.mouse.click(x, y)
+            page.get_by_text("Preview ready").wait_for(timeout=15_000)
+            assert app.preview is not None and app.preview.solution.reachable
+            u, v = app.preview.goal_pixel
+            assert abs(u - 700) < 15 and abs(v - 430) < 15     # the click landed on that pixel
+            time.sleep(0.5)
+            page.screenshot(path=str(ARTIFACTS / "02_preview.png"))
+            assert app.thread.latest().record.mode is Mode.IDLE   # a preview moves nothing
+
+            page.get_by_role("button", name="Start").click()
+            assert wait_for(lambda: app.thread.latest().record.mode is Mode.RUNNING, 10)
+            page.get_by_text("settled").first.wait_for(timeout=60_000)
+            page.screenshot(path=str(ARTIFACTS / "03_settled.png"))
+            rec = app.thread.latest().record
+            err = np.linalg.norm(rec.features[:, :2] - rec.reference[:, :2], axis=1)
+            assert np.all(err < app.cfg.controller.settle_threshold_px)
+
+            page.get_by_role("button", name="Stop").click()
+            assert wait_for(lambda: app.thread.latest().record.mode is Mode.HOLDING, 10)
+            page.get_by_text("holding").first.wait_for(timeout=10_000)
+            held = app.devices.actuator.accepted().copy()
+            time.sleep(1.0)
+            np.testing.assert_array_equal(app.devices.actuator.accepted(), held)
+            page.screenshot(path=str(ARTIFACTS / "04_holding.png"))
+    finally:
+        app.close()
+
+
+def test_click_outside_the_image_or_unreachable_moves_nothing():
+    app = OperatorApp(load_config(None), port=0)
+    try:
+        # Straight through the solver path, as a click would: a pixel at the top edge in plane
+        # mode lies above the base (unreachable); the reason is shown and nothing is queued.
+        p = app.preview_pixel((640.0, 2.0))
+        assert not p.solution.reachable and p.solution.reason
+        assert app.preview is None
+        assert "Goal refused" in app.preview_md.content
+        app.start()
+        assert "Set a goal first" in app.preview_md.content
+        time.sleep(0.5)
+        assert app.thread.latest().record.mode is Mode.IDLE
+    finally:
+        app.close()

@@ -1,0 +1,105 @@
+"""Benchmark: the app's control period at 30 Hz while a browser (headless Chromium) is connected
+and the camera image streams, and the click-to-preview latency seen in the browser.
+
+Target: control period p99 within 10 % of the nominal period with the image at >= 15 fps;
+preview within 150 ms of the click. Run: `make bench` (or
+`python tests/benchmarks/bench_app.py [--seconds S]`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+from app.config import load_config  # noqa: E402
+from app.operator_app import OperatorApp  # noqa: E402
+from tests.app.browser import browser_page, screen_point_of_pixel  # noqa: E402
+
+
+def pin_chromium(cores: set[int]) -> None:
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            if (proc / "comm").read_text().strip().startswith("chrom"):
+                for task in (proc / "task").iterdir():
+                    os.sched_setaffinity(int(task.name), cores)
+        except OSError:
+            continue
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--rate-hz", type=float, default=30.0)
+    parser.add_argument("--viewport", nargs=2, type=int, default=(1600, 900), metavar=("W", "H"))
+    parser.add_argument("--split-cores", action="store_true",
+                        help="the app on core 0, Chromium on core 1 (here Chromium renders WebGL "
+                             "in software and takes every core it can get; a lab PC renders on "
+                             "its GPU)")
+    args = parser.parse_args()
+    cfg = load_config(None)
+    cfg = dataclasses.replace(cfg, controller=dataclasses.replace(cfg.controller,
+                                                                  rate_hz=args.rate_hz))
+    app = OperatorApp(cfg, port=0)
+    try:
+        w, h = args.viewport
+        with browser_page(app.url, w, h) as page:
+            page.get_by_text("mode:").first.wait_for(timeout=30_000)
+            if args.split_cores:
+                os.sched_setaffinity(0, {0})
+                pin_chromium({1})
+            time.sleep(3.0)
+            # Click-to-preview, seen in the browser's page text.
+            latencies, server_ms = [], []
+            for u, v in [(700, 430), (600, 400), (660, 450), (720, 380), (580, 440),
+                         (690, 410), (630, 460), (710, 440), (650, 390), (600, 430)]:
+                app.preview_md.content = "waiting for a click"
+                page.get_by_text("waiting for a click").wait_for(timeout=10_000)
+                x, y = screen_point_of_pixel(u, v, app.model.intrinsics, w, h)
+                t0 = time.perf_counter()
+                page.mouse.click(x, y)
+                page.get_by_text("Preview ready").wait_for(timeout=10_000)
+                latencies.append((time.perf_counter() - t0) * 1e3)
+                server_ms.append(app.last_click_ms)
+            # Servo at the nominal rate while the image streams to the connected browser.
+            page.get_by_role("button", name="Start").click()
+            cycles0, frames0 = app.thread.latest().cycles, app.frames_streamed
+            t0 = time.monotonic()
+            time.sleep(args.seconds)
+            status = app.thread.latest()
+            elapsed = time.monotonic() - t0
+            n = status.cycles - cycles0
+            periods = np.array(status.periods_ms[-n + 1:]) if n > 1 else np.zeros(1)
+            fps = (app.frames_streamed - frames0) / elapsed
+    finally:
+        app.close()
+    nominal = 1e3 / args.rate_hz
+    p50, p99 = np.percentile(periods, 50), np.percentile(periods, 99)
+    lat = np.array(latencies)
+    where = ("app on core 0, Chromium on core 1" if args.split_cores
+             else "app and Chromium sharing both cores")
+    print(f"control loop at {args.rate_hz:g} Hz for {elapsed:.0f} s with a browser connected "
+          f"({where}):")
+    print(f"  period p50 {p50:.2f} ms, p99 {p99:.2f} ms (nominal {nominal:.2f} ms; "
+          f"p99 within 10 %: {'met' if p99 <= 1.1 * nominal else 'NOT met'}), "
+          f"overruns {status.overruns}, achieved {status.achieved_rate_hz:.1f} Hz")
+    print(f"  image stream {fps:.1f} fps ({'>= 15: met' if fps >= 15 else '< 15: NOT met'})")
+    print(f"click-to-preview in the browser ({len(lat)} clicks): median {np.median(lat):.0f} ms, "
+          f"max {lat.max():.0f} ms (<= 150 ms: {'met' if lat.max() <= 150 else 'NOT met'}); "
+          f"of which in the app (ray -> pixel -> solve -> scene): median "
+          f"{np.median(server_ms):.1f} ms, max {np.max(server_ms):.1f} ms")
+    print(f"  browser viewport {w}x{h}, WebGL in software (SwiftShader)")
+
+
+if __name__ == "__main__":
+    main()
