@@ -332,18 +332,23 @@ def reference_lengths_m(cfg: Config) -> np.ndarray:
     return _check_lengths(lengths.tolist(), cfg, "reference.arcs")
 
 
+def read_toml(path: str | Path) -> dict:
+    """The table in a TOML file; a missing or malformed file is a ConfigError naming it."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{path}: no such file") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from exc
+
+
 def load_config(path: str | Path | None, *, need_reference: bool = False) -> Config:
     """Load and validate a TOML file (None: all defaults)."""
     if path is None:
         return validate(Config(), need_reference=need_reference)
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{path}: no such file") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from exc
-    cfg = build(Config, data)
+    cfg = build(Config, read_toml(path))
     if cfg.reference is not None and cfg.reference.obstacles is not None:
         cfg.reference.obstacles = str((path.parent / cfg.reference.obstacles).resolve())
     return validate(cfg, need_reference=need_reference)

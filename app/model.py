@@ -11,9 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.config import Config
-from core.amorph import RobotGeometry
 from core.camera_model import Intrinsics, features_from_points, transform_points
 from core.pcc import feature_points, tip_positions
+from core.robot_geometry import RobotGeometry
 from core.rotations import invert_transform, make_transform, wxyz_to_matrix
 from core.servo_law import TendonLimits
 from core.tendons import bend_from_lengths

@@ -15,13 +15,12 @@
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
-from app.config import ConfigError
+from app.config import ConfigError, read_toml
 from core import obstacles as ob
 
 _KEYS = {"sphere": {"center_m", "radius_m", "name"}, "box": {"center_m", "size_m", "name"},
@@ -45,13 +44,7 @@ def _positive(value, key: str) -> float:
 def load_obstacles(path: str | Path, base_T_cam: np.ndarray) -> tuple[ob.Obstacle, ...]:
     """Read an obstacle file; returns obstacles in the robot base frame."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{path}: no such file") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from exc
-    return parse_obstacles(data, base_T_cam, path.parent, str(path))
+    return parse_obstacles(read_toml(path), base_T_cam, path.parent, str(path))
 
 
 def parse_obstacles(data: dict, base_T_cam, folder: Path, where: str = "obstacles"):

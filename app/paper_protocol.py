@@ -36,12 +36,7 @@ PAPER_TABLE2 = {
 
 
 def reference_space(cfg) -> ReferenceSpace:
-    model = model_from_config(cfg)
-    return ReferenceSpace(
-        sections=model.sections, tendon_radius_m=model.tendon_radius_m,
-        length_min_m=model.limits.length_min_m, length_max_m=model.limits.length_max_m,
-        marker_offset_m=tuple(model.marker_offset_m), intrinsics=model.intrinsics,
-        cam_T_base=model.cam_T_base)
+    return ReferenceSpace(model_from_config(cfg).geometry())
 
 
 def protocol_configs(sections: int, trials: int, seed0: int = 0):

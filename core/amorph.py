@@ -35,10 +35,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize
 
-from core.camera_model import Intrinsics, deproject, features_from_points, project, transform_points
+from core.camera_model import deproject, features_from_points, project, transform_points
 from core.obstacles import Obstacle, clearances, min_clearance
 from core.pcc import arc_from_bend, backbone_points, chain_transforms
-from core.rotations import invert_transform
+from core.robot_geometry import RobotGeometry
 from core.shape_jacobian import (
     backbone_point_jacobians_bend,
     end_effector_angular_jacobian_bend,
@@ -56,22 +56,6 @@ _TOL_M = 1e-8
 # SLSQP stopping tolerance: 1e-9 leaves the goal residual near 1e-9 m; tighter only costs
 # iterations on the flat directions of the balance objectives.
 _FTOL = 1e-9
-
-
-@dataclass(frozen=True)
-class RobotGeometry:
-    sections: int
-    tendon_radius_m: float
-    length_min_m: float
-    length_max_m: float
-    marker_offset_m: tuple
-    intrinsics: Intrinsics
-    cam_T_base: np.ndarray
-    body_radius_m: float = 0.025
-
-    @property
-    def base_T_cam(self) -> np.ndarray:
-        return invert_transform(self.cam_T_base)
 
 
 @dataclass(frozen=True)

@@ -11,20 +11,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.camera_model import Intrinsics, project, transform_points
+from core.camera_model import project, transform_points
 from core.pcc import backbone_points, chain_transforms
+from core.robot_geometry import RobotGeometry
 from core.tendons import lengths_from_arc
 
 
 @dataclass(frozen=True)
 class ReferenceSpace:
-    sections: int
-    tendon_radius_m: float
-    length_min_m: float
-    length_max_m: float
-    marker_offset_m: tuple
-    intrinsics: Intrinsics
-    cam_T_base: np.ndarray
+    robot: RobotGeometry
     max_bend_rad: float = np.deg2rad(70.0)
     max_marker_tilt_rad: float = np.deg2rad(55.0)
     image_margin_px: float = 40.0
@@ -34,25 +29,26 @@ class ReferenceSpace:
 def marker_view(bends, space: ReferenceSpace):
     """Pixels (N, 2) of the markers and the angle (N,) between each marker's normal and the
     direction to the camera."""
-    poses = space.cam_T_base @ chain_transforms(bends)
-    m = np.asarray(space.marker_offset_m, float)
+    poses = space.robot.cam_T_base @ chain_transforms(bends)
+    m = np.asarray(space.robot.marker_offset_m, float)
     centres = poses[:, :3, 3] + poses[:, :3, :3] @ m
     normals = poses[:, :3, :3] @ (m / np.linalg.norm(m))
     to_cam = -centres / np.linalg.norm(centres, axis=1, keepdims=True)
     tilt = np.arccos(np.clip(np.sum(normals * to_cam, axis=1), -1, 1))
-    return project(centres, space.intrinsics), tilt
+    return project(centres, space.robot.intrinsics), tilt
 
 
 def is_acceptable(lengths_m, bends, space: ReferenceSpace) -> bool:
-    lo = space.length_min_m + space.length_margin_m
-    hi = space.length_max_m - space.length_margin_m
+    robot = space.robot
+    lo = robot.length_min_m + space.length_margin_m
+    hi = robot.length_max_m - space.length_margin_m
     if np.any(lengths_m < lo) or np.any(lengths_m > hi):
         return False
     if np.any(np.hypot(bends[:, 1], bends[:, 2]) > space.max_bend_rad):
         return False
     uv, tilt = marker_view(bends, space)
     mg = space.image_margin_px
-    intr = space.intrinsics
+    intr = robot.intrinsics
     if np.any(uv < mg) or np.any(uv[:, 0] > intr.width - mg) or np.any(uv[:, 1] > intr.height - mg):
         return False
     if np.any(tilt > space.max_marker_tilt_rad):
@@ -60,7 +56,7 @@ def is_acceptable(lengths_m, bends, space: ReferenceSpace) -> bool:
     pts = backbone_points(bends, 10)
     if np.any(pts[1:, 2] <= 0.0):
         return False  # would fold up above the mounting bar
-    centres = transform_points(space.cam_T_base, pts)
+    centres = transform_points(robot.cam_T_base, pts)
     return bool(np.all(centres[:, 2] > 0.2))
 
 
@@ -72,23 +68,24 @@ def sample_reference(rng: np.random.Generator, space: ReferenceSpace, *, s_shape
     section within 5 mm of a stop."""
     from core.tendons import bend_from_lengths
 
-    n = space.sections
+    robot = space.robot
+    n = robot.sections
     for _ in range(max_tries):
-        s = rng.uniform(space.length_min_m + 0.01, space.length_max_m - 0.01, n)
+        s = rng.uniform(robot.length_min_m + 0.01, robot.length_max_m - 0.01, n)
         theta = rng.uniform(0.0, space.max_bend_rad, n)
         phi = rng.uniform(-np.pi, np.pi, n)
         if s_shape:
             phi = phi[0] + np.pi * np.arange(n) + rng.normal(0, 0.15, n)
             theta = np.maximum(theta, 0.25 * space.max_bend_rad)
-        lengths = lengths_from_arc(s, theta / s, phi, space.tendon_radius_m)
+        lengths = lengths_from_arc(s, theta / s, phi, robot.tendon_radius_m)
         if near_limit:
             for k in range(n):
                 at_max = rng.random() < 0.5
-                target = (space.length_max_m - rng.uniform(space.length_margin_m, 0.005) if at_max
-                          else space.length_min_m + rng.uniform(space.length_margin_m, 0.005))
+                target = (robot.length_max_m - rng.uniform(space.length_margin_m, 0.005) if at_max
+                          else robot.length_min_m + rng.uniform(space.length_margin_m, 0.005))
                 j = int(np.argmax(lengths[k]) if at_max else np.argmin(lengths[k]))
                 lengths[k] += target - lengths[k, j]   # shift the section's length, keep its bend
-        bends = bend_from_lengths(lengths, space.tendon_radius_m)
+        bends = bend_from_lengths(lengths, robot.tendon_radius_m)
         if is_acceptable(lengths, bends, space):
             return lengths, bends
     raise RuntimeError("no acceptable reference found: is the camera looking at the robot?")

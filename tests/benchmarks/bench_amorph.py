@@ -21,10 +21,11 @@ import numpy as np  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 
 from core import obstacles as ob  # noqa: E402
-from core.amorph import Goal, RobotGeometry, SolverOptions, solve  # noqa: E402
+from core.amorph import Goal, SolverOptions, solve  # noqa: E402
 from core.camera_model import Intrinsics, transform_points  # noqa: E402
 from core.pcc import backbone_points, bend_from_arc, tip_positions  # noqa: E402
 from core.references import ReferenceSpace, sample_reference  # noqa: E402
+from core.robot_geometry import RobotGeometry  # noqa: E402
 from core.rotations import invert_transform, make_transform, wxyz_to_matrix  # noqa: E402
 from core.tendons import lengths_from_arc  # noqa: E402
 
@@ -36,7 +37,7 @@ def setup(n: int):
     cam_T_base = make_transform(wxyz_to_matrix([0.7071068, -0.7071068, 0, 0]),
                                 [0, -0.25, 0.7] if n == 2 else [0, -0.3, 0.95])
     robot = RobotGeometry(n, 0.02, 0.08, 0.2, OFFSET, INTR, cam_T_base)
-    space = ReferenceSpace(n, 0.02, 0.08, 0.2, OFFSET, INTR, cam_T_base)
+    space = ReferenceSpace(robot)
     return robot, space
 
 

@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from core import obstacles as ob
-from core.amorph import Goal, RobotGeometry, SolverOptions, plane_normal_base, solve
+from core.amorph import Goal, SolverOptions, plane_normal_base, solve
 from core.camera_model import Intrinsics, project, transform_points
 from core.pcc import tip_positions
 from core.pup import pup_chain_transforms, pup_section_transform
 from core.references import ReferenceSpace, sample_reference
+from core.robot_geometry import RobotGeometry
 from core.rotations import invert_transform, make_transform, wxyz_to_matrix
 from core.tendons import lengths_from_arc
 
@@ -43,7 +44,7 @@ def check_solution(sol, r: RobotGeometry, goal_cam, opts=None):
 
 def random_goals(n, count, seed):
     r = robot(n)
-    space = ReferenceSpace(n, 0.02, 0.08, 0.2, OFFSET, INTR, r.cam_T_base)
+    space = ReferenceSpace(r)
     rng = np.random.default_rng(seed)
     goals = []
     for _ in range(count):
@@ -176,7 +177,7 @@ def test_balance_does_what_it_says():
 def test_hard_tangent_is_met(n):
     from core.pcc import chain_transforms
     r = robot(n)
-    space = ReferenceSpace(n, 0.02, 0.08, 0.2, OFFSET, INTR, r.cam_T_base)
+    space = ReferenceSpace(r)
     rng = np.random.default_rng(30 + n)
     for _ in range(10):
         # Position and tangent of a shape that exists, so that the pair is reachable.
@@ -248,7 +249,7 @@ def test_deterministic():
 
 def test_warm_start_stays_close_to_the_current_shape():
     r = robot(3)
-    space = ReferenceSpace(3, 0.02, 0.08, 0.2, OFFSET, INTR, r.cam_T_base)
+    space = ReferenceSpace(r)
     rng = np.random.default_rng(77)
     for _ in range(5):
         _, current = sample_reference(rng, space)
