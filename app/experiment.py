@@ -94,29 +94,45 @@ def run_experiment(cfg: Config, keep_images: bool = False) -> ExperimentResult:
             fault = rec.message
             break
     wall = time.perf_counter() - wall0
+    return summarize(records, ref_feats, truth_err_mm=np.array(truth_err),
+                     read_ms=np.array(read_ms), wall_s=wall, last_image=last_image, fault=fault)
 
+
+def summarize(records: list[CycleRecord], reference: np.ndarray, *, wall_s: float,
+              last_image=None, truth_err_mm=None, read_ms=None, fault=None) -> ExperimentResult:
+    """The metrics.json figures of a run's cycle records against one reference (N, 3).
+
+    truth_err_mm (K, N): true tip -> reference tip distances, known only in simulation (None on
+    hardware: metrics.json then has "truth": null)."""
     times = np.array([r.time_s for r in records])
-    feats = _forward_fill(np.array([r.features for r in records]), ref_feats)
-    metrics = servo_metrics(times, feats, ref_feats)
-    truth = np.array(truth_err)
+    feats = _forward_fill(np.array([r.features for r in records]), reference)
+    metrics = servo_metrics(times, feats, reference)
     tail = times >= times[-1] - 2.0 + 1e-9
+    truth = None
+    if truth_err_mm is not None:
+        truth = np.asarray(truth_err_mm, float)
+        metrics["truth"] = {"tip_error_mm": float(np.mean(truth[tail, -1])),
+                            "shape_error_mm": float(np.mean(truth[tail].max(axis=1)))}
+    else:
+        metrics["truth"] = None
     cycle_ms = np.array([sum(r.timings_ms.get(s, 0.0) for s in ("detect", "estimate", "control"))
                          for r in records])
     metrics.update({
-        "truth": {"tip_error_mm": float(np.mean(truth[tail, -1])),
-                  "shape_error_mm": float(np.mean(truth[tail].max(axis=1)))},
         "cycle_ms": {"p50": float(np.percentile(cycle_ms, 50)),
                      "p99": float(np.percentile(cycle_ms, 99))},
         "cycles": len(records),
         "markers_lost": int(sum(int(np.sum(~r.visible)) for r in records)),
-        "sim_seconds": float(times[-1]),
-        "wall_seconds": wall,
+        "sim_seconds": float(times[-1] - times[0]),
+        "wall_seconds": wall_s,
     })
     if fault is not None:
         metrics["converged"] = False
         metrics["fault"] = fault
-    return ExperimentResult(metrics, records, times, feats, ref_feats, truth,
-                            np.array(read_ms), last_image, fault)
+    n = len(records)
+    return ExperimentResult(
+        metrics, records, times, feats, reference,
+        np.full((n, reference.shape[0]), np.nan) if truth is None else truth,
+        np.full(n, np.nan) if read_ms is None else np.asarray(read_ms), last_image, fault)
 
 
 def _forward_fill(features: np.ndarray, fallback: np.ndarray) -> np.ndarray:

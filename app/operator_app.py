@@ -16,6 +16,7 @@ import socket
 import threading
 import time
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 import viser
@@ -26,6 +27,7 @@ from app.control_loop import ControlLoop, LoopSettings, Mode
 from app.control_thread import ControlThread
 from app.model import model_from_config
 from app.overlay import draw_overlay
+from app.recorder import RunRecorder
 from app.sim_devices import make_sim_devices
 from core.amorph import Goal, Solution, SolverOptions, solve
 from core.camera_model import transform_points
@@ -79,6 +81,8 @@ class OperatorApp:
         self._lock = threading.Lock()
         self.preview: Preview | None = None
         self._preview_handles: list = []
+        self._recorder: RunRecorder | None = None
+        self._run_reference_tips: np.ndarray | None = None
         self._run_started_s: float | None = None
         self._trajectory: deque = deque(maxlen=600)
         self._errors: deque = deque(maxlen=600)
@@ -89,6 +93,7 @@ class OperatorApp:
         self.world_T_cam = WORLD_T_BASE @ self.model.base_T_cam
         self._build_scene()
         self._build_gui()
+        self.thread.add_listener(self._on_cycle)
         self.thread.start()
         self._ui_thread = threading.Thread(target=self._ui_loop, name="ui-stream", daemon=True)
         self._ui_thread.start()
@@ -98,6 +103,8 @@ class OperatorApp:
         return f"http://{self.host}:{self.port}"
 
     def close(self) -> None:
+        if self._recorder is not None:
+            self.toggle_recording()
         self._halt.set()
         self.thread.shutdown()
         self._ui_thread.join(2.0)
@@ -172,6 +179,11 @@ class OperatorApp:
                     viser.uplot.Series(label="end effector (px)", stroke="purple", width=2)),
             title="image error", aspect=2.0,
             scales={"x": viser.uplot.Scale(time=False)})
+        with gui.add_folder("Recording", expand_by_default=False):
+            self.record_folder = gui.add_text("Folder", "runs/recording")
+            self.record_button = gui.add_button("Record")
+            self.record_md = gui.add_markdown("Not recording.")
+        self.record_button.on_click(lambda _e: self.toggle_recording())
         with gui.add_folder("Simulation", expand_by_default=False):
             self.reset_button = gui.add_button("Reset to retracted")
             self.mismatch = gui.add_slider("Tendon radius error", -0.3, 0.3, 0.01,
@@ -252,6 +264,7 @@ class OperatorApp:
         self._trajectory.clear()
         self._errors.clear()
         self._run_started_s = None
+        self._run_reference_tips = preview.solution.tips_camera_m
         self.thread.submit("set_reference", preview.solution.features)
         self.thread.submit("start")
 
@@ -268,6 +281,44 @@ class OperatorApp:
         for handle in handles:
             handle.remove()
         self.preview_md.content = "Goal cleared. Click the camera image to set a goal."
+
+    def toggle_recording(self) -> dict | None:
+        """Start recording to the folder, or stop and write it; returns the metrics on stop."""
+        with self._lock:
+            recorder, self._recorder = self._recorder, None
+        if recorder is None:
+            folder = Path(self.record_folder.value.strip() or "runs/recording")
+            if folder.exists() and any(folder.iterdir()):
+                folder = folder.with_name(f"{folder.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+            with self._lock:
+                self._recorder = RunRecorder(folder, self.cfg, self.cfg.app.stream_fps)
+            self.record_button.label = "Stop recording"
+            self.record_md.content = f"Recording to `{folder}` ..."
+            return None
+        metrics = recorder.close()
+        self.record_button.label = "Record"
+        if metrics is None:
+            self.record_md.content = f"Saved `{recorder.folder}` (no servo run in it)."
+        else:
+            ss = metrics["steady_state"]
+            self.record_md.content = (
+                f"Saved `{recorder.folder}`: {metrics['cycles']} cycles, end effector "
+                f"{ss['task_px']:.1f} px / {ss['task_mm']:.1f} mm at the end.")
+        return metrics
+
+    def _on_cycle(self, record) -> None:
+        """Runs on the control thread after every cycle: keep it short."""
+        recorder = self._recorder
+        if recorder is None:
+            return
+        truth = None
+        tips = self._run_reference_tips
+        if tips is not None and record.reference is not None:
+            # The simulated world knows the true shape; only the record's truth columns use it.
+            true_tips = transform_points(self.model.cam_T_base,
+                                         self.devices.world.true_tip_poses()[:, :3, 3])
+            truth = np.linalg.norm(true_tips - tips, axis=1) * 1e3
+        recorder.add_cycle(record, truth)
 
     def reset_simulation(self) -> None:
         self.thread.submit("stop")
@@ -324,6 +375,9 @@ class OperatorApp:
                 scale=self.cfg.app.stream_scale)
             self.image_handle.image = img[:, :, ::-1]
             self.frames_streamed += 1
+            recorder = self._recorder
+            if recorder is not None:
+                recorder.add_frame(img)
         # Semi-transparent: seen through the camera it lies on the robot in the image, and the
         # markers must stay visible through it.
         self._update_tube("/estimated_shape", rec.estimated_bend, (240, 200, 60), opacity=0.45)
