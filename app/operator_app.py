@@ -190,7 +190,16 @@ class OperatorApp:
                                            self.cfg.sim.tendon_radius_error)
             self.lag = gui.add_slider("Actuator lag tau (s)", 0.0, 1.0, 0.05,
                                       self.cfg.sim.actuator_time_constant_s)
+            self.image_noise = gui.add_slider("Image noise (grey levels)", 0.0, 10.0, 0.5,
+                                              self.cfg.sim.image_noise_std)
+            self.depth_noise = gui.add_slider("Depth noise (disparity px)", 0.0, 0.5, 0.01,
+                                              self.cfg.sim.depth_subpixel_std)
         self.reset_button.on_click(lambda _e: self.reset_simulation())
+        renderer = self.devices.renderer
+        self.image_noise.on_update(lambda _e: self.thread.call_in_loop(
+            lambda: renderer.set_noise(image_noise_std=float(self.image_noise.value))))
+        self.depth_noise.on_update(lambda _e: self.thread.call_in_loop(
+            lambda: renderer.set_noise(depth_subpixel_std=float(self.depth_noise.value))))
         self.mismatch.on_update(lambda _e: self._set_sim(tendon_radius_error=self.mismatch.value))
         self.lag.on_update(lambda _e: self._set_sim(actuator_time_constant_s=self.lag.value))
 
@@ -325,6 +334,7 @@ class OperatorApp:
         self.thread.call_in_loop(self.devices.world.reset)
 
     def _set_sim(self, **changes) -> None:
+        """Change the simulated robot's parameters, on the control thread that owns it."""
         world = self.devices.world
 
         def apply():

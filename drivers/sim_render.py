@@ -12,6 +12,7 @@ Hand-written because no listed library rasterises with a depth buffer on the CPU
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import cv2
@@ -67,13 +68,28 @@ class SceneRenderer:
         self._noise_pad = pad
         # A bank of noise frames, cropped at random offsets per frame: generating ~3 M normal
         # samples per frame would cost more than the rest of the render.
-        self._color_noise = [
-            (self._rng.normal(0, 1, (h + pad, w + pad, 3)) * params.image_noise_std)
-            .astype(np.int16) for _ in range(3)]
+        self._color_noise = self._color_noise_bank(params.image_noise_std)
         self._depth_noise = [self._rng.normal(0, 1, (h + pad, w + pad)).astype(np.float32)
                              for _ in range(3)]
         self._uniform = [self._rng.random((h + pad, w + pad), dtype=np.float32)
                          for _ in range(3)]
+
+    def _color_noise_bank(self, std: float) -> list[np.ndarray]:
+        h, w, pad = self.intr.height, self.intr.width, self._noise_pad
+        return [(self._rng.normal(0, 1, (h + pad, w + pad, 3)) * std).astype(np.int16)
+                for _ in range(3)]
+
+    def set_noise(self, image_noise_std: float | None = None,
+                  depth_subpixel_std: float | None = None) -> None:
+        """Change the sensor noise (the app's simulation panel). Rebuilding the colour bank takes
+        ~0.2 s: call it between frames, from the thread that renders."""
+        changes = {}
+        if image_noise_std is not None:
+            self._color_noise = self._color_noise_bank(image_noise_std)
+            changes["image_noise_std"] = image_noise_std
+        if depth_subpixel_std is not None:
+            changes["depth_subpixel_std"] = depth_subpixel_std
+        self.params = dataclasses.replace(self.params, **changes)
 
     # ------------------------------------------------------------------ assets
 

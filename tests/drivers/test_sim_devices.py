@@ -96,3 +96,15 @@ def test_depth_has_holes_and_noise_grows_with_distance():
     near = np.nanmean(std[700:, 600:700])     # the table near the camera
     far = np.nanmean(std[200:300, 100:300])   # the wall at 1.6 m
     assert far > near
+
+
+def test_noise_can_be_changed_while_running():
+    cfg = load_config(None)
+    dev = make_sim_devices(cfg, model_from_config(cfg), SimClock().now)
+    noisy = dev.camera.read(0.1).color_bgr.astype(float)
+    dev.renderer.set_noise(image_noise_std=0.0)
+    a = dev.camera.read(0.1).color_bgr.astype(float)
+    b = dev.camera.read(0.1).color_bgr.astype(float)
+    assert np.abs(a - b).max() == 0 and np.abs(noisy - a).std() > 1.0
+    dev.renderer.set_noise(depth_subpixel_std=0.3)
+    assert dev.renderer.params.depth_subpixel_std == 0.3
