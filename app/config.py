@@ -115,7 +115,7 @@ class DevicesConfig:
 @dataclass
 class AppConfig:
     marker_loss_timeout_s: float = 1.0   # a marker lost longer than this faults the loop
-    stream_fps: float = 15.0             # camera image to the browser
+    stream_fps: float = 16.0             # camera image to the browser (>= 15 with margin)
     stream_scale: float = 0.5            # ... at this fraction of the camera's resolution
     image_plane_distance_m: float = 1.5  # the clickable camera image stands behind the robot
 
