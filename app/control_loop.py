@@ -85,7 +85,6 @@ class ControlLoop:
         n = model.sections
         self.bend = bend_from_lengths(model.retracted_lengths(), model.tendon_radius_m)
         self._last_seen_s = np.full(n, -np.inf)
-        self._last_features = np.full((n, 3), np.nan)
 
     # ------------------------------------------------------------ operator side (any thread)
 
@@ -171,7 +170,6 @@ class ControlLoop:
         timings["detect"] = (t1 - t0) * 1e3
         timings["estimate"] = (t2 - t1) * 1e3
         self._last_seen_s[obs.visible] = frame.timestamp_s
-        self._last_features[obs.visible] = obs.features[obs.visible]
 
         commanded = False
         if self.mode is Mode.RUNNING:

@@ -270,9 +270,10 @@ class OperatorApp:
         if preview is None:
             self.preview_md.content = "Set a goal first: click the camera image."
             return
-        self._trajectory.clear()
-        self._errors.clear()
-        self._run_started_s = None
+        with self._lock:   # the UI thread iterates these
+            self._trajectory.clear()
+            self._errors.clear()
+            self._run_started_s = None
         self._run_reference_tips = preview.solution.tips_camera_m
         self.thread.submit("set_reference", preview.solution.features)
         self.thread.submit("start")
@@ -361,23 +362,25 @@ class OperatorApp:
         rec = status.record
         if rec is None:
             return
-        with self._lock:
-            preview = self.preview
         new_cycle = rec.time_s != self._last_record_time
         self._last_record_time = rec.time_s
-        if new_cycle and rec.mode is Mode.RUNNING and np.all(rec.visible):
-            if self._run_started_s is None:
-                self._run_started_s = rec.time_s
-            self._trajectory.append(rec.features.copy())
-            if rec.reference is not None:
-                n = error_norms(rec.features[None], rec.reference)
-                self._errors.append((rec.time_s - self._run_started_s,
-                                     float(n["config_px"][0]), float(n["task_px"][0])))
+        with self._lock:
+            preview = self.preview
+            if new_cycle and rec.mode is Mode.RUNNING and np.all(rec.visible):
+                if self._run_started_s is None:
+                    self._run_started_s = rec.time_s
+                self._trajectory.append(rec.features.copy())
+                if rec.reference is not None:
+                    n = error_norms(rec.features[None], rec.reference)
+                    self._errors.append((rec.time_s - self._run_started_s,
+                                         float(n["config_px"][0]), float(n["task_px"][0])))
+            trajectory = list(self._trajectory)
+            errors = np.array(self._errors)
         if rec.color_bgr is not None:
             img = draw_overlay(
                 rec.color_bgr, self.model, corners=rec.marker_corners,
                 estimated_bend=rec.estimated_bend,
-                trajectories=list(self._trajectory) if rec.mode is not Mode.IDLE else None,
+                trajectories=trajectory if rec.mode is not Mode.IDLE else None,
                 reference=rec.reference if rec.reference is not None else
                 (preview.solution.features if preview else None),
                 goal_pixel=preview.goal_pixel if preview else None,
@@ -391,9 +394,8 @@ class OperatorApp:
         # Semi-transparent: seen through the camera it lies on the robot in the image, and the
         # markers must stay visible through it.
         self._update_tube("/estimated_shape", rec.estimated_bend, (240, 200, 60), opacity=0.45)
-        if self._errors:
-            e = np.array(self._errors)
-            self.plot.data = (e[:, 0], e[:, 1], e[:, 2])
+        if len(errors):
+            self.plot.data = (errors[:, 0], errors[:, 1], errors[:, 2])
         self.status_md.content = self._status_text(status, rec)
 
     def _status_text(self, status, rec) -> str:
