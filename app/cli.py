@@ -39,6 +39,24 @@ def _amorph(args) -> int:
     return run(args)
 
 
+def _task(args) -> int:
+    from app.task_file import load_task
+    from app.task_runner import run_task
+
+    task = load_task(args.task)
+    if args.trials < 1:
+        raise ConfigError("--trials: must be at least 1")
+
+    def progress(r):
+        status = "success" if r.success else f"failed: {r.reason}"
+        print(f"  seed {r.seed}: {status} ({r.duration_s:.0f} s simulated)", flush=True)
+
+    summary = run_task(task, args.trials, Path(args.out), args.first_seed, progress)
+    print(f"{summary['task']}: {summary['successes']}/{summary['trials']} succeeded; "
+          f"wrote {Path(args.out) / 'results.json'}")
+    return 0
+
+
 def _paper(args) -> int:
     from app.paper_protocol import main as paper_main
 
@@ -102,6 +120,12 @@ def build_parser() -> argparse.ArgumentParser:
     am.add_argument("--max-bend-deg", type=float, default=90.0)
     am.add_argument("--json", action="store_true", help="print one JSON object")
     am.set_defaults(func=_amorph)
+    task = sub.add_parser("task", help="run a task (pick, pour, pull) in simulation")
+    task.add_argument("task", help="task TOML file (see static/tasks/)")
+    task.add_argument("--trials", type=int, default=1)
+    task.add_argument("--first-seed", type=int, default=0)
+    task.add_argument("--out", required=True, help="output folder")
+    task.set_defaults(func=_task)
     paper = sub.add_parser("paper",
                            help="run the paper's protocol and print its tables beside ours")
     paper.add_argument("--out", default="runs/paper", help="output folder")

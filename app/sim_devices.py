@@ -24,7 +24,8 @@ class SimDevices:
 
 
 def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
-                     start_lengths_m: np.ndarray | None = None) -> SimDevices:
+                     start_lengths_m: np.ndarray | None = None, objects=None) -> SimDevices:
+    """objects: a drivers.sim_objects.ObjectWorld to render and act on (tasks), or None."""
     r, s = cfg.robot, cfg.sim
     world = SimWorld(SimRobotParams(
         sections=r.sections, model_tendon_radius_m=r.tendon_radius_m,
@@ -32,10 +33,11 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
         actuator_time_constant_s=s.actuator_time_constant_s,
         max_tendon_speed_mps=cfg.controller.max_tendon_speed_mps,
         length_min_m=r.length_min_m, length_max_m=r.length_max_m, gravity_sag=s.gravity_sag,
-    ), start_lengths_m)
+    ), start_lengths_m, objects)
     renderer = SceneRenderer(model.intrinsics, model.cam_T_base, r.sections, RenderParams(
         body_radius_m=r.body_radius_m, marker_size_m=r.marker_size_m,
         marker_offset_m=tuple(r.marker_offset_m), image_noise_std=s.image_noise_std,
-        depth_subpixel_std=s.depth_subpixel_std, depth_dropout=s.depth_dropout, seed=s.seed))
+        depth_subpixel_std=s.depth_subpixel_std, depth_dropout=s.depth_dropout, seed=s.seed,
+        **({} if objects is None else {"table_height_below_base_m": objects.params.table_z_m})))
     return SimDevices(world, SimCamera(world, renderer, now), SimTendonActuator(world, now),
                       renderer)

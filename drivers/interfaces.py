@@ -64,3 +64,19 @@ class TendonActuator(Protocol):
         ...
 
     def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class GripperReport:
+    closed: bool
+    message: str
+
+
+@runtime_checkable
+class Gripper(Protocol):
+    def command(self, closed: bool) -> GripperReport:
+        """Close (True) or open (False) the gripper at the end effector."""
+        ...
+
+    @property
+    def closed(self) -> bool: ...

@@ -33,7 +33,7 @@ class SimCamera:
             return None
         t = self._now()
         self._world.advance_to(t)
-        color, depth = self._renderer.render(self._world.true_bend())
+        color, depth = self._renderer.render(self._world.true_bend(), self._world.objects)
         self._frames += 1
         return Frame(t, color, depth, self._renderer.params.depth_scale_m, self._renderer.intr)
 

@@ -37,8 +37,10 @@ class SimWorld:
 
     _SUBSTEP_S = 0.005
 
-    def __init__(self, params: SimRobotParams, start_lengths_m: np.ndarray | None = None):
+    def __init__(self, params: SimRobotParams, start_lengths_m: np.ndarray | None = None,
+                 objects=None):
         self.params = params
+        self.objects = objects          # drivers.sim_objects.ObjectWorld, or None
         n = params.sections
         start = (np.full((n, 3), params.length_min_m) if start_lengths_m is None
                  else np.array(start_lengths_m, float).reshape(n, 3))
@@ -58,6 +60,7 @@ class SimWorld:
     def advance_to(self, time_s: float) -> None:
         """Integrate the actuator dynamics up to time_s (no-op if it is in the past)."""
         p = self.params
+        start = self.time_s
         while self.time_s < time_s - 1e-12:
             h = min(self._SUBSTEP_S, time_s - self.time_s)
             tau = p.actuator_time_constant_s
@@ -67,6 +70,8 @@ class SimWorld:
             self.lengths_m = np.clip(self.lengths_m + np.clip(step, -cap, cap),
                                      p.length_min_m, p.length_max_m)
             self.time_s += h
+        if self.objects is not None and self.time_s > start:
+            self.objects.step(self.true_tip_poses()[-1], self.time_s - start)
 
     def true_bend(self) -> np.ndarray:
         """True bend coordinates (N, 3) of every section, sag included."""

@@ -1,0 +1,190 @@
+"""Running a task in simulation: `python -m app task TASK.toml --trials N --out DIR`.
+
+Each waypoint's goal goes through the reference-shape solver (warm-started from the current
+estimate), the one control loop servoes to it until every section is within the waypoint's
+thresholds for a few consecutive cycles (the paper's automatic switching), then the waypoint's
+gripper action runs while the shape holds. A waypoint that times out ends the trial with that
+reason. Success is judged by the world (cups inside cups, rice in the pot, the drawer's
+opening), never by the sequence. The seeds vary the tendon-radius mismatch and the noise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from app.clock import SimClock
+from app.config import ConfigError
+from app.control_loop import ControlLoop, LoopSettings, Mode
+from app.model import RobotModel, model_from_config
+from app.sim_devices import make_sim_devices
+from app.task_file import Task, WaypointSpec
+from core.amorph import Goal, SolverOptions, solve
+from core.camera_model import transform_points
+from core.tendons import lengths_from_arc
+from drivers.sim_gripper import SimGripper
+from drivers.sim_objects import Cup, Drawer, ObjectWorld, WorldParams
+
+SETTLE_CYCLES = 3
+
+
+@dataclass
+class TrialResult:
+    seed: int
+    success: bool
+    reason: str | None
+    duration_s: float
+    waypoint_errors_px: list[float]
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def build_world(task: Task) -> ObjectWorld:
+    w = task.spec.world
+    cups = [Cup(c.name, c.position_m, c.radius_top_m, c.radius_bottom_m, c.height_m,
+                tuple(c.color_bgr), rice=c.rice, kind=kind, movable=kind != "pot")
+            for kind, group in (("cup", w.cup), ("measuring_cup", w.measuring_cup),
+                                ("pot", w.pot)) for c in group]
+    drawers = [Drawer(d.name, d.closed_handle_m, d.axis, d.travel_m) for d in w.drawer]
+    return ObjectWorld(WorldParams(table_z_m=w.table_z_m, capture_m=w.capture_m,
+                                   gripper_length_m=w.gripper_length_m), cups, drawers)
+
+
+def judge(task: Task, world: ObjectWorld) -> tuple[bool, str | None]:
+    """Success by the state of the world, with the reason in words when it failed."""
+    s = task.spec.success
+    if s.kind == "stacked":
+        for outer, inner in zip(s.stack, s.stack[1:], strict=False):
+            if not world.is_inside(inner, outer):
+                return False, f"{inner} is not inside {outer}"
+        return True, None
+    if s.kind == "poured":
+        pot = next(c for c in world.cups if c.kind == "pot")
+        if pot.rice < s.min_fraction:
+            return False, (f"{pot.rice * 100:.0f} % of the rice is in the pot "
+                           f"({s.min_fraction * 100:.0f} % needed)")
+        return True, None
+    drawer = world.drawers[0]
+    fraction = drawer.opening_m / drawer.travel_m
+    if fraction < s.min_fraction:
+        return False, (f"the drawer opened {fraction * 100:.0f} % of its travel "
+                       f"({s.min_fraction * 100:.0f} % needed)")
+    return True, None
+
+
+def waypoint_reference(wp: WaypointSpec, model: RobotModel, warm_bend) -> np.ndarray:
+    """Reference features for a waypoint; ConfigError with the reason if it cannot be reached."""
+    if wp.arcs is not None or wp.tendon_lengths_m is not None:
+        if wp.arcs is not None:
+            a = np.array([[x.length_m, x.curvature_per_m, np.deg2rad(x.direction_deg)]
+                          for x in wp.arcs])
+            lengths = lengths_from_arc(*a.T, model.tendon_radius_m)
+        else:
+            lengths = np.array(wp.tendon_lengths_m, float)
+        return model.features_of_lengths(lengths)
+    rot = model.cam_R_base
+    tangent = (None if wp.tangent is None and wp.tangent_base is None else
+               tuple(wp.tangent) if wp.tangent is not None else tuple(rot @ wp.tangent_base))
+    if wp.goal_point_base_m is not None:
+        point = tuple(transform_points(model.cam_T_base, np.array(wp.goal_point_base_m)))
+        goal = Goal(point_camera_m=point, tangent_camera=tangent,
+                    tangent_weight=wp.tangent_weight)
+    elif wp.goal_point_m is not None:
+        goal = Goal(point_camera_m=tuple(wp.goal_point_m), tangent_camera=tangent,
+                    tangent_weight=wp.tangent_weight)
+    else:
+        goal = Goal(pixel=tuple(wp.goal_pixel), depth_m=wp.goal_depth_m, plane=wp.plane,
+                    tangent_camera=tangent, tangent_weight=wp.tangent_weight)
+    sol = solve(goal, model.geometry(), SolverOptions(balance=wp.balance,
+                                                      warm_start_bend=warm_bend))
+    if not sol.reachable:
+        raise ConfigError(f"waypoint {wp.name!r}: {sol.reason}")
+    return sol.features
+
+
+def _within(rec, reference, wp: WaypointSpec) -> bool:
+    if rec.reference is None or not np.all(rec.visible):
+        return False
+    duv = np.linalg.norm(rec.features[:, :2] - reference[:, :2], axis=1)
+    dz = np.abs(np.exp(rec.features[:, 2]) - np.exp(reference[:, 2])) * 1e3
+    return bool(np.all(duv < wp.threshold_px) and np.all(dz < wp.threshold_mm))
+
+
+def run_trial(task: Task, seed: int) -> TrialResult:
+    base = task.config
+    rng = np.random.default_rng(seed)
+    sim = dataclasses.replace(base.sim, seed=seed,
+                              tendon_radius_error=base.sim.tendon_radius_error
+                              * float(rng.uniform(0.5, 1.5)))
+    cfg = dataclasses.replace(base, sim=sim)
+    model = model_from_config(cfg)
+    clock = SimClock()
+    world = build_world(task)
+    devices = make_sim_devices(cfg, model, clock.now, objects=world)
+    gripper = SimGripper(devices.world, clock.now)
+    loop = ControlLoop(model, devices.camera, devices.actuator, clock,
+                       LoopSettings(gain=cfg.controller.gain, rate_hz=cfg.controller.rate_hz))
+    period = loop.settings.period_s
+    k = 0
+    errors: list[float] = []
+
+    def cycle():
+        nonlocal k
+        clock.sleep_until(k * period)
+        k += 1
+        return loop.step()
+
+    loop.step()  # a first look, so that the first reference is warm-started from the image
+    for wp in task.spec.waypoint:
+        try:
+            reference = waypoint_reference(wp, model, loop.bend)
+        except ConfigError as exc:
+            return TrialResult(seed, False, str(exc), clock.now(), errors)
+        loop.submit("set_reference", reference)
+        loop.submit("start")
+        started, settled, rec = clock.now(), 0, None
+        while settled < SETTLE_CYCLES:
+            rec = cycle()
+            if rec.mode is Mode.FAULT:
+                return TrialResult(seed, False, f"waypoint {wp.name!r}: {rec.message}",
+                                   clock.now(), errors)
+            settled = settled + 1 if _within(rec, reference, wp) else 0
+            if clock.now() - started > wp.timeout_s:
+                return TrialResult(seed, False, f"waypoint {wp.name!r} timed out after "
+                                   f"{wp.timeout_s:g} s", clock.now(), errors)
+        errors.append(float(np.linalg.norm(rec.features[:, :2] - reference[:, :2])))
+        if wp.action in ("close", "open"):
+            gripper.command(wp.action == "close")
+        end = clock.now() + wp.wait_s
+        while clock.now() < end:
+            cycle()
+    success, reason = judge(task, world)
+    return TrialResult(seed, success, reason, clock.now(), errors)
+
+
+def run_task(task: Task, trials: int, out_dir: Path, first_seed: int = 0,
+             progress=None) -> dict:
+    results = []
+    wall0 = time.perf_counter()
+    for i in range(trials):
+        r = run_trial(task, first_seed + i)
+        results.append(r)
+        if progress is not None:
+            progress(r)
+    successes = sum(r.success for r in results)
+    summary = {
+        "task": task.spec.name, "trials": trials, "successes": successes,
+        "success_rate": successes / trials if trials else 0.0,
+        "mean_trial_s": float(np.mean([r.duration_s for r in results])) if results else 0.0,
+        "wall_seconds": time.perf_counter() - wall0,
+        "trials_detail": [r.to_json() for r in results],
+    }
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "results.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
