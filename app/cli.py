@@ -68,11 +68,18 @@ def _serve(args) -> int:
 
     from app.operator_app import OperatorApp
 
-    cfg = load_config(args.config)
+    task = None
+    if args.task is not None:
+        from app.task_file import load_task
+
+        task = load_task(args.task)
+        cfg = task.config if args.config is None else load_config(args.config)
+    else:
+        cfg = load_config(args.config)
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"warning: serving on {args.host}: anyone who can reach this machine can move the "
               "robot (there is no authentication)", file=sys.stderr)
-    app = OperatorApp(cfg, host=args.host, port=args.port)
+    app = OperatorApp(cfg, host=args.host, port=args.port, task=task)
     print(f"shapeservo: open {app.url} in a browser (simulated robot and camera); Ctrl-C quits",
           flush=True)
     try:
@@ -93,6 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--host", default="127.0.0.1",
                         help="address to listen on (default 127.0.0.1: this machine only)")
     parser.add_argument("--port", type=int, default=8080, help="port (an error if taken)")
+    parser.add_argument("--task", help="load a task: its world, robot and waypoints "
+                                       "(static/tasks/)")
     parser.set_defaults(func=_serve)
     sub = parser.add_subparsers(dest="command")
     exp = sub.add_parser("experiment", help="run one servo experiment in simulation")

@@ -29,12 +29,17 @@ from app.model import model_from_config
 from app.overlay import draw_overlay
 from app.recorder import RunRecorder
 from app.sim_devices import make_sim_devices
+from app.task_panel import TaskPanel
+from app.task_runner import build_world
 from core.amorph import Goal, Solution, SolverOptions, solve
 from core.camera_model import transform_points
 from core.metrics import error_norms
 from core.pcc import frames_along_backbone
 from core.rotations import make_transform, matrix_to_wxyz
 from core.view_geometry import image_plane, ray_to_pixel, tube_mesh
+from drivers.sim_gripper import SimGripper
+from drivers.sim_objects import ObjectWorld, WorldParams
+from drivers.sim_render import RenderParams
 
 # The 3-D view's world frame: the robot base turned upside down, so that the world z axis points
 # up while the robot (base z) hangs down.
@@ -60,11 +65,16 @@ class Preview:
 
 
 class OperatorApp:
-    def __init__(self, cfg: Config, host: str = "127.0.0.1", port: int = 8080):
+    def __init__(self, cfg: Config, host: str = "127.0.0.1", port: int = 8080, task=None):
+        """task: an app.task_file.Task whose world (objects on a table) and waypoints to load."""
         self.cfg = cfg
         self.model = model_from_config(cfg)
         self.clock = WallClock()
-        self.devices = make_sim_devices(cfg, self.model, self.clock.now)
+        self._task = task
+        world = (build_world(task) if task is not None
+                 else ObjectWorld(WorldParams(table_z_m=RenderParams().table_height_below_base_m)))
+        self.devices = make_sim_devices(cfg, self.model, self.clock.now, objects=world)
+        self.gripper = SimGripper(self.devices.world, self.clock.now)
         self.loop = ControlLoop(self.model, self.devices.camera, self.devices.actuator, self.clock,
                                 LoopSettings(gain=cfg.controller.gain,
                                              rate_hz=cfg.controller.rate_hz,
@@ -179,6 +189,7 @@ class OperatorApp:
                     viser.uplot.Series(label="end effector (px)", stroke="purple", width=2)),
             title="image error", aspect=2.0,
             scales={"x": viser.uplot.Scale(time=False)})
+        self.task_panel = TaskPanel(self, gui, self._task)
         with gui.add_folder("Recording", expand_by_default=False):
             self.record_folder = gui.add_text("Folder", "runs/recording")
             self.record_button = gui.add_button("Record")
@@ -280,6 +291,7 @@ class OperatorApp:
 
     def stop(self) -> None:
         self.thread.submit("stop")
+        self.task_panel.stop()
 
     def clear_goal(self) -> None:
         with self._lock:
@@ -318,6 +330,7 @@ class OperatorApp:
 
     def _on_cycle(self, record) -> None:
         """Runs on the control thread after every cycle: keep it short."""
+        self.task_panel.on_cycle(record)
         recorder = self._recorder
         if recorder is None:
             return
@@ -397,6 +410,7 @@ class OperatorApp:
         if len(errors):
             self.plot.data = (errors[:, 0], errors[:, 1], errors[:, 2])
         self.status_md.content = self._status_text(status, rec)
+        self.task_panel.refresh()
 
     def _status_text(self, status, rec) -> str:
         n = self.model.sections

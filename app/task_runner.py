@@ -1,10 +1,10 @@
 """Running a task in simulation: `python -m app task TASK.toml --trials N --out DIR`.
 
 Each waypoint's goal goes through the reference-shape solver (warm-started from the current
-estimate), the one control loop servoes to it until every section is within the waypoint's
-thresholds for a few consecutive cycles (the paper's automatic switching), then the waypoint's
-gripper action runs while the shape holds. A waypoint that times out ends the trial with that
-reason. Success is judged by the world (cups inside cups, rice in the pot, the drawer's
+estimate) and the one control loop servoes to it; app.task_sequencer switches to the next one
+when every section is within the waypoint's thresholds (the paper's automatic switching) and
+runs the gripper actions, exactly as in the app. A waypoint that times out ends the trial with
+that reason. Success is judged by the world (cups inside cups, rice in the pot, the drawer's
 opening), never by the sequence. The seeds vary the tendon-radius mismatch and the noise.
 """
 
@@ -20,17 +20,16 @@ import numpy as np
 
 from app.clock import SimClock
 from app.config import ConfigError
-from app.control_loop import ControlLoop, LoopSettings, Mode
+from app.control_loop import ControlLoop, LoopSettings
 from app.model import RobotModel, model_from_config
 from app.sim_devices import make_sim_devices
 from app.task_file import Task, WaypointSpec
+from app.task_sequencer import Step, TaskSequencer, TaskState
 from core.amorph import Goal, SolverOptions, solve
 from core.camera_model import transform_points
 from core.tendons import lengths_from_arc
 from drivers.sim_gripper import SimGripper
 from drivers.sim_objects import Cup, Drawer, ObjectWorld, WorldParams
-
-SETTLE_CYCLES = 3
 
 
 @dataclass
@@ -40,6 +39,7 @@ class TrialResult:
     reason: str | None
     duration_s: float
     waypoint_errors_px: list[float]
+    world: dict = dataclasses.field(default_factory=dict)
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
@@ -108,12 +108,10 @@ def waypoint_reference(wp: WaypointSpec, model: RobotModel, warm_bend) -> np.nda
     return sol.features
 
 
-def _within(rec, reference, wp: WaypointSpec) -> bool:
-    if rec.reference is None or not np.all(rec.visible):
-        return False
-    duv = np.linalg.norm(rec.features[:, :2] - reference[:, :2], axis=1)
-    dz = np.abs(np.exp(rec.features[:, 2]) - np.exp(reference[:, 2])) * 1e3
-    return bool(np.all(duv < wp.threshold_px) and np.all(dz < wp.threshold_mm))
+def task_steps(task: Task) -> list[Step]:
+    """The sequencer's steps for a task's waypoints (references resolved when each starts)."""
+    return [Step(wp.name, None, wp.threshold_px, wp.threshold_mm, wp.timeout_s, wp.action,
+                 wp.wait_s, payload=wp) for wp in task.spec.waypoint]
 
 
 def run_trial(task: Task, seed: int) -> TrialResult:
@@ -130,42 +128,36 @@ def run_trial(task: Task, seed: int) -> TrialResult:
     gripper = SimGripper(devices.world, clock.now)
     loop = ControlLoop(model, devices.camera, devices.actuator, clock,
                        LoopSettings(gain=cfg.controller.gain, rate_hz=cfg.controller.rate_hz))
+    sequencer = TaskSequencer(
+        task_steps(task), loop, gripper,
+        resolve=lambda step, bend: waypoint_reference(step.payload, model, bend))
     period = loop.settings.period_s
-    k = 0
-    errors: list[float] = []
-
-    def cycle():
-        nonlocal k
+    loop.step()  # a first look, so that the first reference is warm-started from the image
+    sequencer.run()
+    k = 1
+    while sequencer.state is TaskState.RUNNING:
         clock.sleep_until(k * period)
         k += 1
-        return loop.step()
-
-    loop.step()  # a first look, so that the first reference is warm-started from the image
-    for wp in task.spec.waypoint:
-        try:
-            reference = waypoint_reference(wp, model, loop.bend)
-        except ConfigError as exc:
-            return TrialResult(seed, False, str(exc), clock.now(), errors)
-        loop.submit("set_reference", reference)
-        loop.submit("start")
-        started, settled, rec = clock.now(), 0, None
-        while settled < SETTLE_CYCLES:
-            rec = cycle()
-            if rec.mode is Mode.FAULT:
-                return TrialResult(seed, False, f"waypoint {wp.name!r}: {rec.message}",
-                                   clock.now(), errors)
-            settled = settled + 1 if _within(rec, reference, wp) else 0
-            if clock.now() - started > wp.timeout_s:
-                return TrialResult(seed, False, f"waypoint {wp.name!r} timed out after "
-                                   f"{wp.timeout_s:g} s", clock.now(), errors)
-        errors.append(float(np.linalg.norm(rec.features[:, :2] - reference[:, :2])))
-        if wp.action in ("close", "open"):
-            gripper.command(wp.action == "close")
-        end = clock.now() + wp.wait_s
-        while clock.now() < end:
-            cycle()
+        sequencer.on_cycle(loop.step(), clock.now(), loop.bend)
+    errors = list(sequencer.errors_px)
+    if sequencer.state is not TaskState.DONE:
+        return TrialResult(seed, False, sequencer.message, clock.now(), errors,
+                           measure(task, world))
     success, reason = judge(task, world)
-    return TrialResult(seed, success, reason, clock.now(), errors)
+    return TrialResult(seed, success, reason, clock.now(), errors, measure(task, world))
+
+
+def measure(task: Task, world: ObjectWorld) -> dict:
+    """What the world says, for the results: rice in the pot, drawer opening, cup nesting."""
+    kind = task.spec.success.kind
+    if kind == "poured":
+        return {"rice_in_pot": next(c.rice for c in world.cups if c.kind == "pot"),
+                "spilled": world.spilled}
+    if kind == "drawer_opened":
+        d = world.drawers[0]
+        return {"drawer_opened_fraction": d.opening_m / d.travel_m}
+    stack = task.spec.success.stack
+    return {"nested": [world.is_inside(i, o) for o, i in zip(stack, stack[1:], strict=False)]}
 
 
 def run_task(task: Task, trials: int, out_dir: Path, first_seed: int = 0,

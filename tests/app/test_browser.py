@@ -80,3 +80,32 @@ def test_click_outside_the_image_or_unreachable_moves_nothing():
         assert app.thread.latest().record.mode is Mode.IDLE
     finally:
         app.close()
+
+
+def test_build_a_two_waypoint_task_by_clicking_and_run_it():
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    app = OperatorApp(load_config(None), port=0)
+    try:
+        with browser_page(app.url, W, H) as page:
+            page.get_by_text("mode:").first.wait_for(timeout=30_000)
+            time.sleep(3.0)
+            for u, v in [(700, 430), (600, 400)]:
+                x, y = screen_point_of_pixel(u, v, app.model.intrinsics, W, H)
+                app.preview_md.content = "waiting for a click"
+                page.get_by_text("waiting for a click").wait_for(timeout=10_000)
+                page.mouse.click(x, y)
+                page.get_by_text("Preview ready").wait_for(timeout=15_000)
+                page.get_by_role("button", name="Add waypoint").click()
+            assert wait_for(lambda: len(app.task_panel.steps) == 2, 10)
+            page.get_by_text("waypoint 2").first.wait_for(timeout=10_000)
+            page.get_by_role("button", name="Run task").click()
+            page.get_by_text("task running").first.wait_for(timeout=10_000)
+            page.screenshot(path=str(ARTIFACTS / "05_task_running.png"))
+            page.get_by_text("task finished").first.wait_for(timeout=90_000)
+            page.screenshot(path=str(ARTIFACTS / "06_task_finished.png"))
+            seq = app.task_panel.sequencer
+            assert seq.index == 2 and len(seq.errors_px) == 2
+            assert all(e < 2 * app.cfg.controller.settle_threshold_px * app.model.sections
+                       for e in seq.errors_px)
+    finally:
+        app.close()
