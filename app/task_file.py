@@ -9,7 +9,7 @@
     height_m = 0.075; color_bgr = [190, 90, 30]
     [[world.drawer]]
     name = "drawer"; closed_handle_m = [...]; axis = [-1.0, 0.0, 0.0]; travel_m = 0.1
-    [success]
+    [success]                                   # optional: without it, finishing succeeds
     kind = "stacked"                            # stacked | poured | drawer_opened
     stack = ["blue", "red", "orange"]           # stacked: bottom to top
     min_fraction = 0.9                          # poured: rice in the pot; drawer: of its travel
@@ -109,9 +109,9 @@ class WaypointSpec:
 @dataclass
 class TaskFile:
     name: str
-    world: WorldSpec
-    success: SuccessSpec
     waypoint: list[WaypointSpec]
+    world: WorldSpec = field(default_factory=WorldSpec)
+    success: SuccessSpec | None = None      # None: the task succeeds by finishing its waypoints
 
 
 @dataclass
@@ -168,6 +168,10 @@ def _check(spec: TaskFile) -> None:
                  "closed_handle_m and axis need 3 numbers")
         _require(d.travel_m > 0, f"world.drawer[{i}].travel_m", "must be > 0")
     s = spec.success
+    if s is None:
+        _require(len(spec.waypoint) > 0, "waypoint", "a task needs at least one [[waypoint]]")
+        _check_waypoints(spec)
+        return
     _require(s.kind in SUCCESS_KINDS, "success.kind", f"must be one of {', '.join(SUCCESS_KINDS)}")
     if s.kind == "stacked":
         _require(s.stack is not None and len(s.stack) >= 2, "success.stack",
@@ -181,6 +185,10 @@ def _check(spec: TaskFile) -> None:
         _require(len(w.drawer) == 1, "world", "a drawer task needs one drawer")
     _require(0 < s.min_fraction <= 1, "success.min_fraction", "must be in (0, 1]")
     _require(len(spec.waypoint) > 0, "waypoint", "a task needs at least one [[waypoint]]")
+    _check_waypoints(spec)
+
+
+def _check_waypoints(spec: TaskFile) -> None:
     for i, wp in enumerate(spec.waypoint):
         key = f"waypoint[{i}]"
         goals = [g for g in ("goal_point_base_m", "goal_point_m", "goal_pixel", "arcs",

@@ -90,7 +90,7 @@ class TaskPanel:
             if lengths is None:
                 self.progress_md.content = f"{step.name} has no shape to save"
                 return
-            rows = ", ".join("[" + ", ".join(f"{v:.6f}" for v in row) + "]" for row in lengths)
+            rows = ", ".join("[" + ", ".join(repr(float(v)) for v in row) + "]" for row in lengths)
             lines += ["[[waypoint]]", f'name = "{step.name}"', f"tendon_lengths_m = [{rows}]",
                       f"threshold_px = {step.threshold_px}", f"threshold_mm = {step.threshold_mm}",
                       f"timeout_s = {step.timeout_s}", f'action = "{step.action}"',

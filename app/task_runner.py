@@ -59,6 +59,8 @@ def build_world(task: Task) -> ObjectWorld:
 def judge(task: Task, world: ObjectWorld) -> tuple[bool, str | None]:
     """Success by the state of the world, with the reason in words when it failed."""
     s = task.spec.success
+    if s is None:
+        return True, None
     if s.kind == "stacked":
         for outer, inner in zip(s.stack, s.stack[1:], strict=False):
             if not world.is_inside(inner, outer):
@@ -149,6 +151,8 @@ def run_trial(task: Task, seed: int) -> TrialResult:
 
 def measure(task: Task, world: ObjectWorld) -> dict:
     """What the world says, for the results: rice in the pot, drawer opening, cup nesting."""
+    if task.spec.success is None:
+        return {}
     kind = task.spec.success.kind
     if kind == "poured":
         return {"rice_in_pot": next(c.rice for c in world.cups if c.kind == "pot"),

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from app.config import ConfigError
@@ -98,3 +99,31 @@ def test_run_task_counts(tmp_path):
     summary = run_task(task, 1, tmp_path)
     assert summary["trials"] == 1 and summary["successes"] == 0   # nothing was stacked
     assert "b is not inside a" in summary["trials_detail"][0]["reason"]
+
+
+def test_panel_save_and_load_round_trip(tmp_path):
+    from app.config import load_config
+    from app.operator_app import OperatorApp
+
+    app = OperatorApp(load_config(None), port=0)
+    try:
+        for uv in [(700.0, 430.0), (600.0, 400.0)]:
+            assert app.preview_pixel(uv).solution.reachable
+            app.task_panel.action.value = "wait"
+            assert app.task_panel.add_waypoint()
+        app.task_panel.move_up(1)
+        path = tmp_path / "built.toml"
+        app.task_panel.save(str(path))
+        first = [s.reference.copy() for s in app.task_panel.steps]
+        app.task_panel.load(str(path))
+        loaded = app.task_panel.steps
+        assert [s.name for s in loaded] == ["waypoint 2", "waypoint 1"]
+        assert all(s.action == "wait" for s in loaded)
+        task = load_task(path)
+        from app.task_runner import waypoint_reference
+        for wp, ref in zip(task.spec.waypoint, first, strict=True):
+            np.testing.assert_allclose(waypoint_reference(wp, app.model, None), ref, atol=1e-6)
+        app.task_panel.delete(0)
+        assert [s.name for s in app.task_panel.steps] == ["waypoint 1"]
+    finally:
+        app.close()
