@@ -160,6 +160,23 @@ class OperatorApp:
                                                  opacity=opacity,
                                                  side="double" if opacity else "front")
 
+    def _update_objects(self) -> None:
+        """The task world in the 3-D scene (trimesh meshes), where the simulation has it now.
+        Read without a lock: a pose a cycle old is fine for display."""
+        objects = self.devices.world.objects
+        for cup in objects.cups:
+            mesh = cup.mesh()
+            mesh.apply_transform(WORLD_T_BASE)
+            self.server.scene.add_mesh_simple(
+                f"/world/{cup.name}", mesh.vertices, mesh.faces,
+                color=tuple(int(c) for c in cup.color_bgr[::-1]), side="double")
+        for drawer in objects.drawers:
+            for part, mesh in zip(("cabinet", "drawer"), drawer.meshes(), strict=True):
+                mesh.apply_transform(WORLD_T_BASE)
+                self.server.scene.add_mesh_simple(
+                    f"/world/{drawer.name}/{part}", mesh.vertices, mesh.faces,
+                    color=(70, 90, 120) if part == "cabinet" else (110, 140, 170))
+
     # ------------------------------------------------------------------ GUI
 
     def _build_gui(self) -> None:
@@ -407,6 +424,7 @@ class OperatorApp:
         # Semi-transparent: seen through the camera it lies on the robot in the image, and the
         # markers must stay visible through it.
         self._update_tube("/estimated_shape", rec.estimated_bend, (240, 200, 60), opacity=0.45)
+        self._update_objects()
         if len(errors):
             self.plot.data = (errors[:, 0], errors[:, 1], errors[:, 2])
         self.status_md.content = self._status_text(status, rec)

@@ -17,6 +17,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+import trimesh
 
 
 @dataclass
@@ -39,6 +40,21 @@ class Cup:
         """Where the gripper holds it: the rim, on the axis."""
         return self.rim_centre()
 
+    def mesh(self) -> trimesh.Trimesh:
+        """The cup in the base frame: an open truncated cone with a bottom, as trimesh builds a
+        surface of revolution."""
+        profile = np.array([[0.0, 0.0], [self.radius_bottom_m, 0.0],
+                            [self.radius_top_m, self.height_m]])
+        mesh = trimesh.creation.revolve(profile, sections=24)   # about +z, from z = 0 up
+        pose = np.eye(4)
+        up = self.up_m / np.linalg.norm(self.up_m)
+        a = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+        a /= np.linalg.norm(a)
+        pose[:3, :3] = np.stack([a, np.cross(up, a), up], axis=1)
+        pose[:3, 3] = self.position_m
+        mesh.apply_transform(pose)
+        return mesh
+
 
 @dataclass
 class Drawer:
@@ -51,6 +67,31 @@ class Drawer:
 
     def grasp_point(self) -> np.ndarray:
         return self.closed_handle_m + self.axis * self.opening_m
+
+    def meshes(self) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+        """The cabinet (fixed) and the drawer with its handle (moving), in the base frame."""
+        w, h = self.front_size_m
+        side = np.cross(self.axis, [0.0, 0.0, 1.0])
+        side /= max(np.linalg.norm(side), 1e-9)
+        frame = np.eye(4)
+        frame[:3, :3] = np.stack([side, np.cross([0.0, 0.0, 1.0], side), [0.0, 0.0, 1.0]], 1)
+
+        def box(extent_along_axis, centre):
+            m = trimesh.creation.box(extents=[w, extent_along_axis, h])
+            t = frame.copy()
+            t[:3, 3] = centre
+            m.apply_transform(t)
+            return m
+
+        below = np.array([0.0, 0.0, 0.006 + h / 2])
+        cabinet = box(0.15, self.closed_handle_m + below - self.axis * (0.02 + 0.075))
+        depth = 0.01 + self.opening_m
+        drawer = box(depth, self.grasp_point() + below - self.axis * (0.01 + depth / 2))
+        handle = trimesh.creation.box(extents=[0.06, 0.012, 0.01])
+        t = frame.copy()
+        t[:3, 3] = self.grasp_point()
+        handle.apply_transform(t)
+        return cabinet, trimesh.util.concatenate([drawer, handle])
 
 
 @dataclass

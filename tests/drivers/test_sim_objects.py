@@ -83,3 +83,17 @@ def test_pouring_needs_tilt_over_the_pot():
         w.step(ee_pose_at([0.10, 0.0, 0.26], axis), 0.1)   # held at the rim: rim over the pot
     assert w.cup("pot").rice > 0.99 and w.spilled == 0.0
     assert w.cup("measuring").rice < 0.01
+
+
+def test_object_meshes_are_where_the_objects_are():
+    w = cups_world()
+    m = w.cup("red").mesh()
+    np.testing.assert_allclose(m.bounds[0][:2], [-0.09 - 0.034, -0.034], atol=2e-3)
+    assert abs(m.bounds[0][2] - (0.4 - 0.065)) < 1e-9 and abs(m.bounds[1][2] - 0.4) < 1e-9
+    d = ObjectWorld(WorldParams(), drawers=[
+        Drawer("drawer", [0.13, 0.0, 0.46], [-1.0, 0.0, 0.0], 0.10)]).drawer("drawer")
+    cabinet, drawer = d.meshes()
+    d.opening_m = 0.1
+    _, opened = d.meshes()
+    assert opened.bounds[0][0] < drawer.bounds[0][0] - 0.099
+    np.testing.assert_allclose(cabinet.bounds, d.meshes()[0].bounds)
