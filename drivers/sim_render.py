@@ -39,7 +39,7 @@ class RenderParams:
     depth_dropout: float = 0.01                      # fraction of pixels with no depth
     depth_edge_holes: float = 0.5                    # chance of a hole at a depth edge pixel
     depth_scale_m: float = 0.001                     # z16 units
-    sphere_spacing_m: float = 0.006
+    sphere_spacing_m: float = 0.008                  # < a third of the radius: a smooth tube
     wall_distance_m: float = 1.6
     table_height_below_base_m: float = 0.58    # the task worlds set their own table
     seed: int = 0
@@ -383,6 +383,8 @@ class SceneRenderer:
                                         np.ones((3, 3), np.uint8))
                 edges[y0:y1 + 2, x0:x1 + 2] = grad > 0.03
             holes |= edges & (self._crop(self._uniform) > 1.0 - p.depth_edge_holes)
-        raw[holes] = 0
-        # float -> uint16 conversion rounds and saturates.
-        return raw.astype(np.float32).round().clip(0, 65535).astype(np.uint16)
+        # Depths are positive and below 65 m, so adding 0.5 and truncating rounds to z16 units.
+        np.add(raw, 0.5, out=raw)
+        out = raw.astype(np.uint16)
+        np.putmask(out, holes, 0)
+        return out

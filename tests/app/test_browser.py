@@ -11,18 +11,17 @@ from app.config import load_config
 from app.control_loop import Mode
 from app.operator_app import OperatorApp
 from tests.app.browser import browser_page, screen_point_of_pixel
+from tests.app.waiting import wait_for
 
 ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "browser"
 W, H = 1600, 900
 
 
-def wait_for(predicate, timeout_s):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return False
+def wait_until_streaming(page, app) -> None:
+    """The panel is up, the client is connected and the camera image has streamed in."""
+    page.get_by_text("mode:").first.wait_for(timeout=30_000)
+    assert wait_for(lambda: len(app.server.get_clients()) == 1, 30)
+    assert wait_for(lambda: app.frames_streamed >= 10, 30)
 
 
 def test_click_preview_start_settle_stop():
@@ -30,9 +29,8 @@ def test_click_preview_start_settle_stop():
     app = OperatorApp(load_config(None), port=0)
     try:
         with browser_page(app.url, W, H) as page:
-            page.get_by_text("mode:").first.wait_for(timeout=30_000)
-            assert wait_for(lambda: len(app.server.get_clients()) == 1, 30)
-            time.sleep(3.0)                                    # let the image stream in
+            wait_until_streaming(page, app)
+            time.sleep(1.0)                    # let the browser draw what streamed
             page.screenshot(path=str(ARTIFACTS / "01_loaded.png"))
 
             # Click where pixel (700, 430) of the camera image is on screen.
@@ -87,8 +85,8 @@ def test_build_a_two_waypoint_task_by_clicking_and_run_it():
     app = OperatorApp(load_config(None), port=0)
     try:
         with browser_page(app.url, W, H) as page:
-            page.get_by_text("mode:").first.wait_for(timeout=30_000)
-            time.sleep(3.0)
+            wait_until_streaming(page, app)
+            time.sleep(1.0)
             for u, v in [(700, 430), (600, 400)]:
                 x, y = screen_point_of_pixel(u, v, app.model.intrinsics, W, H)
                 app.preview_md.content = "waiting for a click"

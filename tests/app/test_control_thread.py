@@ -1,6 +1,5 @@
 """The background control thread on the wall clock: same loop, commands through the queue."""
 
-import time
 
 import numpy as np
 
@@ -10,15 +9,7 @@ from app.control_loop import ControlLoop, LoopSettings, Mode
 from app.control_thread import ControlThread
 from app.model import model_from_config
 from app.sim_devices import make_sim_devices
-
-
-def wait_for(predicate, timeout_s=10.0):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
+from tests.app.waiting import wait_for
 
 
 def make_thread(rate_hz=20.0):
