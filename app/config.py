@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from core.amorph import BALANCE_MODES
+
 
 class ConfigError(ValueError):
     """An invalid configuration; the message names the offending key."""
@@ -259,9 +261,6 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
         else:
             reference_lengths_m(cfg)  # raises with the key on a bad reference
     return cfg
-
-
-BALANCE_MODES = ("curvature", "length", "none")
 
 
 def _check_goal(ref: ReferenceConfig) -> None:
