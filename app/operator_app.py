@@ -98,6 +98,7 @@ class OperatorApp:
         self._errors: deque = deque(maxlen=600)
         self._last_record_time = None
         self.frames_streamed = 0
+        self._shown_poses: dict = {}   # what the 3-D scene shows of each world object
         self.last_click_ms: float | None = None   # server-side time of the last click's preview
         self._halt = threading.Event()
         self.world_T_cam = WORLD_T_BASE @ self.model.base_T_cam
@@ -165,12 +166,19 @@ class OperatorApp:
         Read without a lock: a pose a cycle old is fine for display."""
         objects = self.devices.world.objects
         for cup in objects.cups:
+            key = np.concatenate([cup.position_m, cup.up_m]).tobytes()
+            if self._shown_poses.get(cup.name) == key:
+                continue   # unchanged since it was last sent
+            self._shown_poses[cup.name] = key
             mesh = cup.mesh()
             mesh.apply_transform(WORLD_T_BASE)
             self.server.scene.add_mesh_simple(
                 f"/world/{cup.name}", mesh.vertices, mesh.faces,
                 color=tuple(int(c) for c in cup.color_bgr[::-1]), side="double")
         for drawer in objects.drawers:
+            if self._shown_poses.get(drawer.name) == drawer.opening_m:
+                continue
+            self._shown_poses[drawer.name] = drawer.opening_m
             for part, mesh in zip(("cabinet", "drawer"), drawer.meshes(), strict=True):
                 mesh.apply_transform(WORLD_T_BASE)
                 self.server.scene.add_mesh_simple(
