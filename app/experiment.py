@@ -37,7 +37,7 @@ class ExperimentResult:
     features: np.ndarray       # (K, N, 3), forward-filled over lost frames
     reference: np.ndarray      # (N, 3)
     true_tip_error_mm: np.ndarray   # (K, N) true tip -> reference tip distances
-    render_ms: np.ndarray      # (K,)
+    read_ms: np.ndarray        # (K,) camera read time (the render, in simulation)
     last_image: np.ndarray | None
     fault: str | None
 
@@ -180,7 +180,7 @@ def write_log_csv(path: Path, result: ExperimentResult) -> None:
             row = [f"{rec.time_s:.3f}", rec.mode.value, int(rec.commanded)]
             row += [f"{rec.timings_ms.get(s, float('nan')):.3f}"
                     for s in ("detect", "estimate", "control")]
-            row += [f"{result.render_ms[i]:.3f}"]
+            row += [f"{result.read_ms[i]:.3f}"]
             f = rec.features
             for k in range(n):
                 duv = np.hypot(*(f[k, :2] - ref[k, :2]))

@@ -218,10 +218,6 @@ class _Problem:
         self.exact_obstacles = False   # True: query trimesh at every evaluation (slow, robust)
         self.with_goal = True
 
-    def set_options(self, opts: SolverOptions) -> None:
-        self.opts = opts
-        self._key = None
-
     def q(self, x) -> np.ndarray:
         return (self.P @ x).reshape(self.n, 3)
 

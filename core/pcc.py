@@ -111,12 +111,6 @@ def arc_from_bend(q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s, kappa, phi
 
 
-def bend_angle(q) -> np.ndarray:
-    """Bending angle theta (rad) of each section, shape (...)."""
-    q = np.asarray(q, float)
-    return np.hypot(q[..., 1], q[..., 2])
-
-
 # ---------------------------------------------------------------- one section
 
 

@@ -22,7 +22,6 @@ class SimCamera:
         self._now = now
         self._frames = 0
         self.stop_after_frames = stop_after_frames
-        self.last_render_s = 0.0
 
     @property
     def intrinsics(self) -> Intrinsics:

@@ -20,8 +20,8 @@ import numpy as np
 
 from core.camera_model import Intrinsics, project, transform_points
 from core.pcc import frames_along_backbone
+from core.perception import ARUCO_DICTIONARY  # print the markers the detector reads
 
-ARUCO_DICTIONARY = cv2.aruco.DICT_4X4_50
 _MARKER_CELLS = 6          # 4x4 bits + a black border cell each side
 _QUIET_CELLS = 1           # white margin printed around the black border, in cells
 _TEXTURE_PX_PER_CELL = 16
