@@ -82,6 +82,8 @@ def _serve(args) -> int:
     app = OperatorApp(cfg, host=args.host, port=args.port, task=task)
     print(f"shapeservo: open {app.url} in a browser (simulated robot and camera); Ctrl-C quits",
           flush=True)
+    print(f"control thread at {cfg.controller.rate_hz:g} Hz: {app.thread.wait_scheduled()}",
+          flush=True)
     try:
         while True:
             time.sleep(1.0)

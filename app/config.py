@@ -120,6 +120,7 @@ class AppConfig:
     stream_fps: float = 16.0             # camera image to the browser (>= 15 with margin)
     stream_scale: float = 0.5            # ... at this fraction of the camera's resolution
     image_plane_distance_m: float = 1.5  # the clickable camera image stands behind the robot
+    realtime_priority: int = 50          # SCHED_FIFO priority of the control thread; 0: normal
 
 
 @dataclass
@@ -248,6 +249,8 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     _require(0 < cfg.app.stream_fps <= 60, "app.stream_fps", "must be in (0, 60]")
     _require(0.1 <= cfg.app.stream_scale <= 1.0, "app.stream_scale", "must be in [0.1, 1]")
     _require(cfg.app.image_plane_distance_m > 0, "app.image_plane_distance_m", "must be > 0")
+    _require(0 <= cfg.app.realtime_priority <= 99, "app.realtime_priority",
+             "must be in [0, 99] (0: normal scheduling)")
     _require(run.start in START_MODES, "run.start", f"must be one of {', '.join(START_MODES)}")
     if run.start == "given":
         _require(run.start_tendon_lengths_m is not None, "run.start_tendon_lengths_m",

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.control_loop import ControlLoop, CycleRecord
+from app.realtime import request_realtime
 
 
 @dataclass(frozen=True)
@@ -30,8 +31,13 @@ class LoopStatus:
 
 
 class ControlThread:
-    def __init__(self, loop: ControlLoop, history: int = 600):
+    def __init__(self, loop: ControlLoop, history: int = 600, realtime_priority: int = 0):
+        """realtime_priority: SCHED_FIFO priority asked for the control thread (0: normal
+        scheduling); `scheduling` says what it got once the thread runs."""
         self.loop = loop
+        self.realtime_priority = realtime_priority
+        self.scheduling: str | None = None
+        self._scheduled = threading.Event()
         self._thread: threading.Thread | None = None
         self._halt = threading.Event()
         self._lock = threading.Lock()
@@ -78,7 +84,14 @@ class ControlThread:
         rate = 1e3 / float(np.mean(recent)) if len(recent) else 0.0
         return LoopStatus(record, rate, overruns, cycles, tuple(periods.tolist()))
 
+    def wait_scheduled(self, timeout_s: float = 2.0) -> str | None:
+        """What scheduling the running thread got (see app.realtime)."""
+        self._scheduled.wait(timeout_s)
+        return self.scheduling
+
     def _run(self) -> None:
+        self.scheduling = request_realtime(self.realtime_priority)
+        self._scheduled.set()
         clock = self.loop.clock
         period = self.loop.settings.period_s
         next_t = clock.now()

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import socket
+import sys
 import threading
 import time
 from collections import deque
@@ -27,6 +28,7 @@ from app.control_loop import ControlLoop, LoopSettings, Mode
 from app.control_thread import ControlThread
 from app.model import model_from_config
 from app.overlay import draw_overlay
+from app.realtime import GIL_SWITCH_INTERVAL_S
 from app.recorder import RunRecorder
 from app.sim_devices import make_sim_devices
 from app.task_panel import TaskPanel
@@ -68,6 +70,9 @@ class OperatorApp:
     def __init__(self, cfg: Config, host: str = "127.0.0.1", port: int = 8080, task=None):
         """task: an app.task_file.Task whose world (objects on a table) and waypoints to load."""
         self.cfg = cfg
+        # The UI's threads (streaming, viser's server) hand the GIL to the control thread within
+        # a millisecond of its asking, not CPython's default 5 ms.
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         self.model = model_from_config(cfg)
         self.clock = WallClock()
         self._task = task
@@ -79,7 +84,7 @@ class OperatorApp:
                                 LoopSettings(gain=cfg.controller.gain,
                                              rate_hz=cfg.controller.rate_hz,
                                              marker_loss_timeout_s=cfg.app.marker_loss_timeout_s))
-        self.thread = ControlThread(self.loop)
+        self.thread = ControlThread(self.loop, realtime_priority=cfg.app.realtime_priority)
         if port != 0:
             check_port_free(host, port)
         self.server = viser.ViserServer(host=host, port=port, label="shapeservo", verbose=False)
@@ -141,9 +146,10 @@ class OperatorApp:
         self.image_handle.on_click(self._on_image_click)
         bar = transform_points(WORLD_T_BASE, np.array([[-0.4, 0, -0.012], [0.4, 0, -0.012]]))
         scene.add_spline_catmull_rom("/mounting_bar", bar, thickness=0.012, color=(70, 70, 80))
-        # A draggable 3-D goal, parked beside the robot until the operator uses it.
+        # A draggable 3-D goal, parked beside the robot and hidden until the operator asks for
+        # it, so that its handles do not sit in the camera image.
         self.goal_gizmo = scene.add_transform_controls(
-            "/goal_gizmo", scale=0.06, disable_rotations=True,
+            "/goal_gizmo", scale=0.06, disable_rotations=True, visible=False,
             position=transform_points(WORLD_T_BASE, np.array([0.15, 0.0, 0.2])))
         self.goal_gizmo.on_update(self._on_gizmo)
         # Initial view: through the camera, with its field of view. The image stands behind the
@@ -199,11 +205,15 @@ class OperatorApp:
                                             initial_value="curvature")
             self.use_tangent = gui.add_checkbox("Tangent constraint", False)
             self.tangent = gui.add_vector3("Tangent (camera frame)", (0.0, 1.0, 0.0), step=0.05)
+            self.show_gizmo = gui.add_checkbox("Drag a 3-D goal", False,
+                                               hint="Show a gizmo to drag the goal in 3-D")
             self.preview_md = gui.add_markdown("Click the camera image to set a goal.")
         with gui.add_folder("Control"):
             self.start_button = gui.add_button("Start", color="green")
             self.stop_button = gui.add_button("Stop", color="red")
             self.clear_button = gui.add_button("Clear goal")
+        self.show_gizmo.on_update(lambda _e: setattr(self.goal_gizmo, "visible",
+                                                      bool(self.show_gizmo.value)))
         self.start_button.on_click(lambda _e: self.start())
         self.stop_button.on_click(lambda _e: self.stop())
         self.clear_button.on_click(lambda _e: self.clear_goal())
@@ -445,6 +455,7 @@ class OperatorApp:
                  f"control rate: {status.achieved_rate_hz:.1f} Hz "
                  f"(nominal {self.cfg.controller.rate_hz:g} Hz)",
                  f"frame age: {'none' if age is None else f'{age:.0f} ms'}",
+                 f"control thread: {self.thread.scheduling}",
                  f"markers seen: {int(np.sum(rec.visible))} / {n}"]
         if rec.reference is not None and np.all(rec.visible):
             norms = error_norms(rec.features[None], rec.reference)

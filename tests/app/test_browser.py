@@ -9,7 +9,8 @@ import numpy as np
 
 from app.config import load_config
 from app.control_loop import Mode
-from app.operator_app import OperatorApp
+from app.operator_app import WORLD_T_BASE, OperatorApp
+from core.camera_model import transform_points
 from tests.app.browser import browser_page, screen_point_of_pixel
 from tests.app.waiting import wait_for
 
@@ -105,5 +106,26 @@ def test_build_a_two_waypoint_task_by_clicking_and_run_it():
             assert seq.index == 2 and len(seq.errors_px) == 2
             assert all(e < 2 * app.cfg.controller.settle_threshold_px * app.model.sections
                        for e in seq.errors_px)
+    finally:
+        app.close()
+
+
+def test_gizmo_appears_on_request_and_sets_a_3d_goal():
+    app = OperatorApp(load_config(None), port=0)
+    try:
+        with browser_page(app.url, W, H) as page:
+            wait_until_streaming(page, app)
+            assert not app.goal_gizmo.visible          # out of the camera image until asked for
+            page.get_by_text("Drag a 3-D goal").click()
+            assert wait_for(lambda: app.goal_gizmo.visible, 10)
+            # Where a drag would leave it: 0.2 m below the base, 0.1 m to the side (base frame).
+            base_goal = np.array([0.10, 0.0, 0.20])
+            app.goal_gizmo.position = tuple(transform_points(WORLD_T_BASE, base_goal))
+            app._on_gizmo(None)
+            page.get_by_text("Preview ready").wait_for(timeout=15_000)
+            # The solved shape's end effector is at the goal.
+            tip_cam = app.preview.solution.tips_camera_m[-1]
+            tip_base = transform_points(app.model.base_T_cam, tip_cam)
+            np.testing.assert_allclose(tip_base, base_goal, atol=1e-3)
     finally:
         app.close()

@@ -2,7 +2,7 @@
 and the camera image streams, and the click-to-preview latency seen in the browser.
 
 Target: control period p99 within 10 % of the nominal period with the image at >= 15 fps;
-preview within 150 ms of the click. Run: `make bench` (or
+preview within 150 ms of the click, seen in the browser. Run: `make bench` (or
 `python tests/benchmarks/bench_app.py [--seconds S]`).
 """
 
@@ -23,6 +23,36 @@ import numpy as np  # noqa: E402
 from app.config import load_config  # noqa: E402
 from app.operator_app import OperatorApp  # noqa: E402
 from tests.app.browser import browser_page, screen_point_of_pixel  # noqa: E402
+
+# Timestamps (epoch ms) of the click reaching the page, the preview text entering the DOM, and the
+# frame after the one that drew it (two animation frames later: that frame has been painted).
+MARKS_JS = """() => {
+  window.__marks = {};
+  const now = () => performance.timeOrigin + performance.now();
+  document.addEventListener("pointerdown", () => { window.__marks.down = now(); }, true);
+  new MutationObserver(() => {
+    const m = window.__marks;
+    if (m.down === undefined || m.dom !== undefined) return;
+    if (!document.body.innerText.includes("Preview ready")) return;
+    m.dom = now();
+    requestAnimationFrame(() => requestAnimationFrame(() => { m.shown = now(); }));
+  }).observe(document.body, {subtree: true, childList: true, characterData: true});
+}"""
+
+# Animation-frame intervals over 3 s while the image streams (ms).
+FRAME_TIMES_JS = """() => new Promise((done) => {
+  const t = [];
+  const tick = (ts) => { t.push(ts); if (ts - t[0] < 3000) requestAnimationFrame(tick);
+                         else done(t.slice(1).map((v, i) => v - t[i])); };
+  requestAnimationFrame(tick);
+})"""
+
+
+RENDERER_JS = """() => {
+  const gl = document.createElement("canvas").getContext("webgl2");
+  const info = gl && gl.getExtension("WEBGL_debug_renderer_info");
+  return info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : "unknown";
+}"""
 
 
 def pin_chromium(cores: set[int]) -> None:
@@ -46,30 +76,46 @@ def main() -> None:
                         help="the app on core 0, Chromium on core 1 (here Chromium renders WebGL "
                              "in software and takes every core it can get; a lab PC renders on "
                              "its GPU)")
+    parser.add_argument("--realtime-priority", type=int, default=None,
+                        help="the control thread's SCHED_FIFO priority (app.realtime_priority; "
+                             "0: normal scheduling)")
     args = parser.parse_args()
     cfg = load_config(None)
     cfg = dataclasses.replace(cfg, controller=dataclasses.replace(cfg.controller,
                                                                   rate_hz=args.rate_hz))
+    if args.realtime_priority is not None:
+        cfg = dataclasses.replace(cfg, app=dataclasses.replace(
+            cfg.app, realtime_priority=args.realtime_priority))
     app = OperatorApp(cfg, port=0)
     try:
         w, h = args.viewport
         with browser_page(app.url, w, h) as page:
             page.get_by_text("mode:").first.wait_for(timeout=30_000)
+            renderer = page.evaluate(RENDERER_JS)
             if args.split_cores:
-                os.sched_setaffinity(0, {0})
+                for task in Path("/proc/self/task").iterdir():   # every thread of the app
+                    os.sched_setaffinity(int(task.name), {0})
                 pin_chromium({1})
             time.sleep(3.0)
-            # Click-to-preview, seen in the browser's page text.
+            scheduling = app.thread.wait_scheduled()
+            # The browser's own frame time, which every step in the browser waits on.
+            frame_ms = page.evaluate(FRAME_TIMES_JS)
+            # Click-to-preview, timed in the page: the page's clock is the machine's clock.
+            page.evaluate(MARKS_JS)
             latencies, server_ms = [], []
             for u, v in [(700, 430), (600, 400), (660, 450), (720, 380), (580, 440),
                          (690, 410), (630, 460), (710, 440), (650, 390), (600, 430)]:
                 app.preview_md.content = "waiting for a click"
                 page.get_by_text("waiting for a click").wait_for(timeout=10_000)
+                page.evaluate("() => { window.__marks = {}; }")
                 x, y = screen_point_of_pixel(u, v, app.model.intrinsics, w, h)
-                t0 = time.perf_counter()
+                t0_ms = time.time() * 1e3
                 page.mouse.click(x, y)
-                page.get_by_text("Preview ready").wait_for(timeout=10_000)
-                latencies.append((time.perf_counter() - t0) * 1e3)
+                page.wait_for_function("() => window.__marks.shown !== undefined",
+                                       timeout=10_000)
+                marks = page.evaluate("window.__marks")
+                latencies.append([marks["down"] - t0_ms, marks["dom"] - t0_ms,
+                                  marks["shown"] - t0_ms])
                 server_ms.append(app.last_click_ms)
             # Servo at the nominal rate while the image streams to the connected browser.
             page.get_by_role("button", name="Start").click()
@@ -89,16 +135,22 @@ def main() -> None:
     where = ("app on core 0, Chromium on core 1" if args.split_cores
              else "app and Chromium sharing both cores")
     print(f"control loop at {args.rate_hz:g} Hz for {elapsed:.0f} s with a browser connected "
-          f"({where}):")
+          f"({where}; control thread: {scheduling}):")
     print(f"  period p50 {p50:.2f} ms, p99 {p99:.2f} ms (nominal {nominal:.2f} ms; "
           f"p99 within 10 %: {'met' if p99 <= 1.1 * nominal else 'NOT met'}), "
           f"overruns {status.overruns}, achieved {status.achieved_rate_hz:.1f} Hz")
     print(f"  image stream {fps:.1f} fps ({'>= 15: met' if fps >= 15 else '< 15: NOT met'})")
-    print(f"click-to-preview in the browser ({len(lat)} clicks): median {np.median(lat):.0f} ms, "
-          f"max {lat.max():.0f} ms (<= 150 ms: {'met' if lat.max() <= 150 else 'NOT met'}); "
-          f"of which in the app (ray -> pixel -> solve -> scene): median "
-          f"{np.median(server_ms):.1f} ms, max {np.max(server_ms):.1f} ms")
-    print(f"  browser viewport {w}x{h}, WebGL in software (SwiftShader)")
+    shown = lat[:, 2]
+    print(f"click-to-preview ({len(lat)} clicks), shown in the browser: median "
+          f"{np.median(shown):.0f} ms, max {shown.max():.0f} ms "
+          f"(<= 150 ms: {'met' if shown.max() <= 150 else 'NOT met'})")
+    print(f"  in the app (ray -> pixel -> solve -> scene): median {np.median(server_ms):.1f} ms, "
+          f"max {np.max(server_ms):.1f} ms")
+    print(f"  in the browser, medians after the click was sent: reaches the page "
+          f"{np.median(lat[:, 0]):.0f} ms, preview in the page {np.median(lat[:, 1]):.0f} ms, "
+          f"painted {np.median(shown):.0f} ms")
+    print(f"  browser frame time while streaming: median {np.median(frame_ms):.0f} ms, p90 "
+          f"{np.percentile(frame_ms, 90):.0f} ms (viewport {w}x{h}; WebGL renderer: {renderer})")
 
 
 if __name__ == "__main__":
