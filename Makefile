@@ -35,6 +35,7 @@ bench: $(STAMP)
 	$(PY) tests/benchmarks/bench_amorph.py
 	$(PY) tests/benchmarks/bench_app.py
 	$(PY) tests/benchmarks/bench_app.py --split-cores
+	$(PY) tests/benchmarks/bench_app.py --realtime-priority 0
 
 bench-paper: $(STAMP)
 	$(PY) -m app paper --out runs/paper

@@ -45,6 +45,13 @@ def test_click_preview_start_settle_stop():
             page.screenshot(path=str(ARTIFACTS / "02_preview.png"))
             assert app.thread.latest().record.mode is Mode.IDLE   # a preview moves nothing
 
+            # The ghost's tip and the goal marker now lie on that pixel, in front of the image:
+            # a click there still reaches the image (the scene's meshes do not catch clicks).
+            app.preview_md.content = "waiting for a click"
+            page.get_by_text("waiting for a click").wait_for(timeout=10_000)
+            page.mouse.click(x, y)
+            page.get_by_text("Preview ready").wait_for(timeout=15_000)
+
             page.get_by_role("button", name="Start").click()
             assert wait_for(lambda: app.thread.latest().record.mode is Mode.RUNNING, 10)
             page.get_by_text("settled").first.wait_for(timeout=60_000)

@@ -2,8 +2,12 @@
 and the camera image streams, and the click-to-preview latency seen in the browser.
 
 Target: control period p99 within 10 % of the nominal period with the image at >= 15 fps;
-preview within 150 ms of the click, seen in the browser. Run: `make bench` (or
-`python tests/benchmarks/bench_app.py [--seconds S]`).
+preview within 150 ms of the click, seen in the browser. The click is timed in the page (its
+clock is the machine's): from Playwright sending it to the frame after the one that painted the
+preview, split into reaching the page, the app's part and the browser's part; the browser's own
+frame time is printed beside it, since every step in the browser waits on a frame.
+Run: `make bench` (or `python tests/benchmarks/bench_app.py [--seconds S] [--split-cores]
+[--realtime-priority N]`).
 """
 
 from __future__ import annotations
@@ -149,7 +153,8 @@ def main() -> None:
     print(f"  in the browser, medians after the click was sent: reaches the page "
           f"{np.median(lat[:, 0]):.0f} ms, preview in the page {np.median(lat[:, 1]):.0f} ms, "
           f"painted {np.median(shown):.0f} ms")
-    print(f"  browser frame time while streaming: median {np.median(frame_ms):.0f} ms, p90 "
+    print(f"  browser frame time while streaming: median {np.median(frame_ms):.0f} ms "
+          f"({1e3 / np.median(frame_ms):.0f} frames/s drawn), p90 "
           f"{np.percentile(frame_ms, 90):.0f} ms (viewport {w}x{h}; WebGL renderer: {renderer})")
 
 
