@@ -28,7 +28,7 @@ from app.control_loop import ControlLoop, LoopSettings, Mode
 from app.control_thread import ControlThread
 from app.model import model_from_config
 from app.overlay import draw_overlay
-from app.realtime import GIL_SWITCH_INTERVAL_S
+from app.realtime import GIL_SWITCH_INTERVAL_S, UI_THREAD_PRIORITY, threads_started_here_realtime
 from app.recorder import RunRecorder
 from app.sim_devices import make_sim_devices
 from app.task_panel import TaskPanel
@@ -87,7 +87,12 @@ class OperatorApp:
         self.thread = ControlThread(self.loop, realtime_priority=cfg.app.realtime_priority)
         if port != 0:
             check_port_free(host, port)
-        self.server = viser.ViserServer(host=host, port=port, label="shapeservo", verbose=False)
+        # The web server's threads and the streaming thread share the GIL with the control
+        # thread, so they run real-time too, below it (see app.realtime).
+        ui_priority = UI_THREAD_PRIORITY if cfg.app.realtime_priority else 0
+        with threads_started_here_realtime(ui_priority):
+            self.server = viser.ViserServer(host=host, port=port, label="shapeservo",
+                                            verbose=False)
         if port != 0 and self.server.get_port() != port:
             self.server.stop()
             raise ConfigError(f"--port: {port} is not free")
@@ -112,7 +117,8 @@ class OperatorApp:
         self.thread.add_listener(self._on_cycle)
         self.thread.start()
         self._ui_thread = threading.Thread(target=self._ui_loop, name="ui-stream", daemon=True)
-        self._ui_thread.start()
+        with threads_started_here_realtime(ui_priority):
+            self._ui_thread.start()
 
     @property
     def url(self) -> str:

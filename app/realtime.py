@@ -10,8 +10,16 @@ cycle, and the kernel's real-time throttling keeps 5 % of each core for the rest
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
+
+# The app's other threads (image streaming, the web server and its callbacks) share the GIL with
+# the control thread. At normal priority a browser rendering on the CPU can keep one of them off
+# the CPU for tens of milliseconds while it holds the GIL, and the control thread waits for it
+# (a priority inversion: the GIL has no priority inheritance). So they run real-time too, at the
+# lowest priority: above every normal thread, below the control thread.
+UI_THREAD_PRIORITY = 1
 
 # The interpreter hands the GIL to a waiting thread after this long (CPython's default: 5 ms).
 # A control thread that has just woken up for its cycle waits at most this for the UI's threads.
@@ -48,3 +56,23 @@ def current_policy() -> str:
     policy = os.sched_getscheduler(0)
     return {os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR",
             os.SCHED_OTHER: "SCHED_OTHER"}.get(policy, str(policy))
+
+
+@contextlib.contextmanager
+def threads_started_here_realtime(priority: int):
+    """Threads started inside this block (and the threads they start) run under SCHED_FIFO at
+    `priority`: Linux threads inherit their creator's policy. The calling thread gets its own
+    policy back on leaving. Does nothing where that is not permitted or priority is 0."""
+    if priority == 0 or not hasattr(os, "sched_setscheduler"):
+        yield
+        return
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError:
+        yield
+        return
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, policy, param)

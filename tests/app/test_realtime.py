@@ -6,7 +6,13 @@ import threading
 import pytest
 
 from app.config import ConfigError, load_config, read_toml
-from app.realtime import current_policy, request_realtime
+from app.operator_app import OperatorApp
+from app.realtime import (
+    UI_THREAD_PRIORITY,
+    current_policy,
+    request_realtime,
+    threads_started_here_realtime,
+)
 from tests.app.test_control_thread import make_thread
 from tests.app.waiting import wait_for
 
@@ -81,3 +87,54 @@ def test_priority_must_be_an_integer(tmp_path):
     with pytest.raises(ConfigError, match=r"app\.realtime_priority: expected an integer"):
         load_config(path)
     assert read_toml(path)["app"]["realtime_priority"] == "high"
+
+
+def thread_policies() -> dict[int, tuple[int, int]]:
+    """(policy, priority) of every thread of this process, by thread id."""
+    out = {}
+    for task in os.listdir("/proc/self/task"):
+        tid = int(task)
+        try:
+            out[tid] = (os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority)
+        except OSError:   # the thread ended meanwhile
+            continue
+    return out
+
+
+def fifo_permitted() -> bool:
+    return in_new_thread(lambda: request_realtime(1)).startswith("real-time")
+
+
+@linux_only
+def test_threads_started_in_the_block_inherit_fifo_and_the_caller_gets_its_policy_back():
+    if not fifo_permitted():
+        pytest.skip("SCHED_FIFO not permitted for this user")
+    seen = {}
+    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    with threads_started_here_realtime(3):
+        t = threading.Thread(target=lambda: seen.update(
+            policy=os.sched_getscheduler(0), priority=os.sched_getparam(0).sched_priority))
+        t.start()
+    t.join(5.0)
+    assert seen == {"policy": os.SCHED_FIFO, "priority": 3}
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
+
+
+@linux_only
+def test_app_threads_run_below_the_control_thread():
+    if not fifo_permitted():
+        pytest.skip("SCHED_FIFO not permitted for this user")
+    main_before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    existing = set(thread_policies())
+    app = OperatorApp(load_config(None), port=0)
+    try:
+        app.thread.wait_scheduled()
+        control_tid = app.thread._thread.native_id
+        new = {tid: pol for tid, pol in thread_policies().items() if tid not in existing}
+        assert new.pop(control_tid) == (os.SCHED_FIFO, 50)
+        assert app._ui_thread.native_id in new
+        # The streaming thread and the web server's threads: real-time, at the lowest priority.
+        assert set(new.values()) == {(os.SCHED_FIFO, UI_THREAD_PRIORITY)}
+        assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == main_before
+    finally:
+        app.close()
