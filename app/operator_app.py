@@ -6,6 +6,8 @@ Threads: the control thread (app.control_thread) owns the loop and the simulated
 callbacks run in viser's thread pool and only solve previews (pure functions), update scene
 handles (thread-safe) and queue commands; a UI thread streams the image and the status. Nothing
 here blocks the control loop, and Stop goes through the same queue, where it always wins.
+Where Linux permits, the control thread runs SCHED_FIFO (app.realtime_priority) and the app's
+other threads SCHED_FIFO at priority 1, so that a browser on the same PC delays neither.
 """
 
 from __future__ import annotations
