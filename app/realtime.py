@@ -1,5 +1,6 @@
-"""Real-time scheduling for the control thread, as robot control stacks do on Linux (ros2_control
-asks for SCHED_FIFO at priority 50 for its update loop).
+"""Real-time scheduling for the app's threads: the control thread under SCHED_FIFO, as robot
+control stacks do on Linux (ros2_control asks for SCHED_FIFO at priority 50 for its update loop),
+and the threads that share the GIL with it just above normal priority.
 
 Why: the operator's browser runs on the same PC. Where it renders WebGL on the CPU (no GPU, or a
 remote desktop) it takes every core it can get, and a control thread at normal priority then
@@ -41,7 +42,7 @@ def request_realtime(priority: int) -> str:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except PermissionError:
         return (f"normal scheduling: real-time priority {priority} not permitted for this user "
-                "(allow it with `rtprio 50` in /etc/security/limits.conf, or "
+                f"(allow it with `rtprio {priority}` in /etc/security/limits.conf, or "
                 "`setcap cap_sys_nice+ep` on the Python binary; or set app.realtime_priority = 0 "
                 "to silence this)")
     except OSError as exc:
