@@ -143,7 +143,8 @@ def main() -> None:
     print(f"  period p50 {p50:.2f} ms, p99 {p99:.2f} ms (nominal {nominal:.2f} ms; "
           f"p99 within 10 %: {'met' if p99 <= 1.1 * nominal else 'NOT met'}), "
           f"overruns {status.overruns}, achieved {status.achieved_rate_hz:.1f} Hz")
-    print(f"  image stream {fps:.1f} fps ({'>= 15: met' if fps >= 15 else '< 15: NOT met'})")
+    print(f"  image stream {fps:.1f} fps sent to the browser "
+          f"({'>= 15: met' if fps >= 15 else '< 15: NOT met'})")
     shown = lat[:, 2]
     print(f"click-to-preview ({len(lat)} clicks), shown in the browser: median "
           f"{np.median(shown):.0f} ms, max {shown.max():.0f} ms "
