@@ -476,7 +476,7 @@ class OperatorApp:
             settled = (np.all(duv < self.cfg.controller.settle_threshold_px)
                        and np.all(dz < self.cfg.controller.settle_threshold_mm))
             if settled and rec.mode in (Mode.RUNNING, Mode.HOLDING):
-                lines.append("**✅ settled** (every section within "
+                lines.append("**✔ settled** (every section within "
                              f"{self.cfg.controller.settle_threshold_px:g} px and "
                              f"{self.cfg.controller.settle_threshold_mm:g} mm)")
         if rec.message:
