@@ -50,15 +50,6 @@ def request_realtime(priority: int) -> str:
     return f"real-time (SCHED_FIFO, priority {priority})"
 
 
-def current_policy() -> str:
-    """The calling thread's scheduling policy, by name."""
-    if not hasattr(os, "sched_getscheduler"):
-        return "unknown"
-    policy = os.sched_getscheduler(0)
-    return {os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR",
-            os.SCHED_OTHER: "SCHED_OTHER"}.get(policy, str(policy))
-
-
 @contextlib.contextmanager
 def threads_started_here_realtime(priority: int):
     """Threads started inside this block (and the threads they start) run under SCHED_FIFO at

@@ -9,7 +9,6 @@ from app.config import ConfigError, load_config, read_toml
 from app.operator_app import OperatorApp
 from app.realtime import (
     UI_THREAD_PRIORITY,
-    current_policy,
     request_realtime,
     threads_started_here_realtime,
 )
@@ -17,6 +16,12 @@ from tests.app.test_control_thread import make_thread
 from tests.app.waiting import wait_for
 
 linux_only = pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling")
+
+
+def current_policy() -> str:
+    """The calling thread's scheduling policy, by name."""
+    return {os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR",
+            os.SCHED_OTHER: "SCHED_OTHER"}.get(os.sched_getscheduler(0), "other")
 
 
 def in_new_thread(fn):
