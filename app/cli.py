@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from app.config import ConfigError, load_config
+from drivers.interfaces import DeviceError
 
 
 def _experiment(args) -> int:
@@ -21,10 +22,11 @@ def _experiment(args) -> int:
     write_outputs(cfg, result, out, Path(args.scenario).stem)
     m = result.metrics
     ss = m["steady_state"]
+    truth = ("" if m["truth"] is None else
+             f"truth tip {m['truth']['tip_error_mm']:.2f} mm, ")
     print(f"{Path(args.scenario).name}: converged={m['converged']} "
           f"task {ss['task_px']:.2f} px / {ss['task_mm']:.2f} mm, "
-          f"settling {m['settling_time_s']['stringent']} s, "
-          f"truth tip {m['truth']['tip_error_mm']:.2f} mm, "
+          f"settling {m['settling_time_s']['stringent']} s, {truth}"
           f"{m['sim_seconds'] / max(m['wall_seconds'], 1e-9):.1f}x real time")
     print(f"wrote {out / 'metrics.json'}, {out / 'log.csv'}, {out / 'plot.png'}")
     if result.fault:
@@ -54,7 +56,7 @@ def _task(args) -> int:
     summary = run_task(task, args.trials, Path(args.out), args.first_seed, progress)
     print(f"{summary['task']}: {summary['successes']}/{summary['trials']} succeeded; "
           f"wrote {Path(args.out) / 'results.json'}")
-    return 0
+    return 0 if summary["successes"] == summary["trials"] else 1
 
 
 def _paper(args) -> int:
@@ -152,6 +154,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except DeviceError as exc:
+        print(f"device error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
 

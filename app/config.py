@@ -39,6 +39,9 @@ class RobotConfig:
 
 @dataclass
 class CameraConfig:
+    # A calibration file written by `python -m app calibrate camera` (its [camera]
+    # base_position_m and base_wxyz replace these), relative to the config file.
+    calibration: str | None = None
     width: int = 1280
     height: int = 720
     fx: float = 910.0
@@ -58,6 +61,10 @@ class SimConfig:
     depth_subpixel_std: float = 0.08
     depth_dropout: float = 0.01
     gravity_sag: float = 0.0
+    # The true camera differs from the configured one by this much (calibration must find it):
+    # a translation in the camera frame, and x-y-z angles applied on the left of the rotation.
+    camera_position_error_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    camera_rotation_error_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
 
 @dataclass
@@ -106,12 +113,58 @@ class RunConfig:
     start_tendon_lengths_m: list[list[float]] | None = None
 
 
+CAMERA_TYPES = ("sim", "realsense", "replay")
+ACTUATOR_TYPES = ("sim", "dynamixel")
+GRIPPER_TYPES = ("none", "sim", "dynamixel")
+
+
+@dataclass
+class CameraDeviceConfig:
+    type: str = "sim"               # sim | realsense | replay
+    serial: str = ""                # realsense: which device ("" = the only one)
+    fps: int = 30                   # realsense: colour and depth rate (width, height: [camera])
+    path: str = ""                  # replay: a RealSense recording (.db3), relative to the file
+    # A frame older than this (capture to use) is not used: a D435 at 30 Hz delivers frames
+    # 40-80 ms old.
+    max_frame_age_s: float = 0.15
+    read_timeout_s: float | None = None   # deadline of one read (None: one control period)
+
+
+@dataclass
+class ActuatorDeviceConfig:
+    type: str = "sim"               # sim | dynamixel
+    port: str = "/dev/ttyUSB0"      # a device path or a pyserial URL
+    baudrate: int = 57600
+    ids: list[list[int]] = field(default_factory=lambda: [[1, 2, 3], [4, 5, 6]])
+    spool_radius_m: float = 0.01
+    calibration: str = "tendons.toml"   # length_at_zero_m, zero_ticks (relative to the file)
+    # +1: shortening the tendon winds the spool to higher ticks; -1 where a servo is mounted
+    # the other way round. None: every servo +1.
+    directions: list[list[int]] | None = None
+    watchdog_s: float = 0.5         # the servos stop by themselves when the host is this silent
+    profile_velocity: int = 0       # X-series units of 0.229 rpm; 0: the servo's fastest
+    error_poll_s: float = 0.25      # hardware error status read at least this often
+
+
+@dataclass
+class GripperDeviceConfig:
+    type: str = "none"              # none | sim | dynamixel (on the tendon actuator's bus)
+    id: int = 7
+    open_position: int = 2048       # goal position ticks
+    closed_position: int = 1024
+
+
 @dataclass
 class DevicesConfig:
-    """Which drivers the app uses. Only the simulated twins exist so far."""
+    """Which drivers the app and the runners use: the simulated twins or real hardware."""
 
-    camera: str = "sim"
-    actuator: str = "sim"
+    camera: CameraDeviceConfig = field(default_factory=CameraDeviceConfig)
+    actuator: ActuatorDeviceConfig = field(default_factory=ActuatorDeviceConfig)
+    gripper: GripperDeviceConfig = field(default_factory=GripperDeviceConfig)
+
+    @property
+    def simulated(self) -> bool:
+        return self.camera.type == "sim"
 
 
 @dataclass
@@ -136,6 +189,7 @@ class Config:
 
 
 START_MODES = ("retracted", "given")
+DYNAMIXEL_BAUDRATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)
 
 # ---------------------------------------------------------------- generic strict loading
 
@@ -242,9 +296,11 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     _require(k.settle_threshold_px > 0, "controller.settle_threshold_px", "must be > 0")
     _require(k.settle_threshold_mm > 0, "controller.settle_threshold_mm", "must be > 0")
     _require(run.duration_s > 0, "run.duration_s", "must be > 0")
-    for key in ("camera", "actuator"):
-        _require(getattr(cfg.devices, key) == "sim", f"devices.{key}",
-                 "only \"sim\" is available: no hardware driver has been written yet")
+    _validate_devices(cfg)
+    _require(len(s.camera_position_error_m) == 3, "sim.camera_position_error_m",
+             "must have 3 numbers")
+    _require(len(s.camera_rotation_error_deg) == 3, "sim.camera_rotation_error_deg",
+             "must have 3 numbers")
     _require(cfg.app.marker_loss_timeout_s > 0, "app.marker_loss_timeout_s", "must be > 0")
     _require(0 < cfg.app.stream_fps <= 60, "app.stream_fps", "must be in (0, 60]")
     _require(0.1 <= cfg.app.stream_scale <= 1.0, "app.stream_scale", "must be in [0.1, 1]")
@@ -264,6 +320,63 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
         else:
             reference_lengths_m(cfg)  # raises with the key on a bad reference
     return cfg
+
+
+def _validate_devices(cfg: Config) -> None:
+    d = cfg.devices
+    cam, act, grip = d.camera, d.actuator, d.gripper
+    _require(cam.type in CAMERA_TYPES, "devices.camera.type",
+             f"must be one of {', '.join(CAMERA_TYPES)}")
+    _require(act.type in ACTUATOR_TYPES, "devices.actuator.type",
+             f"must be one of {', '.join(ACTUATOR_TYPES)}")
+    _require(grip.type in GRIPPER_TYPES, "devices.gripper.type",
+             f"must be one of {', '.join(GRIPPER_TYPES)}")
+    # The simulated camera sees only the simulated robot, and the simulated robot is seen only
+    # by it: a mix would servo one robot on images of another.
+    _require((cam.type == "sim") == (act.type == "sim"), "devices.actuator.type",
+             'a simulated camera goes with the simulated actuator ("sim" for both), and a real '
+             "camera with a real actuator")
+    _require(grip.type != "sim" or act.type == "sim", "devices.gripper.type",
+             '"sim" needs the simulated robot (devices.actuator.type = "sim")')
+    _require(grip.type != "dynamixel" or act.type == "dynamixel", "devices.gripper.type",
+             '"dynamixel" sits on the tendon bus: devices.actuator.type must be "dynamixel"')
+    _require(0 < cam.fps <= 90, "devices.camera.fps", "must be in (0, 90]")
+    _require(cam.type != "replay" or cam.path != "", "devices.camera.path",
+             'a replay camera needs the path of a recording (.db3)')
+    _require(0 < cam.max_frame_age_s <= 2.0, "devices.camera.max_frame_age_s",
+             "must be in (0, 2] s")
+    if cam.read_timeout_s is not None:
+        _require(0 < cam.read_timeout_s <= 2.0, "devices.camera.read_timeout_s",
+                 "must be in (0, 2] s")
+    if act.type == "dynamixel":
+        _require(len(act.ids) == cfg.robot.sections and all(len(r) == 3 for r in act.ids),
+                 "devices.actuator.ids",
+                 f"needs {cfg.robot.sections} lists of 3 servo ids (one per tendon)")
+        flat = [i for row in act.ids for i in row]
+        _require(all(0 <= i <= 252 for i in flat), "devices.actuator.ids",
+                 "servo ids are 0 to 252")
+        _require(len(set(flat)) == len(flat), "devices.actuator.ids", "an id appears twice")
+        if grip.type == "dynamixel":
+            _require(grip.id not in flat, "devices.gripper.id",
+                     "is also a tendon servo's id")
+        _require(act.watchdog_s >= 3.0 / cfg.controller.rate_hz, "devices.actuator.watchdog_s",
+                 "must be at least three control periods (the loop talks to the servos once "
+                 "a period)")
+    _require(act.baudrate in DYNAMIXEL_BAUDRATES, "devices.actuator.baudrate",
+             f"must be one of {', '.join(map(str, DYNAMIXEL_BAUDRATES))}")
+    _require(0.001 <= act.spool_radius_m <= 0.1, "devices.actuator.spool_radius_m",
+             "must be in [0.001, 0.1] m")
+    if act.directions is not None:
+        _require(np.array(act.directions).shape == (cfg.robot.sections, 3)
+                 and all(v in (-1, 1) for row in act.directions for v in row),
+                 "devices.actuator.directions", "needs one +1 or -1 per servo, shaped as ids")
+    _require(0.02 <= act.watchdog_s <= 2.5, "devices.actuator.watchdog_s",
+             "must be in [0.02, 2.5] s (the servos count it in units of 20 ms)")
+    _require(0 <= act.profile_velocity <= 32767, "devices.actuator.profile_velocity",
+             "must be in [0, 32767]")
+    _require(0.02 <= act.error_poll_s <= 0.5, "devices.actuator.error_poll_s",
+             "must be in [0.02, 0.5] s (at least twice a second)")
+    _require(0 <= grip.id <= 252, "devices.gripper.id", "servo ids are 0 to 252")
 
 
 def _check_goal(ref: ReferenceConfig) -> None:
@@ -341,8 +454,49 @@ def read_toml(path: str | Path) -> dict:
         return tomllib.loads(path.read_text())
     except FileNotFoundError as exc:
         raise ConfigError(f"{path}: no such file") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc.strerror})") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from exc
+
+
+def resolve_paths(cfg: Config, folder: Path) -> Config:
+    """Make the file paths in a configuration absolute: relative ones are relative to the
+    folder of the file they were written in. Applies a camera calibration file."""
+    def absolute(p: str) -> str:
+        return str((folder / p).resolve())
+
+    if cfg.reference is not None and cfg.reference.obstacles is not None:
+        cfg.reference.obstacles = absolute(cfg.reference.obstacles)
+    if cfg.devices.camera.path:
+        cfg.devices.camera.path = absolute(cfg.devices.camera.path)
+    cfg.devices.actuator.calibration = absolute(cfg.devices.actuator.calibration)
+    if cfg.camera.calibration is not None:
+        cfg.camera.calibration = absolute(cfg.camera.calibration)
+        apply_camera_calibration(cfg, cfg.camera.calibration)
+    return cfg
+
+
+def apply_camera_calibration(cfg: Config, path: str | Path) -> Config:
+    """Take [camera] base_position_m and base_wxyz from a calibration file (what `calibrate
+    camera` writes); any other key there is an error."""
+    data = read_toml(path)
+    cam = data.get("camera")
+    if not isinstance(cam, dict) or set(data) - {"camera", "calibration"}:
+        raise ConfigError(f"{path}: a camera calibration holds a [camera] table "
+                          "(base_position_m, base_wxyz) and optionally [calibration]")
+    for key in cam:
+        if key not in ("base_position_m", "base_wxyz"):
+            raise ConfigError(f"{path}: camera.{key}: unknown key (known here: "
+                              "base_position_m, base_wxyz)")
+    for key in ("base_position_m", "base_wxyz"):
+        if key not in cam:
+            raise ConfigError(f"{path}: camera.{key}: required")
+        setattr(cfg.camera, key, _coerce(cam[key], list[float], f"{path}: camera.{key}"))
+    cfg.camera.calibration = str(path)
+    return cfg
 
 
 def load_config(path: str | Path | None, *, need_reference: bool = False) -> Config:
@@ -350,9 +504,7 @@ def load_config(path: str | Path | None, *, need_reference: bool = False) -> Con
     if path is None:
         return validate(Config(), need_reference=need_reference)
     path = Path(path)
-    cfg = build(Config, read_toml(path))
-    if cfg.reference is not None and cfg.reference.obstacles is not None:
-        cfg.reference.obstacles = str((path.parent / cfg.reference.obstacles).resolve())
+    cfg = resolve_paths(build(Config, read_toml(path)), path.parent)
     return validate(cfg, need_reference=need_reference)
 
 

@@ -5,10 +5,14 @@ A cycle: read a frame -> detect markers -> fit PCC arcs (state estimate) -> serv
 tendon setpoint. Operator commands arrive through a thread-safe queue and are applied at the start
 of a cycle; if a batch holds a Stop, the loop ends the cycle holding, whatever else came with it.
 
-Safety: a missing or stale frame (older than two control periods), a marker lost longer than
-marker_loss_timeout_s, or an exception inside the cycle makes the loop hold the tendons and enter
-FAULT with the reason; only an operator Start leaves it. A marker missing for a shorter time
-holds the tendons for that cycle (the error of that section is unknown).
+Safety: a missing frame, a frame older than max_frame_age_s when it is read (or stamped in the
+future), a marker lost longer than marker_loss_timeout_s, a device error, or any exception inside
+the cycle makes the loop hold the tendons and enter FAULT with the reason; only an operator
+Start leaves it. If even the hold fails, the fault says that the robot's state is unknown. A
+marker missing for a shorter time holds the tendons for that cycle (the error of that section is
+unknown). The speed limit is applied over the time since the last command, never more than one
+period's travel, so that a late cycle does not make the tendons faster. A cycle that sends no
+command polls the actuator (faults show while idle; a bus watchdog stays fed).
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ from core.state_estimation import estimate_shape
 from core.tendons import bend_from_lengths, lengths_from_bend
 from drivers.interfaces import Camera, Frame, TendonActuator
 
+UNKNOWN_STATE = "the robot's state is unknown"
+
 
 class Mode(enum.Enum):
     IDLE = "idle"          # no reference, or never started
@@ -41,10 +47,20 @@ class LoopSettings:
     rate_hz: float = 10.0
     marker_loss_timeout_s: float = 1.0
     frame_timeout_s: float | None = None   # None: one control period
+    max_frame_age_s: float = 0.15          # capture to use; older frames are not used
+    future_tolerance_s: float = 0.005      # a frame stamped later than now by more: clock fault
 
     @property
     def period_s(self) -> float:
         return 1.0 / self.rate_hz
+
+    @classmethod
+    def from_config(cls, cfg) -> LoopSettings:
+        """The loop's settings from an app.config.Config."""
+        cam = cfg.devices.camera
+        return cls(gain=cfg.controller.gain, rate_hz=cfg.controller.rate_hz,
+                   marker_loss_timeout_s=cfg.app.marker_loss_timeout_s,
+                   frame_timeout_s=cam.read_timeout_s, max_frame_age_s=cam.max_frame_age_s)
 
 
 @dataclass(frozen=True)
@@ -65,6 +81,8 @@ class CycleRecord:
     timings_ms: dict = field(default_factory=dict)   # detect, estimate, control
     color_bgr: np.ndarray | None = None
     marker_corners: np.ndarray | None = None          # (N, 4, 2) as detected, NaN if not
+    measured_m: np.ndarray | None = None              # tendon lengths the actuator measured
+    frame_age_s: float | None = None                  # at the read, against the loop's clock
 
 
 class ControlLoop:
@@ -85,6 +103,9 @@ class ControlLoop:
         n = model.sections
         self.bend = bend_from_lengths(model.retracted_lengths(), model.tendon_radius_m)
         self._last_seen_s = np.full(n, -np.inf)
+        self._last_command_s: float | None = None
+        self._measured: np.ndarray | None = None
+        self._frame_age_s: float | None = None
 
     # ------------------------------------------------------------ operator side (any thread)
 
@@ -113,8 +134,7 @@ class ControlLoop:
                     self.message = "no reference to servo to: set a goal first"
                 else:
                     self.mode, self.message = Mode.RUNNING, None
-        if stop:
-            self.mode, self.message = Mode.HOLDING, "stopped by the operator"
+                    self._last_command_s = None
         return stop
 
     def _set_reference(self, features) -> None:
@@ -130,32 +150,58 @@ class ControlLoop:
         self.reference = ref
 
     def _hold(self, mode: Mode, message: str) -> None:
-        self.actuator.hold()
         self.mode, self.message = mode, message
+        try:
+            report = self.actuator.hold()
+            self._note_report(report)
+        except Exception as exc:  # noqa: BLE001 - report it: the robot's state is unknown
+            self.mode = Mode.FAULT
+            if UNKNOWN_STATE not in message:
+                self.message = (f"{message}; the hold failed too ({type(exc).__name__}: "
+                                f"{exc}): {UNKNOWN_STATE}")
+
+    def _note_report(self, report) -> None:
+        if report is not None and report.measured_m is not None:
+            self._measured = report.measured_m
 
     def step(self) -> CycleRecord:
-        """Run one control cycle now."""
-        stopped = self._apply_commands()
-        if stopped:
-            self.actuator.hold()
-        now = self.clock.now()
+        """Run one control cycle now. Never raises: whatever fails becomes FAULT."""
         timings: dict[str, float] = {}
+        now = self.clock.now()
         try:
+            if self._apply_commands():
+                self._hold(Mode.HOLDING, "stopped by the operator")
             frame = self.camera.read(self.settings.frame_timeout_s or self.settings.period_s)
+            now = self.clock.now()   # after the read: the frame's age is what the law acts on
             return self._cycle(frame, now, timings)
         except Exception as exc:  # noqa: BLE001 - the robot must hold whatever went wrong
-            self._hold(Mode.FAULT, f"error in the control loop: {type(exc).__name__}: {exc}")
+            why = f"error in the control loop: {type(exc).__name__}: {exc}"
+            # A fault that persists (a dead bus) keeps the message of its first cycle.
+            self._hold(Mode.FAULT, self.message if self.mode is Mode.FAULT and self.message
+                       else why)
             return self._record(now, None, np.zeros(self.model.sections, bool), False, timings)
 
     def _cycle(self, frame: Frame | None, now: float, timings: dict) -> CycleRecord:
         n = self.model.sections
+        self._frame_age_s = None
         if frame is None:
             if self.mode is Mode.RUNNING:
                 self._hold(Mode.FAULT, "no camera frame: the camera stopped or is too slow")
+            else:
+                self._poll()
             return self._record(now, None, np.zeros(n, bool), False, timings)
         age = now - frame.timestamp_s
-        if age > 2 * self.settings.period_s and self.mode is Mode.RUNNING:
-            self._hold(Mode.FAULT, f"stale camera frame ({age * 1e3:.0f} ms old)")
+        self._frame_age_s = age
+        if age > self.settings.max_frame_age_s or age < -self.settings.future_tolerance_s:
+            why = (f"stale camera frame ({age * 1e3:.0f} ms old, more than "
+                   f"{self.settings.max_frame_age_s * 1e3:.0f} ms)" if age > 0 else
+                   f"camera frame stamped {-age * 1e3:.0f} ms in the future: the camera's "
+                   "clock is off")
+            if self.mode is Mode.RUNNING:
+                self._hold(Mode.FAULT, why)
+            else:
+                self._poll()
+            return self._record(now, None, np.zeros(n, bool), False, timings)
 
         t0 = time.perf_counter()
         obs = observe(frame.color_bgr, frame.depth_raw, frame.depth_scale_m, n, self._detector,
@@ -180,29 +226,49 @@ class ControlLoop:
                 self._hold(Mode.FAULT, f"marker {ids} lost for more than "
                                        f"{self.settings.marker_loss_timeout_s:g} s")
             elif np.any(lost):
-                self.actuator.hold()
+                self._note_report(self.actuator.hold())
                 self.message = "marker " + ", ".join(str(i) for i in np.flatnonzero(lost)) + \
                     " not seen: holding this cycle"
             else:
-                step = servo_step(
-                    obs.features, self.reference, est.lengths_m, self.actuator.accepted(),
-                    intrinsics=self.model.intrinsics, cam_R_base=self.model.cam_R_base,
-                    tendon_radius_m=self.model.tendon_radius_m,
-                    marker_offset_m=self.model.marker_offset_m, gain=self.settings.gain,
-                    dt_s=self.settings.period_s, limits=self.model.limits)
-                if step.held:
-                    self.actuator.hold()
-                    self.message = "servo law inputs not finite: holding this cycle"
-                else:
-                    report = self.actuator.command(step.setpoint_m)
-                    if report.rejected:
-                        self._hold(Mode.FAULT, f"actuator refused the command: {report.reason}")
-                    else:
-                        commanded = True
-                        self.message = None
+                commanded = self._servo(obs, est)
+        else:
+            self._poll()
         timings["control"] = (time.perf_counter() - t2) * 1e3
         return self._record(now, frame, obs.visible, commanded, timings, obs.features,
                             est.lengths_m, obs.corners)
+
+    def _servo(self, obs, est) -> bool:
+        """One servo-law command; True if it was sent."""
+        now = self.clock.now()
+        period = self.settings.period_s
+        # The speed limit over the time since the last command, at most one period: a cycle
+        # that comes late does not make the tendons faster.
+        dt = period if self._last_command_s is None else \
+            min(period, max(0.0, now - self._last_command_s))
+        if dt <= 0:
+            self._poll()
+            return False
+        step = servo_step(
+            obs.features, self.reference, est.lengths_m, self.actuator.accepted(),
+            intrinsics=self.model.intrinsics, cam_R_base=self.model.cam_R_base,
+            tendon_radius_m=self.model.tendon_radius_m,
+            marker_offset_m=self.model.marker_offset_m, gain=self.settings.gain,
+            dt_s=dt, limits=self.model.limits)
+        if step.held:
+            self._note_report(self.actuator.hold())
+            self.message = "servo law inputs not finite: holding this cycle"
+            return False
+        report = self.actuator.command(step.setpoint_m)
+        self._note_report(report)
+        if report.rejected:
+            self._hold(Mode.FAULT, f"actuator refused the command: {report.reason}")
+            return False
+        self._last_command_s = now
+        self.message = None
+        return True
+
+    def _poll(self) -> None:
+        self._note_report(self.actuator.poll())
 
     def _record(self, now, frame, visible, commanded, timings, features=None, lengths=None,
                 corners=None):
@@ -216,4 +282,6 @@ class ControlLoop:
                                  if lengths is None else lengths),
             estimated_bend=self.bend.copy(), setpoint_m=self.actuator.accepted(),
             commanded=commanded, timings_ms=timings,
-            color_bgr=None if frame is None else frame.color_bgr, marker_corners=corners)
+            color_bgr=None if frame is None else frame.color_bgr, marker_corners=corners,
+            measured_m=None if self._measured is None else self._measured.copy(),
+            frame_age_s=self._frame_age_s)

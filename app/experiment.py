@@ -1,7 +1,11 @@
-"""Headless servo experiments in simulation: `python -m app experiment SCENARIO.toml --out DIR`.
+"""Headless servo experiments: `python -m app experiment SCENARIO.toml --out DIR`, on whatever
+devices the file names.
 
-The loop runs on a simulated clock through rendered images and real marker detection; ground truth
-is read only to report the truth figures, never handed to the estimator or the controller.
+In simulation the loop runs on a simulated clock through rendered images and real marker
+detection; ground truth is read only to report the truth figures, never handed to the estimator
+or the controller. On hardware (or a replay camera) it runs on the wall clock: the tendons first
+move to the start lengths under the speed limit, then the loop servoes; the truth figures are
+null. Ctrl-C holds the robot and writes what the run has.
 
 Writes DIR/metrics.json, DIR/log.csv (one row per control cycle) and DIR/plot.png.
 """
@@ -18,13 +22,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from app.clock import SimClock
+from app.clock import SimClock, WallClock
 from app.config import Config, ConfigError, to_dict
 from app.control_loop import ControlLoop, CycleRecord, LoopSettings, Mode
+from app.devices import open_devices
 from app.model import RobotModel, model_from_config
 from app.reference import reference_lengths
 from app.report_plot import experiment_figure
-from app.sim_devices import make_sim_devices
+from app.start_pose import move_to
 from core.camera_model import transform_points
 from core.metrics import error_norms, servo_metrics
 
@@ -61,41 +66,61 @@ def start_lengths(cfg: Config, model: RobotModel) -> np.ndarray:
 
 
 def run_experiment(cfg: Config, keep_images: bool = False) -> ExperimentResult:
-    """Run one servo experiment in simulation and compute its metrics."""
+    """Run one servo experiment on the configured devices and compute its metrics."""
     model = model_from_config(cfg)
     ref_lengths = reference_lengths(cfg, model)
-    ref_feats = reference_features(cfg, model, ref_lengths)
-    ref_tips = model.tips_camera(ref_lengths)
-    clock = SimClock()
-    devices = make_sim_devices(cfg, model, clock.now, start_lengths(cfg, model))
-    settings = LoopSettings(gain=cfg.controller.gain, rate_hz=cfg.controller.rate_hz)
-    loop = ControlLoop(model, devices.camera, devices.actuator, clock, settings)
-    loop.submit("set_reference", ref_feats)
-    loop.submit("start")
+    simulated = cfg.devices.simulated
+    clock = SimClock() if simulated else WallClock()
+    start = start_lengths(cfg, model)
+    devices, model = open_devices(cfg, model, clock.now,
+                                  start_lengths_m=start if simulated else None)
+    with devices:
+        ref_feats = reference_features(cfg, model, ref_lengths)
+        ref_tips = model.tips_camera(ref_lengths)
+        settings = LoopSettings.from_config(cfg)
+        if not simulated:
+            move_to(devices.actuator, start, cfg.controller.max_tendon_speed_mps, clock,
+                    settings.period_s)
+        loop = ControlLoop(model, devices.camera, devices.actuator, clock, settings)
+        loop.submit("set_reference", ref_feats)
+        loop.submit("start")
 
-    cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1
-    records: list[CycleRecord] = []
-    truth_err = []
-    read_ms = []
-    fault = None
-    wall0 = time.perf_counter()
-    last_image = None
-    for k in range(cycles):
-        clock.sleep_until(k * settings.period_s)
-        t0 = time.perf_counter()
-        rec = loop.step()
-        read_ms.append((time.perf_counter() - t0) * 1e3 - sum(rec.timings_ms.values()))
-        true_tips = transform_points(model.cam_T_base, devices.world.true_tip_poses()[:, :3, 3])
-        truth_err.append(np.linalg.norm(true_tips - ref_tips, axis=1) * 1e3)
-        if rec.color_bgr is not None:
-            last_image = rec.color_bgr
-        records.append(rec if keep_images else dataclasses.replace(rec, color_bgr=None))
-        if rec.mode is Mode.FAULT:
-            fault = rec.message
-            break
-    wall = time.perf_counter() - wall0
-    return summarize(records, ref_feats, truth_err_mm=np.array(truth_err),
-                     read_ms=np.array(read_ms), wall_s=wall, last_image=last_image, fault=fault)
+        cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1
+        records: list[CycleRecord] = []
+        truth_err = []
+        read_ms = []
+        fault = None
+        wall0 = time.perf_counter()
+        t0 = clock.now()
+        last_image = None
+        try:
+            for k in range(cycles):
+                clock.sleep_until(t0 + k * settings.period_s)
+                tic = time.perf_counter()
+                rec = loop.step()
+                read_ms.append((time.perf_counter() - tic) * 1e3 - sum(rec.timings_ms.values()))
+                if simulated:
+                    true_tips = transform_points(model.cam_T_base,
+                                                 devices.sim.world.true_tip_poses()[:, :3, 3])
+                    truth_err.append(np.linalg.norm(true_tips - ref_tips, axis=1) * 1e3)
+                if rec.color_bgr is not None:
+                    last_image = rec.color_bgr
+                records.append(rec if keep_images else dataclasses.replace(rec, color_bgr=None))
+                if rec.mode is Mode.FAULT:
+                    if getattr(devices.camera, "ended", None) == "the recording ended":
+                        records.pop()   # the replay is over: the run ends, not in a fault
+                        break
+                    fault = rec.message
+                    break
+        except KeyboardInterrupt:
+            fault = "interrupted by the operator (Ctrl-C): the robot holds"
+        wall = time.perf_counter() - wall0
+    if not records:
+        raise ConfigError("the run recorded no cycle (the camera gave no frame)")
+    n = len(records)
+    return summarize(records, ref_feats, truth_err_mm=np.array(truth_err[:n]) if simulated
+                     else None, read_ms=np.array(read_ms[:n]), wall_s=wall,
+                     last_image=last_image, fault=fault)
 
 
 def summarize(records: list[CycleRecord], reference: np.ndarray, *, wall_s: float,

@@ -28,11 +28,11 @@ from app.clock import WallClock
 from app.config import Config, ConfigError
 from app.control_loop import ControlLoop, LoopSettings, Mode
 from app.control_thread import ControlThread
+from app.devices import open_devices
 from app.model import model_from_config
 from app.overlay import draw_overlay
 from app.realtime import GIL_SWITCH_INTERVAL_S, UI_THREAD_PRIORITY, threads_started_here_realtime
 from app.recorder import RunRecorder
-from app.sim_devices import make_sim_devices
 from app.task_panel import TaskPanel
 from app.task_runner import build_world
 from core.amorph import Goal, Solution, SolverOptions, solve
@@ -41,7 +41,6 @@ from core.metrics import error_norms
 from core.pcc import frames_along_backbone
 from core.rotations import make_transform, matrix_to_wxyz
 from core.view_geometry import image_plane, ray_to_pixel, tube_mesh
-from drivers.sim_gripper import SimGripper
 from drivers.sim_objects import ObjectWorld, WorldParams
 from drivers.sim_render import RenderParams
 
@@ -68,6 +67,10 @@ class Preview:
     goal_camera_m: np.ndarray | None
 
 
+def _fmt(value) -> str:
+    return f"{value:.1f}" if isinstance(value, float) else str(value)
+
+
 class OperatorApp:
     def __init__(self, cfg: Config, host: str = "127.0.0.1", port: int = 8080, task=None):
         """task: an app.task_file.Task whose world (objects on a table) and waypoints to load."""
@@ -78,25 +81,32 @@ class OperatorApp:
         self.model = model_from_config(cfg)
         self.clock = WallClock()
         self._task = task
-        world = (build_world(task) if task is not None
-                 else ObjectWorld(WorldParams(table_z_m=RenderParams().table_height_below_base_m)))
-        self.devices = make_sim_devices(cfg, self.model, self.clock.now, objects=world)
-        self.gripper = SimGripper(self.devices.world, self.clock.now)
-        self.loop = ControlLoop(self.model, self.devices.camera, self.devices.actuator, self.clock,
-                                LoopSettings(gain=cfg.controller.gain,
-                                             rate_hz=cfg.controller.rate_hz,
-                                             marker_loss_timeout_s=cfg.app.marker_loss_timeout_s))
-        self.thread = ControlThread(self.loop, realtime_priority=cfg.app.realtime_priority)
         if port != 0:
             check_port_free(host, port)
+        world = None
+        if cfg.devices.simulated:
+            world = (build_world(task) if task is not None else
+                     ObjectWorld(WorldParams(table_z_m=RenderParams().table_height_below_base_m)))
+        self.devices, self.model = open_devices(cfg, self.model, self.clock.now, objects=world)
+        self.gripper = self.devices.gripper
+        self._health: dict = {}
+        self._health_at = -np.inf
+        self.loop = ControlLoop(self.model, self.devices.camera, self.devices.actuator, self.clock,
+                                LoopSettings.from_config(cfg))
+        self.thread = ControlThread(self.loop, realtime_priority=cfg.app.realtime_priority)
         # The web server's threads and the streaming thread share the GIL with the control
         # thread, so they run real-time too, below it (see app.realtime).
         ui_priority = UI_THREAD_PRIORITY if cfg.app.realtime_priority else 0
-        with threads_started_here_realtime(ui_priority):
-            self.server = viser.ViserServer(host=host, port=port, label="shapeservo",
-                                            verbose=False)
+        try:
+            with threads_started_here_realtime(ui_priority):
+                self.server = viser.ViserServer(host=host, port=port, label="shapeservo",
+                                                verbose=False)
+        except BaseException:
+            self.devices.close()
+            raise
         if port != 0 and self.server.get_port() != port:
             self.server.stop()
+            self.devices.close()
             raise ConfigError(f"--port: {port} is not free")
         self.port = self.server.get_port()
         self.host = host
@@ -132,6 +142,7 @@ class OperatorApp:
         self._halt.set()
         self.thread.shutdown()
         self._ui_thread.join(2.0)
+        self.devices.close()
         self.server.stop()
 
     # ------------------------------------------------------------------ scene
@@ -178,7 +189,9 @@ class OperatorApp:
     def _update_objects(self) -> None:
         """The task world in the 3-D scene (trimesh meshes), where the simulation has it now.
         Read without a lock: a pose a cycle old is fine for display."""
-        objects = self.devices.world.objects
+        if not self.devices.simulated:
+            return
+        objects = self.devices.sim.world.objects
         for cup in objects.cups:
             key = np.concatenate([cup.position_m, cup.up_m]).tobytes()
             if self._shown_poses.get(cup.name) == key:
@@ -238,6 +251,10 @@ class OperatorApp:
             self.record_button = gui.add_button("Record")
             self.record_md = gui.add_markdown("Not recording.")
         self.record_button.on_click(lambda _e: self.toggle_recording())
+        if self.devices.simulated:
+            self._build_simulation_panel(gui)
+
+    def _build_simulation_panel(self, gui) -> None:
         with gui.add_folder("Simulation", expand_by_default=False):
             self.reset_button = gui.add_button("Reset to retracted")
             self.mismatch = gui.add_slider("Tendon radius error", -0.3, 0.3, 0.01,
@@ -249,7 +266,7 @@ class OperatorApp:
             self.depth_noise = gui.add_slider("Depth noise (disparity px)", 0.0, 0.5, 0.01,
                                               self.cfg.sim.depth_subpixel_std)
         self.reset_button.on_click(lambda _e: self.reset_simulation())
-        renderer = self.devices.renderer
+        renderer = self.devices.sim.renderer
         self.image_noise.on_update(lambda _e: self.thread.call_in_loop(
             lambda: renderer.set_noise(image_noise_std=float(self.image_noise.value))))
         self.depth_noise.on_update(lambda _e: self.thread.call_in_loop(
@@ -379,20 +396,20 @@ class OperatorApp:
             return
         truth = None
         tips = self._run_reference_tips
-        if tips is not None and record.reference is not None:
+        if tips is not None and record.reference is not None and self.devices.simulated:
             # The simulated world knows the true shape; only the record's truth columns use it.
             true_tips = transform_points(self.model.cam_T_base,
-                                         self.devices.world.true_tip_poses()[:, :3, 3])
+                                         self.devices.sim.world.true_tip_poses()[:, :3, 3])
             truth = np.linalg.norm(true_tips - tips, axis=1) * 1e3
         recorder.add_cycle(record, truth)
 
     def reset_simulation(self) -> None:
         self.thread.submit("stop")
-        self.thread.call_in_loop(self.devices.world.reset)
+        self.thread.call_in_loop(self.devices.sim.world.reset)
 
     def _set_sim(self, **changes) -> None:
         """Change the simulated robot's parameters, on the control thread that owns it."""
-        world = self.devices.world
+        world = self.devices.sim.world
 
         def apply():
             world.params = dataclasses.replace(world.params, **changes)
@@ -456,6 +473,13 @@ class OperatorApp:
         self.status_md.content = self._status_text(status, rec)
         self.task_panel.refresh()
 
+    def _device_health(self) -> dict:
+        """Device figures, read at most twice a second (the gripper's cost a bus transfer)."""
+        now = time.monotonic()
+        if now - self._health_at >= 0.5:
+            self._health, self._health_at = self.devices.health(), now
+        return self._health
+
     def _status_text(self, status, rec) -> str:
         n = self.model.sections
         age = (self.clock.now() - rec.frame_time_s) * 1e3 if rec.frame_time_s is not None else None
@@ -465,6 +489,8 @@ class OperatorApp:
                  f"frame age: {'none' if age is None else f'{age:.0f} ms'}",
                  f"control thread: {self.thread.scheduling}",
                  f"markers seen: {int(np.sum(rec.visible))} / {n}"]
+        if not self.devices.simulated:
+            lines += [f"{key}: {_fmt(value)}" for key, value in self._device_health().items()]
         if rec.reference is not None and np.all(rec.visible):
             norms = error_norms(rec.features[None], rec.reference)
             duv = np.linalg.norm(rec.features[:, :2] - rec.reference[:, :2], axis=1)

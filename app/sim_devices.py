@@ -6,6 +6,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from app.config import Config
 from app.model import RobotModel
@@ -23,6 +24,18 @@ class SimDevices:
     renderer: SceneRenderer
 
 
+def true_cam_T_base(cfg: Config, model: RobotModel) -> np.ndarray:
+    """Where the simulated camera really is: the configured pose moved by
+    [sim] camera_position_error_m (camera frame) and camera_rotation_error_deg (x-y-z angles
+    applied on the left of the configured rotation)."""
+    s = cfg.sim
+    err = Rotation.from_euler("xyz", s.camera_rotation_error_deg, degrees=True).as_matrix()
+    out = model.cam_T_base.copy()
+    out[:3, :3] = err @ out[:3, :3]
+    out[:3, 3] = out[:3, 3] + np.asarray(s.camera_position_error_m, float)
+    return out
+
+
 def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
                      start_lengths_m: np.ndarray | None = None, objects=None) -> SimDevices:
     """objects: a drivers.sim_objects.ObjectWorld to render and act on (tasks), or None."""
@@ -34,7 +47,8 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
         max_tendon_speed_mps=cfg.controller.max_tendon_speed_mps,
         length_min_m=r.length_min_m, length_max_m=r.length_max_m, gravity_sag=s.gravity_sag,
     ), start_lengths_m, objects)
-    renderer = SceneRenderer(model.intrinsics, model.cam_T_base, r.sections, RenderParams(
+    renderer = SceneRenderer(model.intrinsics, true_cam_T_base(cfg, model), r.sections,
+                             RenderParams(
         body_radius_m=r.body_radius_m, marker_size_m=r.marker_size_m,
         marker_offset_m=tuple(r.marker_offset_m), image_noise_std=s.image_noise_std,
         depth_subpixel_std=s.depth_subpixel_std, depth_dropout=s.depth_dropout, seed=s.seed,

@@ -41,6 +41,7 @@ from app.config import (
     ConfigError,
     build,
     read_toml,
+    resolve_paths,
     validate,
 )
 
@@ -127,7 +128,10 @@ _CONFIG_SECTIONS = ("robot", "camera", "sim", "controller", "devices", "app")
 def parse_task(data: dict, source: Path | None = None) -> Task:
     config_part = {k: v for k, v in data.items() if k in _CONFIG_SECTIONS}
     task_part = {k: v for k, v in data.items() if k not in _CONFIG_SECTIONS}
-    cfg = validate(build(Config, config_part), need_reference=False)
+    cfg = build(Config, config_part)
+    if source is not None:
+        resolve_paths(cfg, source.parent)
+    cfg = validate(cfg, need_reference=False)
     spec = build(TaskFile, task_part)
     _check(spec)
     return Task(spec, cfg, source)

@@ -18,17 +18,16 @@ from pathlib import Path
 
 import numpy as np
 
-from app.clock import SimClock
+from app.clock import SimClock, WallClock
 from app.config import ConfigError
 from app.control_loop import ControlLoop, LoopSettings
+from app.devices import open_devices
 from app.model import RobotModel, model_from_config
-from app.sim_devices import make_sim_devices
 from app.task_file import Task, WaypointSpec
 from app.task_sequencer import Step, TaskSequencer, TaskState
 from core.amorph import Goal, SolverOptions, solve
 from core.camera_model import transform_points
 from core.tendons import lengths_from_arc
-from drivers.sim_gripper import SimGripper
 from drivers.sim_objects import Cup, Drawer, ObjectWorld, WorldParams
 
 
@@ -117,36 +116,50 @@ def task_steps(task: Task) -> list[Step]:
 
 
 def run_trial(task: Task, seed: int) -> TrialResult:
+    """One trial on the task's devices. In simulation the seed varies the tendon-radius
+    mismatch and the noise, and the world judges success; on hardware the trial runs on the wall
+    clock and succeeds when the sequence finishes."""
     base = task.config
-    rng = np.random.default_rng(seed)
-    sim = dataclasses.replace(base.sim, seed=seed,
-                              tendon_radius_error=base.sim.tendon_radius_error
-                              * float(rng.uniform(0.5, 1.5)))
-    cfg = dataclasses.replace(base, sim=sim)
+    simulated = base.devices.simulated
+    cfg = base
+    if simulated:
+        rng = np.random.default_rng(seed)
+        sim = dataclasses.replace(base.sim, seed=seed,
+                                  tendon_radius_error=base.sim.tendon_radius_error
+                                  * float(rng.uniform(0.5, 1.5)))
+        cfg = dataclasses.replace(base, sim=sim)
     model = model_from_config(cfg)
-    clock = SimClock()
-    world = build_world(task)
-    devices = make_sim_devices(cfg, model, clock.now, objects=world)
-    gripper = SimGripper(devices.world, clock.now)
-    loop = ControlLoop(model, devices.camera, devices.actuator, clock,
-                       LoopSettings(gain=cfg.controller.gain, rate_hz=cfg.controller.rate_hz))
-    sequencer = TaskSequencer(
-        task_steps(task), loop, gripper,
-        resolve=lambda step, bend: waypoint_reference(step.payload, model, bend))
-    period = loop.settings.period_s
-    loop.step()  # a first look, so that the first reference is warm-started from the image
-    sequencer.run()
-    k = 1
-    while sequencer.state is TaskState.RUNNING:
-        clock.sleep_until(k * period)
-        k += 1
-        sequencer.on_cycle(loop.step(), clock.now(), loop.bend)
+    clock = SimClock() if simulated else WallClock()
+    world = build_world(task) if simulated else None
+    devices, model = open_devices(cfg, model, clock.now, objects=world)
+    with devices:
+        loop = ControlLoop(model, devices.camera, devices.actuator, clock,
+                           LoopSettings.from_config(cfg))
+        sequencer = TaskSequencer(
+            task_steps(task), loop, devices.gripper,
+            resolve=lambda step, bend: waypoint_reference(step.payload, model, bend))
+        period = loop.settings.period_s
+        t0 = clock.now()
+        loop.step()  # a first look, so that the first reference is warm-started from the image
+        sequencer.run()
+        k = 1
+        try:
+            while sequencer.state is TaskState.RUNNING:
+                clock.sleep_until(t0 + k * period)
+                k += 1
+                sequencer.on_cycle(loop.step(), clock.now(), loop.bend)
+        except KeyboardInterrupt:
+            sequencer.abort()
+            sequencer.message = "interrupted by the operator (Ctrl-C): the robot holds"
+        duration = clock.now() - t0
     errors = list(sequencer.errors_px)
+    measured = measure(task, world) if world is not None else {}
     if sequencer.state is not TaskState.DONE:
-        return TrialResult(seed, False, sequencer.message, clock.now(), errors,
-                           measure(task, world))
+        return TrialResult(seed, False, sequencer.message, duration, errors, measured)
+    if world is None:
+        return TrialResult(seed, True, None, duration, errors, measured)
     success, reason = judge(task, world)
-    return TrialResult(seed, success, reason, clock.now(), errors, measure(task, world))
+    return TrialResult(seed, success, reason, duration, errors, measured)
 
 
 def measure(task: Task, world: ObjectWorld) -> dict:

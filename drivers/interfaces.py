@@ -1,7 +1,10 @@
 """The interfaces hardware and simulated devices implement. The rest of the program sees only these.
 
 A camera delivers timestamped colour + aligned depth frames with their intrinsics, or nothing in
-time. A tendon actuator takes length setpoints and reports what it accepted.
+time. A tendon actuator takes length setpoints and reports what it accepted and what it measured.
+A gripper opens and closes without blocking. Every device has a lifecycle: `connect()` before
+use, `close()` always (both idempotent; `with device:` does both), and a `health()` for the
+operator's status panel. A device that fails raises DeviceError with a message that names it.
 """
 
 from __future__ import annotations
@@ -12,6 +15,32 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from core.camera_model import Intrinsics
+
+
+class DeviceError(RuntimeError):
+    """A device failed (no answer, a hardware error, a reply that does not parse). The message
+    names the device (a servo id, a camera serial) and what went wrong."""
+
+
+class DeviceLifecycle:
+    """connect/close as a context manager, for the drivers to inherit."""
+
+    def connect(self) -> None:
+        """Open the device; raises DeviceError naming what does not answer."""
+
+    def close(self) -> None:
+        """Release the device, leaving it safe. Idempotent."""
+
+    def health(self) -> dict:
+        """Figures for the status panel (str -> number or str)."""
+        return {}
+
+    def __enter__(self):
+        self.connect()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 @dataclass(frozen=True)
@@ -31,9 +60,13 @@ class Camera(Protocol):
     @property
     def intrinsics(self) -> Intrinsics: ...
 
+    def connect(self) -> None: ...
+
     def read(self, timeout_s: float) -> Frame | None:
         """The newest frame, or None if none arrives within timeout_s."""
         ...
+
+    def health(self) -> dict: ...
 
     def close(self) -> None: ...
 
@@ -44,6 +77,7 @@ class ActuatorReport:
     clipped: bool            # the request was outside the length stops and was clipped
     rejected: bool           # the request was unusable (shape, NaN/inf): previous setpoint kept
     reason: str | None = None
+    measured_m: np.ndarray | None = None   # (N, 3) tendon lengths the device measured, if any
 
 
 @runtime_checkable
@@ -51,17 +85,31 @@ class TendonActuator(Protocol):
     @property
     def sections(self) -> int: ...
 
+    def connect(self) -> None: ...
+
     def command(self, setpoint_m: np.ndarray) -> ActuatorReport:
-        """Request tendon length setpoints (N, 3) in m, section-major, tendons at 90/210/330 deg."""
+        """Request tendon length setpoints (N, 3) in m, section-major, tendons at 90/210/330 deg.
+        Raises DeviceError when the device fails."""
         ...
 
     def accepted(self) -> np.ndarray:
         """The setpoint now in force (N, 3)."""
         ...
 
-    def hold(self) -> ActuatorReport:
-        """Keep the tendons where they are now."""
+    def poll(self) -> ActuatorReport:
+        """Read the device back without commanding, in every cycle that sends no command (so a
+        fault shows while idle and a bus watchdog stays fed). Raises DeviceError."""
         ...
+
+    def measured(self) -> np.ndarray | None:
+        """The tendon lengths (N, 3) last measured by the device (None: it measures nothing)."""
+        ...
+
+    def hold(self) -> ActuatorReport:
+        """Keep the tendons where they are now. Raises DeviceError when the device fails."""
+        ...
+
+    def health(self) -> dict: ...
 
     def close(self) -> None: ...
 
@@ -74,9 +122,15 @@ class GripperReport:
 
 @runtime_checkable
 class Gripper(Protocol):
+    def connect(self) -> None: ...
+
     def command(self, closed: bool) -> GripperReport:
-        """Close (True) or open (False) the gripper at the end effector."""
+        """Close (True) or open (False) the gripper at the end effector; returns at once."""
         ...
 
     @property
     def closed(self) -> bool: ...
+
+    def health(self) -> dict: ...
+
+    def close(self) -> None: ...

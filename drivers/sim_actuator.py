@@ -6,11 +6,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from drivers.interfaces import ActuatorReport
+from drivers.interfaces import ActuatorReport, DeviceLifecycle
 from drivers.sim_world import SimWorld
 
 
-class SimTendonActuator:
+class SimTendonActuator(DeviceLifecycle):
     """Implements drivers.interfaces.TendonActuator. The world is advanced to the clock's time
     before a new setpoint takes effect, so the old one acts until then."""
 
@@ -37,6 +37,12 @@ class SimTendonActuator:
 
     def accepted(self) -> np.ndarray:
         return self._world.setpoint_m.copy()
+
+    def poll(self) -> ActuatorReport:
+        return ActuatorReport(self.accepted(), False, False, None)
+
+    def measured(self) -> None:
+        return None   # like a motor board without encoders: the loop sees only the camera
 
     def hold(self) -> ActuatorReport:
         # Hold where the tendons are now, not where the last setpoint would take them.

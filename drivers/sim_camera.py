@@ -5,12 +5,12 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from core.camera_model import Intrinsics
-from drivers.interfaces import Frame
+from drivers.interfaces import DeviceLifecycle, Frame
 from drivers.sim_render import SceneRenderer
 from drivers.sim_world import SimWorld
 
 
-class SimCamera:
+class SimCamera(DeviceLifecycle):
     """Implements drivers.interfaces.Camera. `now` is the clock of the loop that reads it; the
     world is advanced to that time before each render. stop_after_frames simulates a camera that
     stops delivering (read then returns None)."""
@@ -36,5 +36,3 @@ class SimCamera:
         self._frames += 1
         return Frame(t, color, depth, self._renderer.params.depth_scale_m, self._renderer.intr)
 
-    def close(self) -> None:
-        pass

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from drivers.interfaces import GripperReport
+from drivers.interfaces import DeviceLifecycle, GripperReport
 from drivers.sim_world import SimWorld
 
 
-class SimGripper:
+class SimGripper(DeviceLifecycle):
     """Implements drivers.interfaces.Gripper on a SimWorld with objects."""
 
     def __init__(self, world: SimWorld, now: Callable[[], float]):

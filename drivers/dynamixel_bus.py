@@ -1,0 +1,252 @@
+"""A Dynamixel Protocol 2.0 bus (X-series servos, e.g. behind a U2D2) through ROBOTIS' own
+dynamixel-sdk, which runs on pyserial.
+
+Every transfer that expects a reply is retried once; a second failure, a status packet with an
+error, or the hardware-alert bit raises DeviceError naming the servo. One lock serialises the
+bus, so that the tendon actuator, the gripper on the same bus, and a Stop from another thread
+never interleave packets.
+"""
+
+from __future__ import annotations
+
+import threading
+
+from drivers.interfaces import DeviceError
+
+# X-series control table (Protocol 2.0): address, size in bytes.
+MODEL_NUMBER = (0, 2)
+FIRMWARE_VERSION = (6, 1)
+OPERATING_MODE = (11, 1)         # EEPROM: writable only with torque off
+TORQUE_ENABLE = (64, 1)
+HARDWARE_ERROR_STATUS = (70, 1)
+BUS_WATCHDOG = (98, 1)           # units of 20 ms; 0 off; reads 255 (-1) once it expired
+PROFILE_VELOCITY = (112, 4)      # units of 0.229 rpm; 0: the fastest
+GOAL_POSITION = (116, 4)
+PRESENT_POSITION = (132, 4)
+TICKS_PER_TURN = 4096
+POSITION_MODE = 3
+EXTENDED_POSITION_MODE = 4
+WATCHDOG_UNIT_S = 0.02
+WATCHDOG_EXPIRED = 255
+
+MODEL_NAMES = {1020: "XM430-W350", 1030: "XM430-W210", 1060: "XL430-W250", 1120: "XM540-W270",
+               1130: "XM540-W150", 1200: "XL330-M288", 1190: "XL330-M077", 1000: "XH430-W350"}
+
+HARDWARE_ERROR_BITS = {0: "input voltage", 2: "overheating", 3: "motor encoder",
+                       4: "electrical shock", 5: "overload"}
+STATUS_ERRORS = {1: "result fail", 2: "instruction error", 3: "CRC error", 4: "data range error",
+                 5: "data length error", 6: "data limit error", 7: "access error"}
+ALERT_BIT = 0x80
+
+
+class HardwareAlert(DeviceError):
+    """A servo flags a hardware error (the alert bit of its status packets)."""
+
+    def __init__(self, servo: int, message: str):
+        super().__init__(message)
+        self.servo = servo
+
+
+def import_sdk():
+    """dynamixel_sdk, imported only when a Dynamixel device is configured."""
+    try:
+        import dynamixel_sdk
+    except ImportError as exc:
+        raise DeviceError("the Dynamixel driver needs ROBOTIS' dynamixel-sdk: "
+                          "pip install -e '.[dynamixel]'") from exc
+    return dynamixel_sdk
+
+
+def describe_hardware_error(status: int) -> str:
+    bits = [name for bit, name in HARDWARE_ERROR_BITS.items() if status & (1 << bit)]
+    return ", ".join(bits) if bits else f"status 0x{status:02x}"
+
+
+def to_signed(value: int, size: int) -> int:
+    bits = 8 * size
+    return value - (1 << bits) if value >= 1 << (bits - 1) else value
+
+
+def to_bytes(value: int, size: int) -> list[int]:
+    return list(int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))
+
+
+class DynamixelBus:
+    """One serial port with X-series servos on it. `port` is a device path or a pyserial URL."""
+
+    def __init__(self, port: str, baudrate: int):
+        self.port_name = port
+        self.baudrate = baudrate
+        self.lock = threading.RLock()
+        self.errors = 0            # failed transfers, retried or not, for the status panel
+        self._sdk = import_sdk()
+        self._port = None
+        self._packets = None
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def open(self) -> None:
+        sdk = self._sdk
+        import serial
+
+        class _PortHandler(sdk.PortHandler):
+            # The SDK opens serial.Serial(port_name); serial_for_url also takes pyserial URLs
+            # (socket://, rfc2217://) and behaves the same on a device path.
+            def setupPort(self, cflag_baud):
+                if self.is_open:
+                    self.closePort()
+                self.ser = serial.serial_for_url(self.port_name, baudrate=self.baudrate,
+                                                 bytesize=serial.EIGHTBITS, timeout=0,
+                                                 write_timeout=1.0)
+                self.is_open = True
+                self.ser.reset_input_buffer()
+                self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
+                return True
+
+        with self.lock:
+            if self._port is not None:
+                return
+            port = _PortHandler(self.port_name)
+            try:
+                port.baudrate = self.baudrate
+                if not port.setupPort(self.baudrate):
+                    raise DeviceError(f"{self.port_name}: baud rate {self.baudrate} refused")
+            except (OSError, ValueError) as exc:   # serial.SerialException is an OSError
+                raise DeviceError(f"cannot open the servo bus {self.port_name}: {exc}") from exc
+            self._port = port
+            self._packets = sdk.PacketHandler(2.0)
+
+    def close(self) -> None:
+        with self.lock:
+            if self._port is not None:
+                try:
+                    self._port.closePort()
+                except OSError:
+                    pass
+                self._port = None
+
+    @property
+    def is_open(self) -> bool:
+        return self._port is not None
+
+    # ------------------------------------------------------------------ transfers
+
+    def _require_open(self):
+        if self._port is None:
+            raise DeviceError(f"the servo bus {self.port_name} is not open")
+        return self._port, self._packets
+
+    def _comm_text(self, result: int) -> str:
+        sdk = self._sdk
+        return {sdk.COMM_RX_TIMEOUT: "no reply (timed out)",
+                sdk.COMM_RX_CORRUPT: "the reply does not parse (corrupt or cut short)",
+                sdk.COMM_TX_FAIL: "the packet could not be sent",
+                sdk.COMM_PORT_BUSY: "the port is busy",
+                sdk.COMM_TX_ERROR: "the packet is malformed"}.get(
+            result, self._packets.getTxRxResult(result))
+
+    def _check(self, servo: int, result: int, error: int, what: str,
+               tolerate_alert: bool = False) -> None:
+        sdk = self._sdk
+        if result != sdk.COMM_SUCCESS:
+            raise DeviceError(f"servo {servo}: {what}: {self._comm_text(result)}")
+        if error & ALERT_BIT and not tolerate_alert:
+            raise HardwareAlert(servo, f"servo {servo}: hardware error alert ({what})")
+        if error & 0x7F:
+            raise DeviceError(f"servo {servo}: {what}: "
+                              f"{STATUS_ERRORS.get(error & 0x7F, f'error {error & 0x7F}')}")
+
+    def _retry(self, servo: int, what: str, transfer, tolerate_alert: bool = False):
+        """Run transfer() -> (value, result, error) with one retry on a communication failure."""
+        with self.lock:
+            last = None
+            for _attempt in range(2):
+                value, result, error = transfer()
+                if result == self._sdk.COMM_SUCCESS:
+                    self._check(servo, result, error, what, tolerate_alert)
+                    return value
+                self.errors += 1
+                last = (result, error)
+            self._check(servo, *last, what)
+            return None
+
+    def ping(self, servo: int) -> int:
+        """The servo's model number."""
+        port, ph = self._require_open()
+        return self._retry(servo, "ping", lambda: ph.ping(port, servo))
+
+    def read(self, servo: int, field: tuple[int, int], signed: bool = False,
+             tolerate_alert: bool = False) -> int:
+        port, ph = self._require_open()
+        address, size = field
+        data = self._retry(servo, f"read of address {address}",
+                           lambda: ph.readTxRx(port, servo, address, size), tolerate_alert)
+        if data is None or len(data) != size:
+            raise DeviceError(f"servo {servo}: reply to the read of address {address} does not "
+                              "parse")
+        value = int.from_bytes(bytes(data), "little")
+        return to_signed(value, size) if signed else value
+
+    def write(self, servo: int, field: tuple[int, int], value: int) -> None:
+        port, ph = self._require_open()
+        address, size = field
+
+        def transfer():
+            result, error = ph.writeTxRx(port, servo, address, size, to_bytes(value, size))
+            return None, result, error
+
+        self._retry(servo, f"write of address {address}", transfer)
+
+    def sync_write(self, field: tuple[int, int], values: dict[int, int]) -> None:
+        """One packet for every servo; sync write has no reply, so nothing to retry."""
+        sdk = self._sdk
+        port, ph = self._require_open()
+        address, size = field
+        with self.lock:
+            group = sdk.GroupSyncWrite(port, ph, address, size)
+            for servo, value in values.items():
+                group.addParam(servo, to_bytes(value, size))
+            result = group.txPacket()
+            if result != sdk.COMM_SUCCESS:
+                self.errors += 1
+                raise DeviceError(f"servos {', '.join(map(str, values))}: sync write of address "
+                                  f"{address}: {self._comm_text(result)}")
+
+    def sync_read(self, field: tuple[int, int], servos: list[int], signed: bool = False,
+                  tolerate_alert: bool = False) -> dict[int, int]:
+        """One request, one status packet from each servo in turn. Unlike the SDK's
+        GroupSyncRead, each servo's error byte is checked, so a hardware alert is caught on every
+        read (tolerate_alert: read the data all the same, as a hold must)."""
+        sdk = self._sdk
+        port, ph = self._require_open()
+        address, size = field
+        with self.lock:
+            for attempt in range(2):
+                try:
+                    return self._sync_read_once(sdk, port, ph, address, size, servos, signed,
+                                                tolerate_alert)
+                except HardwareAlert:
+                    raise
+                except DeviceError:
+                    self.errors += 1
+                    if attempt == 1:
+                        raise
+            raise AssertionError("unreachable")
+
+    def _sync_read_once(self, sdk, port, ph, address, size, servos, signed,
+                        tolerate_alert) -> dict[int, int]:
+        result = ph.syncReadTx(port, address, size, list(servos), len(servos), False)
+        if result != sdk.COMM_SUCCESS:
+            raise DeviceError(f"servos {', '.join(map(str, servos))}: sync read of address "
+                              f"{address}: {self._comm_text(result)}")
+        values = {}
+        for servo in servos:
+            data, result, error = ph.readRx(port, servo, size)
+            self._check(servo, result, error, f"sync read of address {address}",
+                        tolerate_alert)
+            if len(data) != size:
+                raise DeviceError(f"servo {servo}: reply to the sync read of address {address} "
+                                  "does not parse")
+            value = int.from_bytes(bytes(data), "little")
+            values[servo] = to_signed(value, size) if signed else value
+        return values

@@ -1,0 +1,304 @@
+"""An emulator of Dynamixel X-series servos (Protocol 2.0) on a pseudo-terminal, so that the real
+dynamixel-sdk and pyserial code paths run against real packets without hardware.
+
+Written from the protocol, not from the SDK: header FF FF FD 00, id, length, instruction,
+parameters, CRC-16 (polynomial 0x8005, no reflection, initial 0), byte stuffing FF FF FD ->
+FF FF FD FD in the body. Instructions: ping, read, write, sync read, sync write, reboot. The
+control table holds what the drivers use (model number, firmware, operating mode, torque,
+hardware error status, bus watchdog, profile velocity, goal and present position); EEPROM
+(addresses below 64) is writable only with torque off (access error otherwise), as on the
+servos. Each servo moves its present position toward its goal at its profile velocity while
+the torque is on. Faults to inject: a hardware error (alert bit in every status, torque off), a
+servo or the whole bus that stops answering, corrupt replies. Every goal position a servo takes
+is logged with its time, for the tests' checks of limits and speed.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import threading
+import time
+import tty
+from dataclasses import dataclass, field
+
+HEADER = bytes([0xFF, 0xFF, 0xFD, 0x00])
+PING, READ, WRITE, REBOOT, STATUS, SYNC_READ, SYNC_WRITE = 0x01, 0x02, 0x03, 0x08, 0x55, 0x82, 0x83
+BROADCAST = 0xFE
+ERR_CRC, ERR_DATA_RANGE, ERR_ACCESS, ERR_INSTRUCTION = 3, 4, 7, 2
+ALERT = 0x80
+ADDR_MODEL, ADDR_FIRMWARE, ADDR_ID, ADDR_MODE = 0, 6, 7, 11
+ADDR_TORQUE, ADDR_HW_ERROR, ADDR_WATCHDOG = 64, 70, 98
+ADDR_PROFILE_VELOCITY, ADDR_GOAL, ADDR_PRESENT = 112, 116, 132
+READ_ONLY = set(range(0, 7)) | {ADDR_HW_ERROR} | set(range(126, 147))
+
+
+def crc16(data: bytes) -> int:
+    """CRC-16/BUYPASS (poly 0x8005), computed bit by bit (the SDK uses a table)."""
+    crc = 0
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x8005) if crc & 0x8000 else crc << 1
+            crc &= 0xFFFF
+    return crc
+
+
+def stuff(body: bytes) -> bytes:
+    out = bytearray()
+    for b in body:
+        out.append(b)
+        if len(out) >= 3 and out[-3:] == b"\xff\xff\xfd":
+            out.append(0xFD)
+    return bytes(out)
+
+
+def unstuff(body: bytes) -> bytes:
+    out = bytearray()
+    i = 0
+    while i < len(body):
+        out.append(body[i])
+        if len(out) >= 3 and out[-3:] == b"\xff\xff\xfd" and i + 1 < len(body) \
+                and body[i + 1] == 0xFD:
+            i += 1
+        i += 1
+    return bytes(out)
+
+
+def packet(servo: int, instruction: int, params: bytes) -> bytes:
+    body = stuff(bytes([instruction]) + params)
+    head = HEADER + bytes([servo]) + (len(body) + 2).to_bytes(2, "little")
+    raw = head + body
+    return raw + crc16(raw).to_bytes(2, "little")
+
+
+@dataclass
+class EmulatedServo:
+    servo_id: int
+    model_number: int = 1020       # XM430-W350
+    firmware: int = 52
+    position: int = 0
+    table: bytearray = field(default_factory=lambda: bytearray(256))
+    goals: list = field(default_factory=list)     # (time_s, goal tick) each time the goal changes
+    silent: bool = False
+    _fpos: float = 0.0
+    _last_rx_s: float = 0.0
+
+    def __post_init__(self):
+        t = self.table
+        t[ADDR_MODEL:ADDR_MODEL + 2] = self.model_number.to_bytes(2, "little")
+        t[ADDR_FIRMWARE] = self.firmware
+        t[ADDR_ID] = self.servo_id
+        t[ADDR_MODE] = 3
+        self._fpos = float(self.position)
+        self.set(ADDR_PRESENT, 4, self.position)
+        self.set(ADDR_GOAL, 4, self.position)
+        self._last_rx_s = time.monotonic()
+
+    def get(self, address: int, size: int, signed: bool = False) -> int:
+        return int.from_bytes(self.table[address:address + size], "little", signed=signed)
+
+    def set(self, address: int, size: int, value: int) -> None:
+        self.table[address:address + size] = int(value & ((1 << 8 * size) - 1)).to_bytes(
+            size, "little")
+
+    @property
+    def error_byte(self) -> int:
+        return ALERT if self.table[ADDR_HW_ERROR] else 0
+
+    def write(self, address: int, data: bytes, now_s: float) -> int:
+        """Apply a write; the status error (0 if none)."""
+        if address + len(data) > len(self.table):
+            return ERR_DATA_RANGE
+        span = set(range(address, address + len(data)))
+        if span & READ_ONLY:
+            return ERR_ACCESS
+        if address < ADDR_TORQUE and self.table[ADDR_TORQUE]:
+            return ERR_ACCESS            # EEPROM is locked while the torque is on
+        if ADDR_TORQUE in span and self.table[ADDR_HW_ERROR] and data[ADDR_TORQUE - address]:
+            return ERR_ACCESS            # no torque until a reboot clears the hardware error
+        if ADDR_GOAL in span and self.get(ADDR_WATCHDOG, 1) == 0xFF:
+            return ERR_DATA_RANGE        # an expired watchdog locks the goal until cleared
+        if ADDR_WATCHDOG in span and data[ADDR_WATCHDOG - address] not in range(0, 128):
+            return ERR_DATA_RANGE
+        before = self.get(ADDR_GOAL, 4, signed=True)
+        self.table[address:address + len(data)] = data
+        goal = self.get(ADDR_GOAL, 4, signed=True)
+        if ADDR_GOAL in span and goal != before or ADDR_GOAL in span and not self.goals:
+            self.goals.append((now_s, goal))
+        return 0
+
+    def advance(self, dt_s: float, now_s: float) -> None:
+        watchdog = self.get(ADDR_WATCHDOG, 1)
+        if 0 < watchdog < 0xFF and now_s - self._last_rx_s > watchdog * 0.02:
+            self.set(ADDR_WATCHDOG, 1, 0xFF)          # expired: the servo stops where it is
+            self.set(ADDR_GOAL, 4, int(round(self._fpos)))
+        if not self.table[ADDR_TORQUE]:
+            return
+        goal = self.get(ADDR_GOAL, 4, signed=True)
+        v = self.get(ADDR_PROFILE_VELOCITY, 4)
+        rpm = 0.229 * v if v else 46.0
+        step = rpm / 60.0 * 4096 * dt_s
+        delta = goal - self._fpos
+        self._fpos = goal if abs(delta) <= step else self._fpos + step * (1 if delta > 0 else -1)
+        self.set(ADDR_PRESENT, 4, int(round(self._fpos)))
+
+    def inject_hardware_error(self, bits: int = 0x20) -> None:
+        """Overload by default: the servo drops its torque and flags every status."""
+        self.table[ADDR_HW_ERROR] = bits
+        self.table[ADDR_TORQUE] = 0
+
+
+class DynamixelEmulator:
+    """Servos on the slave side of a pty; `port` is the device path to give the driver."""
+
+    def __init__(self, ids, positions=None, model_number: int = 1020):
+        positions = positions or {}
+        self.servos = {i: EmulatedServo(i, model_number, position=positions.get(i, 0))
+                       for i in ids}
+        self.bus_silent = False
+        self.corrupt_replies = False
+        self.packets = 0
+        self.crc_errors = 0
+        self._lock = threading.Lock()
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        self.port = os.ttyname(self._slave)
+        self._halt = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="dxl-emulator", daemon=True)
+        self._t0 = time.monotonic()
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        self._halt.set()
+        self._thread.join(2.0)
+        for fd in (self._master, self._slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+    def servo(self, servo_id: int) -> EmulatedServo:
+        return self.servos[servo_id]
+
+    def present(self, servo_id: int) -> int:
+        with self._lock:
+            return self.servos[servo_id].get(ADDR_PRESENT, 4, signed=True)
+
+    def all_goals(self) -> dict[int, list]:
+        with self._lock:
+            return {i: list(s.goals) for i, s in self.servos.items()}
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    # ------------------------------------------------------------------ the bus
+
+    def _run(self) -> None:
+        buf = bytearray()
+        last = time.monotonic()
+        while not self._halt.is_set():
+            ready, _, _ = select.select([self._master], [], [], 0.002)
+            now = time.monotonic()
+            with self._lock:
+                for s in self.servos.values():
+                    s.advance(now - last, now)
+            last = now
+            if not ready:
+                continue
+            try:
+                chunk = os.read(self._master, 4096)
+            except OSError:
+                time.sleep(0.01)   # the driver closed its side: wait for it to reopen
+                continue
+            buf.extend(chunk)
+            while True:
+                pkt = self._take_packet(buf)
+                if pkt is None:
+                    break
+                self._handle(*pkt)
+
+    def _take_packet(self, buf: bytearray):
+        start = buf.find(HEADER)
+        if start < 0:
+            del buf[:-3]
+            return None
+        del buf[:start]
+        if len(buf) < 7:
+            return None
+        length = int.from_bytes(buf[5:7], "little")
+        if len(buf) < 7 + length:
+            return None
+        raw = bytes(buf[:7 + length])
+        del buf[:7 + length]
+        servo = raw[4]
+        ok = crc16(raw[:-2]) == int.from_bytes(raw[-2:], "little")
+        body = unstuff(raw[7:-2])
+        return servo, body[0], body[1:], ok
+
+    def _reply(self, servo: EmulatedServo, error: int, params: bytes = b"") -> None:
+        if self.bus_silent or servo.silent:
+            return
+        data = packet(servo.servo_id, STATUS, bytes([error | servo.error_byte]) + params)
+        if self.corrupt_replies:
+            data = data[:-1] + bytes([data[-1] ^ 0xFF])
+        os.write(self._master, data)
+
+    def _handle(self, servo_id: int, instruction: int, params: bytes, crc_ok: bool) -> None:
+        self.packets += 1
+        now = time.monotonic()
+        with self._lock:
+            if self.bus_silent:
+                return
+            targets = (list(self.servos.values()) if servo_id == BROADCAST
+                       else [self.servos[servo_id]] if servo_id in self.servos else [])
+            for s in targets:
+                if not s.silent:
+                    s._last_rx_s = now
+            if not crc_ok:
+                self.crc_errors += 1
+                for s in targets if servo_id != BROADCAST else []:
+                    self._reply(s, ERR_CRC)
+                return
+            if instruction == SYNC_WRITE:
+                address = int.from_bytes(params[0:2], "little")
+                size = int.from_bytes(params[2:4], "little")
+                rest = params[4:]
+                for k in range(0, len(rest), size + 1):
+                    s = self.servos.get(rest[k])
+                    if s is not None and not s.silent:
+                        s.write(address, rest[k + 1:k + 1 + size], now)
+                return
+            if instruction == SYNC_READ:
+                address = int.from_bytes(params[0:2], "little")
+                size = int.from_bytes(params[2:4], "little")
+                for i in params[4:]:
+                    s = self.servos.get(i)
+                    if s is None or s.silent:
+                        return   # the servos after a silent one wait for it: nothing more comes
+                    self._reply(s, 0, bytes(s.table[address:address + size]))
+                return
+            if servo_id == BROADCAST or not targets:
+                return
+            s = targets[0]
+            if instruction == PING:
+                self._reply(s, 0, s.model_number.to_bytes(2, "little") + bytes([s.firmware]))
+            elif instruction == READ:
+                address = int.from_bytes(params[0:2], "little")
+                size = int.from_bytes(params[2:4], "little")
+                self._reply(s, 0, bytes(s.table[address:address + size]))
+            elif instruction == WRITE:
+                address = int.from_bytes(params[0:2], "little")
+                self._reply(s, s.write(address, params[2:], now))
+            elif instruction == REBOOT:
+                s.table[ADDR_HW_ERROR] = 0
+                s.table[ADDR_TORQUE] = 0
+                self._reply(s, 0)
+            else:
+                self._reply(s, ERR_INSTRUCTION)
