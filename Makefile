@@ -4,12 +4,12 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench bench-paper chromium clean
+.PHONY: run test lint bench bench-paper chromium libusb clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -e '.[test,realsense,dynamixel]'
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -24,7 +24,16 @@ chromium:
 	    echo "the browser tests need Debian's chromium: sudo apt-get install chromium"; exit 1; \
 	  fi; }
 
-test: $(STAMP) lint chromium
+# pyrealsense2 links the system's libusb-1.0 (Debian: libusb-1.0-0).
+libusb:
+	@ldconfig -p | grep -q 'libusb-1.0.so.0' || { \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0; \
+	  else \
+	    echo "pyrealsense2 needs libusb-1.0: sudo apt-get install libusb-1.0-0"; exit 1; \
+	  fi; }
+
+test: $(STAMP) lint chromium libusb
 	$(PY) -m pytest -q
 
 lint: $(STAMP)

@@ -1,0 +1,95 @@
+"""The RealSense driver through pyrealsense2, on recordings the tests make with the SDK's own
+software device and recorder (tests/drivers/realsense_recording.py)."""
+
+import time
+
+import numpy as np
+import pytest
+
+from app.clock import WallClock
+from app.config import loads_config
+from core.perception import make_detector, observe
+from drivers.interfaces import DeviceError
+from drivers.realsense_camera import ClockMapping, RealSenseCamera
+from tests.drivers.realsense_recording import record_simulated_robot
+
+SMALL_CAMERA = """
+[camera]
+width = 640
+height = 360
+fx = 455.0
+fy = 455.0
+cx = 320.0
+cy = 180.0
+"""
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "robot.db3"
+    cfg = loads_config(SMALL_CAMERA)
+    frames = record_simulated_robot(path, cfg, seconds=2.0, fps=15,
+                                    target_lengths_m=[[0.12, 0.10, 0.11], [0.09, 0.12, 0.10]])
+    return path, frames, cfg
+
+
+def test_replay_delivers_the_recorded_frames_fresh_and_paced(recording):
+    path, frames, cfg = recording
+    clock = WallClock()
+    camera = RealSenseCamera(clock.now, replay_path=str(path))
+    got = []
+    with camera:
+        intr = camera.intrinsics
+        assert (intr.width, intr.height, intr.fx, intr.cx) == (640, 360, 455.0, 320.0)
+        assert camera.depth_scale_m == pytest.approx(0.001)
+        t0 = time.monotonic()
+        while (frame := camera.read(0.5)) is not None:
+            got.append((frame, clock.now() - frame.timestamp_s))
+        elapsed = time.monotonic() - t0
+        assert camera.ended == "the recording ended"
+        assert camera.read(0.1) is None
+    assert len(got) >= len(frames) - 2                  # newest-only: at most a frame or two lost
+    assert 1.5 < elapsed < 3.5                          # paced at 15 fps, not as fast as it reads
+    ages = np.array([age for _, age in got])
+    assert np.all(ages < 0.05) and np.all(ages > -0.005)   # recorded long ago, fresh as it plays
+    # Colour is lossless. Depth was recorded aligned to colour (identity extrinsics, same
+    # intrinsics), but rs.align still reprojects it pixel by pixel: a few more holes, and
+    # nearest-depth changes along edges; the rest is as recorded.
+    index = {f[0].tobytes(): k for k, f in enumerate(frames)}
+    for frame, _ in got:
+        k = index[frame.color_bgr.tobytes()]
+        d0, d1 = frames[k][1].astype(int), frame.depth_raw.astype(int)
+        valid = (d0 > 0) & (d1 > 0)
+        assert np.mean(d1 == 0) < 0.10
+        assert np.mean(np.abs(d1 - d0)[valid] <= 2) > 0.95
+
+
+def test_markers_seen_in_the_replay_as_in_the_original(recording):
+    path, frames, cfg = recording
+    detector = make_detector()
+    from app.model import model_from_config
+
+    intr = model_from_config(cfg).intrinsics
+    camera = RealSenseCamera(WallClock().now, replay_path=str(path))
+    with camera:
+        frame = camera.read(1.0)
+    original = observe(frame.color_bgr, frame.depth_raw, 0.001, 2, detector, intr)
+    assert original.visible.all()
+    k = [f[0].tobytes() for f in frames].index(frame.color_bgr.tobytes())
+    direct = observe(frames[k][0], frames[k][1], 0.001, 2, detector, intr)
+    np.testing.assert_allclose(original.features[:, :2], direct.features[:, :2], atol=1e-3)
+    np.testing.assert_allclose(original.features[:, 2], direct.features[:, 2], atol=5e-3)
+
+
+def test_missing_recording_is_a_device_error(tmp_path):
+    camera = RealSenseCamera(WallClock().now, replay_path=str(tmp_path / "none.db3"))
+    with pytest.raises(DeviceError, match="cannot start"):
+        camera.connect()
+    camera.close()
+
+
+def test_clock_mapping_takes_the_smallest_delay():
+    m = ClockMapping()
+    assert m.to_loop(100.0, 5.030) == pytest.approx(5.030)
+    assert m.to_loop(100.1, 5.110) == pytest.approx(5.110)   # faster delivery: new offset
+    assert m.to_loop(100.2, 5.260) == pytest.approx(5.210)   # a late arrival keeps its age
