@@ -1,0 +1,166 @@
+"""`python -m app experiment` on hardware drivers: a replay camera (a recording made by the
+SDK's recorder) and the Dynamixel bus emulated on a pty, on the wall clock."""
+
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from app.cli import main
+from app.config import loads_config
+from tests.drivers.dxl_emulator import DynamixelEmulator
+from tests.drivers.realsense_recording import record_simulated_robot
+
+IDS = [[1, 2, 3], [4, 5, 6]]
+FLAT = [i for row in IDS for i in row]
+ZERO = 2048
+SPOOL_M = 0.01
+TICKS_PER_M = 4096 / (2 * np.pi) / SPOOL_M
+CAMERA = """
+[camera]
+width = 640
+height = 360
+fx = 455.0
+fy = 455.0
+cx = 320.0
+cy = 180.0
+"""
+REFERENCE = """
+[reference]
+arcs = [{length_m = 0.14, curvature_per_m = 4.0, direction_deg = 30.0},
+        {length_m = 0.12, curvature_per_m = 3.0, direction_deg = 200.0}]
+"""
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("hw") / "robot.db3"
+    record_simulated_robot(path, loads_config(CAMERA), seconds=4.0, fps=15,
+                           target_lengths_m=[[0.10, 0.09, 0.095], [0.09, 0.10, 0.095]])
+    return path
+
+
+def scenario(tmp_path, recording, port, duration_s=3.0, extra=""):
+    (tmp_path / "tendons.toml").write_text(
+        f"length_at_zero_m = 0.08\nzero_ticks = [[{ZERO}, {ZERO}, {ZERO}], "
+        f"[{ZERO}, {ZERO}, {ZERO}]]\n")
+    text = CAMERA + REFERENCE + f"""
+[controller]
+rate_hz = 10
+max_tendon_speed_mps = 0.02
+[run]
+duration_s = {duration_s}
+[devices.camera]
+type = "replay"
+path = "{recording}"
+[devices.actuator]
+type = "dynamixel"
+port = "{port}"
+ids = {IDS}
+spool_radius_m = {SPOOL_M}
+calibration = "tendons.toml"
+""" + extra
+    path = tmp_path / "hw.toml"
+    path.write_text(text)
+    return path
+
+
+def goal_lengths(emulator):
+    """Each servo's goals as (time_s, tendon length m): the issue's tick formula inverted."""
+    return {i: [(t, 0.08 - (g - ZERO) / TICKS_PER_M) for t, g in goals]
+            for i, goals in emulator.all_goals().items()}
+
+
+def test_replay_and_emulated_bus_run_to_the_end_inside_the_limits(tmp_path, recording):
+    with DynamixelEmulator(FLAT, positions=dict.fromkeys(FLAT, ZERO)) as emu:
+        path = scenario(tmp_path, recording, emu.port, duration_s=3.0)
+        assert main(["experiment", str(path), "--out", str(tmp_path / "out")]) == 0
+        goals = goal_lengths(emu)
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert metrics["truth"] is None and metrics["cycles"] >= 25
+    assert "fault" not in metrics
+    log = (tmp_path / "out" / "log.csv").read_text().splitlines()
+    assert len(log) == metrics["cycles"] + 1
+    speed = 0.02
+    for servo, series in goals.items():
+        times = np.array([t for t, _ in series])
+        lengths = np.array([g for _, g in series])
+        assert len(series) > 20, servo
+        assert np.all(lengths >= 0.08 - 1e-5) and np.all(lengths <= 0.20 + 1e-5)
+        # Within the speed limit per second of wall time (one period's lookback allowed, and a
+        # tick of rounding).
+        for t in times:
+            window = (times > t - 1.0) & (times <= t)
+            travel = np.sum(np.abs(np.diff(lengths[window])))
+            assert travel <= speed * (1.0 + 0.1) + 2 / TICKS_PER_M, (servo, t, travel)
+
+
+def run_with_fault(tmp_path, recording, inject, after_s=1.5):
+    """Run the experiment on the emulated bus; inject(emulator) after after_s. Returns the exit
+    status, the injection time, the end time and the goals."""
+    result = {}
+    with DynamixelEmulator(FLAT, positions=dict.fromkeys(FLAT, ZERO)) as emu:
+        path = scenario(tmp_path, recording, emu.port, duration_s=3.5)
+
+        def injector():
+            time.sleep(after_s)
+            result["injected"] = time.monotonic()
+            inject(emu)
+
+        thread = threading.Thread(target=injector, daemon=True)
+        thread.start()
+        result["status"] = main(["experiment", str(path), "--out", str(tmp_path / "out")])
+        result["ended"] = time.monotonic()
+        thread.join()
+        result["goals"] = emu.all_goals()
+    return result
+
+
+def test_hardware_error_mid_run_ends_it_within_a_second_with_only_the_hold(tmp_path,
+                                                                           recording, capsys):
+    r = run_with_fault(tmp_path, recording, lambda emu: emu.servo(5).inject_hardware_error())
+    assert r["status"] == 1
+    assert r["ended"] - r["injected"] < 1.0
+    err = capsys.readouterr().err
+    assert "servo 5 (section 2, tendon 2): hardware error: overload" in err
+    changes_after = {i: [g for t, g in goals if t > r["injected"]]
+                     for i, goals in r["goals"].items()}
+    # At most the command in flight, the loop's hold and the hold at close; the holds set every
+    # goal where the servo stands, so nothing moves more than a period's travel (2 mm) plus
+    # the servo's lag behind its goal.
+    for servo, changes in changes_after.items():
+        assert len(changes) <= 3, (servo, changes)
+        assert np.ptp(changes) / TICKS_PER_M < 0.004, (servo, changes)
+    holds = [c[-2:] for c in changes_after.values() if len(c) >= 2]
+    assert all(abs(a - b) <= 10 for a, b in holds), holds
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert "hardware error" in metrics["fault"]
+
+
+def test_bus_that_stops_answering_ends_the_run_within_a_second(tmp_path, recording, capsys):
+    def silence(emu):
+        emu.bus_silent = True
+
+    r = run_with_fault(tmp_path, recording, silence)
+    assert r["status"] == 1
+    assert r["ended"] - r["injected"] < 1.0
+    assert "no reply" in capsys.readouterr().err
+    changes_after = [g for goals in r["goals"].values() for t, g in goals if t > r["injected"]]
+    assert changes_after == []            # a silent bus takes no goal at all
+
+
+def test_missing_servo_at_start_exits_1_naming_it(tmp_path, recording, capsys):
+    with DynamixelEmulator([1, 2, 3, 4, 5], positions=dict.fromkeys(FLAT, ZERO)) as emu:
+        path = scenario(tmp_path, recording, emu.port)
+        assert main(["experiment", str(path), "--out", str(tmp_path / "out")]) == 1
+    assert "servo 6 (section 2, tendon 3) does not answer" in capsys.readouterr().err
+
+
+def test_intrinsics_mismatch_is_refused_at_start(tmp_path, recording, capsys):
+    with DynamixelEmulator(FLAT, positions=dict.fromkeys(FLAT, ZERO)) as emu:
+        path = scenario(tmp_path, recording, emu.port)
+        path.write_text(path.read_text().replace("fx = 455.0", "fx = 470.0"))
+        assert main(["experiment", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert "camera.fx" in capsys.readouterr().err
