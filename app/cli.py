@@ -59,6 +59,12 @@ def _task(args) -> int:
     return 0 if summary["successes"] == summary["trials"] else 1
 
 
+def _devices(args) -> int:
+    from app.devices_cli import run
+
+    return run(args)
+
+
 def _paper(args) -> int:
     from app.paper_protocol import main as paper_main
 
@@ -139,6 +145,14 @@ def build_parser() -> argparse.ArgumentParser:
     task.add_argument("--first-seed", type=int, default=0)
     task.add_argument("--out", required=True, help="output folder")
     task.set_defaults(func=_task)
+    dev = sub.add_parser("devices", help="list cameras and serial ports; check the configured "
+                                         "devices (exit 1 when one does not answer)")
+    dev.add_argument("--config", default=argparse.SUPPRESS,
+                     help="robot, camera and devices (TOML)")
+    dev.add_argument("--json", action="store_true", help="print one JSON object")
+    dev.add_argument("--release", action="store_true",
+                     help="turn the torque of every configured servo off (tendons go slack)")
+    dev.set_defaults(func=_devices)
     paper = sub.add_parser("paper",
                            help="run the paper's protocol and print its tables beside ours")
     paper.add_argument("--out", default="runs/paper", help="output folder")

@@ -331,6 +331,8 @@ def _validate_devices(cfg: Config) -> None:
              f"must be one of {', '.join(ACTUATOR_TYPES)}")
     _require(grip.type in GRIPPER_TYPES, "devices.gripper.type",
              f"must be one of {', '.join(GRIPPER_TYPES)}")
+    _require(cam.type != "replay" or cam.path != "", "devices.camera.path",
+             'a replay camera needs the path of a recording (.db3)')
     # The simulated camera sees only the simulated robot, and the simulated robot is seen only
     # by it: a mix would servo one robot on images of another.
     _require((cam.type == "sim") == (act.type == "sim"), "devices.actuator.type",
@@ -341,8 +343,6 @@ def _validate_devices(cfg: Config) -> None:
     _require(grip.type != "dynamixel" or act.type == "dynamixel", "devices.gripper.type",
              '"dynamixel" sits on the tendon bus: devices.actuator.type must be "dynamixel"')
     _require(0 < cam.fps <= 90, "devices.camera.fps", "must be in (0, 90]")
-    _require(cam.type != "replay" or cam.path != "", "devices.camera.path",
-             'a replay camera needs the path of a recording (.db3)')
     _require(0 < cam.max_frame_age_s <= 2.0, "devices.camera.max_frame_age_s",
              "must be in (0, 2] s")
     if cam.read_timeout_s is not None:

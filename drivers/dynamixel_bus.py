@@ -187,7 +187,8 @@ class DynamixelBus:
         value = int.from_bytes(bytes(data), "little")
         return to_signed(value, size) if signed else value
 
-    def write(self, servo: int, field: tuple[int, int], value: int) -> None:
+    def write(self, servo: int, field: tuple[int, int], value: int,
+              tolerate_alert: bool = False) -> None:
         port, ph = self._require_open()
         address, size = field
 
@@ -195,7 +196,7 @@ class DynamixelBus:
             result, error = ph.writeTxRx(port, servo, address, size, to_bytes(value, size))
             return None, result, error
 
-        self._retry(servo, f"write of address {address}", transfer)
+        self._retry(servo, f"write of address {address}", transfer, tolerate_alert)
 
     def sync_write(self, field: tuple[int, int], values: dict[int, int]) -> None:
         """One packet for every servo; sync write has no reply, so nothing to retry."""

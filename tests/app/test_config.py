@@ -44,3 +44,42 @@ def test_bad_input_names_the_key(text, key):
 def test_missing_file(tmp_path):
     with pytest.raises(ConfigError, match="no such file"):
         load_config(tmp_path / "nope.toml")
+
+
+@pytest.mark.parametrize("text, key", [
+    ('[devices]\ncamera = "sim"\n', "devices.camera"),
+    ('[devices.camera]\ntype = "kinect"\n', "devices.camera.type"),
+    ('[devices.camera]\ntype = "replay"\n', "devices.camera.path"),
+    ('[devices.camera]\ntype = "realsense"\n', "devices.actuator.type"),
+    ('[devices.actuator]\ntype = "dynamixel"\n', "devices.actuator.type"),
+    ('[devices.camera]\ntype = "realsense"\n[devices.actuator]\ntype = "dynamixel"\n'
+     'ids = [[1, 2, 3]]\n', "devices.actuator.ids"),
+    ('[devices.camera]\ntype = "realsense"\n[devices.actuator]\ntype = "dynamixel"\n'
+     'ids = [[1, 2, 3], [4, 5, 1]]\n', "devices.actuator.ids"),
+    ('[devices.camera]\ntype = "realsense"\n[devices.actuator]\ntype = "dynamixel"\n'
+     'watchdog_s = 0.1\n', "devices.actuator.watchdog_s"),
+    ('[devices.actuator]\nbaudrate = 12345\n', "devices.actuator.baudrate"),
+    ('[devices.gripper]\ntype = "dynamixel"\n', "devices.gripper.type"),
+    ('[devices.camera]\nmax_frame_age_s = 0\n', "devices.camera.max_frame_age_s"),
+    ('[devices.camera]\nflavour = 1\n', "devices.camera.flavour"),
+])
+def test_bad_device_keys_are_named(text, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        loads_config(text)
+
+
+def test_device_paths_are_relative_to_the_file(tmp_path):
+    (tmp_path / "sub").mkdir()
+    path = tmp_path / "sub" / "robot.toml"
+    path.write_text('[devices.camera]\ntype = "replay"\npath = "rec.db3"\n'
+                    '[devices.actuator]\ntype = "dynamixel"\ncalibration = "../t.toml"\n')
+    cfg = load_config(path)
+    assert cfg.devices.camera.path == str(tmp_path / "sub" / "rec.db3")
+    assert cfg.devices.actuator.calibration == str(tmp_path / "t.toml")
+
+
+def test_non_utf8_file_is_a_message(tmp_path):
+    path = tmp_path / "bin.toml"
+    path.write_bytes(b"[robot]\nsections = \xff\xfe\n")
+    with pytest.raises(ConfigError, match="not UTF-8"):
+        load_config(path)
