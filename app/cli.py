@@ -16,7 +16,7 @@ from drivers.interfaces import DeviceError
 def _experiment(args) -> int:
     from app.experiment import run_experiment, write_outputs
 
-    cfg = load_config(args.scenario, need_reference=True)
+    cfg = _load(args, args.scenario, need_reference=True)
     result = run_experiment(cfg)
     out = Path(args.out)
     write_outputs(cfg, result, out, Path(args.scenario).stem)
@@ -59,6 +59,23 @@ def _task(args) -> int:
     return 0 if summary["successes"] == summary["trials"] else 1
 
 
+def _calibrate(args) -> int:
+    from app.calibrate import calibrate_camera_command, calibrate_tendons_command
+
+    cfg = _load(args, args.config)
+    if args.what == "camera":
+        return calibrate_camera_command(cfg, Path(args.out), args.settle_s)
+    return calibrate_tendons_command(cfg, Path(args.out), args.length_m)
+
+
+def _load(args, path, need_reference: bool = False):
+    """The configuration at path, with --calibration applied."""
+    from app.calibrate import with_calibration
+
+    return with_calibration(load_config(path, need_reference=need_reference),
+                            getattr(args, "calibration", None))
+
+
 def _devices(args) -> int:
     from app.devices_cli import run
 
@@ -81,9 +98,9 @@ def _serve(args) -> int:
         from app.task_file import load_task
 
         task = load_task(args.task)
-        cfg = task.config if args.config is None else load_config(args.config)
+        cfg = task.config if args.config is None else _load(args, args.config)
     else:
-        cfg = load_config(args.config)
+        cfg = _load(args, args.config)
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"warning: serving on {args.host}: anyone who can reach this machine can move the "
               "robot (there is no authentication)", file=sys.stderr)
@@ -112,11 +129,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--port", type=int, default=8080, help="port (an error if taken)")
     parser.add_argument("--task", help="load a task: its world, robot and waypoints "
                                        "(static/tasks/)")
+    parser.add_argument("--calibration", help="a camera calibration file to apply "
+                                              "(what `calibrate camera` writes)")
     parser.set_defaults(func=_serve)
     sub = parser.add_subparsers(dest="command")
     exp = sub.add_parser("experiment", help="run one servo experiment in simulation")
     exp.add_argument("scenario", help="scenario TOML file")
     exp.add_argument("--out", required=True, help="output folder")
+    exp.add_argument("--calibration", default=argparse.SUPPRESS,
+                     help="a camera calibration file to apply")
     exp.set_defaults(func=_experiment)
     am = sub.add_parser("amorph", help="solve a reference shape for an end-effector goal")
     am.add_argument("--scenario", help="robot and camera (scenario TOML; defaults if omitted)")
@@ -153,6 +174,17 @@ def build_parser() -> argparse.ArgumentParser:
     dev.add_argument("--release", action="store_true",
                      help="turn the torque of every configured servo off (tendons go slack)")
     dev.set_defaults(func=_devices)
+    cal = sub.add_parser("calibrate", help="calibrate the camera pose or the tendon zeros")
+    cal.add_argument("what", choices=["camera", "tendons"])
+    cal.add_argument("--config", default=argparse.SUPPRESS,
+                     help="robot, camera and devices (TOML)")
+    cal.add_argument("--out", required=True, help="the file to write (TOML)")
+    cal.add_argument("--settle-s", type=float, default=1.5,
+                     help="camera: wait this long at each pose before looking (default 1.5)")
+    cal.add_argument("--length-m", type=float,
+                     help="tendons: the length every tendon has now, the robot straight "
+                          "(default: robot.length_min_m)")
+    cal.set_defaults(func=_calibrate)
     paper = sub.add_parser("paper",
                            help="run the paper's protocol and print its tables beside ours")
     paper.add_argument("--out", default="runs/paper", help="output folder")

@@ -50,6 +50,15 @@ class CameraConfig:
     cy: float = 360.0
     base_position_m: list[float] = field(default_factory=lambda: [0.0, -0.25, 0.7])
     base_wxyz: list[float] = field(default_factory=lambda: [0.7071068, -0.7071068, 0.0, 0.0])
+    # Set from the calibration file, never from TOML: (base_position_m, base_wxyz) that the
+    # controller uses in place of the configured ones. The simulated camera stays where the
+    # configured pose and [sim] camera_*_error put it.
+    calibrated_pose: tuple | None = field(default=None, metadata={"internal": True})
+
+    def pose(self) -> tuple[list[float], list[float]]:
+        """(base_position_m, base_wxyz) the controller uses: calibrated when a calibration was
+        applied."""
+        return self.calibrated_pose or (self.base_position_m, self.base_wxyz)
 
 
 @dataclass
@@ -240,14 +249,15 @@ def _coerce(value, tp, key: str):
 def build(cls, data: dict, prefix: str = ""):
     """Construct dataclass `cls` from a dict, refusing unknown keys and wrong types."""
     hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
+    fields = [f for f in dataclasses.fields(cls) if not f.metadata.get("internal")]
+    names = {f.name for f in fields}
     for key in data:
         if key not in names:
             where = f"{prefix}.{key}" if prefix else key
             known = ", ".join(sorted(names))
             raise ConfigError(f"{where}: unknown key (known here: {known})")
     kwargs = {}
-    for f in dataclasses.fields(cls):
+    for f in fields:
         where = f"{prefix}.{f.name}" if prefix else f.name
         if f.name in data:
             kwargs[f.name] = _coerce(data[f.name], hints[f.name], where)
@@ -491,10 +501,18 @@ def apply_camera_calibration(cfg: Config, path: str | Path) -> Config:
         if key not in ("base_position_m", "base_wxyz"):
             raise ConfigError(f"{path}: camera.{key}: unknown key (known here: "
                               "base_position_m, base_wxyz)")
-    for key in ("base_position_m", "base_wxyz"):
+    pose = []
+    for key, size in (("base_position_m", 3), ("base_wxyz", 4)):
         if key not in cam:
             raise ConfigError(f"{path}: camera.{key}: required")
-        setattr(cfg.camera, key, _coerce(cam[key], list[float], f"{path}: camera.{key}"))
+        value = _coerce(cam[key], list[float], f"{path}: camera.{key}")
+        _require(len(value) == size, f"{path}: camera.{key}", f"must have {size} numbers")
+        pose.append(value)
+    _require(pose[0][2] > 0, f"{path}: camera.base_position_m",
+             "the robot base must be in front of the camera (z > 0)")
+    _require(np.linalg.norm(pose[1]) > 1e-6, f"{path}: camera.base_wxyz",
+             "must be a non-zero quaternion")
+    cfg.camera.calibrated_pose = (pose[0], pose[1])
     cfg.camera.calibration = str(path)
     return cfg
 

@@ -62,7 +62,8 @@ class RobotModel:
 
 def model_from_config(cfg: Config) -> RobotModel:
     r, c = cfg.robot, cfg.camera
-    cam_T_base = make_transform(wxyz_to_matrix(c.base_wxyz), c.base_position_m)
+    position, wxyz = c.pose()
+    cam_T_base = make_transform(wxyz_to_matrix(wxyz), position)
     return RobotModel(
         sections=r.sections,
         tendon_radius_m=r.tendon_radius_m,

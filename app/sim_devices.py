@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from app.config import Config
 from app.model import RobotModel
+from core.rotations import make_transform, wxyz_to_matrix
 from drivers.sim_actuator import SimTendonActuator
 from drivers.sim_camera import SimCamera
 from drivers.sim_render import RenderParams, SceneRenderer
@@ -24,16 +25,15 @@ class SimDevices:
     renderer: SceneRenderer
 
 
-def true_cam_T_base(cfg: Config, model: RobotModel) -> np.ndarray:
-    """Where the simulated camera really is: the configured pose moved by
+def true_cam_T_base(cfg: Config) -> np.ndarray:
+    """Where the simulated camera really is: the configured pose (not a calibrated one) moved by
     [sim] camera_position_error_m (camera frame) and camera_rotation_error_deg (x-y-z angles
     applied on the left of the configured rotation)."""
-    s = cfg.sim
+    s, c = cfg.sim, cfg.camera
     err = Rotation.from_euler("xyz", s.camera_rotation_error_deg, degrees=True).as_matrix()
-    out = model.cam_T_base.copy()
-    out[:3, :3] = err @ out[:3, :3]
-    out[:3, 3] = out[:3, 3] + np.asarray(s.camera_position_error_m, float)
-    return out
+    return make_transform(err @ wxyz_to_matrix(c.base_wxyz),
+                          np.asarray(c.base_position_m, float)
+                          + np.asarray(s.camera_position_error_m, float))
 
 
 def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
@@ -47,7 +47,7 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
         max_tendon_speed_mps=cfg.controller.max_tendon_speed_mps,
         length_min_m=r.length_min_m, length_max_m=r.length_max_m, gravity_sag=s.gravity_sag,
     ), start_lengths_m, objects)
-    renderer = SceneRenderer(model.intrinsics, true_cam_T_base(cfg, model), r.sections,
+    renderer = SceneRenderer(model.intrinsics, true_cam_T_base(cfg), r.sections,
                              RenderParams(
         body_radius_m=r.body_radius_m, marker_size_m=r.marker_size_m,
         marker_offset_m=tuple(r.marker_offset_m), image_noise_std=s.image_noise_std,
