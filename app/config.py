@@ -133,6 +133,7 @@ class CameraDeviceConfig:
     serial: str = ""                # realsense: which device ("" = the only one)
     fps: int = 30                   # realsense: colour and depth rate (width, height: [camera])
     path: str = ""                  # replay: a RealSense recording (.db3), relative to the file
+    repeat: bool = False            # replay: play it again and again
     # A frame older than this (capture to use) is not used: a D435 at 30 Hz delivers frames
     # 40-80 ms old.
     max_frame_age_s: float = 0.15

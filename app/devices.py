@@ -99,7 +99,8 @@ def build_camera(cfg: Config, now) -> Camera:
 
     return RealSenseCamera(now, width=cfg.camera.width, height=cfg.camera.height, fps=cam.fps,
                            serial=cam.serial,
-                           replay_path=cam.path if cam.type == "replay" else None)
+                           replay_path=cam.path if cam.type == "replay" else None,
+                           repeat=cam.repeat)
 
 
 def build_bus(cfg: Config):

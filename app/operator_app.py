@@ -482,11 +482,11 @@ class OperatorApp:
 
     def _status_text(self, status, rec) -> str:
         n = self.model.sections
-        age = (self.clock.now() - rec.frame_time_s) * 1e3 if rec.frame_time_s is not None else None
+        age = None if rec.frame_age_s is None else rec.frame_age_s * 1e3
         lines = [f"**mode:** {rec.mode.value}",
                  f"control rate: {status.achieved_rate_hz:.1f} Hz "
                  f"(nominal {self.cfg.controller.rate_hz:g} Hz)",
-                 f"frame age: {'none' if age is None else f'{age:.0f} ms'}",
+                 f"frame age at the read: {'none' if age is None else f'{age:.0f} ms'}",
                  f"control thread: {self.thread.scheduling}",
                  f"markers seen: {int(np.sum(rec.visible))} / {n}"]
         if not self.devices.simulated:

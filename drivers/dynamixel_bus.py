@@ -37,6 +37,7 @@ HARDWARE_ERROR_BITS = {0: "input voltage", 2: "overheating", 3: "motor encoder",
 STATUS_ERRORS = {1: "result fail", 2: "instruction error", 3: "CRC error", 4: "data range error",
                  5: "data length error", 6: "data limit error", 7: "access error"}
 ALERT_BIT = 0x80
+READ_POLL_S = 0.001
 
 
 class HardwareAlert(DeviceError):
@@ -91,13 +92,17 @@ class DynamixelBus:
 
         class _PortHandler(sdk.PortHandler):
             # The SDK opens serial.Serial(port_name); serial_for_url also takes pyserial URLs
-            # (socket://, rfc2217://) and behaves the same on a device path.
+            # (socket://, rfc2217://) and behaves the same on a device path. The SDK's port has
+            # timeout=0 and its reader polls it in a loop: a busy spin that, in the real-time
+            # control thread, starves every other thread on that core. A 1 ms read timeout
+            # makes each poll wait in select() (GIL released) and return as soon as the bytes
+            # asked for have arrived.
             def setupPort(self, cflag_baud):
                 if self.is_open:
                     self.closePort()
                 self.ser = serial.serial_for_url(self.port_name, baudrate=self.baudrate,
-                                                 bytesize=serial.EIGHTBITS, timeout=0,
-                                                 write_timeout=1.0)
+                                                 bytesize=serial.EIGHTBITS,
+                                                 timeout=READ_POLL_S, write_timeout=1.0)
                 self.is_open = True
                 self.ser.reset_input_buffer()
                 self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0

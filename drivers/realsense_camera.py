@@ -34,12 +34,17 @@ def import_sdk():
 
 class ClockMapping:
     """Device timestamps (s) -> the loop's clock (s). offset = arrival - capture, minimised over
-    the frames seen: network-free delivery makes the smallest one the closest to the truth."""
+    the frames seen: network-free delivery makes the smallest one the closest to the truth. A
+    device clock that jumps back (a replay starting over, a camera reset) starts a new mapping."""
 
     def __init__(self):
         self.offset_s: float | None = None
+        self._last_device_s: float | None = None
 
     def to_loop(self, device_s: float, arrival_loop_s: float) -> float:
+        if self._last_device_s is not None and device_s < self._last_device_s:
+            self.offset_s = None
+        self._last_device_s = device_s
         offset = arrival_loop_s - device_s
         if self.offset_s is None or offset < self.offset_s:
             self.offset_s = offset
@@ -50,11 +55,13 @@ class RealSenseCamera(DeviceLifecycle):
     """Implements drivers.interfaces.Camera. `now` is the loop's clock."""
 
     def __init__(self, now: Callable[[], float], *, width: int = 1280, height: int = 720,
-                 fps: int = 30, serial: str = "", replay_path: str | None = None):
+                 fps: int = 30, serial: str = "", replay_path: str | None = None,
+                 repeat: bool = False):
         self._now = now
         self.width, self.height, self.fps = width, height, fps
         self.serial = serial
         self.replay_path = replay_path
+        self.repeat = repeat
         self._rs = None
         self._pipeline = None
         self._intrinsics: Intrinsics | None = None
@@ -90,7 +97,7 @@ class RealSenseCamera(DeviceLifecycle):
         pipeline = rs.pipeline()
         config = rs.config()
         if self.replay_path:
-            config.enable_device_from_file(self.replay_path, repeat_playback=False)
+            config.enable_device_from_file(self.replay_path, repeat_playback=self.repeat)
         else:
             if self.serial:
                 config.enable_device(self.serial)
@@ -143,7 +150,7 @@ class RealSenseCamera(DeviceLifecycle):
                 self._end(f"the camera stopped ({exc})")
                 return
             if not ok:
-                if self.replay_path and self._playback_done():
+                if self.replay_path and not self.repeat and self._playback_done():
                     self._end("the recording ended")
                     return
                 continue
@@ -214,7 +221,7 @@ class RealSenseCamera(DeviceLifecycle):
             span = arrivals[-1] - arrivals[0]
             out["camera fps"] = (len(arrivals) - 1) / span if span > 0 else 0.0
         if latest is not None:
-            out["frame age (ms)"] = (self._now() - latest.timestamp_s) * 1e3
+            out["newest frame (ms old)"] = (self._now() - latest.timestamp_s) * 1e3
         if self._ended:
             out["camera state"] = self._ended
         return out

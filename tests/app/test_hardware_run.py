@@ -9,24 +9,14 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.config import loads_config
+from tests.app.hardware_setup import (
+    FLAT,
+    TICKS_PER_M,
+    ZERO,
+    hardware_config,
+)
 from tests.drivers.dxl_emulator import DynamixelEmulator
-from tests.drivers.realsense_recording import record_simulated_robot
 
-IDS = [[1, 2, 3], [4, 5, 6]]
-FLAT = [i for row in IDS for i in row]
-ZERO = 2048
-SPOOL_M = 0.01
-TICKS_PER_M = 4096 / (2 * np.pi) / SPOOL_M
-CAMERA = """
-[camera]
-width = 640
-height = 360
-fx = 455.0
-fy = 455.0
-cx = 320.0
-cy = 180.0
-"""
 REFERENCE = """
 [reference]
 arcs = [{length_m = 0.14, curvature_per_m = 4.0, direction_deg = 30.0},
@@ -35,36 +25,13 @@ arcs = [{length_m = 0.14, curvature_per_m = 4.0, direction_deg = 30.0},
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory):
-    path = tmp_path_factory.mktemp("hw") / "robot.db3"
-    record_simulated_robot(path, loads_config(CAMERA), seconds=4.0, fps=15,
-                           target_lengths_m=[[0.10, 0.09, 0.095], [0.09, 0.10, 0.095]])
-    return path
+def recording(hardware_recording):
+    return hardware_recording
 
 
-def scenario(tmp_path, recording, port, duration_s=3.0, extra=""):
-    (tmp_path / "tendons.toml").write_text(
-        f"length_at_zero_m = 0.08\nzero_ticks = [[{ZERO}, {ZERO}, {ZERO}], "
-        f"[{ZERO}, {ZERO}, {ZERO}]]\n")
-    text = CAMERA + REFERENCE + f"""
-[controller]
-rate_hz = 10
-max_tendon_speed_mps = 0.02
-[run]
-duration_s = {duration_s}
-[devices.camera]
-type = "replay"
-path = "{recording}"
-[devices.actuator]
-type = "dynamixel"
-port = "{port}"
-ids = {IDS}
-spool_radius_m = {SPOOL_M}
-calibration = "tendons.toml"
-""" + extra
-    path = tmp_path / "hw.toml"
-    path.write_text(text)
-    return path
+def scenario(tmp_path, recording, port, duration_s=3.0):
+    return hardware_config(tmp_path, recording, port,
+                           REFERENCE + f"[run]\nduration_s = {duration_s}\n")
 
 
 def goal_lengths(emulator):

@@ -93,3 +93,24 @@ def test_clock_mapping_takes_the_smallest_delay():
     assert m.to_loop(100.0, 5.030) == pytest.approx(5.030)
     assert m.to_loop(100.1, 5.110) == pytest.approx(5.110)   # faster delivery: new offset
     assert m.to_loop(100.2, 5.260) == pytest.approx(5.210)   # a late arrival keeps its age
+
+
+def test_clock_mapping_starts_over_when_the_device_clock_jumps_back():
+    m = ClockMapping()
+    m.to_loop(100.0, 5.0)
+    assert m.to_loop(0.0, 6.0) == pytest.approx(6.0)        # a replay started over
+
+
+def test_repeated_replay_keeps_delivering_fresh_frames(recording):
+    path, frames, cfg = recording
+    clock = WallClock()
+    camera = RealSenseCamera(clock.now, replay_path=str(path), repeat=True)
+    ages = []
+    with camera:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 3.0:                  # longer than the 2 s recording
+            frame = camera.read(0.5)
+            assert frame is not None
+            ages.append(clock.now() - frame.timestamp_s)
+        assert camera.ended is None
+    assert len(ages) > 35 and max(ages) < 0.1

@@ -1,0 +1,56 @@
+"""The operator app in a real browser on hardware drivers: a replay camera (looping) and the
+Dynamixel servos emulated on a pty. No simulation panel; the device health is shown; Start and
+Stop reach the servos."""
+
+import time
+
+from app.config import load_config
+from app.control_loop import Mode
+from app.operator_app import OperatorApp
+from tests.app.browser import browser_page
+from tests.app.hardware_setup import (
+    FLAT,
+    ZERO,
+    hardware_config,
+)
+from tests.app.test_browser import ARTIFACTS, H, W, click_pixel, wait_until_streaming
+from tests.app.waiting import wait_for
+from tests.drivers.dxl_emulator import DynamixelEmulator
+
+
+def goal_count(emu) -> int:
+    return sum(len(g) for g in emu.all_goals().values())
+
+
+def test_app_on_replay_and_emulated_servos(tmp_path, hardware_recording):
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    with DynamixelEmulator(FLAT, positions=dict.fromkeys(FLAT, ZERO)) as emu:
+        cfg = load_config(hardware_config(tmp_path, hardware_recording, emu.port, repeat=True))
+        app = OperatorApp(cfg, port=0)
+        try:
+            assert not app.devices.simulated
+            with browser_page(app.url, W, H) as page:
+                wait_until_streaming(page, app)
+                page.get_by_text("bus errors").first.wait_for(timeout=10_000)
+                page.get_by_text("camera fps").first.wait_for(timeout=10_000)
+                assert page.get_by_text("Simulation", exact=True).count() == 0
+                assert page.get_by_text("Reset to retracted").count() == 0
+
+                click_pixel(page, app, 340, 190)
+                idle_goals = goal_count(emu)
+                page.get_by_role("button", name="Start").click()
+                assert wait_for(lambda: app.thread.latest().record.mode is Mode.RUNNING, 10)
+                assert wait_for(lambda: goal_count(emu) >= idle_goals + 5 * len(FLAT), 10)
+                page.get_by_text("tracking error").first.wait_for(timeout=10_000)
+                page.screenshot(path=str(ARTIFACTS / "hw_01_running.png"))
+
+                page.get_by_role("button", name="Stop").click()
+                assert wait_for(lambda: app.thread.latest().record.mode is Mode.HOLDING, 10)
+                time.sleep(0.3)            # the hold itself sets each goal once more
+                held = emu.all_goals()
+                time.sleep(1.0)
+                assert emu.all_goals() == held          # nothing moves after the hold
+                page.get_by_text("holding").first.wait_for(timeout=10_000)
+                page.screenshot(path=str(ARTIFACTS / "hw_02_holding.png"))
+        finally:
+            app.close()
