@@ -27,10 +27,10 @@ def run(args) -> int:
         tangent=args.tangent, tangent_weight=args.tangent_weight, obstacles=args.obstacles,
         clearance_m=args.clearance_m, max_bend_deg=args.max_bend_deg)
     goal, opts = goal_and_options(ref, model)
-    sol = solve(goal, model.geometry(), opts)
+    sol = solve(goal, model, opts)
     invalid = False
     try:
-        resolve_goal(goal, model.geometry())
+        resolve_goal(goal, model)
     except InvalidGoal:
         invalid = True
     if args.json:

@@ -14,7 +14,8 @@ from drivers.interfaces import DeviceError
 
 
 def _experiment(args) -> int:
-    from app.experiment import run_experiment, write_outputs
+    from app.experiment import run_experiment
+    from app.run_results import write_outputs
 
     cfg = _load(args, args.scenario, need_reference=True)
     result = run_experiment(cfg)

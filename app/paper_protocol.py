@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from app.config import ReferenceConfig, load_config, validate
-from app.experiment import run_experiment, write_outputs
+from app.experiment import run_experiment
 from app.model import model_from_config
+from app.run_results import write_outputs
 from core.references import ReferenceSpace, sample_reference
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "static" / "scenarios"
@@ -36,7 +37,7 @@ PAPER_TABLE2 = {
 
 
 def reference_space(cfg) -> ReferenceSpace:
-    return ReferenceSpace(model_from_config(cfg).geometry())
+    return ReferenceSpace(model_from_config(cfg))
 
 
 def protocol_configs(sections: int, trials: int, seed0: int = 0):

@@ -20,7 +20,7 @@ import numpy as np
 
 from app.config import Config, to_dict
 from app.control_loop import CycleRecord
-from app.experiment import summarize, write_outputs
+from app.run_results import summarize, write_outputs
 
 
 class RunRecorder:

@@ -28,7 +28,7 @@ def goal_and_options(ref: ReferenceConfig, model: RobotModel, warm_start_bend=No
 
 def solve_reference(cfg: Config, model: RobotModel) -> Solution:
     goal, opts = goal_and_options(cfg.reference, model)
-    return solve(goal, model.geometry(), opts)
+    return solve(goal, model, opts)
 
 
 def reference_lengths(cfg: Config, model: RobotModel) -> np.ndarray:

@@ -18,8 +18,8 @@ from app.task_sequencer import Step, TaskSequencer, TaskState
 
 
 class TaskPanel:
-    def __init__(self, app, gui, task=None):
-        self.app = app
+    def __init__(self, runtime, gui, task=None):
+        self.runtime = runtime   # app.runtime.OperatorRuntime
         self._lock = threading.Lock()
         self.steps: list[Step] = task_steps(task) if task is not None else []
         self.sequencer: TaskSequencer | None = None
@@ -53,11 +53,11 @@ class TaskPanel:
     # -------------------------------------------------------------- building the sequence
 
     def add_waypoint(self) -> bool:
-        preview = self.app.preview
+        preview = self.runtime.preview
         if preview is None:
             self.progress_md.content = "Set a goal first: the waypoint is the previewed shape."
             return False
-        c = self.app.cfg.controller
+        c = self.runtime.cfg.controller
         step = Step(f"waypoint {len(self.steps) + 1}", preview.solution.features.copy(),
                     c.settle_threshold_px, c.settle_threshold_mm, 30.0, self.action.value,
                     float(self.wait_s.value),
@@ -128,8 +128,8 @@ class TaskPanel:
                 return
             if self.sequencer is None or self.sequencer.state in (TaskState.DONE,
                                                                   TaskState.FAILED):
-                self.sequencer = TaskSequencer(self.steps, self.app.thread, self.app.gripper,
-                                               resolve=self._resolve)
+                self.sequencer = TaskSequencer(self.steps, self.runtime.thread,
+                                               self.runtime.gripper, resolve=self._resolve)
             seq = self.sequencer
         seq.step_once() if step_only else seq.run()
         self.refresh()
@@ -137,7 +137,7 @@ class TaskPanel:
     def _resolve(self, step: Step, bend):
         if isinstance(step.payload, dict) or step.payload is None:
             return step.reference
-        return waypoint_reference(step.payload, self.app.model, bend)
+        return waypoint_reference(step.payload, self.runtime.model, bend)
 
     def _with_sequencer(self, fn) -> None:
         with self._lock:
@@ -154,7 +154,7 @@ class TaskPanel:
         """On the control thread, after every cycle."""
         seq = self.sequencer
         if seq is not None:
-            seq.on_cycle(record, self.app.clock.now(), self.app.loop.bend)
+            seq.on_cycle(record, self.runtime.clock.now(), self.runtime.loop.bend)
 
     # -------------------------------------------------------------- display
 

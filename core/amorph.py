@@ -38,7 +38,7 @@ from scipy.optimize import minimize
 from core.camera_model import deproject, features_from_points, project, transform_points
 from core.obstacles import Obstacle, clearances, min_clearance
 from core.pcc import arc_from_bend, backbone_points, chain_transforms
-from core.robot_geometry import RobotGeometry
+from core.robot_model import RobotModel
 from core.shape_jacobian import (
     backbone_point_jacobians_bend,
     end_effector_angular_jacobian_bend,
@@ -131,7 +131,7 @@ class InvalidGoal(ValueError):
 # ---------------------------------------------------------------- goals
 
 
-def plane_normal_base(robot: RobotGeometry) -> np.ndarray:
+def plane_normal_base(robot: RobotModel) -> np.ndarray:
     """Unit normal (base frame) of the robot's plane: contains the base z axis, faces the camera."""
     view = robot.base_T_cam[:3, 2]            # camera optical axis, in base coordinates
     n = view - view[2] * np.array([0.0, 0.0, 1.0])
@@ -142,7 +142,7 @@ def plane_normal_base(robot: RobotGeometry) -> np.ndarray:
     return n / norm
 
 
-def resolve_goal(goal: Goal, robot: RobotGeometry) -> np.ndarray:
+def resolve_goal(goal: Goal, robot: RobotModel) -> np.ndarray:
     """The goal as a 3-D point in the camera frame; raises InvalidGoal with the reason."""
     intr = robot.intrinsics
     given = [goal.point_camera_m is not None, goal.pixel is not None]
@@ -188,7 +188,7 @@ def resolve_goal(goal: Goal, robot: RobotGeometry) -> np.ndarray:
 class _Problem:
     """Objective and constraints in the scaled unknowns x, with q = (P x).reshape(N, 3)."""
 
-    def __init__(self, robot: RobotGeometry, opts: SolverOptions, goal_base, tangent_base,
+    def __init__(self, robot: RobotModel, opts: SolverOptions, goal_base, tangent_base,
                  tangent_weight, plane_normal):
         self.robot, self.opts = robot, opts
         self.n = robot.sections
@@ -432,7 +432,7 @@ def _run(problem: _Problem, x0, hard_tangent: bool, extra_m: float = 0.0):
     return res.x, problem.feasible(res.x, hard_tangent)
 
 
-def solve(goal: Goal, robot: RobotGeometry, options: SolverOptions = SolverOptions()) -> Solution:
+def solve(goal: Goal, robot: RobotModel, options: SolverOptions = SolverOptions()) -> Solution:
     """A reference shape whose end effector reaches the goal. Never raises on bad input."""
     t0 = time.perf_counter()
     try:
@@ -445,7 +445,7 @@ def solve(goal: Goal, robot: RobotGeometry, options: SolverOptions = SolverOptio
     return sol
 
 
-def _solve(goal: Goal, robot: RobotGeometry, opts: SolverOptions) -> Solution:
+def _solve(goal: Goal, robot: RobotModel, opts: SolverOptions) -> Solution:
     if opts.balance not in BALANCE_MODES:
         raise InvalidGoal(f"balance must be one of {', '.join(BALANCE_MODES)}")
     goal_cam = resolve_goal(goal, robot)

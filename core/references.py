@@ -13,13 +13,13 @@ import numpy as np
 
 from core.camera_model import project, transform_points
 from core.pcc import backbone_points, chain_transforms
-from core.robot_geometry import RobotGeometry
+from core.robot_model import RobotModel
 from core.tendons import lengths_from_arc
 
 
 @dataclass(frozen=True)
 class ReferenceSpace:
-    robot: RobotGeometry
+    robot: RobotModel
     max_bend_rad: float = np.deg2rad(70.0)
     max_marker_tilt_rad: float = np.deg2rad(55.0)
     image_margin_px: float = 40.0

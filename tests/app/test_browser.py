@@ -40,7 +40,7 @@ def app_in_browser():
 
 def click_pixel(page, app, u: float, v: float) -> None:
     """Click where pixel (u, v) of the camera image is on screen; wait for its preview."""
-    app.preview_md.content = "waiting for a click"
+    app.goal.preview_md.content = "waiting for a click"
     page.get_by_text("waiting for a click").wait_for(timeout=10_000)
     x, y = screen_point_of_pixel(u, v, app.model.intrinsics, W, H)
     page.mouse.click(x, y)
@@ -90,9 +90,9 @@ def test_click_outside_the_image_or_unreachable_moves_nothing():
         p = app.preview_pixel((640.0, 2.0))
         assert not p.solution.reachable and p.solution.reason
         assert app.preview is None
-        assert "Goal refused" in app.preview_md.content
+        assert "Goal refused" in app.goal.preview_md.content
         app.start()
-        assert "Set a goal first" in app.preview_md.content
+        assert "Set a goal first" in app.goal.preview_md.content
         time.sleep(0.5)
         assert app.thread.latest().record.mode is Mode.IDLE
     finally:
@@ -121,13 +121,13 @@ def test_build_a_two_waypoint_task_by_clicking_and_run_it():
 
 def test_gizmo_appears_on_request_and_sets_a_3d_goal():
     with app_in_browser() as (app, page):
-        assert not app.goal_gizmo.visible          # out of the camera image until asked for
+        assert not app.scene.goal_gizmo.visible          # out of the camera image until asked for
         page.get_by_text("Drag a 3-D goal").click()
-        assert wait_for(lambda: app.goal_gizmo.visible, 10)
+        assert wait_for(lambda: app.scene.goal_gizmo.visible, 10)
         # Where a drag would leave it: 0.2 m below the base, 0.1 m to the side (base frame).
         base_goal = np.array([0.10, 0.0, 0.20])
-        app.goal_gizmo.position = tuple(transform_points(WORLD_T_BASE, base_goal))
-        app._on_gizmo(None)
+        app.scene.goal_gizmo.position = tuple(transform_points(WORLD_T_BASE, base_goal))
+        app.goal.on_gizmo(None)
         page.get_by_text("Preview ready").wait_for(timeout=15_000)
         # The solved shape's end effector is at the goal.
         tip_cam = app.preview.solution.tips_camera_m[-1]

@@ -14,14 +14,15 @@ from tests.app.test_experiment_e2e import METRIC_KEYS
 def test_record_a_run(tmp_path):
     app = OperatorApp(load_config(None), port=0)
     try:
-        app.record_folder.value = str(tmp_path / "run1")
+        app.recording.folder.value = str(tmp_path / "run1")
         assert app.preview_pixel((700.0, 430.0)).solution.reachable
         app.toggle_recording()
         app.start()
         end = time.monotonic() + 40
         while time.monotonic() < end:
             rec = app.thread.latest().record
-            if rec is not None and rec.mode is Mode.RUNNING and "settled" in app.status_md.content:
+            settled = "settled" in app.status.markdown.content
+            if rec is not None and rec.mode is Mode.RUNNING and settled:
                 break
             time.sleep(0.1)
         time.sleep(2.5)                      # two seconds of steady state for the metrics

@@ -25,7 +25,7 @@ from core.amorph import Goal, SolverOptions, solve  # noqa: E402
 from core.camera_model import Intrinsics, transform_points  # noqa: E402
 from core.pcc import backbone_points, bend_from_arc, tip_positions  # noqa: E402
 from core.references import ReferenceSpace, sample_reference  # noqa: E402
-from core.robot_geometry import RobotGeometry  # noqa: E402
+from core.robot_model import RobotModel  # noqa: E402
 from core.rotations import invert_transform, make_transform, wxyz_to_matrix  # noqa: E402
 from core.tendons import lengths_from_arc  # noqa: E402
 
@@ -36,7 +36,7 @@ OFFSET = (0.0, 0.035, 0.0)
 def setup(n: int):
     cam_T_base = make_transform(wxyz_to_matrix([0.7071068, -0.7071068, 0, 0]),
                                 [0, -0.25, 0.7] if n == 2 else [0, -0.3, 0.95])
-    robot = RobotGeometry(n, 0.02, 0.08, 0.2, OFFSET, INTR, cam_T_base)
+    robot = RobotModel(n, 0.02, 0.08, 0.2, OFFSET, INTR, cam_T_base)
     space = ReferenceSpace(robot)
     return robot, space
 
@@ -51,7 +51,7 @@ def goals_for(n: int, count: int, seed: int):
     return robot, out
 
 
-def obstacle_in_the_way(robot: RobotGeometry, goal_cam, i: int):
+def obstacle_in_the_way(robot: RobotModel, goal_cam, i: int):
     g = transform_points(invert_transform(robot.cam_T_base), goal_cam)
     side = np.cross(g, [0.0, 1.0, 0.0])
     side /= np.linalg.norm(side)
@@ -60,7 +60,7 @@ def obstacle_in_the_way(robot: RobotGeometry, goal_cam, i: int):
     return ob.box(0.5 * g + 0.05 * side, [0.03, 0.03, 0.03])
 
 
-def baseline(robot: RobotGeometry, goal_cam):
+def baseline(robot: RobotModel, goal_cam):
     """scipy.optimize.minimize (L-BFGS-B, numerical gradients) over (s, kappa, phi) per section."""
     n = robot.sections
     goal = transform_points(invert_transform(robot.cam_T_base), goal_cam)

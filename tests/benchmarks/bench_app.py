@@ -109,7 +109,7 @@ def main() -> None:
             latencies, server_ms = [], []
             for u, v in [(700, 430), (600, 400), (660, 450), (720, 380), (580, 440),
                          (690, 410), (630, 460), (710, 440), (650, 390), (600, 430)]:
-                app.preview_md.content = "waiting for a click"
+                app.goal.preview_md.content = "waiting for a click"
                 page.get_by_text("waiting for a click").wait_for(timeout=10_000)
                 page.evaluate("() => { window.__marks = {}; }")
                 x, y = screen_point_of_pixel(u, v, app.model.intrinsics, w, h)
@@ -120,7 +120,7 @@ def main() -> None:
                 marks = page.evaluate("window.__marks")
                 latencies.append([marks["down"] - t0_ms, marks["dom"] - t0_ms,
                                   marks["shown"] - t0_ms])
-                server_ms.append(app.last_click_ms)
+                server_ms.append(app.goal.last_click_ms)
             # Servo at the nominal rate while the image streams to the connected browser.
             page.get_by_role("button", name="Start").click()
             cycles0, frames0 = app.thread.latest().cycles, app.frames_streamed

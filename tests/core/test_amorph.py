@@ -11,7 +11,7 @@ from core.camera_model import Intrinsics, project, transform_points
 from core.pcc import tip_positions
 from core.pup import pup_chain_transforms, pup_section_transform
 from core.references import ReferenceSpace, sample_reference
-from core.robot_geometry import RobotGeometry
+from core.robot_model import RobotModel
 from core.rotations import invert_transform, make_transform, wxyz_to_matrix
 from core.tendons import lengths_from_arc
 
@@ -22,7 +22,7 @@ OFFSET = (0.0, 0.035, 0.0)
 
 
 def robot(n):
-    return RobotGeometry(n, 0.02, 0.08, 0.2, OFFSET, INTR, CAM_T_BASE if n == 2 else CAM3_T_BASE)
+    return RobotModel(n, 0.02, 0.08, 0.2, OFFSET, INTR, CAM_T_BASE if n == 2 else CAM3_T_BASE)
 
 
 def arcs_array(sol):
@@ -30,7 +30,7 @@ def arcs_array(sol):
                      for a in sol.arcs])
 
 
-def check_solution(sol, r: RobotGeometry, goal_cam, opts=None):
+def check_solution(sol, r: RobotModel, goal_cam, opts=None):
     opts = opts or SolverOptions()
     arcs = arcs_array(sol)
     tip_cam = transform_points(r.cam_T_base, pup_chain_transforms(arcs)[-1, :3, 3])
