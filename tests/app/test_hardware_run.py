@@ -131,3 +131,48 @@ def test_intrinsics_mismatch_is_refused_at_start(tmp_path, recording, capsys):
         path.write_text(path.read_text().replace("fx = 455.0", "fx = 470.0"))
         assert main(["experiment", str(path), "--out", str(tmp_path / "out")]) == 2
     assert "camera.fx" in capsys.readouterr().err
+
+
+TASK = """
+[devices.gripper]
+type = "dynamixel"
+id = 7
+open_position = 2048
+closed_position = 1024
+
+[[waypoint]]
+name = "where the robot stands"
+tendon_lengths_m = [[0.10, 0.09, 0.095], [0.09, 0.10, 0.095]]
+threshold_px = 80.0
+threshold_mm = 80.0
+timeout_s = 5.0
+action = "close"
+wait_s = 0.3
+
+[[waypoint]]
+name = "let go"
+tendon_lengths_m = [[0.10, 0.09, 0.095], [0.09, 0.10, 0.095]]
+threshold_px = {px}
+threshold_mm = 80.0
+timeout_s = 1.5
+action = "open"
+"""
+
+
+@pytest.mark.parametrize("threshold_px, status", [(80.0, 0), (0.01, 1)])
+def test_task_on_hardware_drivers_runs_the_gripper_on_the_bus(tmp_path, recording, capsys,
+                                                               threshold_px, status):
+    with DynamixelEmulator(FLAT + [7], positions=dict.fromkeys(FLAT + [7], ZERO)) as emu:
+        path = hardware_config(tmp_path, recording, emu.port,
+                               TASK.format(px=threshold_px), repeat=True)
+        path.write_text('name = "grip on the replay"\n' + path.read_text())
+        assert main(["task", str(path), "--out", str(tmp_path / "out")]) == status
+        gripper_goals = [g for _, g in emu.all_goals()[7]]
+    results = json.loads((tmp_path / "out" / "results.json").read_text())
+    trial = results["trials_detail"][0]
+    assert trial["world"] == {}                       # no simulated world to judge by
+    if status == 0:
+        assert trial["success"] and gripper_goals[-2:] == [1024, 2048]   # closed, then opened
+    else:
+        assert not trial["success"] and "timed out" in trial["reason"]
+        assert gripper_goals[-1] == 1024               # closed at the first waypoint only
