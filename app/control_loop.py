@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import enum
 import queue
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -32,6 +33,7 @@ from core.tendons import bend_from_lengths, lengths_from_bend
 from drivers.interfaces import Camera, Frame, TendonActuator
 
 UNKNOWN_STATE = "the robot's state is unknown"
+COMMANDS = ("start", "stop", "set_reference", "fault")
 
 
 class Mode(enum.Enum):
@@ -83,6 +85,7 @@ class CycleRecord:
     marker_corners: np.ndarray | None = None          # (N, 4, 2) as detected, NaN if not
     measured_m: np.ndarray | None = None              # tendon lengths the actuator measured
     frame_age_s: float | None = None                  # at the read, against the loop's clock
+    stops: int = 0                                    # operator Stops applied so far
 
 
 class ControlLoop:
@@ -104,22 +107,33 @@ class ControlLoop:
         self.bend = bend_from_lengths(model.retracted_lengths(), model.tendon_radius_m)
         self._last_seen_s = np.full(n, -np.inf)
         self._last_command_s: float | None = None
+        self._stop_flag = threading.Event()
+        self.stops = 0                       # operator Stops applied so far
         self._measured: np.ndarray | None = None
         self._frame_age_s: float | None = None
 
     # ------------------------------------------------------------ operator side (any thread)
 
     def submit(self, command: str, payload=None) -> None:
-        """Queue an operator command: "start", "stop", "set_reference" (features (N, 3) or None)."""
-        if command not in ("start", "stop", "set_reference"):
+        """Queue a command: "start", "stop", "set_reference" (features (N, 3) or None), or
+        "fault" (a reason: hold and enter FAULT). A Stop also raises a flag that the cycle in
+        flight checks before it sends a command, so that nothing moves after a Stop."""
+        if command not in COMMANDS:
             raise ValueError(f"unknown command {command!r}")
+        if command == "stop":
+            self._stop_flag.set()
         self._commands.put((command, payload))
+
+    @property
+    def stop_requested(self) -> bool:
+        return self._stop_flag.is_set()
 
     # ------------------------------------------------------------ loop side
 
     def _apply_commands(self) -> bool:
         """Drain the queue; returns True if a Stop was among the commands."""
         stop = False
+        fault = None
         while True:
             try:
                 command, payload = self._commands.get_nowait()
@@ -127,6 +141,8 @@ class ControlLoop:
                 break
             if command == "stop":
                 stop = True
+            elif command == "fault":
+                fault = fault or str(payload)
             elif command == "set_reference":
                 self._set_reference(payload)
             elif command == "start":
@@ -135,7 +151,17 @@ class ControlLoop:
                 else:
                     self.mode, self.message = Mode.RUNNING, None
                     self._last_command_s = None
+        if stop:
+            self._stop_flag.clear()
+            self.stops += 1
+        if fault is not None:
+            self._hold(Mode.FAULT, fault)
+            return False
         return stop
+
+    def fault(self, reason: str) -> None:
+        """On the loop's thread: hold and enter FAULT with the reason (e.g. a listener failed)."""
+        self._hold(Mode.FAULT, reason)
 
     def _set_reference(self, features) -> None:
         if features is None:
@@ -258,6 +284,8 @@ class ControlLoop:
             self._note_report(self.actuator.hold())
             self.message = "servo law inputs not finite: holding this cycle"
             return False
+        if self._stop_flag.is_set():
+            return False          # a Stop came during this cycle: it is applied at the next
         report = self.actuator.command(step.setpoint_m)
         self._note_report(report)
         if report.rejected:
@@ -284,4 +312,4 @@ class ControlLoop:
             commanded=commanded, timings_ms=timings,
             color_bgr=None if frame is None else frame.color_bgr, marker_corners=corners,
             measured_m=None if self._measured is None else self._measured.copy(),
-            frame_age_s=self._frame_age_s)
+            frame_age_s=self._frame_age_s, stops=self.stops)

@@ -25,8 +25,11 @@ class ControlPanel:
             self.goal.preview_md.content = refused
 
     def stop(self) -> None:
-        self.runtime.stop()
+        failed = self.runtime.stop()
         self._task_stop()
+        if failed:
+            self.goal.preview_md.content = (f"**Stop queued, but the immediate hold failed:** "
+                                            f"{failed}")
 
     def clear(self) -> None:
         self.runtime.clear_goal()

@@ -5,6 +5,12 @@ next cycle, Stop wins) and reads `latest()`, an immutable snapshot of the last c
 neither side blocks the other. A cycle that ends after the next one was due is counted as an
 overrun and the next cycle starts at once, keeping the schedule; a loop more than a whole period
 behind re-anchors its schedule instead of bursting to catch up.
+
+Nothing kills the thread: an exception in a listener or in a queued call becomes FAULT (the
+loop holds) with its reason. Stop is out of band: stop_now() queues the Stop, which also stops
+the cycle in flight from commanding, and calls the actuator's hold from the caller's thread at
+once (the drivers' hold is thread-safe). A watchdog notices a cycle that has not finished for
+three periods (a driver stuck in I/O), holds out of band, says so, and faults the loop.
 """
 
 from __future__ import annotations
@@ -47,6 +53,9 @@ class ControlThread:
         self._cycles = 0
         self._listeners = []
         self._calls: queue.SimpleQueue = queue.SimpleQueue()
+        self._cycle_started: float | None = None   # perf_counter at the start of a cycle
+        self.stuck: str | None = None               # what the watchdog saw, while it lasts
+        self._watchdog: threading.Thread | None = None
 
     def call_in_loop(self, fn) -> None:
         """Run fn() on the control thread before its next cycle (for what the loop owns, such
@@ -66,14 +75,51 @@ class ControlThread:
         self._halt.clear()
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
         self._thread.start()
+        self._watchdog = threading.Thread(target=self._watch, name="control-watchdog",
+                                          daemon=True)
+        self._watchdog.start()
 
-    def shutdown(self, timeout_s: float = 2.0) -> None:
-        """Stop the robot (hold) and end the thread."""
+    def stop_now(self) -> str | None:
+        """The operator's Stop, out of band: queued (latched until Start) and the actuator held
+        from this thread now. Returns why the immediate hold failed, or None."""
+        self.loop.submit("stop")
+        try:
+            self.loop.actuator.hold()
+        except Exception as exc:  # noqa: BLE001 - the queued Stop still stands
+            return f"{type(exc).__name__}: {exc}"
+        return None
+
+    def shutdown(self, timeout_s: float = 2.0) -> str | None:
+        """Stop the robot (hold) and end the thread. Returns why the hold failed, or None."""
         self.loop.submit("stop")
         self._halt.set()
         if self._thread is not None:
             self._thread.join(timeout_s)
-        self.loop.actuator.hold()
+        if self._watchdog is not None:
+            self._watchdog.join(timeout_s)
+        try:
+            self.loop.actuator.hold()
+        except Exception as exc:  # noqa: BLE001 - report, the devices still close
+            return f"{type(exc).__name__}: {exc}"
+        return None
+
+    def _watch(self) -> None:
+        period = self.loop.settings.period_s
+        limit = 3 * period
+        held_for = None
+        while not self._halt.wait(period / 2):
+            started = self._cycle_started
+            if started is None:
+                continue
+            late = time.perf_counter() - started
+            if late > limit and held_for != started:
+                held_for = started
+                why = (f"the control loop has not finished a cycle for {late * 1e3:.0f} ms (a "
+                       "driver stuck in I/O?): the robot holds")
+                self.stuck = why
+                failed = self.stop_now()
+                self.loop.submit("fault", why if failed is None else
+                                 f"{why}; the hold failed too ({failed})")
 
     def latest(self) -> LoopStatus:
         with self._lock:
@@ -97,22 +143,26 @@ class ControlThread:
         next_t = clock.now()
         while not self._halt.is_set():
             clock.sleep_until(next_t)
+            start = time.perf_counter()
+            self._cycle_started = start
             while not self._calls.empty():
                 try:
                     self._calls.get_nowait()()
-                except Exception as exc:  # noqa: BLE001 - report, never kill the loop
-                    self.loop.message = f"operator action failed: {exc}"
-            start = time.perf_counter()
+                except Exception as exc:  # noqa: BLE001 - the loop holds, and says why
+                    self.loop.fault(f"operator action failed: {type(exc).__name__}: {exc}")
             record = self.loop.step()
+            for callback in self._listeners:
+                try:
+                    callback(record)
+                except Exception as exc:  # noqa: BLE001 - a listener must never stop the loop
+                    self.loop.fault(f"a listener of the control loop failed: "
+                                    f"{type(exc).__name__}: {exc}")
+            self._cycle_started = None
+            self.stuck = None
             with self._lock:
                 self._latest = record
                 self._starts.append(start)
                 self._cycles += 1
-            for callback in self._listeners:
-                try:
-                    callback(record)
-                except Exception:  # noqa: BLE001 - a UI listener must never stop the loop
-                    pass
             next_t += period
             now = clock.now()
             if now > next_t:

@@ -67,8 +67,13 @@ class GoalPanel:
         preview = self.runtime.solve_preview(goal, uv, self.balance.value)
         sol = preview.solution
         if not sol.reachable:
-            # An unreachable or invalid goal shows its reason; the running reference is untouched.
-            self.preview_md.content = f"**Goal refused:** {sol.reason}"
+            # An unreachable or invalid goal shows its reason and disarms the older preview;
+            # the running reference is untouched.
+            with self._show_lock:
+                if self.runtime.preview is None:
+                    self.scene.clear_preview()
+            self.preview_md.content = (f"**Goal refused:** {sol.reason}  \n"
+                                       "Click another goal: Start has nothing to servo to.")
             return preview
         with self._show_lock:
             # Solves run concurrently in viser's pool: show only the preview that Start would

@@ -77,6 +77,8 @@ class OperatorApp:
         self.port = self.server.get_port()
         self.host = host
         self.frames_streamed = 0
+        self._alert: str | None = None         # the fault or stall every client was told of
+        self.server.on_client_connect(self._on_connect)
         self._halt = threading.Event()
         self.scene = SceneView(self.server, self.model, cfg.app.image_plane_distance_m)
         gui = self.server.gui
@@ -148,9 +150,29 @@ class OperatorApp:
             time.sleep(max(0.0, next_t - time.monotonic()))
             next_t = max(next_t, time.monotonic() - period)
 
+    def _alert_text(self, rec) -> str | None:
+        if self.thread.stuck:
+            return self.thread.stuck
+        return rec.message if rec is not None and rec.mode is Mode.FAULT else None
+
+    def _notify(self, clients, text: str) -> None:
+        for client in clients:
+            client.add_notification("Fault: the robot holds", text, color="red",
+                                    with_close_button=True)
+
+    def _on_connect(self, client) -> None:
+        rec = self.thread.latest().record
+        text = self._alert_text(rec)
+        if text:
+            self._notify([client], text)
+
     def _refresh(self) -> None:
         status = self.thread.latest()
         rec = status.record
+        text = self._alert_text(rec)
+        if text and text != self._alert:
+            self._notify(self.server.get_clients().values(), text)
+        self._alert = text
         if rec is None:
             return
         trajectory, errors = self.runtime.history(rec)

@@ -96,15 +96,16 @@ class OperatorRuntime:
             return self._preview
 
     def solve_preview(self, goal: Goal, goal_pixel=None, balance: str = "curvature") -> Preview:
-        """Solve a goal; a reachable one becomes the preview unless a newer one already did."""
+        """Solve a goal; a reachable one becomes the preview unless a newer one already did. A
+        refused goal disarms the older preview: Start never servoes to a goal the operator
+        clicked away from."""
         sequence = next(self._asked)
         options = SolverOptions(balance=balance, warm_start_bend=self.loop.bend.copy())
         sol = solve(goal, self.model, options)
         preview = Preview(sol, goal_pixel, sol.goal_camera_m, sequence)
-        if sol.reachable:
-            with self._lock:
-                if self._preview is None or self._preview.sequence < sequence:
-                    self._preview = preview
+        with self._lock:
+            if self._preview is None or self._preview.sequence < sequence:
+                self._preview = preview if sol.reachable else None
         return preview
 
     def start(self) -> str | None:
@@ -121,8 +122,10 @@ class OperatorRuntime:
         self.thread.submit("start")
         return None
 
-    def stop(self) -> None:
-        self.thread.submit("stop")
+    def stop(self) -> str | None:
+        """Stop, out of band (app.control_thread.ControlThread.stop_now): why the immediate hold
+        failed, or None."""
+        return self.thread.stop_now()
 
     def clear_goal(self) -> None:
         with self._lock:

@@ -59,6 +59,8 @@ class StatusPanel:
                              f"{k.settle_threshold_px:g} px and {k.settle_threshold_mm:g} mm)")
         if rec.message:
             lines.append(f"**{rec.message}**" if rec.mode is Mode.FAULT else rec.message)
+        if rt.thread.stuck:
+            lines.append(f"**{rt.thread.stuck}**")
         if rec.mode is Mode.FAULT:
             lines.append("The robot holds. Press **Start** to resume.")
         return "  \n".join(lines)

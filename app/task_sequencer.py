@@ -57,17 +57,20 @@ class TaskSequencer:
     _started_s: float = 0.0
     _hold_until_s: float = 0.0
     _step_only: bool = False
+    _stops_seen: int | None = None         # the loop's Stop count when the sequence last ran
 
     # -------------------------------------------------------------- operator
 
     def run(self) -> None:
         if self.state in (TaskState.READY, TaskState.PAUSED) and self.steps:
             self.state, self.message, self._step_only = TaskState.RUNNING, None, False
+            self._stops_seen = None
 
     def step_once(self) -> None:
         """Run the current waypoint, then pause."""
         if self.state in (TaskState.READY, TaskState.PAUSED) and self.steps:
             self.state, self.message, self._step_only = TaskState.RUNNING, None, True
+            self._stops_seen = None
 
     def pause(self, why: str = "paused by the operator") -> None:
         if self.state is TaskState.RUNNING:
@@ -87,8 +90,11 @@ class TaskSequencer:
         if rec.mode is Mode.FAULT:
             self.pause(f"waypoint {self._name()}: {rec.message}")
             return
-        if rec.mode is Mode.HOLDING and self._phase == "servo" and \
-                rec.message == "stopped by the operator":
+        # A Stop since the sequence (re)started pauses it in any phase, a gripper wait
+        # included: it is latched until the operator runs the task again.
+        if self._stops_seen is None:
+            self._stops_seen = rec.stops
+        elif rec.stops > self._stops_seen:
             self.pause("stopped by the operator")
             return
         if self._phase == "idle":

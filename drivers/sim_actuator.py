@@ -29,8 +29,9 @@ class SimTendonActuator(DeviceLifecycle):
             return ActuatorReport(self.accepted(), False, True,
                                   f"setpoint must be finite with shape ({p.sections}, 3)")
         clipped = np.clip(req, p.length_min_m, p.length_max_m)
-        self._world.advance_to(self._now())
-        self._world.set_setpoint(clipped)
+        with self._world.lock:
+            self._world.advance_to(self._now())
+            self._world.set_setpoint(clipped)
         was_clipped = bool(np.any(clipped != req))
         return ActuatorReport(clipped.copy(), was_clipped, False,
                               "clipped to the length stops" if was_clipped else None)
@@ -45,10 +46,12 @@ class SimTendonActuator(DeviceLifecycle):
         return None   # like a motor board without encoders: the loop sees only the camera
 
     def hold(self) -> ActuatorReport:
-        # Hold where the tendons are now, not where the last setpoint would take them.
-        self._world.advance_to(self._now())
-        self._world.set_setpoint(self._world.lengths_m.copy())
-        return ActuatorReport(self.accepted(), False, False, "hold")
+        """Hold where the tendons are now, not where the last setpoint would take them.
+        Thread-safe (an out-of-band Stop calls it from another thread)."""
+        with self._world.lock:
+            self._world.advance_to(self._now())
+            self._world.set_setpoint(self._world.lengths_m.copy())
+            return ActuatorReport(self.accepted(), False, False, "hold")
 
     def close(self) -> None:
         self.hold()

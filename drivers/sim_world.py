@@ -8,6 +8,7 @@ straightens bent sections in proportion to the load they carry.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +34,8 @@ class SimRobotParams:
 
 
 class SimWorld:
-    """True tendon lengths evolving in simulated time. Not thread-safe: one owner advances it."""
+    """True tendon lengths evolving in simulated time. One owner advances it; `lock` (held by
+    every method) lets an out-of-band hold from another thread act between two steps."""
 
     _SUBSTEP_S = 0.005
 
@@ -41,6 +43,7 @@ class SimWorld:
                  objects=None):
         self.params = params
         self.objects = objects          # drivers.sim_objects.ObjectWorld, or None
+        self.lock = threading.RLock()
         n = params.sections
         start = (np.full((n, 3), params.length_min_m) if start_lengths_m is None
                  else np.array(start_lengths_m, float).reshape(n, 3))
@@ -49,16 +52,25 @@ class SimWorld:
         self.setpoint_m = self.lengths_m.copy()
 
     def reset(self, lengths_m: np.ndarray | None = None) -> None:
+        with self.lock:
+            self._reset(lengths_m)
+
+    def _reset(self, lengths_m) -> None:
         p = self.params
         start = np.full((p.sections, 3), p.length_min_m) if lengths_m is None else lengths_m
         self.lengths_m = np.clip(np.array(start, float), p.length_min_m, p.length_max_m)
         self.setpoint_m = self.lengths_m.copy()
 
     def set_setpoint(self, setpoint_m: np.ndarray) -> None:
-        self.setpoint_m = np.array(setpoint_m, float)
+        with self.lock:
+            self.setpoint_m = np.array(setpoint_m, float)
 
     def advance_to(self, time_s: float) -> None:
         """Integrate the actuator dynamics up to time_s (no-op if it is in the past)."""
+        with self.lock:
+            self._advance_to(time_s)
+
+    def _advance_to(self, time_s: float) -> None:
         p = self.params
         start = self.time_s
         while self.time_s < time_s - 1e-12:
@@ -76,7 +88,8 @@ class SimWorld:
     def true_bend(self) -> np.ndarray:
         """True bend coordinates (N, 3) of every section, sag included."""
         p = self.params
-        q = bend_from_lengths(self.lengths_m, p.true_tendon_radius_m)
+        with self.lock:
+            q = bend_from_lengths(self.lengths_m, p.true_tendon_radius_m)
         if p.gravity_sag:
             load = (p.sections - np.arange(p.sections)) / p.sections
             q = q.copy()
