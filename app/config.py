@@ -199,6 +199,8 @@ class Config:
 
 
 START_MODES = ("retracted", "given")
+MAX_TENDON_SPEED_MPS = 0.2      # a tendon motor faster than this is no soft robot's
+MAX_DURATION_S = 3600.0
 DYNAMIXEL_BAUDRATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)
 
 # ---------------------------------------------------------------- generic strict loading
@@ -279,9 +281,10 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     """Check values and cross-key consistency. Returns cfg for chaining."""
     r, c, s, k, run = cfg.robot, cfg.camera, cfg.sim, cfg.controller, cfg.run
     _require(1 <= r.sections <= 8, "robot.sections", "must be between 1 and 8")
-    _require(r.tendon_radius_m > 0, "robot.tendon_radius_m", "must be > 0")
+    _require(0 < r.tendon_radius_m <= 0.2, "robot.tendon_radius_m", "must be in (0, 0.2] m")
     _require(0 < r.length_min_m < r.length_max_m, "robot.length_min_m",
              "must be > 0 and below robot.length_max_m")
+    _require(r.length_max_m <= 1.0, "robot.length_max_m", "must be at most 1 m")
     _require(r.body_radius_m > 0, "robot.body_radius_m", "must be > 0")
     _require(r.marker_size_m > 0, "robot.marker_size_m", "must be > 0")
     _require(len(r.marker_offset_m) == 3, "robot.marker_offset_m", "must have 3 numbers")
@@ -300,19 +303,28 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     _require(s.depth_subpixel_std >= 0, "sim.depth_subpixel_std", "must be >= 0")
     _require(0 <= s.depth_dropout < 0.5, "sim.depth_dropout", "must be in [0, 0.5)")
     _require(0 <= s.gravity_sag < 1, "sim.gravity_sag", "must be in [0, 1)")
-    _require(k.gain > 0, "controller.gain", "must be > 0")
     _require(k.rate_hz > 0, "controller.rate_hz", "must be > 0")
-    _require(k.rate_hz <= 200, "controller.rate_hz", "must be at most 200")
-    _require(k.max_tendon_speed_mps > 0, "controller.max_tendon_speed_mps", "must be > 0")
-    _require(k.settle_threshold_px > 0, "controller.settle_threshold_px", "must be > 0")
-    _require(k.settle_threshold_mm > 0, "controller.settle_threshold_mm", "must be > 0")
-    _require(run.duration_s > 0, "run.duration_s", "must be > 0")
+    _require(1 <= k.rate_hz <= 200, "controller.rate_hz", "must be in [1, 200] Hz")
+    _require(k.gain > 0, "controller.gain", "must be > 0")
+    # The discrete loop e <- (1 - gain / rate) e overshoots once gain exceeds the rate.
+    _require(k.gain <= k.rate_hz, "controller.gain",
+             f"must be at most controller.rate_hz ({k.rate_hz:g}): beyond it each step "
+             "overshoots the reference")
+    _require(0 < k.max_tendon_speed_mps <= MAX_TENDON_SPEED_MPS,
+             "controller.max_tendon_speed_mps", f"must be in (0, {MAX_TENDON_SPEED_MPS}] m/s")
+    _require(0 < k.settle_threshold_px <= 100, "controller.settle_threshold_px",
+             "must be in (0, 100] px")
+    _require(0 < k.settle_threshold_mm <= 100, "controller.settle_threshold_mm",
+             "must be in (0, 100] mm")
+    _require(0 < run.duration_s <= MAX_DURATION_S, "run.duration_s",
+             f"must be in (0, {MAX_DURATION_S:g}] s")
     _validate_devices(cfg)
     _require(len(s.camera_position_error_m) == 3, "sim.camera_position_error_m",
              "must have 3 numbers")
     _require(len(s.camera_rotation_error_deg) == 3, "sim.camera_rotation_error_deg",
              "must have 3 numbers")
-    _require(cfg.app.marker_loss_timeout_s > 0, "app.marker_loss_timeout_s", "must be > 0")
+    _require(0 < cfg.app.marker_loss_timeout_s <= 10, "app.marker_loss_timeout_s",
+             "must be in (0, 10] s")
     _require(0 < cfg.app.stream_fps <= 60, "app.stream_fps", "must be in (0, 60]")
     _require(0.1 <= cfg.app.stream_scale <= 1.0, "app.stream_scale", "must be in [0.1, 1]")
     _require(cfg.app.image_plane_distance_m > 0, "app.image_plane_distance_m", "must be > 0")

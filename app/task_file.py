@@ -209,5 +209,5 @@ def _check_waypoints(spec: TaskFile) -> None:
         _require(wp.action in ACTIONS, f"{key}.action", f"must be one of {', '.join(ACTIONS)}")
         _require(wp.threshold_px > 0 and wp.threshold_mm > 0, f"{key}.threshold_px",
                  "thresholds must be > 0")
-        _require(wp.timeout_s > 0, f"{key}.timeout_s", "must be > 0")
-        _require(wp.wait_s >= 0, f"{key}.wait_s", "must be >= 0")
+        _require(0 < wp.timeout_s <= 600, f"{key}.timeout_s", "must be in (0, 600] s")
+        _require(0 <= wp.wait_s <= 60, f"{key}.wait_s", "must be in [0, 60] s")

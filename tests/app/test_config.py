@@ -83,3 +83,19 @@ def test_non_utf8_file_is_a_message(tmp_path):
     path.write_bytes(b"[robot]\nsections = \xff\xfe\n")
     with pytest.raises(ConfigError, match="not UTF-8"):
         load_config(path)
+
+
+@pytest.mark.parametrize("text, key", [
+    ("[controller]\nmax_tendon_speed_mps = 1e9\n", "controller.max_tendon_speed_mps"),
+    ("[controller]\ngain = 1e9\n", "controller.gain"),
+    ("[controller]\ngain = 20.0\nrate_hz = 10\n", "controller.gain"),
+    ("[controller]\nrate_hz = 0.01\n", "controller.rate_hz"),
+    ("[run]\nduration_s = 1e9\n", "run.duration_s"),
+    ("[robot]\nlength_max_m = 50.0\n", "robot.length_max_m"),
+    ("[robot]\ntendon_radius_m = 3.0\n", "robot.tendon_radius_m"),
+    ("[app]\nmarker_loss_timeout_s = 1e6\n", "app.marker_loss_timeout_s"),
+    ("[controller]\nsettle_threshold_px = 1e9\n", "controller.settle_threshold_px"),
+])
+def test_limits_without_bounds_are_refused(text, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        loads_config(text + REF2, need_reference=True)
