@@ -6,10 +6,11 @@ Exit status: 0 done, 1 the run failed (e.g. a fault), 2 invalid input (the messa
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
-from app.config import ConfigError, load_config
+from app.config import ConfigError, load_config, to_dict
 from drivers.interfaces import DeviceError
 
 
@@ -18,9 +19,11 @@ def _experiment(args) -> int:
     from app.run_results import write_outputs
 
     cfg = _load(args, args.scenario, need_reference=True)
-    result = run_experiment(cfg)
     out = Path(args.out)
-    write_outputs(cfg, result, out, Path(args.scenario).stem)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")
+    result = run_experiment(cfg, log_path=out / "log.csv")
+    write_outputs(cfg, result, out, Path(args.scenario).stem, write_log=False)
     m = result.metrics
     ss = m["steady_state"]
     truth = ("" if m["truth"] is None else
@@ -106,17 +109,25 @@ def _serve(args) -> int:
         print(f"warning: serving on {args.host}: anyone who can reach this machine can move the "
               "robot (there is no authentication)", file=sys.stderr)
     app = OperatorApp(cfg, host=args.host, port=args.port, task=task)
-    print(f"shapeservo: open {app.url} in a browser (simulated robot and camera); Ctrl-C quits",
-          flush=True)
+    what = ("simulated robot and camera" if cfg.devices.simulated else
+            f"camera {cfg.devices.camera.type}, actuator {cfg.devices.actuator.type}")
+    print(f"shapeservo: open {app.url} in a browser ({what}); Ctrl-C quits", flush=True)
     print(f"control thread at {cfg.controller.rate_hz:g} Hz: {app.thread.wait_scheduled()}",
           flush=True)
+    if args.record is not None:
+        print(f"recording to {app.runtime.start_recording(args.record)}", flush=True)
+    failed = None
     try:
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:
         pass
     finally:
-        app.close()
+        failed = app.close()
+    if failed:
+        print(f"shapeservo: stopped, but the last hold failed: {failed}", file=sys.stderr)
+        return 1
+    print("shapeservo: stopped; the robot holds", flush=True)
     return 0
 
 
@@ -132,6 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
                                        "(static/tasks/)")
     parser.add_argument("--calibration", help="a camera calibration file to apply "
                                               "(what `calibrate camera` writes)")
+    parser.add_argument("--record", metavar="DIR",
+                        help="record from the start (the app's Recording panel's formats)")
     parser.set_defaults(func=_serve)
     sub = parser.add_subparsers(dest="command")
     exp = sub.add_parser("experiment", help="run one servo experiment in simulation")
@@ -194,8 +207,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate_as_interrupt() -> None:
+    """SIGTERM (a service manager, kill) takes Ctrl-C's path: the robot holds, the devices
+    close, and the outputs are written."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def handler(_signum, _frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _terminate_as_interrupt()
     try:
         return args.func(args)
     except ConfigError as exc:

@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from pathlib import Path
 
 import numpy as np
 
 from app.clock import SimClock, WallClock
 from app.config import Config, ConfigError
 from app.control_loop import ControlLoop, CycleRecord, LoopSettings, Mode
+from app.cycle_log import CycleLog
 from app.devices import open_devices
 from app.model import RobotModel, model_from_config
 from app.reference import reference_lengths
@@ -47,8 +49,10 @@ def start_lengths(cfg: Config, model: RobotModel) -> np.ndarray:
     return model.retracted_lengths()
 
 
-def run_experiment(cfg: Config, keep_images: bool = False) -> ExperimentResult:
-    """Run one servo experiment on the configured devices and compute its metrics."""
+def run_experiment(cfg: Config, keep_images: bool = False,
+                   log_path: Path | None = None) -> ExperimentResult:
+    """Run one servo experiment on the configured devices and compute its metrics. log_path:
+    stream log.csv there as the cycles come (flushed every second)."""
     model = model_from_config(cfg)
     ref_lengths = reference_lengths(cfg, model)
     simulated = cfg.devices.simulated
@@ -66,6 +70,9 @@ def run_experiment(cfg: Config, keep_images: bool = False) -> ExperimentResult:
         loop = ControlLoop(model, devices.camera, devices.actuator, clock, settings)
         loop.submit("set_reference", ref_feats)
         loop.submit("start")
+        log = None if log_path is None else CycleLog(
+            log_path, model.sections, measured=devices.actuator.measured() is not None,
+            truth=simulated)
 
         cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1
         records: list[CycleRecord] = []
@@ -85,6 +92,8 @@ def run_experiment(cfg: Config, keep_images: bool = False) -> ExperimentResult:
                     true_tips = transform_points(model.cam_T_base,
                                                  devices.sim.world.true_tip_poses()[:, :3, 3])
                     truth_err.append(np.linalg.norm(true_tips - ref_tips, axis=1) * 1e3)
+                if log is not None:
+                    log.add(rec, read_ms[-1], truth_err[-1] if simulated else None)
                 if rec.color_bgr is not None:
                     last_image = rec.color_bgr
                 records.append(rec if keep_images else dataclasses.replace(rec, color_bgr=None))
@@ -95,7 +104,10 @@ def run_experiment(cfg: Config, keep_images: bool = False) -> ExperimentResult:
                     fault = rec.message
                     break
         except KeyboardInterrupt:
-            fault = "interrupted by the operator (Ctrl-C): the robot holds"
+            fault = "interrupted (Ctrl-C or SIGTERM): the robot holds"
+        finally:
+            if log is not None:
+                log.close()
         wall = time.perf_counter() - wall0
     if not records:
         raise ConfigError("the run recorded no cycle (the camera gave no frame)")

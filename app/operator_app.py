@@ -130,11 +130,14 @@ class OperatorApp:
     def toggle_recording(self) -> dict | None:
         return self.recording.toggle()
 
-    def close(self) -> None:
+    def close(self) -> str | None:
+        """Write a recording, hold the robot, close the devices and the server. Returns why the
+        last hold failed, or None."""
         self._halt.set()
         self._ui_thread.join(2.0)
-        self.runtime.close()
+        failed = self.runtime.close()
         self.server.stop()
+        return failed
 
     # ------------------------------------------------------------------ streaming
 

@@ -2,9 +2,11 @@
 log.csv (one row per control cycle), metrics.json, plot.png, and video.mp4 of the overlaid
 camera image as the operator saw it.
 
-Cycle records arrive from the control thread (cheap: appended under a lock); video frames from
-the UI thread. The metrics are computed against the reference of the last recorded cycle, over
-the cycles that servoed to it (a new goal mid-recording starts the metrics' span anew).
+Cycle records arrive from the control thread (cheap: appended under a lock); a writer thread
+streams them to log.csv and flushes it every second, so that a killed app loses at most a
+second of its log; video frames come from the UI thread, under a lock that close() takes too.
+The metrics are computed at close against the reference of the last recorded cycle, over the
+cycles that servoed to it (a new goal mid-recording starts the metrics' span anew).
 """
 
 from __future__ import annotations
@@ -20,22 +22,33 @@ import numpy as np
 
 from app.config import Config, to_dict
 from app.control_loop import CycleRecord
+from app.cycle_log import FLUSH_PERIOD_S, CycleLog
 from app.run_results import summarize, write_outputs
 
 
 class RunRecorder:
-    def __init__(self, folder: str | Path, cfg: Config, video_fps: float):
+    def __init__(self, folder: str | Path, cfg: Config, video_fps: float,
+                 sections: int | None = None, measured: bool = False, truth: bool = True):
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.cfg = cfg
         self._lock = threading.Lock()
+        self._video_lock = threading.Lock()
         self._records: list[CycleRecord] = []
         self._truth: list[np.ndarray | None] = []
+        self._written = 0
         self._video: cv2.VideoWriter | None = None
         self._video_fps = video_fps
         self._last_image = None
+        self._closed = False
         self._wall0 = time.perf_counter()
         (self.folder / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")
+        self._log = CycleLog(self.folder / "log.csv", sections or cfg.robot.sections,
+                             measured=measured, truth=truth)
+        self._halt = threading.Event()
+        self._writer = threading.Thread(target=self._write_loop, name="recorder-log",
+                                        daemon=True)
+        self._writer.start()
 
     def add_cycle(self, record: CycleRecord, truth_err_mm: np.ndarray | None = None) -> None:
         with self._lock:
@@ -45,16 +58,39 @@ class RunRecorder:
             self._truth.append(truth_err_mm)
 
     def add_frame(self, image_bgr: np.ndarray) -> None:
-        if self._video is None:
-            h, w = image_bgr.shape[:2]
-            self._video = cv2.VideoWriter(str(self.folder / "video.mp4"),
-                                          cv2.VideoWriter_fourcc(*"mp4v"), self._video_fps, (w, h))
-        self._video.write(np.ascontiguousarray(image_bgr))
+        with self._video_lock:
+            if self._closed:
+                return
+            if self._video is None:
+                h, w = image_bgr.shape[:2]
+                self._video = cv2.VideoWriter(str(self.folder / "video.mp4"),
+                                              cv2.VideoWriter_fourcc(*"mp4v"), self._video_fps,
+                                              (w, h))
+            self._video.write(np.ascontiguousarray(image_bgr))
+
+    def _write_pending(self) -> None:
+        with self._lock:
+            pending = list(zip(self._records[self._written:], self._truth[self._written:],
+                               strict=True))
+            self._written = len(self._records)
+        for rec, truth in pending:
+            self._log.add(rec, truth_err_mm=truth)
+        self._log.flush()
+
+    def _write_loop(self) -> None:
+        while not self._halt.wait(FLUSH_PERIOD_S / 2):
+            self._write_pending()
 
     def close(self) -> dict | None:
         """Write the files; returns the metrics (None if no cycle servoed to a reference)."""
-        if self._video is not None:
-            self._video.release()
+        with self._video_lock:
+            self._closed = True
+            if self._video is not None:
+                self._video.release()
+        self._halt.set()
+        self._writer.join(2.0)
+        self._write_pending()
+        self._log.close()
         with self._lock:
             records, truth = list(self._records), list(self._truth)
         with_ref = [i for i, r in enumerate(records) if r.reference is not None]
@@ -70,5 +106,6 @@ class RunRecorder:
         truth_arr = None if any(t is None for t in truths) else np.array(truths)
         result = summarize(chosen, reference, wall_s=time.perf_counter() - self._wall0,
                            last_image=self._last_image, truth_err_mm=truth_arr)
-        write_outputs(self.cfg, result, self.folder, f"recorded run: {self.folder.name}")
+        write_outputs(self.cfg, result, self.folder, f"recorded run: {self.folder.name}",
+                      write_log=False)
         return result.metrics

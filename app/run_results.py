@@ -5,7 +5,6 @@ simulated runs; the measured tendon lengths only where the actuator measures the
 
 from __future__ import annotations
 
-import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +14,7 @@ import numpy as np
 
 from app.config import Config, to_dict
 from app.control_loop import CycleRecord
+from app.cycle_log import CycleLog
 from app.report_plot import experiment_figure
 from core.metrics import error_norms, servo_metrics
 
@@ -84,11 +84,14 @@ def _forward_fill(features: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     return out
 
 
-def write_outputs(cfg: Config, result: ExperimentResult, out_dir: Path, title: str) -> None:
+def write_outputs(cfg: Config, result: ExperimentResult, out_dir: Path, title: str,
+                  write_log: bool = True) -> None:
+    """metrics.json, config.json, plot.png and (unless it was streamed) log.csv."""
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "metrics.json").write_text(json.dumps(result.metrics, indent=2) + "\n")
     (out_dir / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")
-    write_log_csv(out_dir / "log.csv", result)
+    if write_log:
+        write_log_csv(out_dir / "log.csv", result)
     if result.last_image is not None:
         norms = error_norms(result.features, result.reference)
         fig = experiment_figure(result.times_s, norms, result.features, result.reference,
@@ -97,41 +100,11 @@ def write_outputs(cfg: Config, result: ExperimentResult, out_dir: Path, title: s
 
 
 def write_log_csv(path: Path, result: ExperimentResult) -> None:
-    n = result.reference.shape[0]
-    truth = result.metrics.get("truth") is not None
-    measured = any(r.measured_m is not None for r in result.records)
-    header = ["time_s", "mode", "commanded", "detect_ms", "estimate_ms", "control_ms",
-              "read_ms"]
-    for k in range(1, n + 1):
-        header += [f"u{k}_px", f"v{k}_px", f"z{k}_m", f"visible{k}", f"ref_u{k}_px",
-                   f"ref_v{k}_px", f"ref_z{k}_m", f"err{k}_px", f"err{k}_mm"]
-        header += [f"est_l{k}{i}_m" for i in (1, 2, 3)]
-        header += [f"cmd_l{k}{i}_m" for i in (1, 2, 3)]
-        if measured:
-            header += [f"meas_l{k}{i}_m" for i in (1, 2, 3)]
-        if truth:
-            header += [f"true_tip_err{k}_mm"]
-    ref = result.reference
-    with path.open("w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(header)
+    """log.csv of a finished run (app.cycle_log's columns)."""
+    log = CycleLog(path, result.reference.shape[0], truth=result.metrics.get("truth") is not None,
+                   measured=any(r.measured_m is not None for r in result.records))
+    try:
         for i, rec in enumerate(result.records):
-            row = [f"{rec.time_s:.3f}", rec.mode.value, int(rec.commanded)]
-            row += [f"{rec.timings_ms.get(s, float('nan')):.3f}"
-                    for s in ("detect", "estimate", "control")]
-            row += [f"{result.read_ms[i]:.3f}"]
-            f = rec.features
-            for k in range(n):
-                duv = np.hypot(*(f[k, :2] - ref[k, :2]))
-                dz = (np.exp(f[k, 2]) - np.exp(ref[k, 2])) * 1e3
-                row += [f"{f[k, 0]:.3f}", f"{f[k, 1]:.3f}", f"{np.exp(f[k, 2]):.5f}",
-                        int(rec.visible[k]), f"{ref[k, 0]:.3f}", f"{ref[k, 1]:.3f}",
-                        f"{np.exp(ref[k, 2]):.5f}", f"{duv:.3f}", f"{abs(dz):.3f}"]
-                row += [f"{v:.6f}" for v in rec.estimated_lengths_m[k]]
-                row += [f"{v:.6f}" for v in rec.setpoint_m[k]]
-                if measured:
-                    row += ([f"{v:.6f}" for v in rec.measured_m[k]] if rec.measured_m is not None
-                            else ["nan"] * 3)
-                if truth:
-                    row += [f"{result.true_tip_error_mm[i, k]:.3f}"]
-            writer.writerow(row)
+            log.add(rec, result.read_ms[i], result.true_tip_error_mm[i])
+    finally:
+        log.close()

@@ -81,12 +81,14 @@ class OperatorRuntime:
     def start_thread(self) -> None:
         self.thread.start()
 
-    def close(self) -> None:
-        """Stop the recording (written), hold the robot, end the thread, close the devices."""
+    def close(self) -> str | None:
+        """Hold the robot, end the thread, write the recording, close the devices. Returns why
+        the last hold failed, or None."""
+        failed = self.thread.shutdown()
         if self.recording is not None:
             self.stop_recording()
-        self.thread.shutdown()
         self.devices.close()
+        return failed
 
     # ------------------------------------------------------------------ goal and run
 
@@ -145,7 +147,8 @@ class OperatorRuntime:
         folder = Path(str(folder).strip() or "runs/recording")
         if folder.exists() and any(folder.iterdir()):
             folder = folder.with_name(f"{folder.name}-{time.strftime('%Y%m%d-%H%M%S')}")
-        recorder = RunRecorder(folder, self.cfg, self.cfg.app.stream_fps)
+        recorder = RunRecorder(folder, self.cfg, self.cfg.app.stream_fps, self.model.sections,
+                               measured=not self.simulated, truth=self.simulated)
         with self._lock:
             self._recorder = recorder
         return folder

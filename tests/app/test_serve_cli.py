@@ -54,3 +54,47 @@ def test_serves_on_localhost_and_quits_on_ctrl_c():
     finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0
+
+
+def test_sigterm_during_a_recorded_run_leaves_readable_files_and_the_robot_held(tmp_path):
+    import json
+
+    import cv2
+
+    from core.camera_model import Intrinsics
+    from tests.app.browser import browser_page, screen_point_of_pixel
+
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port), "--record",
+                             str(tmp_path / "rec")], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        lines = []
+        while not any(line.startswith("recording to") for line in lines):
+            line = proc.stdout.readline()
+            assert line, proc.stderr.read()
+            lines.append(line)
+        folder = Path(lines[-1].split("recording to", 1)[1].strip())
+        with browser_page(f"http://127.0.0.1:{port}", 1600, 900) as page:
+            page.get_by_text("markers seen: 2 / 2").first.wait_for(timeout=60_000)
+            time.sleep(1.0)
+            page.mouse.click(*screen_point_of_pixel(700, 430, Intrinsics(), 1600, 900))
+            page.get_by_text("Preview ready").wait_for(timeout=30_000)
+            page.get_by_role("button", name="Start").click()
+            page.get_by_text("mode: running").first.wait_for(timeout=30_000)
+            time.sleep(3.0)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "the robot holds" in out
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert metrics["cycles"] > 20
+    rows = (folder / "log.csv").read_text().splitlines()
+    assert rows[0].startswith("time_s,mode") and len(rows) > 20
+    assert any(",running," in r for r in rows) and rows[-1].count(",") == rows[0].count(",")
+    video = cv2.VideoCapture(str(folder / "video.mp4"))
+    ok, frame = video.read()
+    assert ok and frame.shape[0] > 0 and int(video.get(cv2.CAP_PROP_FRAME_COUNT)) > 10
