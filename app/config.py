@@ -184,6 +184,9 @@ class AppConfig:
     stream_scale: float = 0.5            # ... at this fraction of the camera's resolution
     image_plane_distance_m: float = 1.5  # the clickable camera image stands behind the robot
     realtime_priority: int = 50          # SCHED_FIFO priority of the control thread; 0: normal
+    # The one folder (relative to the working directory) where the browser may have files
+    # written: recordings and task files.
+    files_folder: str = "runs"
 
 
 @dataclass

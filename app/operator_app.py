@@ -40,14 +40,29 @@ from app.task_panel import TaskPanel
 __all__ = ["WORLD_T_BASE", "OperatorApp", "check_port_free"]
 
 
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
 def check_port_free(host: str, port: int) -> None:
-    """viser silently moves to the next port when one is taken; refuse instead."""
-    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    """viser silently moves to the next port when one is taken; refuse instead. On loopback
+    both families are checked: a second app on ::1 beside one on 127.0.0.1 would be a second
+    controller of the same robot."""
+    addresses = [("127.0.0.1", socket.AF_INET), ("::1", socket.AF_INET6)] if host in LOOPBACK \
+        else [(host, socket.AF_INET6 if ":" in host else socket.AF_INET)]
+    for address, family in addresses:
         try:
-            s.bind((host, port))
-        except OSError as exc:
-            raise ConfigError(f"--port: {host}:{port} is not free ({exc.strerror})") from exc
+            s = socket.socket(family)
+        except OSError:
+            continue   # no IPv6 on this machine
+        with s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((address, port))
+            except OSError as exc:
+                if exc.errno == 99:   # EADDRNOTAVAIL: the family has no loopback here
+                    continue
+                raise ConfigError(f"--port: {address}:{port} is not free "
+                                  f"({exc.strerror})") from exc
 
 
 class OperatorApp:
@@ -82,7 +97,8 @@ class OperatorApp:
         self._halt = threading.Event()
         self.scene = SceneView(self.server, self.model, cfg.app.image_plane_distance_m)
         gui = self.server.gui
-        gui.configure_theme(control_width="large")
+        # No share button: it would open a public tunnel to a program that moves a robot.
+        gui.configure_theme(control_width="large", show_share_button=False)
         self.status = StatusPanel(gui, self.runtime)
         self.goal = GoalPanel(gui, self.runtime, self.scene)
         self.control = ControlPanel(gui, self.runtime, self.goal,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from app.config import ConfigError
+
 
 class RecordingPanel:
     def __init__(self, gui, runtime):
@@ -15,7 +17,11 @@ class RecordingPanel:
     def toggle(self) -> dict | None:
         """Start recording, or stop and write it; returns the metrics on stop."""
         if self.runtime.recording is None:
-            folder = self.runtime.start_recording(self.folder.value)
+            try:
+                folder = self.runtime.start_recording(self.folder.value)
+            except ConfigError as exc:
+                self.markdown.content = f"**Not recording:** {exc}"
+                return None
             self.button.label = "Stop recording"
             self.markdown.content = f"Recording to `{folder}` ..."
             return None

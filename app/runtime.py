@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from app.clock import WallClock
-from app.config import Config
+from app.config import Config, ConfigError
 from app.control_loop import ControlLoop, CycleRecord, LoopSettings, Mode
 from app.control_thread import ControlThread
 from app.devices import open_devices
@@ -135,6 +135,19 @@ class OperatorRuntime:
         self.thread.submit("stop")
         self.thread.submit("set_reference", None)
 
+    def writable_path(self, path: str | Path) -> Path:
+        """A path the browser asked to write, inside [app] files_folder (relative paths are
+        taken inside it); ConfigError for one outside."""
+        root = Path(self.cfg.app.files_folder).resolve()
+        given = Path(str(path).strip())
+        if not given.is_absolute() and given.parts[:1] == (Path(self.cfg.app.files_folder).name,):
+            given = Path(*given.parts[1:]) if len(given.parts) > 1 else Path(".")
+        target = (given if given.is_absolute() else root / given).resolve()
+        if target != root and root not in target.parents:
+            raise ConfigError(f"{path}: files are written only inside {root} "
+                              "([app] files_folder)")
+        return target
+
     # ------------------------------------------------------------------ recording
 
     @property
@@ -144,7 +157,7 @@ class OperatorRuntime:
 
     def start_recording(self, folder: str | Path) -> Path:
         """Record to folder (a new one beside it if it is not empty); returns where."""
-        folder = Path(str(folder).strip() or "runs/recording")
+        folder = self.writable_path(str(folder).strip() or "recording")
         if folder.exists() and any(folder.iterdir()):
             folder = folder.with_name(f"{folder.name}-{time.strftime('%Y%m%d-%H%M%S')}")
         recorder = RunRecorder(folder, self.cfg, self.cfg.app.stream_fps, self.model.sections,

@@ -7,13 +7,12 @@ thread after every cycle.
 from __future__ import annotations
 
 import threading
-from pathlib import Path
 
 import numpy as np
 
 from app.config import ConfigError
 from app.task_file import ACTIONS, load_task
-from app.task_runner import task_steps, waypoint_reference
+from app.task_runner import check_waypoints, task_steps, waypoint_reference
 from app.task_sequencer import Step, TaskSequencer, TaskState
 
 
@@ -95,7 +94,11 @@ class TaskPanel:
                       f"threshold_px = {step.threshold_px}", f"threshold_mm = {step.threshold_mm}",
                       f"timeout_s = {step.timeout_s}", f'action = "{step.action}"',
                       f"wait_s = {step.wait_s}", ""]
-        out = Path(path)
+        try:
+            out = self.runtime.writable_path(path)
+        except ConfigError as exc:
+            self.progress_md.content = f"**Not saved:** {exc}"
+            return
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text("\n".join(lines))
         self.progress_md.content = f"Saved {len(self.steps)} waypoints to `{out}`."
@@ -103,6 +106,7 @@ class TaskPanel:
     def load(self, path: str) -> None:
         try:
             task = load_task(path)
+            check_waypoints(task, self.runtime.model)
         except ConfigError as exc:
             self.progress_md.content = f"**Not loaded:** {exc}"
             return

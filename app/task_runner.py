@@ -28,7 +28,7 @@ from app.task_sequencer import Step, TaskSequencer, TaskState
 from app.task_world import build_world, judge, measure
 from core.amorph import Goal, SolverOptions, solve
 from core.camera_model import transform_points
-from core.tendons import lengths_from_arc
+from core.tendons import bend_from_lengths, lengths_from_arc
 
 
 @dataclass
@@ -47,13 +47,7 @@ class TrialResult:
 def waypoint_reference(wp: WaypointSpec, model: RobotModel, warm_bend) -> np.ndarray:
     """Reference features for a waypoint; ConfigError with the reason if it cannot be reached."""
     if wp.arcs is not None or wp.tendon_lengths_m is not None:
-        if wp.arcs is not None:
-            a = np.array([[x.length_m, x.curvature_per_m, np.deg2rad(x.direction_deg)]
-                          for x in wp.arcs])
-            lengths = lengths_from_arc(*a.T, model.tendon_radius_m)
-        else:
-            lengths = np.array(wp.tendon_lengths_m, float)
-        return model.features_of_lengths(lengths)
+        return model.features_of_lengths(waypoint_lengths(wp, model))
     rot = model.cam_R_base
     tangent = (None if wp.tangent is None and wp.tangent_base is None else
                tuple(wp.tangent) if wp.tangent is not None else tuple(rot @ wp.tangent_base))
@@ -72,6 +66,15 @@ def waypoint_reference(wp: WaypointSpec, model: RobotModel, warm_bend) -> np.nda
     if not sol.reachable:
         raise ConfigError(f"waypoint {wp.name!r}: {sol.reason}")
     return sol.features
+
+
+def waypoint_lengths(wp: WaypointSpec, model: RobotModel) -> np.ndarray:
+    """Tendon lengths (N, 3) of a waypoint given as arcs or tendon lengths."""
+    if wp.arcs is not None:
+        a = np.array([[x.length_m, x.curvature_per_m, np.deg2rad(x.direction_deg)]
+                      for x in wp.arcs])
+        return lengths_from_arc(*a.T, model.tendon_radius_m)
+    return np.array(wp.tendon_lengths_m, float)
 
 
 def task_steps(task: Task) -> list[Step]:
@@ -127,8 +130,33 @@ def run_trial(task: Task, seed: int) -> TrialResult:
     return TrialResult(seed, success, reason, duration, errors, measured)
 
 
+def check_waypoints(task: Task, model: RobotModel | None = None) -> None:
+    """Every waypoint's reference, resolved before anything moves: a goal the solver cannot
+    reach, a shape outside the length stops or a marker outside the image is a ConfigError
+    naming the waypoint. Goals are solved from the straight robot here; at run time they are
+    warm-started from the shape the robot has then."""
+    model = model_from_config(task.config) if model is None else model
+    bend = bend_from_lengths(model.retracted_lengths(), model.tendon_radius_m)
+    r = task.config.robot
+    for wp in task.spec.waypoint:
+        if wp.arcs is not None or wp.tendon_lengths_m is not None:
+            lengths = waypoint_lengths(wp, model)
+            if np.any(lengths < r.length_min_m - 1e-9) or np.any(lengths > r.length_max_m + 1e-9):
+                raise ConfigError(f"waypoint {wp.name!r}: a tendon length is outside the stops "
+                                  f"[{r.length_min_m}, {r.length_max_m}] m")
+            feats = model.features_of_lengths(lengths)
+            points = model.feature_points_camera(lengths)
+            for k in range(model.sections):
+                if points[k, 2] <= 0 or not model.intrinsics.contains(feats[k, :2]):
+                    raise ConfigError(f"waypoint {wp.name!r}: the marker of section {k + 1} "
+                                      "would be outside the camera image")
+        else:
+            waypoint_reference(wp, model, bend)   # raises ConfigError with the solver's reason
+
+
 def run_task(task: Task, trials: int, out_dir: Path, first_seed: int = 0,
              progress=None) -> dict:
+    check_waypoints(task)
     results = []
     wall0 = time.perf_counter()
     for i in range(trials):

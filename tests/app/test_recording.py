@@ -12,9 +12,11 @@ from tests.app.test_experiment_e2e import METRIC_KEYS
 
 
 def test_record_a_run(tmp_path):
-    app = OperatorApp(load_config(None), port=0)
+    cfg = load_config(None)
+    cfg.app.files_folder = str(tmp_path)
+    app = OperatorApp(cfg, port=0)
     try:
-        app.recording.folder.value = str(tmp_path / "run1")
+        app.recording.folder.value = "run1"
         assert app.preview_pixel((700.0, 430.0)).solution.reachable
         app.toggle_recording()
         app.start()

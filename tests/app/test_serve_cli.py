@@ -26,6 +26,16 @@ def test_port_in_use_is_an_error():
     assert proc.returncode == 2 and "not free" in proc.stderr
 
 
+def test_port_in_use_on_the_other_loopback_family_is_an_error():
+    with socket.socket(socket.AF_INET6) as taken:
+        taken.bind(("::1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        proc = subprocess.run([sys.executable, "-m", "app", "--port", str(port)], cwd=ROOT,
+                              capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "::1" in proc.stderr and "not free" in proc.stderr
+
+
 def test_bad_config_names_the_key(tmp_path):
     bad = tmp_path / "robot.toml"
     bad.write_text("[devices]\ncamera = \"realsense\"\n")
@@ -65,8 +75,10 @@ def test_sigterm_during_a_recorded_run_leaves_readable_files_and_the_robot_held(
     from tests.app.browser import browser_page, screen_point_of_pixel
 
     port = free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port), "--record",
-                             str(tmp_path / "rec")], cwd=ROOT, stdout=subprocess.PIPE,
+    config = tmp_path / "robot.toml"
+    config.write_text(f'[app]\nfiles_folder = "{tmp_path}"\n')
+    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port), "--config",
+                             str(config), "--record", "rec"], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
         lines = []

@@ -105,7 +105,9 @@ def test_panel_save_and_load_round_trip(tmp_path):
     from app.config import load_config
     from app.operator_app import OperatorApp
 
-    app = OperatorApp(load_config(None), port=0)
+    cfg = load_config(None)
+    cfg.app.files_folder = str(tmp_path)
+    app = OperatorApp(cfg, port=0)
     try:
         for uv in [(700.0, 430.0), (600.0, 400.0)]:
             assert app.preview_pixel(uv).solution.reachable
@@ -125,5 +127,28 @@ def test_panel_save_and_load_round_trip(tmp_path):
             np.testing.assert_allclose(waypoint_reference(wp, app.model, None), ref, atol=1e-6)
         app.task_panel.delete(0)
         assert [s.name for s in app.task_panel.steps] == ["waypoint 1"]
+        # The browser writes only inside [app] files_folder.
+        outside = tmp_path.parent / "elsewhere.toml"
+        for where in (str(outside), "../elsewhere.toml", "/etc/shapeservo.toml"):
+            app.task_panel.save(where)
+            assert "Not saved" in app.task_panel.progress_md.content
+        assert not outside.exists()
     finally:
         app.close()
+
+
+def test_an_unreachable_fourth_waypoint_is_refused_before_anything_moves(tmp_path):
+    from app.cli import main
+
+    text = (ROOT / "static/tasks/cup_stacking.toml").read_text()
+    text += ('\n[[waypoint]]\nname = "beyond reach"\ngoal_point_base_m = [0.0, 0.0, 0.9]\n')
+    path = tmp_path / "too_far.toml"
+    path.write_text(text)
+    import contextlib
+    import io
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert main(["task", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert "beyond reach" in err.getvalue()
+    assert not (tmp_path / "out").exists()            # no trial ran
