@@ -106,8 +106,8 @@ def _serve(args) -> int:
     else:
         cfg = _load(args, args.config)
     if args.host not in ("127.0.0.1", "localhost", "::1"):
-        print(f"warning: serving on {args.host}: anyone who can reach this machine can move the "
-              "robot (there is no authentication)", file=sys.stderr)
+        print(f"warning: serving on {args.host}: anyone with the URL below (it holds the token) "
+              "can move the robot", file=sys.stderr)
     app = OperatorApp(cfg, host=args.host, port=args.port, task=task)
     what = ("simulated robot and camera" if cfg.devices.simulated else
             f"camera {cfg.devices.camera.type}, actuator {cfg.devices.actuator.type}")

@@ -1,9 +1,11 @@
-"""Start, Stop, Clear goal. Start is enabled only when there is a preview to servo to and the
-robot is not already running; Stop is never disabled (Stop always wins)."""
+"""Take control, Start, Stop, Clear goal. Start is enabled only when there is a preview to servo
+to and the robot is not already running; only the operating client may press it. Stop is
+never disabled and works for every client (Stop always wins)."""
 
 from __future__ import annotations
 
 from app.control_loop import Mode
+from app.operator_guard import operator_only
 
 
 class ControlPanel:
@@ -12,12 +14,25 @@ class ControlPanel:
         self.goal = goal_panel
         self._task_stop = task_panel_stop
         with gui.add_folder("Control"):
+            self.take_button = gui.add_button("Take control")
             self.start_button = gui.add_button("Start", color="green", disabled=True)
             self.stop_button = gui.add_button("Stop", color="red")
             self.clear_button = gui.add_button("Clear goal", disabled=True)
-        self.start_button.on_click(lambda _e: self.start())
+        self.take_button.on_click(self.take_control)
+        self.start_button.on_click(operator_only(runtime, lambda _e: self.start()))
         self.stop_button.on_click(lambda _e: self.stop())
-        self.clear_button.on_click(lambda _e: self.clear())
+        self.clear_button.on_click(operator_only(runtime, lambda _e: self.clear()))
+
+    def take_control(self, event) -> None:
+        refused = self.runtime.take_control(event.client_id)
+        if event.client is not None:
+            if refused:
+                event.client.add_notification("Not taken", refused, color="yellow",
+                                              auto_close_seconds=5.0)
+            else:
+                event.client.add_notification("You operate", "The other clients are "
+                                              "read-only.", color="green",
+                                              auto_close_seconds=3.0)
 
     def start(self) -> None:
         refused = self.runtime.start()

@@ -7,6 +7,7 @@ from __future__ import annotations
 import threading
 import time
 
+from app.operator_guard import operator_only
 from core.amorph import BALANCE_MODES, Goal
 
 PLANE_MODE, DEPTH_MODE = "robot plane (as in the paper)", "fixed depth Z"
@@ -31,8 +32,8 @@ class GoalPanel:
             self.preview_md = gui.add_markdown("Click the camera image to set a goal.")
         self.show_gizmo.on_update(lambda _e: setattr(scene.goal_gizmo, "visible",
                                                       bool(self.show_gizmo.value)))
-        scene.image.on_click(self.on_image_click)
-        scene.goal_gizmo.on_update(self.on_gizmo)
+        scene.image.on_click(operator_only(runtime, self.on_image_click))
+        scene.goal_gizmo.on_update(operator_only(runtime, self.on_gizmo))
 
     def _tangent(self):
         if not self.use_tangent.value:

@@ -22,8 +22,6 @@ import sys
 import threading
 import time
 
-import viser
-
 from app.config import Config, ConfigError
 from app.control_loop import Mode
 from app.control_panel import ControlPanel
@@ -36,6 +34,7 @@ from app.scene_view import WORLD_T_BASE, SceneView
 from app.simulation_panel import SimulationPanel
 from app.status_panel import StatusPanel
 from app.task_panel import TaskPanel
+from app.web_access import AccessPolicy, guarded_server, new_token
 
 __all__ = ["WORLD_T_BASE", "OperatorApp", "check_port_free"]
 
@@ -78,10 +77,13 @@ class OperatorApp:
         # The web server's threads and the streaming thread share the GIL with the control
         # thread, so they run real-time too, below it (see app.realtime).
         ui_priority = UI_THREAD_PRIORITY if cfg.app.realtime_priority else 0
+        # Beyond loopback every request needs the token printed at start-up; everywhere, a page
+        # from another origin is refused (app.web_access).
+        self.access = AccessPolicy(host, None if host in LOOPBACK else new_token())
         try:
             with threads_started_here_realtime(ui_priority):
-                self.server = viser.ViserServer(host=host, port=port, label="shapeservo",
-                                                verbose=False)
+                self.server = guarded_server(self.access, port=port, label="shapeservo",
+                                             verbose=False)
         except BaseException:
             self.runtime.devices.close()
             raise
@@ -94,6 +96,7 @@ class OperatorApp:
         self.frames_streamed = 0
         self._alert: str | None = None         # the fault or stall every client was told of
         self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
         self._halt = threading.Event()
         self.scene = SceneView(self.server, self.model, cfg.app.image_plane_distance_m)
         gui = self.server.gui
@@ -132,7 +135,9 @@ class OperatorApp:
 
     @property
     def url(self) -> str:
-        return f"http://{self.host}:{self.port}"
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        token = "" if self.access.token is None else f"/?token={self.access.token}"
+        return f"http://{host}:{self.port}{token}"
 
     def preview_pixel(self, uv):
         return self.goal.preview_pixel(uv)
@@ -178,6 +183,12 @@ class OperatorApp:
         for client in clients:
             client.add_notification("Fault: the robot holds", text, color="red",
                                     with_close_button=True)
+
+    def _on_disconnect(self, client) -> None:
+        if self.runtime.client_gone(client.client_id):
+            self._notify(self.server.get_clients().values(),
+                         f"client {client.client_id}, the operator, disconnected: the robot "
+                         "holds. Press Take control to operate.")
 
     def _on_connect(self, client) -> None:
         rec = self.thread.latest().record

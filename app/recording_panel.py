@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from app.config import ConfigError
+from app.operator_guard import operator_only
 
 
 class RecordingPanel:
@@ -12,7 +13,7 @@ class RecordingPanel:
             self.folder = gui.add_text("Folder", "runs/recording")
             self.button = gui.add_button("Record")
             self.markdown = gui.add_markdown("Not recording.")
-        self.button.on_click(lambda _e: self.toggle())
+        self.button.on_click(operator_only(runtime, lambda _e: self.toggle()))
 
     def toggle(self) -> dict | None:
         """Start recording, or stop and write it; returns the metrics on stop."""

@@ -73,6 +73,7 @@ class OperatorRuntime:
         self._last_record_time = None
         self._health: dict = {}
         self._health_at = -np.inf
+        self._operator: int | None = None      # the client that operates (viser client id)
 
     @property
     def simulated(self) -> bool:
@@ -89,6 +90,43 @@ class OperatorRuntime:
             self.stop_recording()
         self.devices.close()
         return failed
+
+    # ------------------------------------------------------------------ who operates
+
+    @property
+    def operator(self) -> int | None:
+        with self._lock:
+            return self._operator
+
+    def may_operate(self, client_id: int | None) -> bool:
+        """True for the operating client, and for calls that come from no client (this
+        process's own code)."""
+        with self._lock:
+            return client_id is None or client_id == self._operator
+
+    def take_control(self, client_id: int) -> str | None:
+        """Make client_id the operator; why not, in words. Control passes only while the robot
+        is not moving."""
+        record = self.thread.latest().record
+        moving = record is not None and record.mode is Mode.RUNNING
+        with self._lock:
+            if self._operator == client_id:
+                return None
+            if self._operator is not None and moving:
+                return (f"client {self._operator} operates and the robot is moving: "
+                        "control passes only while it stands")
+            self._operator = client_id
+        return None
+
+    def client_gone(self, client_id: int) -> bool:
+        """A client disconnected. If it operated, nobody does now and the robot holds at once
+        (out of band). True if it was the operator."""
+        with self._lock:
+            if self._operator != client_id:
+                return False
+            self._operator = None
+        self.thread.stop_now()
+        return True
 
     # ------------------------------------------------------------------ goal and run
 

@@ -5,6 +5,7 @@ robot servoes."""
 from __future__ import annotations
 
 from app.control_loop import Mode
+from app.operator_guard import operator_only
 
 
 class SimulationPanel:
@@ -21,15 +22,15 @@ class SimulationPanel:
                                               s.image_noise_std)
             self.depth_noise = gui.add_slider("Depth noise (disparity px)", 0.0, 0.5, 0.01,
                                               s.depth_subpixel_std)
-        self.reset_button.on_click(lambda _e: runtime.reset_simulation())
-        self.image_noise.on_update(lambda _e: runtime.set_noise(
-            image_noise_std=float(self.image_noise.value)))
-        self.depth_noise.on_update(lambda _e: runtime.set_noise(
-            depth_subpixel_std=float(self.depth_noise.value)))
-        self.mismatch.on_update(lambda _e: runtime.set_simulation(
-            tendon_radius_error=float(self.mismatch.value)))
-        self.lag.on_update(lambda _e: runtime.set_simulation(
-            actuator_time_constant_s=float(self.lag.value)))
+        self.reset_button.on_click(operator_only(runtime, lambda _e: runtime.reset_simulation()))
+        self.image_noise.on_update(operator_only(runtime, lambda _e: runtime.set_noise(
+            image_noise_std=float(self.image_noise.value))))
+        self.depth_noise.on_update(operator_only(runtime, lambda _e: runtime.set_noise(
+            depth_subpixel_std=float(self.depth_noise.value))))
+        self.mismatch.on_update(operator_only(runtime, lambda _e: runtime.set_simulation(
+            tendon_radius_error=float(self.mismatch.value))))
+        self.lag.on_update(operator_only(runtime, lambda _e: runtime.set_simulation(
+            actuator_time_constant_s=float(self.lag.value))))
 
     def refresh(self, mode: Mode) -> None:
         disabled = mode is Mode.RUNNING

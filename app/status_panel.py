@@ -42,6 +42,8 @@ class StatusPanel:
                  f"control rate: {status.achieved_rate_hz:.1f} Hz (nominal {k.rate_hz:g} Hz)",
                  f"frame age at the read: {'none' if age is None else f'{age:.0f} ms'}",
                  f"control thread: {rt.thread.scheduling}",
+                 "operator: " + ("nobody (press Take control)" if rt.operator is None
+                                 else f"client {rt.operator}"),
                  f"markers seen: {int(np.sum(rec.visible))} / {n}"]
         if not rt.simulated:
             lines += [f"{key}: {_fmt(value)}" for key, value in rt.device_health().items()]

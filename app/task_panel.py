@@ -6,11 +6,13 @@ thread after every cycle.
 
 from __future__ import annotations
 
+import functools
 import threading
 
 import numpy as np
 
 from app.config import ConfigError
+from app.operator_guard import operator_only
 from app.task_file import ACTIONS, load_task
 from app.task_runner import check_waypoints, task_steps, waypoint_reference
 from app.task_sequencer import Step, TaskSequencer, TaskState
@@ -38,15 +40,17 @@ class TaskPanel:
             self.save_button = gui.add_button("Save")
             self.load_button = gui.add_button("Load")
             self.progress_md = gui.add_markdown("")
-        self.add_button.on_click(lambda _e: self.add_waypoint())
-        self.up_button.on_click(lambda _e: self.move_up(int(self.pick.value) - 1))
-        self.delete_button.on_click(lambda _e: self.delete(int(self.pick.value) - 1))
-        self.run_button.on_click(lambda _e: self.run())
+        guard = functools.partial(operator_only, runtime)
+        self.add_button.on_click(guard(lambda _e: self.add_waypoint()))
+        self.up_button.on_click(guard(lambda _e: self.move_up(int(self.pick.value) - 1)))
+        self.delete_button.on_click(guard(lambda _e: self.delete(int(self.pick.value) - 1)))
+        self.run_button.on_click(guard(lambda _e: self.run()))
+        # Pause and Abort stop the robot: like Stop, everyone may press them.
         self.pause_button.on_click(lambda _e: self._with_sequencer(lambda s: s.pause()))
-        self.step_button.on_click(lambda _e: self.run(step_only=True))
+        self.step_button.on_click(guard(lambda _e: self.run(step_only=True)))
         self.abort_button.on_click(lambda _e: self._with_sequencer(lambda s: s.abort()))
-        self.save_button.on_click(lambda _e: self.save(self.file.value))
-        self.load_button.on_click(lambda _e: self.load(self.file.value))
+        self.save_button.on_click(guard(lambda _e: self.save(self.file.value)))
+        self.load_button.on_click(guard(lambda _e: self.load(self.file.value)))
         self.refresh()
 
     # -------------------------------------------------------------- building the sequence

@@ -12,7 +12,9 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
 
 
 @contextlib.contextmanager
-def browser_page(url: str, width: int = 1600, height: int = 900):
+def browser_pages(url: str, count: int, width: int = 1600, height: int = 900):
+    """count pages of url in one headless Chromium, each its own browsing context (so each is
+    a client of its own to the app)."""
     from playwright.sync_api import sync_playwright
 
     if not os.path.exists(CHROMIUM):
@@ -21,11 +23,20 @@ def browser_page(url: str, width: int = 1600, height: int = 900):
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS, headless=True)
         try:
-            page = browser.new_page(viewport={"width": width, "height": height})
-            page.goto(url)
-            yield page
+            pages = []
+            for _ in range(count):
+                page = browser.new_context(viewport={"width": width, "height": height}).new_page()
+                page.goto(url)
+                pages.append(page)
+            yield pages
         finally:
             browser.close()
+
+
+@contextlib.contextmanager
+def browser_page(url: str, width: int = 1600, height: int = 900):
+    with browser_pages(url, 1, width, height) as (page,):
+        yield page
 
 
 def screen_point_of_pixel(u: float, v: float, intr, width: int, height: int):

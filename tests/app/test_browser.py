@@ -19,11 +19,19 @@ ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "browser"
 W, H = 1600, 900
 
 
-def wait_until_streaming(page, app) -> None:
+def wait_until_streaming(page, app, clients: int = 1) -> None:
     """The panel is up, the client is connected and the camera image has streamed in."""
     page.get_by_text("mode:").first.wait_for(timeout=30_000)
-    assert wait_for(lambda: len(app.server.get_clients()) == 1, 30)
+    assert wait_for(lambda: len(app.server.get_clients()) == clients, 30)
     assert wait_for(lambda: app.frames_streamed >= 10, 30)
+
+
+def take_control(page, app) -> None:
+    """Press Take control; wait until this page's client operates."""
+    before = app.runtime.operator
+    page.get_by_role("button", name="Take control").click()
+    assert wait_for(lambda: app.runtime.operator not in (None, before), 10)
+    page.get_by_text(f"operator: client {app.runtime.operator}").first.wait_for(timeout=10_000)
 
 
 @contextlib.contextmanager
@@ -33,6 +41,7 @@ def app_in_browser():
     try:
         with browser_page(app.url, W, H) as page:
             wait_until_streaming(page, app)
+            take_control(page, app)
             yield app, page
     finally:
         app.close()

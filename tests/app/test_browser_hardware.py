@@ -13,7 +13,14 @@ from tests.app.hardware_setup import (
     ZERO,
     hardware_config,
 )
-from tests.app.test_browser import ARTIFACTS, H, W, click_pixel, wait_until_streaming
+from tests.app.test_browser import (
+    ARTIFACTS,
+    H,
+    W,
+    click_pixel,
+    take_control,
+    wait_until_streaming,
+)
 from tests.app.waiting import wait_for
 from tests.drivers.dxl_emulator import DynamixelEmulator
 
@@ -31,6 +38,7 @@ def test_app_on_replay_and_emulated_servos(tmp_path, hardware_recording):
             assert not app.devices.simulated
             with browser_page(app.url, W, H) as page:
                 wait_until_streaming(page, app)
+                take_control(page, app)
                 page.get_by_text("bus errors").first.wait_for(timeout=10_000)
                 page.get_by_text("camera fps").first.wait_for(timeout=10_000)
                 assert page.get_by_text("Simulation", exact=True).count() == 0

@@ -89,6 +89,8 @@ def test_sigterm_during_a_recorded_run_leaves_readable_files_and_the_robot_held(
         folder = Path(lines[-1].split("recording to", 1)[1].strip())
         with browser_page(f"http://127.0.0.1:{port}", 1600, 900) as page:
             page.get_by_text("markers seen: 2 / 2").first.wait_for(timeout=60_000)
+            page.get_by_role("button", name="Take control").click()
+            page.get_by_text("operator: client").first.wait_for(timeout=30_000)
             time.sleep(1.0)
             page.mouse.click(*screen_point_of_pixel(700, 430, Intrinsics(), 1600, 900))
             page.get_by_text("Preview ready").wait_for(timeout=30_000)

@@ -95,6 +95,8 @@ def main() -> None:
         w, h = args.viewport
         with browser_page(app.url, w, h) as page:
             page.get_by_text("mode:").first.wait_for(timeout=30_000)
+            page.get_by_role("button", name="Take control").click()
+            page.get_by_text("operator: client").first.wait_for(timeout=30_000)
             renderer = page.evaluate(RENDERER_JS)
             if args.split_cores:
                 for task in Path("/proc/self/task").iterdir():   # every thread of the app
