@@ -138,6 +138,8 @@ class CameraDeviceConfig:
     # 40-80 ms old.
     max_frame_age_s: float = 0.15
     read_timeout_s: float | None = None   # deadline of one read (None: one control period)
+    min_depth_m: float = 0.1        # a marker's depth outside [min, max] is rejected
+    max_depth_m: float = 3.0
 
 
 @dataclass
@@ -371,6 +373,8 @@ def _validate_devices(cfg: Config) -> None:
     _require(0 < cam.fps <= 90, "devices.camera.fps", "must be in (0, 90]")
     _require(0 < cam.max_frame_age_s <= 2.0, "devices.camera.max_frame_age_s",
              "must be in (0, 2] s")
+    _require(0 < cam.min_depth_m < cam.max_depth_m <= 20, "devices.camera.min_depth_m",
+             "must be > 0 and below devices.camera.max_depth_m (at most 20 m)")
     if cam.read_timeout_s is not None:
         _require(0 < cam.read_timeout_s <= 2.0, "devices.camera.read_timeout_s",
                  "must be in (0, 2] s")

@@ -26,6 +26,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.model import RobotModel
+from core.camera_model import points_from_features
+from core.observation_gates import REASONS as GATE_REASONS
+from core.observation_gates import gate_observation, max_marker_speed_mps
 from core.perception import make_detector, observe
 from core.servo_law import servo_step
 from core.state_estimation import estimate_shape
@@ -51,6 +54,8 @@ class LoopSettings:
     frame_timeout_s: float | None = None   # None: one control period
     max_frame_age_s: float = 0.15          # capture to use; older frames are not used
     future_tolerance_s: float = 0.005      # a frame stamped later than now by more: clock fault
+    depth_range_m: tuple[float, float] = (0.1, 3.0)   # the camera's working range
+    jump_margin_m: float = 0.01            # sensor noise allowed beyond the robot's own motion
 
     @property
     def period_s(self) -> float:
@@ -62,7 +67,8 @@ class LoopSettings:
         cam = cfg.devices.camera
         return cls(gain=cfg.controller.gain, rate_hz=cfg.controller.rate_hz,
                    marker_loss_timeout_s=cfg.app.marker_loss_timeout_s,
-                   frame_timeout_s=cam.read_timeout_s, max_frame_age_s=cam.max_frame_age_s)
+                   frame_timeout_s=cam.read_timeout_s, max_frame_age_s=cam.max_frame_age_s,
+                   depth_range_m=(cam.min_depth_m, cam.max_depth_m))
 
 
 @dataclass(frozen=True)
@@ -86,6 +92,8 @@ class CycleRecord:
     measured_m: np.ndarray | None = None              # tendon lengths the actuator measured
     frame_age_s: float | None = None                  # at the read, against the loop's clock
     stops: int = 0                                    # operator Stops applied so far
+    rejected: tuple = ()                              # (N,) why each marker was rejected, or None
+    rejections: dict = field(default_factory=dict)    # reason -> markers rejected so far
 
 
 class ControlLoop:
@@ -109,6 +117,10 @@ class ControlLoop:
         self._last_command_s: float | None = None
         self._stop_flag = threading.Event()
         self.stops = 0                       # operator Stops applied so far
+        self.rejections = dict.fromkeys(GATE_REASONS, 0)
+        self._rejected: tuple = (None,) * n
+        self._accepted_points = np.full((n, 3), np.nan)   # last accepted marker points (camera)
+        self._accepted_time = np.full(n, -np.inf)
         self._measured: np.ndarray | None = None
         self._frame_age_s: float | None = None
 
@@ -230,8 +242,8 @@ class ControlLoop:
             return self._record(now, None, np.zeros(n, bool), False, timings)
 
         t0 = time.perf_counter()
-        obs = observe(frame.color_bgr, frame.depth_raw, frame.depth_scale_m, n, self._detector,
-                      self.model.intrinsics)
+        obs = self._gate(observe(frame.color_bgr, frame.depth_raw, frame.depth_scale_m, n,
+                                 self._detector, self.model.intrinsics), frame.timestamp_s)
         t1 = time.perf_counter()
         est = estimate_shape(obs.features, obs.visible, self.bend,
                              intrinsics=self.model.intrinsics, base_T_cam=self.model.base_T_cam,
@@ -253,8 +265,9 @@ class ControlLoop:
                                        f"{self.settings.marker_loss_timeout_s:g} s")
             elif np.any(lost):
                 self._note_report(self.actuator.hold())
-                self.message = "marker " + ", ".join(str(i) for i in np.flatnonzero(lost)) + \
-                    " not seen: holding this cycle"
+                self.message = "marker " + ", ".join(
+                    str(i) + (f" rejected ({self._rejected[i]})" if self._rejected[i] else "")
+                    for i in np.flatnonzero(lost)) + " not seen: holding this cycle"
             else:
                 commanded = self._servo(obs, est)
         else:
@@ -262,6 +275,30 @@ class ControlLoop:
         timings["control"] = (time.perf_counter() - t2) * 1e3
         return self._record(now, frame, obs.visible, commanded, timings, obs.features,
                             est.lengths_m, obs.corners)
+
+    def _gate(self, obs, frame_time_s: float):
+        """Plausibility gates (core.observation_gates); counts what they reject. The jump gate
+        acts only while servoing, so that tracking starts from wherever the robot is."""
+        s, m = self.settings, self.model
+        previous, step = None, None
+        if self.mode is Mode.RUNNING:
+            lengths = lengths_from_bend(self.bend, m.tendon_radius_m)
+            speed = max_marker_speed_mps(lengths, m.tendon_radius_m, m.marker_offset_m,
+                                         m.max_tendon_speed_mps)
+            elapsed = np.clip(frame_time_s - self._accepted_time, 0.0, 10.0)
+            previous, step = self._accepted_points, speed * elapsed + s.jump_margin_m
+        gated, reasons = gate_observation(obs, m.intrinsics, depth_range_m=s.depth_range_m,
+                                          previous_points_m=previous, max_step_m=step)
+        for reason in reasons:
+            if reason is not None:
+                self.rejections[reason] += 1
+        self._rejected = tuple(reasons)
+        seen = gated.visible
+        if np.any(seen):
+            self._accepted_points[seen] = points_from_features(gated.features[seen],
+                                                               m.intrinsics)
+            self._accepted_time[seen] = frame_time_s
+        return gated
 
     def _servo(self, obs, est) -> bool:
         """One servo-law command; True if it was sent."""
@@ -312,4 +349,5 @@ class ControlLoop:
             commanded=commanded, timings_ms=timings,
             color_bgr=None if frame is None else frame.color_bgr, marker_corners=corners,
             measured_m=None if self._measured is None else self._measured.copy(),
-            frame_age_s=self._frame_age_s, stops=self.stops)
+            frame_age_s=self._frame_age_s, stops=self.stops, rejected=self._rejected,
+            rejections=dict(self.rejections))

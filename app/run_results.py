@@ -56,6 +56,7 @@ def summarize(records: list[CycleRecord], reference: np.ndarray, *, wall_s: floa
                      "p99": float(np.percentile(cycle_ms, 99))},
         "cycles": len(records),
         "markers_lost": int(sum(int(np.sum(~r.visible)) for r in records)),
+        "markers_rejected": dict(records[-1].rejections),
         "sim_seconds": float(times[-1] - times[0]),
         "wall_seconds": wall_s,
     })

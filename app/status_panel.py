@@ -45,6 +45,9 @@ class StatusPanel:
                  "operator: " + ("nobody (press Take control)" if rt.operator is None
                                  else f"client {rt.operator}"),
                  f"markers seen: {int(np.sum(rec.visible))} / {n}"]
+        if any(rec.rejections.values()):
+            lines.append("markers rejected: " + ", ".join(
+                f"{reason} {count}" for reason, count in rec.rejections.items()))
         if not rt.simulated:
             lines += [f"{key}: {_fmt(value)}" for key, value in rt.device_health().items()]
         if rec.reference is not None and np.all(rec.visible):

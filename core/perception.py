@@ -24,6 +24,7 @@ class Observation:
     visible: np.ndarray    # (N,) bool: marker found and depth valid
     corners: np.ndarray    # (N, 4, 2) detected corners (NaN if not found)
     depth_missing: np.ndarray  # (N,) bool: marker found but no valid depth at it
+    duplicated: np.ndarray | None = None   # (N,) bool: the id was seen twice (both ignored)
 
 
 def make_detector() -> cv2.aruco.ArucoDetector:
@@ -75,11 +76,15 @@ def observe(color_bgr: np.ndarray, depth_raw: np.ndarray, depth_scale_m: float, 
     quad = np.full((sections, 4, 2), np.nan)
     visible = np.zeros(sections, bool)
     no_depth = np.zeros(sections, bool)
+    duplicated = np.zeros(sections, bool)
     if ids is not None:
-        for c, marker_id in zip(corners, ids.ravel(), strict=True):
-            k = int(marker_id)
-            if not 0 <= k < sections or visible[k] or no_depth[k]:
-                continue  # another tag in view, or a duplicate id: ignore
+        found = [int(i) for i in ids.ravel()]
+        for c, k in zip(corners, found, strict=True):
+            if not 0 <= k < sections:
+                continue  # another tag in view
+            if found.count(k) > 1:
+                duplicated[k] = True   # which one is the robot's? neither can be trusted
+                continue
             quad[k] = c.reshape(4, 2)
             uv = diagonal_intersection(quad[k])
             z = depth_at_marker(depth_raw, depth_scale_m, quad[k])
@@ -88,4 +93,4 @@ def observe(color_bgr: np.ndarray, depth_raw: np.ndarray, depth_scale_m: float, 
                 visible[k] = True
             else:
                 no_depth[k] = True
-    return Observation(feats, visible, quad, no_depth)
+    return Observation(feats, visible, quad, no_depth, duplicated)
