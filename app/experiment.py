@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.camera_deadline import DeadlineCamera
 from app.clock import SimClock, WallClock
 from app.config import Config, ConfigError
 from app.control_loop import ControlLoop, CycleRecord, LoopSettings, Mode
@@ -67,7 +68,8 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         if not simulated:
             move_to(devices.actuator, start, cfg.controller.max_tendon_speed_mps, clock,
                     settings.period_s)
-        loop = ControlLoop(model, devices.camera, devices.actuator, clock, settings)
+        camera = devices.camera if simulated else DeadlineCamera(devices.camera)
+        loop = ControlLoop(model, camera, devices.actuator, clock, settings)
         loop.submit("set_reference", ref_feats)
         loop.submit("start")
         log = None if log_path is None else CycleLog(

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.camera_deadline import DeadlineCamera
 from app.clock import SimClock, WallClock
 from app.config import ConfigError
 from app.control_loop import ControlLoop, LoopSettings
@@ -101,8 +102,8 @@ def run_trial(task: Task, seed: int) -> TrialResult:
     world = build_world(task) if simulated else None
     devices, model = open_devices(cfg, model, clock.now, objects=world)
     with devices:
-        loop = ControlLoop(model, devices.camera, devices.actuator, clock,
-                           LoopSettings.from_config(cfg))
+        camera = devices.camera if simulated else DeadlineCamera(devices.camera)
+        loop = ControlLoop(model, camera, devices.actuator, clock, LoopSettings.from_config(cfg))
         sequencer = TaskSequencer(
             task_steps(task), loop, devices.gripper,
             resolve=lambda step, bend: waypoint_reference(step.payload, model, bend))

@@ -175,3 +175,57 @@ def test_stop_during_a_gripper_wait_is_latched():
                         and np.array_equal(thread.latest().record.reference, ref), 5)
     finally:
         thread.shutdown()
+
+
+def test_a_camera_read_that_hangs_misses_its_deadline_and_the_loop_faults_in_time():
+    from app.camera_deadline import DeadlineCamera
+
+    thread, dev, ref = make_thread(20.0)
+    hanging = HangingCamera(thread.loop.camera)
+    thread.loop.camera = DeadlineCamera(hanging)
+    actuator = thread.loop.actuator = CountingActuator(thread.loop.actuator)
+    thread.start()
+    try:
+        thread.submit("set_reference", ref)
+        thread.submit("start")
+        assert wait_for(lambda: thread.latest().record is not None
+                        and thread.latest().record.commanded, 10)
+        hanging.gate.clear()
+        t0 = time.monotonic()
+        assert wait_for(lambda: thread.latest().record.mode is Mode.FAULT, 5)
+        period = thread.loop.settings.period_s
+        # One period to the next read, one read deadline (a period), and the cycle's own work.
+        assert time.monotonic() - t0 < 2 * period + 0.1
+        assert "no camera frame" in thread.latest().record.message
+        assert thread.stuck is None                 # the loop never hung: no watchdog needed
+        commands = len(actuator.commands)
+        time.sleep(0.3)
+        assert len(actuator.commands) == commands
+        hanging.gate.set()
+        assert wait_for(lambda: thread.latest().record.frame_time_s is not None, 5)
+        assert thread.latest().record.mode is Mode.FAULT   # nothing resumes by itself
+    finally:
+        hanging.gate.set()
+        thread.shutdown()
+
+
+def test_a_camera_that_raises_faults_the_loop():
+    from app.camera_deadline import DeadlineCamera
+
+    class Broken:
+        intrinsics = None
+
+        def read(self, timeout_s):
+            raise OSError("USB cable pulled")
+
+    thread, dev, ref = make_thread(20.0)
+    thread.loop.camera = DeadlineCamera(Broken())
+    thread.start()
+    try:
+        thread.submit("set_reference", ref)
+        thread.submit("start")
+        assert wait_for(lambda: thread.latest().record is not None
+                        and thread.latest().record.mode is Mode.FAULT, 5)
+        assert "USB cable pulled" in thread.latest().record.message
+    finally:
+        thread.shutdown()

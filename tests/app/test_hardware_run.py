@@ -82,6 +82,8 @@ def run_with_fault(tmp_path, recording, inject, after_s=1.5):
         result["ended"] = time.monotonic()
         thread.join()
         result["goals"] = emu.all_goals()
+        time.sleep(0.3)                   # the servos settle on their last goals
+        result["present"] = {i: emu.present(i) for i in FLAT}
     return result
 
 
@@ -100,8 +102,9 @@ def test_hardware_error_mid_run_ends_it_within_a_second_with_only_the_hold(tmp_p
     for servo, changes in changes_after.items():
         assert len(changes) <= 3, (servo, changes)
         assert np.ptp(changes) / TICKS_PER_M < 0.004, (servo, changes)
-    holds = [c[-2:] for c in changes_after.values() if len(c) >= 2]
-    assert all(abs(a - b) <= 10 for a, b in holds), holds
+    # The last goal of every servo is where it stands: a hold, not a step.
+    for servo, goals in r["goals"].items():
+        assert abs(goals[-1][1] - r["present"][servo]) <= 10, (servo, goals[-1], r["present"])
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert "hardware error" in metrics["fault"]
 

@@ -1,0 +1,66 @@
+"""A camera whose read() keeps its deadline even when the driver's does not.
+
+The driver's read runs on a worker thread; the loop waits for it at most timeout_s and gets None
+(no frame: the loop holds and faults) if it has not returned. A read still stuck is not
+started again: later calls wait on the same one. An exception from the driver is raised in the
+caller. The worker starts on the first read, from the control thread, so that it inherits that
+thread's real-time scheduling. Used on the wall clock (the app, hardware runs); a simulated
+clock has no deadline to keep.
+"""
+
+from __future__ import annotations
+
+import threading
+
+from drivers.interfaces import Frame
+
+
+class DeadlineCamera:
+    def __init__(self, camera):
+        self.camera = camera
+        self._cond = threading.Condition()
+        self._asked: float | None = None      # the timeout of the read asked for, if any
+        self._busy = False
+        self._result: tuple | None = None     # (frame, exception) of the last finished read
+        self._worker: threading.Thread | None = None
+        self._halt = False
+
+    def __getattr__(self, name):
+        return getattr(self.camera, name)
+
+    def read(self, timeout_s: float) -> Frame | None:
+        with self._cond:
+            if self._worker is None:
+                self._worker = threading.Thread(target=self._work, name="camera-read",
+                                                daemon=True)
+                self._worker.start()
+            if not self._busy:
+                self._busy, self._result, self._asked = True, None, timeout_s
+                self._cond.notify_all()
+            if not self._cond.wait_for(lambda: self._result is not None, timeout_s):
+                return None              # the driver is late: no frame this cycle
+            (frame, error), self._result = self._result, None
+        if error is not None:
+            raise error
+        return frame
+
+    def _work(self) -> None:
+        while True:
+            with self._cond:
+                self._cond.wait_for(lambda: self._asked is not None or self._halt)
+                if self._halt:
+                    return
+                timeout, self._asked = self._asked, None
+            try:
+                result = (self.camera.read(timeout), None)
+            except Exception as exc:  # noqa: BLE001 - handed to the caller
+                result = (None, exc)
+            with self._cond:
+                self._result, self._busy = result, False
+                self._cond.notify_all()
+
+    def stop_worker(self) -> None:
+        """End the worker (the devices' owner closes the camera itself)."""
+        with self._cond:
+            self._halt = True
+            self._cond.notify_all()
