@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench bench-paper chromium libusb clean
+.PHONY: run test lint bench bench-paper bench-faults chromium libusb clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -45,6 +45,9 @@ bench: $(STAMP)
 	$(PY) tests/benchmarks/bench_app.py
 	$(PY) tests/benchmarks/bench_app.py --split-cores
 	$(PY) tests/benchmarks/bench_app.py --realtime-priority 0
+
+bench-faults: $(STAMP)
+	$(PY) tests/benchmarks/bench_faults.py
 
 bench-paper: $(STAMP)
 	$(PY) -m app paper --out runs/paper

@@ -6,13 +6,14 @@ tendon setpoint. Operator commands arrive through a thread-safe queue and are ap
 of a cycle; if a batch holds a Stop, the loop ends the cycle holding, whatever else came with it.
 
 Safety: a missing frame, a frame older than max_frame_age_s when it is read (or stamped in the
-future), a marker lost longer than marker_loss_timeout_s, a device error, or any exception inside
-the cycle makes the loop hold the tendons and enter FAULT with the reason; only an operator
-Start leaves it. If even the hold fails, the fault says that the robot's state is unknown. A
-marker missing for a shorter time holds the tendons for that cycle (the error of that section is
-unknown). The speed limit is applied over the time since the last command, never more than one
-period's travel, so that a late cycle does not make the tendons faster. A cycle that sends no
-command polls the actuator (faults show while idle; a bus watchdog stays fed).
+future, or one already used), a marker lost longer than marker_loss_timeout_s, a device error,
+or any exception inside the cycle makes the loop hold the tendons and enter FAULT with the
+reason; only an operator Start leaves it. If even the hold fails, the fault says that the
+robot's state is unknown. A marker missing (or rejected by the plausibility gates) for a shorter
+time holds the tendons for that cycle. The speed limit is applied over the time since the last
+command, never more than one period's travel, so that a late cycle does not make the tendons
+faster. A cycle that sends no command polls the actuator (faults show while idle; a bus
+watchdog stays fed). A Stop raises a flag that the cycle in flight checks before it commands.
 """
 
 from __future__ import annotations
@@ -121,6 +122,7 @@ class ControlLoop:
         self._rejected: tuple = (None,) * n
         self._accepted_points = np.full((n, 3), np.nan)   # last accepted marker points (camera)
         self._accepted_time = np.full(n, -np.inf)
+        self._last_frame_s: float | None = None     # capture time of the last frame used
         self._measured: np.ndarray | None = None
         self._frame_age_s: float | None = None
 
@@ -230,17 +232,24 @@ class ControlLoop:
             return self._record(now, None, np.zeros(n, bool), False, timings)
         age = now - frame.timestamp_s
         self._frame_age_s = age
-        if age > self.settings.max_frame_age_s or age < -self.settings.future_tolerance_s:
-            why = (f"stale camera frame ({age * 1e3:.0f} ms old, more than "
-                   f"{self.settings.max_frame_age_s * 1e3:.0f} ms)" if age > 0 else
-                   f"camera frame stamped {-age * 1e3:.0f} ms in the future: the camera's "
-                   "clock is off")
+        repeated = self._last_frame_s is not None and frame.timestamp_s <= self._last_frame_s
+        if repeated or age > self.settings.max_frame_age_s \
+                or age < -self.settings.future_tolerance_s:
+            if age > self.settings.max_frame_age_s:
+                why = (f"stale camera frame ({age * 1e3:.0f} ms old, more than "
+                       f"{self.settings.max_frame_age_s * 1e3:.0f} ms)")
+            elif age < -self.settings.future_tolerance_s:
+                why = (f"camera frame stamped {-age * 1e3:.0f} ms in the future: the camera's "
+                       "clock is off")
+            else:
+                why = "the camera gave a frame it gave before: it may have frozen"
             if self.mode is Mode.RUNNING:
                 self._hold(Mode.FAULT, why)
             else:
                 self._poll()
             return self._record(now, None, np.zeros(n, bool), False, timings)
 
+        self._last_frame_s = frame.timestamp_s
         t0 = time.perf_counter()
         obs = self._gate(observe(frame.color_bgr, frame.depth_raw, frame.depth_scale_m, n,
                                  self._detector, self.model.intrinsics), frame.timestamp_s)

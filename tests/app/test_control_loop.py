@@ -126,3 +126,23 @@ def test_reference_with_nan_is_refused():
     loop.submit("start")
     rec = run(loop, clock, 1)[0]
     assert rec.reference is None and rec.mode is Mode.IDLE
+
+
+def test_a_frozen_camera_faults_at_once():
+    loop, clock, dev, ref = make_loop()
+    loop.submit("set_reference", ref)
+    loop.submit("start")
+    recs = run(loop, clock, 3)
+    assert recs[-1].mode is Mode.RUNNING
+    real_read = dev.camera.read
+    frozen = []
+
+    def same_frame(timeout):
+        if not frozen:
+            frozen.append(real_read(timeout))
+        return frozen[0]
+
+    dev.camera.read = same_frame
+    run(loop, clock, 1, start=3)
+    rec = run(loop, clock, 1, start=4)[0]
+    assert rec.mode is Mode.FAULT and "gave before" in rec.message
