@@ -27,8 +27,7 @@ class ControlPanel:
         refused = self.runtime.take_control(event.client_id)
         if event.client is not None:
             if refused:
-                event.client.add_notification("Not taken", refused, color="yellow",
-                                              auto_close_seconds=5.0)
+                event.client.add_notification("Not taken", refused, color="yellow")
             else:
                 event.client.add_notification("You operate", "The other clients are "
                                               "read-only.", color="green",

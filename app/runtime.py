@@ -18,6 +18,7 @@ import time
 from collections import deque
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from app.camera_deadline import DeadlineCamera
@@ -27,6 +28,7 @@ from app.control_loop import ControlLoop, CycleRecord, LoopSettings, Mode
 from app.control_thread import ControlThread
 from app.devices import open_devices
 from app.model import model_from_config
+from app.realtime import UI_THREAD_PRIORITY, threads_started_here_realtime
 from app.recorder import RunRecorder
 from app.task_world import build_world
 from core.amorph import Goal, Solution, SolverOptions, solve
@@ -52,12 +54,22 @@ class OperatorRuntime:
         self.cfg = cfg
         self.task = task
         self.clock = WallClock()
+        if cfg.app.realtime_priority:
+            # OpenCV's worker pool runs at normal priority: a real-time thread that calls into it
+            # (the camera's render, marker detection) would wait on threads a busy PC starves.
+            # In the calling thread, OpenCV keeps the caller's priority.
+            cv2.setNumThreads(1)
         world = None
         if cfg.devices.simulated:
             world = (build_world(task) if task is not None else
                      ObjectWorld(WorldParams(table_z_m=RenderParams().table_height_below_base_m)))
-        self.devices, self.model = open_devices(cfg, model_from_config(cfg), self.clock.now,
-                                                objects=world)
+        # The drivers' own threads (a camera's capture thread, the SDK's) feed the control loop:
+        # they start real-time, at the UI threads' priority, so that a busy PC does not starve
+        # them (see app.realtime).
+        with threads_started_here_realtime(UI_THREAD_PRIORITY if cfg.app.realtime_priority
+                                           else 0):
+            self.devices, self.model = open_devices(cfg, model_from_config(cfg),
+                                                    self.clock.now, objects=world)
         self.gripper = self.devices.gripper
         # On the wall clock a camera read keeps its deadline even if the driver's does not.
         self.loop = ControlLoop(self.model, DeadlineCamera(self.devices.camera),

@@ -6,6 +6,10 @@ import contextlib
 import os
 import shutil
 
+# How long a page may take to show what the app already did: on this 2-core machine with no GPU
+# and two busy processes beside it, Chromium draws about one frame a second.
+PAGE_MS = 60_000
+
 CHROMIUM = os.environ.get("SHAPESERVO_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync"]

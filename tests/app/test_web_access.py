@@ -11,7 +11,7 @@ from websockets.exceptions import InvalidStatus
 from app.config import load_config
 from app.control_loop import Mode
 from app.operator_app import OperatorApp
-from tests.app.browser import browser_pages
+from tests.app.browser import PAGE_MS, browser_pages
 from tests.app.test_browser import H, W, click_pixel, take_control, wait_until_streaming
 from tests.app.waiting import wait_for
 
@@ -77,6 +77,14 @@ def test_one_operator_and_its_disconnect_holds_the_robot(app):
         return real_hold()
 
     actuator.hold = timed_hold
+    seen_gone = []
+    real_gone = app.runtime.client_gone
+
+    def timed_gone(client_id):
+        seen_gone.append(time.monotonic())
+        return real_gone(client_id)
+
+    app.runtime.client_gone = timed_gone
     with browser_pages(app.url, 2, W, H) as (first, second):
         wait_until_streaming(first, app, clients=2)
         take_control(first, app)
@@ -84,26 +92,28 @@ def test_one_operator_and_its_disconnect_holds_the_robot(app):
         click_pixel(first, app, 700, 430)
         # The other client sees the app read-only: its Start does nothing.
         second.get_by_role("button", name="Start").click()
-        second.get_by_text("Read-only").first.wait_for(timeout=10_000)
+        second.get_by_text("Read-only").first.wait_for(timeout=PAGE_MS)
         time.sleep(0.5)
         assert app.thread.latest().record.mode is Mode.IDLE
         first.get_by_role("button", name="Start").click()
-        assert wait_for(lambda: app.thread.latest().record.mode is Mode.RUNNING, 10)
+        assert wait_for(lambda: app.thread.latest().record.mode is Mode.RUNNING, 30)
         # Control does not pass while the robot moves.
         second.get_by_role("button", name="Take control").click()
-        second.get_by_text("Not taken").first.wait_for(timeout=10_000)
+        second.get_by_text("Not taken").first.wait_for(timeout=PAGE_MS)
         assert app.runtime.operator == operator
         holds.clear()
         closed = time.monotonic()
         first.context.close()                     # the operator's browser goes away
-        assert wait_for(lambda: holds, 5)
+        assert wait_for(lambda: holds, 30)
         period = 1.0 / app.cfg.controller.rate_hz
-        print(f"disconnect -> hold: {(holds[0] - closed) * 1e3:.1f} ms")
-        # The hold is issued in viser's disconnect callback, out of band; the time measured
-        # here also holds Chromium's teardown of the page (81 ms on a quiet machine, against a
-        # 100 ms period), so the bound leaves room for a loaded one.
-        assert holds[0] - closed < period + 0.15
+        # From the server seeing the disconnect to the hold: the app's part, out of band.
+        assert seen_gone and holds[0] - seen_gone[0] < period
+        # End to end it also holds Chromium's teardown of the page (81 ms on a quiet machine),
+        # which a loaded machine stretches.
+        print(f"disconnect seen -> hold: {(holds[0] - seen_gone[0]) * 1e3:.2f} ms; "
+              f"browser closed -> hold: {(holds[0] - closed) * 1e3:.1f} ms")
+        assert holds[0] - closed < 5.0
         assert app.runtime.operator is None
-        assert wait_for(lambda: app.thread.latest().record.mode is Mode.HOLDING, 5)
-        second.get_by_text("disconnected: the robot holds").first.wait_for(timeout=10_000)
+        assert wait_for(lambda: app.thread.latest().record.mode is Mode.HOLDING, 30)
+        second.get_by_text("disconnected: the robot holds").first.wait_for(timeout=PAGE_MS)
         take_control(second, app)                  # the robot stands: control passes
