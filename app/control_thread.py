@@ -75,9 +75,6 @@ class ControlThread:
         self._halt.clear()
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
         self._thread.start()
-        self._watchdog = threading.Thread(target=self._watch, name="control-watchdog",
-                                          daemon=True)
-        self._watchdog.start()
 
     def stop_now(self) -> str | None:
         """The operator's Stop, out of band: queued (latched until Start) and the actuator held
@@ -137,6 +134,11 @@ class ControlThread:
 
     def _run(self) -> None:
         self.scheduling = request_realtime(self.realtime_priority)
+        # Started from here, the watchdog has the control thread's priority: a busy PC cannot
+        # starve the thread that watches for a stuck cycle.
+        self._watchdog = threading.Thread(target=self._watch, name="control-watchdog",
+                                          daemon=True)
+        self._watchdog.start()
         self._scheduled.set()
         clock = self.loop.clock
         period = self.loop.settings.period_s

@@ -139,20 +139,24 @@ class TaskPanel:
                 self.sequencer = TaskSequencer(self.steps, self.runtime.thread,
                                                self.runtime.gripper, resolve=self._resolve)
             seq = self.sequencer
-        seq.step_once() if step_only else seq.run()
-        self.refresh()
+        self._in_loop(seq.step_once if step_only else seq.run)
 
     def _resolve(self, step: Step, bend):
         if isinstance(step.payload, dict) or step.payload is None:
             return step.reference
         return waypoint_reference(step.payload, self.runtime.model, bend)
 
+    def _in_loop(self, fn) -> None:
+        """The sequencer changes only on the control thread, which also runs its on_cycle:
+        the operator's actions reach it there, before the next cycle."""
+        self.runtime.thread.call_in_loop(fn)
+        self.refresh()
+
     def _with_sequencer(self, fn) -> None:
         with self._lock:
             seq = self.sequencer
         if seq is not None:
-            fn(seq)
-        self.refresh()
+            self._in_loop(lambda: fn(seq))
 
     def stop(self) -> None:
         """The operator's Stop: the task pauses too."""

@@ -5,22 +5,14 @@ naming the replay camera and the Dynamixel bus emulated on a pty."""
 import numpy as np
 
 from app.config import loads_config
-from tests.drivers.realsense_recording import record_simulated_robot
+from tests.drivers.realsense_recording import SMALL_CAMERA_TOML, record_simulated_robot
 
 IDS = [[1, 2, 3], [4, 5, 6]]
 FLAT = [i for row in IDS for i in row]
 ZERO = 2048
 SPOOL_M = 0.01
 TICKS_PER_M = 4096 / (2 * np.pi) / SPOOL_M
-CAMERA = """
-[camera]
-width = 640
-height = 360
-fx = 455.0
-fy = 455.0
-cx = 320.0
-cy = 180.0
-"""
+CAMERA = SMALL_CAMERA_TOML
 
 
 def make_hardware_recording(path):

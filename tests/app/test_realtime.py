@@ -135,8 +135,16 @@ def test_app_threads_run_below_the_control_thread():
     try:
         app.thread.wait_scheduled()
         control_tid = app.thread._thread.native_id
+        assert wait_for(lambda: app.thread.latest().cycles > 2, 10)
         new = {tid: pol for tid, pol in thread_policies().items() if tid not in existing}
         assert new.pop(control_tid) == (os.SCHED_FIFO, 50)
+        # The control thread's helpers share its priority: the watchdog, and the worker that
+        # reads the camera for it (app.camera_deadline).
+        helpers = {t.native_id for t in threading.enumerate()
+                   if t.name in ("control-watchdog", "camera-read")}
+        assert len(helpers) == 2
+        for tid in helpers:
+            assert new.pop(tid) == (os.SCHED_FIFO, 50)
         assert app._ui_thread.native_id in new
         # The streaming thread and the web server's threads: real-time, at the lowest priority.
         assert set(new.values()) == {(os.SCHED_FIFO, UI_THREAD_PRIORITY)}

@@ -27,6 +27,7 @@ from app.config import ConfigError, loads_config  # noqa: E402
 from app.control_loop import Mode  # noqa: E402
 from app.runtime import OperatorRuntime  # noqa: E402
 from core.amorph import Goal  # noqa: E402
+from tests.app.test_control_faults import CountingActuator  # noqa: E402
 from tests.app.test_control_thread import make_thread  # noqa: E402
 from tests.app.test_perception_gates import (  # noqa: E402
     shifted,
@@ -36,29 +37,6 @@ from tests.app.test_perception_gates import (  # noqa: E402
 
 RATE_HZ = 10.0
 PERIOD_S = 1.0 / RATE_HZ
-
-
-class ProbeActuator:
-    def __init__(self, actuator):
-        self.actuator = actuator
-        self.commands: list[float] = []
-        self.holds: list[float] = []
-        self.fail_command = self.fail_hold = False
-
-    def __getattr__(self, name):
-        return getattr(self.actuator, name)
-
-    def command(self, setpoint):
-        if self.fail_command:
-            raise OSError("injected: the actuator's bus failed")
-        self.commands.append(time.monotonic())
-        return self.actuator.command(setpoint)
-
-    def hold(self):
-        self.holds.append(time.monotonic())
-        if self.fail_hold:
-            raise OSError("injected: the hold failed")
-        return self.actuator.hold()
 
 
 class ProbeCamera:
@@ -95,7 +73,7 @@ class ProbeCamera:
 
 def run_fault(name: str, inject, watch_s: float = 2.0) -> dict:
     thread, _dev, ref = make_thread(RATE_HZ)
-    actuator = thread.loop.actuator = ProbeActuator(thread.loop.actuator)
+    actuator = thread.loop.actuator = CountingActuator(thread.loop.actuator)
     camera = ProbeCamera(thread.loop.camera)
     thread.loop.camera = DeadlineCamera(camera)
     modes: list[tuple[float, Mode]] = []
@@ -154,7 +132,7 @@ def dynamixel_faults() -> list[dict]:
             act = DynamixelTendonActuator(DynamixelBus(emu.port, 57600), DynamixelTendonSettings(
                 np.array(ids), cal, 0.08, 0.20, 0.02, error_poll_s=0.1))
             act.connect()
-            probe = ProbeActuator(act)
+            probe = CountingActuator(act)
             loop = ControlLoop(model, DeadlineCamera(sim.camera), probe, clock,
                                LoopSettings(rate_hz=RATE_HZ))
             thread = ControlThread(loop)
@@ -201,9 +179,9 @@ def hang(thread, actuator, camera):
 
 
 FAULTS = {
-    "actuator command raises": lambda t, a, c: setattr(a, "fail_command", True),
-    "actuator command and hold raise": lambda t, a, c: (setattr(a, "fail_hold", True),
-                                                        setattr(a, "fail_command", True)),
+    "actuator command raises": lambda t, a, c: setattr(a, "raise_on_command", True),
+    "actuator command and hold raise": lambda t, a, c: (setattr(a, "raise_on_hold", True),
+                                                        setattr(a, "raise_on_command", True)),
     "camera delivers nothing": lambda t, a, c: setattr(c, "mode", "none"),
     "camera read hangs": hang,
     "camera raises": lambda t, a, c: setattr(c, "mode", "raise"),

@@ -11,6 +11,17 @@ import numpy as np
 
 from core.camera_model import Intrinsics
 
+# A camera half the D435i colour stream's size: recordings of it stay small.
+SMALL_CAMERA_TOML = """
+[camera]
+width = 640
+height = 360
+fx = 455.0
+fy = 455.0
+cx = 320.0
+cy = 180.0
+"""
+
 
 def write_recording(path, frames, intrinsics: Intrinsics, fps: int = 15,
                     depth_scale_m: float = 0.001) -> int:

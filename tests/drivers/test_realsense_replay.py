@@ -11,23 +11,13 @@ from app.config import loads_config
 from core.perception import make_detector, observe
 from drivers.interfaces import DeviceError
 from drivers.realsense_camera import ClockMapping, RealSenseCamera
-from tests.drivers.realsense_recording import record_simulated_robot
-
-SMALL_CAMERA = """
-[camera]
-width = 640
-height = 360
-fx = 455.0
-fy = 455.0
-cx = 320.0
-cy = 180.0
-"""
+from tests.drivers.realsense_recording import SMALL_CAMERA_TOML, record_simulated_robot
 
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "robot.db3"
-    cfg = loads_config(SMALL_CAMERA)
+    cfg = loads_config(SMALL_CAMERA_TOML)
     frames = record_simulated_robot(path, cfg, seconds=2.0, fps=15,
                                     target_lengths_m=[[0.12, 0.10, 0.11], [0.09, 0.12, 0.10]])
     return path, frames, cfg
