@@ -38,6 +38,10 @@ STATUS_ERRORS = {1: "result fail", 2: "instruction error", 3: "CRC error", 4: "d
                  5: "data length error", 6: "data limit error", 7: "access error"}
 ALERT_BIT = 0x80
 READ_POLL_S = 0.001
+# A USB-serial adapter (the U2D2 is an FTDI) delivers bytes after its latency timer: 16 ms by
+# default, 1 ms once set (see the README). The sync read's reply timeout is the reply's
+# transfer time plus this, not the SDK's (11 + size) ms per servo (90 ms for six servos).
+USB_LATENCY_S = 0.020
 
 
 class HardwareAlert(DeviceError):
@@ -242,6 +246,9 @@ class DynamixelBus:
     def _sync_read_once(self, sdk, port, ph, address, size, servos, signed,
                         tolerate_alert) -> dict[int, int]:
         result = ph.syncReadTx(port, address, size, list(servos), len(servos), False)
+        if result == sdk.COMM_SUCCESS:
+            reply_bytes = len(servos) * (11 + size)
+            port.setPacketTimeoutMillis(1e3 * (reply_bytes * 10 / self.baudrate + USB_LATENCY_S))
         if result != sdk.COMM_SUCCESS:
             raise DeviceError(f"servos {', '.join(map(str, servos))}: sync read of address "
                               f"{address}: {self._comm_text(result)}")
