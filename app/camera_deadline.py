@@ -59,8 +59,9 @@ class DeadlineCamera:
                 self._result, self._busy = result, False
                 self._cond.notify_all()
 
-    def stop_worker(self) -> None:
-        """End the worker (the devices' owner closes the camera itself)."""
+    def close(self) -> None:
+        """End the worker and close the camera."""
         with self._cond:
             self._halt = True
             self._cond.notify_all()
+        self.camera.close()

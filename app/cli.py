@@ -109,15 +109,15 @@ def _serve(args) -> int:
         print(f"warning: serving on {args.host}: anyone with the URL below (it holds the token) "
               "can move the robot", file=sys.stderr)
     app = OperatorApp(cfg, host=args.host, port=args.port, task=task)
-    what = ("simulated robot and camera" if cfg.devices.simulated else
-            f"camera {cfg.devices.camera.type}, actuator {cfg.devices.actuator.type}")
-    print(f"shapeservo: open {app.url} in a browser ({what}); Ctrl-C quits", flush=True)
-    print(f"control thread at {cfg.controller.rate_hz:g} Hz: {app.thread.wait_scheduled()}",
-          flush=True)
-    if args.record is not None:
-        print(f"recording to {app.runtime.start_recording(args.record)}", flush=True)
     failed = None
-    try:
+    try:   # from here on, whatever happens (Ctrl-C included), the app closes and the robot holds
+        what = ("simulated robot and camera" if cfg.devices.simulated else
+                f"camera {cfg.devices.camera.type}, actuator {cfg.devices.actuator.type}")
+        print(f"shapeservo: open {app.url} in a browser ({what}); Ctrl-C quits", flush=True)
+        print(f"control thread at {cfg.controller.rate_hz:g} Hz: {app.thread.wait_scheduled()}",
+              flush=True)
+        if args.record is not None:
+            print(f"recording to {app.runtime.start_recording(args.record)}", flush=True)
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.camera_deadline import DeadlineCamera
 from app.config import Config, ConfigError, build, read_toml
 from app.model import RobotModel
 from app.sim_devices import SimDevices, make_sim_devices
@@ -143,10 +144,11 @@ def check_intrinsics(configured: Intrinsics, reported: Intrinsics) -> None:
 
 
 def open_devices(cfg: Config, model: RobotModel, now, *, start_lengths_m=None,
-                 objects=None) -> tuple[DeviceSet, RobotModel]:
+                 objects=None, read_deadline: bool = False) -> tuple[DeviceSet, RobotModel]:
     """Build and connect the configured devices. Returns them and the model with the camera's
     own intrinsics. DeviceError when a device does not answer; ConfigError when it disagrees
-    with the configuration."""
+    with the configuration. read_deadline (for loops on the wall clock): the camera's reads
+    keep their deadline whatever its driver does (app.camera_deadline)."""
     d = cfg.devices
     if d.simulated:
         sim = make_sim_devices(cfg, model, now, start_lengths_m, objects)
@@ -155,7 +157,8 @@ def open_devices(cfg: Config, model: RobotModel, now, *, start_lengths_m=None,
             from drivers.sim_gripper import SimGripper
 
             gripper = SimGripper(sim.world, now)
-        return DeviceSet(sim.camera, sim.actuator, gripper, sim), model
+        camera = DeadlineCamera(sim.camera) if read_deadline else sim.camera
+        return DeviceSet(camera, sim.actuator, gripper, sim), model
     bus = build_bus(cfg)
     devices = DeviceSet(build_camera(cfg, now), build_actuator(cfg, bus), None)
     try:
@@ -168,4 +171,6 @@ def open_devices(cfg: Config, model: RobotModel, now, *, start_lengths_m=None,
     except (DeviceError, ConfigError):
         devices.close()
         raise
+    if read_deadline:
+        devices.camera = DeadlineCamera(devices.camera)
     return devices, dataclasses.replace(model, intrinsics=devices.camera.intrinsics)

@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-from app.camera_deadline import DeadlineCamera
 from app.clock import SimClock, WallClock
 from app.config import Config, ConfigError
 from app.control_loop import ControlLoop, CycleRecord, LoopSettings, Mode
@@ -60,7 +59,8 @@ def run_experiment(cfg: Config, keep_images: bool = False,
     clock = SimClock() if simulated else WallClock()
     start = start_lengths(cfg, model)
     devices, model = open_devices(cfg, model, clock.now,
-                                  start_lengths_m=start if simulated else None)
+                                  start_lengths_m=start if simulated else None,
+                                  read_deadline=not simulated)
     with devices:
         ref_feats = reference_features(cfg, model, ref_lengths)
         ref_tips = model.tips_camera(ref_lengths)
@@ -68,8 +68,7 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         if not simulated:
             move_to(devices.actuator, start, cfg.controller.max_tendon_speed_mps, clock,
                     settings.period_s)
-        camera = devices.camera if simulated else DeadlineCamera(devices.camera)
-        loop = ControlLoop(model, camera, devices.actuator, clock, settings)
+        loop = ControlLoop(model, devices.camera, devices.actuator, clock, settings)
         loop.submit("set_reference", ref_feats)
         loop.submit("start")
         log = None if log_path is None else CycleLog(

@@ -21,7 +21,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from app.camera_deadline import DeadlineCamera
 from app.clock import WallClock
 from app.config import Config, ConfigError
 from app.control_loop import ControlLoop, CycleRecord, LoopSettings, Mode
@@ -68,12 +67,13 @@ class OperatorRuntime:
         # them (see app.realtime).
         with threads_started_here_realtime(UI_THREAD_PRIORITY if cfg.app.realtime_priority
                                            else 0):
+            # On the wall clock a camera read keeps its deadline even if the driver's does not.
             self.devices, self.model = open_devices(cfg, model_from_config(cfg),
-                                                    self.clock.now, objects=world)
+                                                    self.clock.now, objects=world,
+                                                    read_deadline=True)
         self.gripper = self.devices.gripper
-        # On the wall clock a camera read keeps its deadline even if the driver's does not.
-        self.loop = ControlLoop(self.model, DeadlineCamera(self.devices.camera),
-                                self.devices.actuator, self.clock, LoopSettings.from_config(cfg))
+        self.loop = ControlLoop(self.model, self.devices.camera, self.devices.actuator,
+                                self.clock, LoopSettings.from_config(cfg))
         self.thread = ControlThread(self.loop, realtime_priority=cfg.app.realtime_priority)
         self.thread.add_listener(self._on_cycle)
         self._lock = threading.Lock()

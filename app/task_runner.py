@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 
-from app.camera_deadline import DeadlineCamera
 from app.clock import SimClock, WallClock
 from app.config import ConfigError
 from app.control_loop import ControlLoop, LoopSettings
@@ -100,10 +99,11 @@ def run_trial(task: Task, seed: int) -> TrialResult:
     model = model_from_config(cfg)
     clock = SimClock() if simulated else WallClock()
     world = build_world(task) if simulated else None
-    devices, model = open_devices(cfg, model, clock.now, objects=world)
+    devices, model = open_devices(cfg, model, clock.now, objects=world,
+                                  read_deadline=not simulated)
     with devices:
-        camera = devices.camera if simulated else DeadlineCamera(devices.camera)
-        loop = ControlLoop(model, camera, devices.actuator, clock, LoopSettings.from_config(cfg))
+        loop = ControlLoop(model, devices.camera, devices.actuator, clock,
+                           LoopSettings.from_config(cfg))
         sequencer = TaskSequencer(
             task_steps(task), loop, devices.gripper,
             resolve=lambda step, bend: waypoint_reference(step.payload, model, bend))

@@ -141,7 +141,7 @@ def test_app_threads_run_below_the_control_thread():
         # The control thread's helpers share its priority: the watchdog, and the worker that
         # reads the camera for it (app.camera_deadline).
         helpers = {t.native_id for t in threading.enumerate()
-                   if t.name in ("control-watchdog", "camera-read")}
+                   if t.name in ("control-watchdog", "camera-read") and t.native_id in new}
         assert len(helpers) == 2
         for tid in helpers:
             assert new.pop(tid) == (os.SCHED_FIFO, 50)
