@@ -134,18 +134,17 @@ class ControlLoop:
         flight checks before it sends a command, so that nothing moves after a Stop."""
         if command not in COMMANDS:
             raise ValueError(f"unknown command {command!r}")
+        # Queued first, flagged second; the loop clears the flag before it drains the queue:
+        # a Stop is then always either drained now or flagged for the cycle in flight.
+        self._commands.put((command, payload))
         if command == "stop":
             self._stop_flag.set()
-        self._commands.put((command, payload))
-
-    @property
-    def stop_requested(self) -> bool:
-        return self._stop_flag.is_set()
 
     # ------------------------------------------------------------ loop side
 
     def _apply_commands(self) -> bool:
         """Drain the queue; returns True if a Stop was among the commands."""
+        self._stop_flag.clear()
         stop = False
         fault = None
         while True:
@@ -166,7 +165,6 @@ class ControlLoop:
                     self.mode, self.message = Mode.RUNNING, None
                     self._last_command_s = None
         if stop:
-            self._stop_flag.clear()
             self.stops += 1
         if fault is not None:
             self._hold(Mode.FAULT, fault)

@@ -17,6 +17,7 @@ priority 1, so that a browser on the same PC delays neither.
 
 from __future__ import annotations
 
+import errno
 import socket
 import sys
 import threading
@@ -58,7 +59,7 @@ def check_port_free(host: str, port: int) -> None:
             try:
                 s.bind((address, port))
             except OSError as exc:
-                if exc.errno == 99:   # EADDRNOTAVAIL: the family has no loopback here
+                if exc.errno == errno.EADDRNOTAVAIL:   # the family has no loopback here
                     continue
                 raise ConfigError(f"--port: {address}:{port} is not free "
                                   f"({exc.strerror})") from exc

@@ -205,7 +205,8 @@ def test_gripper_on_the_same_bus_does_not_block(emulator, actuator):
     gripper.connect()
     t0 = time.monotonic()
     report = gripper.command(True)
-    assert time.monotonic() - t0 < 0.05 and report.closed and gripper.closed
+    # Returns before the jaws move (closing takes about 0.3 s here).
+    assert time.monotonic() - t0 < 0.2 and report.closed and gripper.closed
     assert emulator.servo(7).goals[-1][1] == 1024
     time.sleep(0.5)
     health = gripper.health()
