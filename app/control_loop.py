@@ -224,7 +224,11 @@ class ControlLoop:
         self._frame_age_s = None
         if frame is None:
             if self.mode is Mode.RUNNING:
-                self._hold(Mode.FAULT, "no camera frame: the camera stopped or is too slow")
+                # A driver that knows why its stream ended (unplugged, a replay at its end)
+                # says so in `ended`.
+                ended = getattr(self.camera, "ended", None)
+                self._hold(Mode.FAULT, f"no camera frame: {ended}" if ended else
+                           "no camera frame: the camera stopped or is too slow")
             else:
                 self._poll()
             return self._record(now, None, np.zeros(n, bool), False, timings)

@@ -104,3 +104,25 @@ def test_repeated_replay_keeps_delivering_fresh_frames(recording):
             ages.append(clock.now() - frame.timestamp_s)
         assert camera.ended is None
     assert len(ages) > 35 and max(ages) < 0.1
+
+
+def test_a_run_on_a_replay_that_ends_faults_saying_why(recording):
+    from app.clock import WallClock as Clock
+    from app.control_loop import ControlLoop, LoopSettings, Mode
+    from app.model import model_from_config
+    from app.sim_devices import make_sim_devices
+
+    path, frames, cfg = recording
+    model = model_from_config(cfg)
+    clock = Clock()
+    actuator = make_sim_devices(cfg, model, clock.now).actuator
+    camera = RealSenseCamera(clock.now, replay_path=str(path))
+    with camera:
+        loop = ControlLoop(model, camera, actuator, clock, LoopSettings(rate_hz=10))
+        loop.submit("set_reference", model.features_of_lengths(model.retracted_lengths()))
+        loop.submit("start")
+        t0 = time.monotonic()
+        while loop.mode is not Mode.FAULT and time.monotonic() - t0 < 10:
+            clock.sleep_until(clock.now() + 0.1)
+            loop.step()
+    assert loop.mode is Mode.FAULT and loop.message == "no camera frame: the recording ended"
