@@ -105,7 +105,9 @@ def _serve(args) -> int:
         cfg = task.config if args.config is None else _load(args, args.config)
     else:
         cfg = _load(args, args.config)
-    if args.host not in ("127.0.0.1", "localhost", "::1"):
+    from app.web_access import LOOPBACK_HOSTS
+
+    if args.host not in LOOPBACK_HOSTS:
         print(f"warning: serving on {args.host}: anyone with the URL below (it holds the token) "
               "can move the robot", file=sys.stderr)
     app = OperatorApp(cfg, host=args.host, port=args.port, task=task)

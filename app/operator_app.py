@@ -35,20 +35,19 @@ from app.scene_view import WORLD_T_BASE, SceneView
 from app.simulation_panel import SimulationPanel
 from app.status_panel import StatusPanel
 from app.task_panel import TaskPanel
-from app.web_access import AccessPolicy, guarded_server, new_token
+from app.web_access import LOOPBACK_HOSTS, AccessPolicy, guarded_server, new_token
 
 __all__ = ["WORLD_T_BASE", "OperatorApp", "check_port_free"]
-
-
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 def check_port_free(host: str, port: int) -> None:
     """viser silently moves to the next port when one is taken; refuse instead. On loopback
     both families are checked: a second app on ::1 beside one on 127.0.0.1 would be a second
     controller of the same robot."""
-    addresses = [("127.0.0.1", socket.AF_INET), ("::1", socket.AF_INET6)] if host in LOOPBACK \
-        else [(host, socket.AF_INET6 if ":" in host else socket.AF_INET)]
+    if host in LOOPBACK_HOSTS:
+        addresses = [("127.0.0.1", socket.AF_INET), ("::1", socket.AF_INET6)]
+    else:
+        addresses = [(host, socket.AF_INET6 if ":" in host else socket.AF_INET)]
     for address, family in addresses:
         try:
             s = socket.socket(family)
@@ -80,7 +79,7 @@ class OperatorApp:
         ui_priority = UI_THREAD_PRIORITY if cfg.app.realtime_priority else 0
         # Beyond loopback every request needs the token printed at start-up; everywhere, a page
         # from another origin is refused (app.web_access).
-        self.access = AccessPolicy(host, None if host in LOOPBACK else new_token())
+        self.access = AccessPolicy(host, None if host in LOOPBACK_HOSTS else new_token())
         try:
             with threads_started_here_realtime(ui_priority):
                 self.server = guarded_server(self.access, port=port, label="shapeservo",

@@ -134,10 +134,6 @@ class DynamixelBus:
                     pass
                 self._port = None
 
-    @property
-    def is_open(self) -> bool:
-        return self._port is not None
-
     # ------------------------------------------------------------------ transfers
 
     def _require_open(self):
