@@ -50,6 +50,10 @@ class CameraConfig:
     cy: float = 360.0
     base_position_m: list[float] = field(default_factory=lambda: [0.0, -0.25, 0.7])
     base_wxyz: list[float] = field(default_factory=lambda: [0.7071068, -0.7071068, 0.0, 0.0])
+    # Markers searched in windows around where they are predicted (core.marker_tracker), the
+    # whole frame every full_frame_every frames and whenever one is missing; "full_frame": always.
+    tracking: str = "windows"
+    full_frame_every: int = 30
     # Set from the calibration file, never from TOML: (base_position_m, base_wxyz) that the
     # controller uses in place of the configured ones. The simulated camera stays where the
     # configured pose and [sim] camera_*_error put it.
@@ -204,6 +208,7 @@ class Config:
 
 
 START_MODES = ("retracted", "given")
+TRACKING_MODES = ("windows", "full_frame")
 MAX_TENDON_SPEED_MPS = 0.2      # a tendon motor faster than this is no soft robot's
 MAX_DURATION_S = 3600.0
 DYNAMIXEL_BAUDRATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)
@@ -295,6 +300,9 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     _require(len(r.marker_offset_m) == 3, "robot.marker_offset_m", "must have 3 numbers")
     _require(c.width > 0 and c.height > 0, "camera.width", "image size must be positive")
     _require(c.fx > 0, "camera.fx", "must be > 0")
+    _require(c.tracking in TRACKING_MODES, "camera.tracking",
+             f"must be one of {', '.join(TRACKING_MODES)}")
+    _require(1 <= c.full_frame_every <= 1000, "camera.full_frame_every", "must be in [1, 1000]")
     _require(c.fy > 0, "camera.fy", "must be > 0")
     _require(len(c.base_position_m) == 3, "camera.base_position_m", "must have 3 numbers")
     _require(c.base_position_m[2] > 0, "camera.base_position_m",

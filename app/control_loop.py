@@ -28,9 +28,9 @@ import numpy as np
 
 from app.model import RobotModel
 from core.camera_model import points_from_features
+from core.marker_tracker import MarkerTracker, TrackerSettings, predicted_pixel_shift
 from core.observation_gates import REASONS as GATE_REASONS
 from core.observation_gates import gate_observation, max_marker_speed_mps
-from core.perception import make_detector, observe
 from core.servo_law import servo_step
 from core.state_estimation import estimate_shape
 from core.tendons import bend_from_lengths, lengths_from_bend
@@ -57,6 +57,8 @@ class LoopSettings:
     future_tolerance_s: float = 0.005      # a frame stamped later than now by more: clock fault
     depth_range_m: tuple[float, float] = (0.1, 3.0)   # the camera's working range
     jump_margin_m: float = 0.01            # sensor noise allowed beyond the robot's own motion
+    track_in_windows: bool = True          # markers searched near their predicted position
+    full_frame_every: int = 30             # ... and in the whole frame this often
 
     @property
     def period_s(self) -> float:
@@ -69,7 +71,9 @@ class LoopSettings:
         return cls(gain=cfg.controller.gain, rate_hz=cfg.controller.rate_hz,
                    marker_loss_timeout_s=cfg.app.marker_loss_timeout_s,
                    frame_timeout_s=cam.read_timeout_s, max_frame_age_s=cam.max_frame_age_s,
-                   depth_range_m=(cam.min_depth_m, cam.max_depth_m))
+                   depth_range_m=(cam.min_depth_m, cam.max_depth_m),
+                   track_in_windows=cfg.camera.tracking == "windows",
+                   full_frame_every=cfg.camera.full_frame_every)
 
 
 @dataclass(frozen=True)
@@ -95,6 +99,7 @@ class CycleRecord:
     stops: int = 0                                    # operator Stops applied so far
     rejected: tuple = ()                              # (N,) why each marker was rejected, or None
     rejections: dict = field(default_factory=dict)    # reason -> markers rejected so far
+    full_frame_search: bool | None = None             # markers searched in the whole frame
 
 
 class ControlLoop:
@@ -111,8 +116,11 @@ class ControlLoop:
         self.message: str | None = None
         self.reference: np.ndarray | None = None
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
-        self._detector = make_detector()
         n = model.sections
+        self._tracker = MarkerTracker(n, TrackerSettings(
+            full_frame_every=settings.full_frame_every if settings.track_in_windows else 1))
+        self._pixel_shift: np.ndarray | None = None   # (N, 2) predicted by the last command
+        self._full_frame_search: bool | None = None
         self.bend = bend_from_lengths(model.retracted_lengths(), model.tendon_radius_m)
         self._last_seen_s = np.full(n, -np.inf)
         self._last_command_s: float | None = None
@@ -253,8 +261,12 @@ class ControlLoop:
 
         self._last_frame_s = frame.timestamp_s
         t0 = time.perf_counter()
-        obs = self._gate(observe(frame.color_bgr, frame.depth_raw, frame.depth_scale_m, n,
-                                 self._detector, self.model.intrinsics), frame.timestamp_s)
+        found, report = self._tracker.observe(frame.color_bgr, frame.depth_raw,
+                                              frame.depth_scale_m, self.model.intrinsics,
+                                              self._pixel_shift)
+        self._pixel_shift = None
+        self._full_frame_search = report.full_frame
+        obs = self._gate(found, frame.timestamp_s)
         t1 = time.perf_counter()
         est = estimate_shape(obs.features, obs.visible, self.bend,
                              intrinsics=self.model.intrinsics, base_T_cam=self.model.base_T_cam,
@@ -334,11 +346,16 @@ class ControlLoop:
             return False
         if self._stop_flag.is_set():
             return False          # a Stop came during this cycle: it is applied at the next
+        before = self.actuator.accepted()
         report = self.actuator.command(step.setpoint_m)
         self._note_report(report)
         if report.rejected:
             self._hold(Mode.FAULT, f"actuator refused the command: {report.reason}")
             return False
+        # Where the markers should be next frame: the model's image of the commanded motion.
+        self._pixel_shift = predicted_pixel_shift(
+            est.lengths_m, self.actuator.accepted() - before, self.model.tendon_radius_m,
+            self.model.marker_offset_m, self.model.cam_T_base, self.model.intrinsics)
         self._last_command_s = now
         self.message = None
         return True
@@ -361,4 +378,5 @@ class ControlLoop:
             color_bgr=None if frame is None else frame.color_bgr, marker_corners=corners,
             measured_m=None if self._measured is None else self._measured.copy(),
             frame_age_s=self._frame_age_s, stops=self.stops, rejected=self._rejected,
-            rejections=dict(self.rejections))
+            rejections=dict(self.rejections),
+            full_frame_search=None if frame is None else self._full_frame_search)

@@ -69,28 +69,36 @@ def depth_at_marker(depth_raw: np.ndarray, depth_scale_m: float, corners,
 
 def observe(color_bgr: np.ndarray, depth_raw: np.ndarray, depth_scale_m: float, sections: int,
             detector: cv2.aruco.ArucoDetector, intrinsics: Intrinsics) -> Observation:
-    """Detect the tip markers and build the features of every section."""
+    """Detect the tip markers in the whole frame and build the features of every section."""
     gray = cv2.cvtColor(color_bgr, cv2.COLOR_BGR2GRAY) if color_bgr.ndim == 3 else color_bgr
     corners, ids, _ = detector.detectMarkers(gray)
+    found = [] if ids is None else [int(i) for i in ids.ravel()]
+    return observation_from_markers([c.reshape(4, 2) for c in corners], found, depth_raw,
+                                    depth_scale_m, sections, intrinsics)
+
+
+def observation_from_markers(corners, ids, depth_raw: np.ndarray, depth_scale_m: float,
+                             sections: int, intrinsics: Intrinsics) -> Observation:
+    """Features from detected markers: corners a list of (4, 2) pixel quads, ids their ids.
+    Ids outside 0..sections-1 are other tags in view; an id seen twice is ignored (both)."""
     feats = np.full((sections, 3), np.nan)
     quad = np.full((sections, 4, 2), np.nan)
     visible = np.zeros(sections, bool)
     no_depth = np.zeros(sections, bool)
     duplicated = np.zeros(sections, bool)
-    if ids is not None:
-        found = [int(i) for i in ids.ravel()]
-        for c, k in zip(corners, found, strict=True):
-            if not 0 <= k < sections:
-                continue  # another tag in view
-            if found.count(k) > 1:
-                duplicated[k] = True   # which one is the robot's? neither can be trusted
-                continue
-            quad[k] = c.reshape(4, 2)
-            uv = diagonal_intersection(quad[k])
-            z = depth_at_marker(depth_raw, depth_scale_m, quad[k])
-            if np.isfinite(z) and intrinsics.contains(uv):
-                feats[k] = [uv[0], uv[1], np.log(z)]
-                visible[k] = True
-            else:
-                no_depth[k] = True
+    ids = list(ids)
+    for c, k in zip(corners, ids, strict=True):
+        if not 0 <= k < sections:
+            continue  # another tag in view
+        if ids.count(k) > 1:
+            duplicated[k] = True   # which one is the robot's? neither can be trusted
+            continue
+        quad[k] = c
+        uv = diagonal_intersection(quad[k])
+        z = depth_at_marker(depth_raw, depth_scale_m, quad[k])
+        if np.isfinite(z) and intrinsics.contains(uv):
+            feats[k] = [uv[0], uv[1], np.log(z)]
+            visible[k] = True
+        else:
+            no_depth[k] = True
     return Observation(feats, visible, quad, no_depth, duplicated)

@@ -65,13 +65,15 @@ def shifted(pixels):
     return tamper
 
 
-@pytest.mark.parametrize("tamper, reason", [
-    (with_depth(65535), DEPTH_RANGE), (with_depth(1), DEPTH_RANGE),
-    (with_second_marker, DUPLICATE),
-    (shifted(65), JUMP),                   # 65 px at 0.7 m: about 5 cm in one frame
+@pytest.mark.parametrize("tamper, reason, settings", [
+    (with_depth(65535), DEPTH_RANGE, {}), (with_depth(1), DEPTH_RANGE, {}),
+    # A twin away from the robot's marker is outside its search window: it is seen by the
+    # periodic full-frame search, here on the tampered frame (frames 0, 5, 10, ...).
+    (with_second_marker, DUPLICATE, {"full_frame_every": 5}),
+    (shifted(65), JUMP, {}),               # 65 px at 0.7 m: about 5 cm in one frame
 ])
-def test_implausible_marker_is_rejected_counted_and_moves_nothing(tamper, reason):
-    loop, clock, dev, ref = make_loop()
+def test_implausible_marker_is_rejected_counted_and_moves_nothing(tamper, reason, settings):
+    loop, clock, dev, ref = make_loop(**settings)
     loop.camera = Tampered(loop.camera)
     loop.submit("set_reference", ref)
     loop.submit("start")
@@ -96,3 +98,27 @@ def test_no_rejections_in_a_clean_run():
     recs = run(loop, clock, 55)     # (this reference hides marker 0 behind the body later)
     assert recs[-1].mode is Mode.RUNNING and all(r.commanded for r in recs[1:])
     assert sum(recs[-1].rejections.values()) == 0
+
+
+class Twinned(Tampered):
+    """A second marker 1 in view from some frame on."""
+
+    def read(self, timeout_s):
+        frame = self.camera.read(timeout_s)
+        return with_second_marker(frame) if self.tamper and frame is not None else frame
+
+
+def test_a_twin_that_stays_in_view_is_rejected_from_the_next_full_search_on():
+    loop, clock, dev, ref = make_loop(full_frame_every=10)
+    loop.camera = Twinned(loop.camera)
+    loop.submit("set_reference", ref)
+    loop.submit("start")
+    run(loop, clock, 3)
+    loop.camera.tamper = True
+    recs = run(loop, clock, 12, start=3)
+    flagged = [k for k, r in enumerate(recs) if DUPLICATE in r.rejected]
+    # The robot's own marker is tracked in its window until the full search at frame 10 ...
+    assert flagged and flagged[0] == 10 - 3 and all(r.commanded for r in recs[:flagged[0]])
+    # ... which flags both; from then on the whole frame is searched, every frame, and holds.
+    assert flagged == list(range(flagged[0], len(recs)))
+    assert all(r.full_frame_search and not r.commanded for r in recs[flagged[0]:])

@@ -126,3 +126,26 @@ def test_a_run_on_a_replay_that_ends_faults_saying_why(recording):
             clock.sleep_until(clock.now() + 0.1)
             loop.step()
     assert loop.mode is Mode.FAULT and loop.message == "no camera frame: the recording ended"
+
+
+def test_markers_tracked_in_windows_equal_full_frame_on_every_replayed_frame(recording):
+    from app.model import model_from_config
+    from core.marker_tracker import MarkerTracker
+
+    path, frames, cfg = recording
+    intr = model_from_config(cfg).intrinsics
+    tracker = MarkerTracker(2)
+    detector = make_detector()
+    camera = RealSenseCamera(WallClock().now, replay_path=str(path))
+    windowed = seen = 0
+    with camera:
+        while (frame := camera.read(0.5)) is not None:
+            obs, report = tracker.observe(frame.color_bgr, frame.depth_raw, 0.001, intr)
+            full = observe(frame.color_bgr, frame.depth_raw, 0.001, 2, detector, intr)
+            assert obs.visible.tolist() == full.visible.tolist()
+            assert np.array_equal(np.isfinite(obs.corners), np.isfinite(full.corners))
+            both = np.isfinite(full.corners)
+            assert np.all(np.abs(obs.corners[both] - full.corners[both]) <= 0.1)
+            windowed += not report.full_frame
+            seen += 1
+    assert seen >= len(frames) - 2 and windowed >= seen - 3

@@ -1,0 +1,171 @@
+"""Marker tracking in regions of interest: detect each tip marker in a window around where it is
+predicted to be, instead of in the whole frame.
+
+A window is the bounding box of the marker's last corners and of those corners moved by the
+predicted pixel motion (from the commanded tendon motion, `predicted_pixel_shift`), padded by a
+margin. ArUco's detection is local (adaptive threshold windows of at most 23 px, contours, corner
+refinement in 5 px windows), so a marker well inside its window is found with the same corners as
+in the whole frame, provided the size filters are the same in pixels: the detector's perimeter
+limits are fractions of the image's larger side, so they are rescaled for each window.
+
+The whole frame is searched instead (in the same call) when a marker has no last position, when
+its window does not hold exactly one marker with its id (it jumped, vanished, or a twin came into
+view), and every `full_frame_every` frames, which also finds a second tag with a robot id that
+appeared outside the windows. Depth is read only at the markers (core.perception).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from core.camera_model import Intrinsics, project, transform_points
+from core.pcc import feature_points
+from core.perception import Observation, make_detector, observation_from_markers
+from core.tendons import bend_from_lengths
+
+_WINDOW_PAD_PX = 16
+
+
+@dataclass(frozen=True)
+class TrackerSettings:
+    full_frame_every: int = 30      # frames between full-frame searches, >= 1 (1: always full)
+    margin_px: float = 24.0         # around the predicted quad: > the 23 px threshold window
+    margin_side_fraction: float = 0.5   # plus this fraction of the marker's side
+
+
+@dataclass(frozen=True)
+class TrackerReport:
+    full_frame: bool                # the whole frame was searched this time
+    why: str | None                 # why it was, or None
+    windows: tuple = ()             # (x0, y0, x1, y1) per marker searched in a window
+
+
+def predicted_pixel_shift(lengths_m: np.ndarray, delta_lengths_m: np.ndarray, radius_m: float,
+                          marker_offset_m, cam_T_base: np.ndarray,
+                          intrinsics: Intrinsics) -> np.ndarray:
+    """(N, 2) pixel motion of each marker centre when the tendons (N, 3) in m move by delta (N, 3):
+    the model's projection at the new lengths minus at the old. Differences of the model cancel
+    most of its bias, so the prediction is good where the absolute projection is not."""
+    before = feature_points(bend_from_lengths(lengths_m, radius_m), marker_offset_m)
+    after = feature_points(bend_from_lengths(np.asarray(lengths_m) + delta_lengths_m, radius_m),
+                           marker_offset_m)
+    uv = project(transform_points(cam_T_base, np.vstack([before, after])), intrinsics)
+    n = len(before)
+    return uv[n:] - uv[:n]
+
+
+class MarkerTracker:
+    """Stateful: one per camera stream. Not thread-safe (the control loop's thread owns it)."""
+
+    def __init__(self, sections: int, settings: TrackerSettings = TrackerSettings()):
+        if settings.full_frame_every < 1:
+            raise ValueError("full_frame_every must be >= 1")
+        self.sections = sections
+        self.settings = settings
+        self._full = make_detector()
+        self._window = make_detector()
+        self._params = self._window.getDetectorParameters()
+        self._min_rate = self._params.minMarkerPerimeterRate
+        self._max_rate = self._params.maxMarkerPerimeterRate
+        self._corners: np.ndarray | None = None     # (N, 4, 2) last found, NaN where not
+        self._since_full = 0
+        self.full_frames = 0
+        self.window_frames = 0
+
+    def reset(self) -> None:
+        """Forget the last positions: the next frame is searched whole."""
+        self._corners = None
+
+    def observe(self, color_bgr: np.ndarray, depth_raw: np.ndarray, depth_scale_m: float,
+                intrinsics: Intrinsics, shift_px: np.ndarray | None = None
+                ) -> tuple[Observation, TrackerReport]:
+        """Observation of the frame (as core.perception.observe) and how it was found.
+        shift_px: (N, 2) predicted motion of each marker since the last frame, or None."""
+        n = self.sections
+        h, w = color_bgr.shape[:2]
+        why = self._full_frame_reason()
+        windows: list[tuple[int, int, int, int]] = []
+        found_corners: list[np.ndarray] = []
+        if why is None:
+            shift = np.zeros((n, 2)) if shift_px is None else np.asarray(shift_px, float)
+            if not np.all(np.isfinite(shift)):
+                shift = np.zeros((n, 2))
+            for k in range(n):
+                box = self._window_of(k, shift[k], w, h)
+                quads = self._detect_in(color_bgr, box, k, w, h)
+                windows.append(box)
+                if len(quads) != 1:
+                    why = (f"marker {k} not found in its window" if not quads
+                           else f"marker {k} seen twice in its window")
+                    break
+                found_corners.append(quads[0])
+        if why is None:
+            self.window_frames += 1
+            self._since_full += 1
+            obs = observation_from_markers(found_corners, range(n), depth_raw, depth_scale_m, n,
+                                           intrinsics)
+            self._corners = obs.corners.copy()
+            return obs, TrackerReport(False, None, tuple(windows))
+        gray = _gray(color_bgr)
+        corners, ids, _ = self._full.detectMarkers(gray)
+        found = [] if ids is None else [int(i) for i in ids.ravel()]
+        obs = observation_from_markers([c.reshape(4, 2) for c in corners], found, depth_raw,
+                                       depth_scale_m, n, intrinsics)
+        self.full_frames += 1
+        self._since_full = 0
+        # Only markers found once are tracked; the others keep the next frame a full search.
+        self._corners = obs.corners.copy()
+        return obs, TrackerReport(True, why, tuple(windows))
+
+    # ------------------------------------------------------------------ internals
+
+    def _full_frame_reason(self) -> str | None:
+        if self._corners is None:
+            return "no last position"
+        if self._since_full + 1 >= self.settings.full_frame_every:
+            return f"every {self.settings.full_frame_every} frames"
+        missing = np.flatnonzero(~np.all(np.isfinite(self._corners), axis=(1, 2)))
+        if missing.size:
+            return f"marker {int(missing[0])} was not seen last frame"
+        return None
+
+    def _window_of(self, k: int, shift: np.ndarray, w: int, h: int) -> tuple[int, int, int, int]:
+        quad = self._corners[k]
+        both = np.vstack([quad, quad + shift])
+        side = float(np.max(np.linalg.norm(quad - np.roll(quad, 1, axis=0), axis=1)))
+        pad = self.settings.margin_px + self.settings.margin_side_fraction * side
+        x0, y0 = np.floor(both.min(axis=0) - pad).astype(int)
+        x1, y1 = np.ceil(both.max(axis=0) + pad).astype(int) + 1
+        return max(int(x0), 0), max(int(y0), 0), min(int(x1), w), min(int(y1), h)
+
+    def _detect_in(self, color_bgr, box, k: int, w: int, h: int) -> list[np.ndarray]:
+        x0, y0, x1, y1 = box
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            return []
+        # Where the window's edge cuts a shape (the body), OpenCV sees a quad touching the image
+        # border; near a marker it joins the marker's group of candidates, and a group whose
+        # largest quad is too near the border is dropped whole. Replicating the edge outward
+        # moves those quads away. Not at the image's own edges: there the full frame has the
+        # same border, and its rule (minDistanceToBorder) must act the same.
+        left, top = _WINDOW_PAD_PX * (x0 > 0), _WINDOW_PAD_PX * (y0 > 0)
+        right, bottom = _WINDOW_PAD_PX * (x1 < w), _WINDOW_PAD_PX * (y1 < h)
+        gray = cv2.copyMakeBorder(_gray(color_bgr[y0:y1, x0:x1]), top, bottom, left, right,
+                                  cv2.BORDER_REPLICATE)
+        # The perimeter limits are fractions of the image's larger side: the same in pixels.
+        scale = max(w, h) / max(gray.shape)
+        self._params.minMarkerPerimeterRate = self._min_rate * scale
+        self._params.maxMarkerPerimeterRate = self._max_rate * scale
+        self._window.setDetectorParameters(self._params)
+        corners, ids, _ = self._window.detectMarkers(gray)
+        if ids is None or len(corners) == 0:
+            return []
+        offset = np.array([x0 - left, y0 - top], float)
+        return [c.reshape(4, 2).astype(float) + offset
+                for c, i in zip(corners, np.ravel(ids), strict=True) if int(i) == k]
+
+
+def _gray(image: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image

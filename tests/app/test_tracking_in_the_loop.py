@@ -1,0 +1,39 @@
+"""The control loop's markers, searched in windows, equal full-frame detection on every frame of
+the experiments (2 and 3 sections) through rendered images."""
+
+import dataclasses
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from app.config import load_config
+from app.experiment import run_experiment
+from app.model import model_from_config
+from core.perception import make_detector
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize("scenario", ["two_sections.toml", "three_sections.toml"])
+def test_windowed_markers_equal_full_frame_on_every_frame(scenario):
+    cfg = load_config(ROOT / "static" / "scenarios" / scenario, need_reference=True)
+    cfg.run = dataclasses.replace(cfg.run, duration_s=10.0)
+    model = model_from_config(cfg)
+    result = run_experiment(cfg, keep_images=True)
+    detector = make_detector()
+    windowed = 0
+    for rec in result.records:
+        corners, ids, _ = detector.detectMarkers(cv2.cvtColor(rec.color_bgr, cv2.COLOR_BGR2GRAY))
+        full = np.full((model.sections, 4, 2), np.nan)
+        for c, i in zip(corners, np.ravel(ids), strict=True):
+            if i < model.sections:
+                full[i] = c.reshape(4, 2)
+        assert np.array_equal(np.isfinite(full), np.isfinite(rec.marker_corners))
+        seen = np.isfinite(full)
+        assert np.all(np.abs(full[seen] - rec.marker_corners[seen]) <= 0.1)
+        windowed += rec.full_frame_search is False
+    # One full search in 30 (and the first): the windows did the work.
+    assert windowed >= 0.9 * len(result.records)
+    assert result.metrics["converged"]
