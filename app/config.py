@@ -53,7 +53,7 @@ class CameraConfig:
     # Markers searched in windows around where they are predicted (core.marker_tracker), the
     # whole frame every full_frame_every frames and whenever one is missing; "full_frame": always.
     tracking: str = "windows"
-    full_frame_every: int = 30
+    full_frame_every: int = 150
     # Set from the calibration file, never from TOML: (base_position_m, base_wxyz) that the
     # controller uses in place of the configured ones. The simulated camera stays where the
     # configured pose and [sim] camera_*_error put it.

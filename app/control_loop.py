@@ -30,7 +30,7 @@ from app.model import RobotModel
 from core.camera_model import points_from_features
 from core.marker_tracker import MarkerTracker, TrackerSettings, predicted_pixel_shift
 from core.observation_gates import REASONS as GATE_REASONS
-from core.observation_gates import gate_observation, max_marker_speed_mps
+from core.observation_gates import gate_observation, max_marker_speed_mps, speed_bound_mps
 from core.servo_law import servo_step
 from core.state_estimation import estimate_shape
 from core.tendons import bend_from_lengths, lengths_from_bend
@@ -58,7 +58,7 @@ class LoopSettings:
     depth_range_m: tuple[float, float] = (0.1, 3.0)   # the camera's working range
     jump_margin_m: float = 0.01            # sensor noise allowed beyond the robot's own motion
     track_in_windows: bool = True          # markers searched near their predicted position
-    full_frame_every: int = 30             # ... and in the whole frame this often
+    full_frame_every: int = 150            # ... and in the whole frame this often
 
     @property
     def period_s(self) -> float:
@@ -121,6 +121,7 @@ class ControlLoop:
             full_frame_every=settings.full_frame_every if settings.track_in_windows else 1))
         self._pixel_shift: np.ndarray | None = None   # (N, 2) predicted by the last command
         self._full_frame_search: bool | None = None
+        self._speed_bound: tuple | None = None     # (lengths, marker speed bound) J_shape gave
         self.bend = bend_from_lengths(model.retracted_lengths(), model.tendon_radius_m)
         self._last_seen_s = np.full(n, -np.inf)
         self._last_command_s: float | None = None
@@ -306,8 +307,11 @@ class ControlLoop:
         previous, step = None, None
         if self.mode is Mode.RUNNING:
             lengths = lengths_from_bend(self.bend, m.tendon_radius_m)
-            speed = max_marker_speed_mps(lengths, m.tendon_radius_m, m.marker_offset_m,
-                                         m.max_tendon_speed_mps)
+            if self._speed_bound is not None and np.array_equal(self._speed_bound[0], lengths):
+                speed = self._speed_bound[1]      # the servo step of last cycle had it
+            else:
+                speed = max_marker_speed_mps(lengths, m.tendon_radius_m, m.marker_offset_m,
+                                             m.max_tendon_speed_mps)
             elapsed = np.clip(frame_time_s - self._accepted_time, 0.0, 10.0)
             previous, step = self._accepted_points, speed * elapsed + s.jump_margin_m
         gated, reasons = gate_observation(obs, m.intrinsics, depth_range_m=s.depth_range_m,
@@ -340,6 +344,9 @@ class ControlLoop:
             tendon_radius_m=self.model.tendon_radius_m,
             marker_offset_m=self.model.marker_offset_m, gain=self.settings.gain,
             dt_s=dt, limits=self.model.limits)
+        if np.isfinite(step.sigma_max):   # the next cycle's jump gate needs it at this shape
+            self._speed_bound = (est.lengths_m.copy(), speed_bound_mps(
+                step.sigma_max, est.lengths_m.size, self.model.max_tendon_speed_mps))
         if step.held:
             self._note_report(self.actuator.hold())
             self.message = "servo law inputs not finite: holding this cycle"

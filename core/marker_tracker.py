@@ -1,12 +1,15 @@
 """Marker tracking in regions of interest: detect each tip marker in a window around where it is
 predicted to be, instead of in the whole frame.
 
-A window is the bounding box of the marker's last corners and of those corners moved by the
-predicted pixel motion (from the commanded tendon motion, `predicted_pixel_shift`), padded by a
-margin. ArUco's detection is local (adaptive threshold windows of at most 23 px, contours, corner
+A window is the bounding box of the marker's last corners moved by the predicted pixel motion
+(the model's image of the commanded tendon motion, `predicted_pixel_shift`), padded by a margin.
+ArUco's detection is local (adaptive threshold windows of at most 23 px, contours, corner
 refinement in 5 px windows), so a marker well inside its window is found with the same corners as
 in the whole frame, provided the size filters are the same in pixels: the detector's perimeter
-limits are fractions of the image's larger side, so they are rescaled for each window.
+limits are fractions of the image's larger side, so they are rescaled for each window. Two more
+things keep it exact (checked bit for bit on simulated frames): the window's edges are replicated
+outward, so that a shape its edge cuts does not become a quad that takes the marker's candidates
+with it, and the corners are refined in frame coordinates (core.perception.refine_corners).
 
 The whole frame is searched instead (in the same call) when a marker has no last position, when
 its window does not hold exactly one marker with its id (it jumped, vanished, or a twin came into
@@ -16,6 +19,7 @@ appeared outside the windows. Depth is read only at the markers (core.perception
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -23,7 +27,13 @@ import numpy as np
 
 from core.camera_model import Intrinsics, project, transform_points
 from core.pcc import feature_points
-from core.perception import Observation, make_detector, observation_from_markers
+from core.perception import (
+    Observation,
+    detect_markers,
+    make_detector,
+    observation_from_markers,
+    refine_corners,
+)
 from core.tendons import bend_from_lengths
 
 _WINDOW_PAD_PX = 16
@@ -31,9 +41,9 @@ _WINDOW_PAD_PX = 16
 
 @dataclass(frozen=True)
 class TrackerSettings:
-    full_frame_every: int = 30      # frames between full-frame searches, >= 1 (1: always full)
-    margin_px: float = 24.0         # around the predicted quad: > the 23 px threshold window
-    margin_side_fraction: float = 0.5   # plus this fraction of the marker's side
+    full_frame_every: int = 150     # frames between full-frame searches, >= 1 (1: always full)
+    margin_px: float = 16.0         # around the predicted quad: > the 11 px half threshold window
+    margin_side_fraction: float = 0.25  # plus this fraction of the marker's side
 
 
 @dataclass(frozen=True)
@@ -66,11 +76,12 @@ class MarkerTracker:
         self.sections = sections
         self.settings = settings
         self._full = make_detector()
-        self._window = make_detector()
-        self._params = self._window.getDetectorParameters()
+        self._params = self._full.getDetectorParameters()
         self._min_rate = self._params.minMarkerPerimeterRate
         self._max_rate = self._params.maxMarkerPerimeterRate
+        self._window_detectors: dict[tuple[int, int], cv2.aruco.ArucoDetector] = {}
         self._corners: np.ndarray | None = None     # (N, 4, 2) last found, NaN where not
+        self._gray: np.ndarray | None = None
         self._since_full = 0
         self.full_frames = 0
         self.window_frames = 0
@@ -109,11 +120,8 @@ class MarkerTracker:
                                            intrinsics)
             self._corners = obs.corners.copy()
             return obs, TrackerReport(False, None, tuple(windows))
-        gray = _gray(color_bgr)
-        corners, ids, _ = self._full.detectMarkers(gray)
-        found = [] if ids is None else [int(i) for i in ids.ravel()]
-        obs = observation_from_markers([c.reshape(4, 2) for c in corners], found, depth_raw,
-                                       depth_scale_m, n, intrinsics)
+        corners, ids = detect_markers(_gray(color_bgr), self._full)
+        obs = observation_from_markers(corners, ids, depth_raw, depth_scale_m, n, intrinsics)
         self.full_frames += 1
         self._since_full = 0
         # Only markers found once are tracked; the others keep the next frame a full search.
@@ -134,12 +142,15 @@ class MarkerTracker:
 
     def _window_of(self, k: int, shift: np.ndarray, w: int, h: int) -> tuple[int, int, int, int]:
         quad = self._corners[k]
-        both = np.vstack([quad, quad + shift])
-        side = float(np.max(np.linalg.norm(quad - np.roll(quad, 1, axis=0), axis=1)))
+        lo, hi = quad.min(axis=0), quad.max(axis=0)
+        side = float(np.max(hi - lo))
         pad = self.settings.margin_px + self.settings.margin_side_fraction * side
-        x0, y0 = np.floor(both.min(axis=0) - pad).astype(int)
-        x1, y1 = np.ceil(both.max(axis=0) + pad).astype(int) + 1
-        return max(int(x0), 0), max(int(y0), 0), min(int(x1), w), min(int(y1), h)
+        # Centred where the marker is predicted: the prediction errs by about 3 px at most in
+        # the servo runs (the plant lags the command), far inside the margin.
+        lo = lo + shift - pad
+        hi = hi + shift + pad
+        return (max(math.floor(lo[0]), 0), max(math.floor(lo[1]), 0),
+                min(math.ceil(hi[0]) + 1, w), min(math.ceil(hi[1]) + 1, h))
 
     def _detect_in(self, color_bgr, box, k: int, w: int, h: int) -> list[np.ndarray]:
         x0, y0, x1, y1 = box
@@ -152,19 +163,37 @@ class MarkerTracker:
         # same border, and its rule (minDistanceToBorder) must act the same.
         left, top = _WINDOW_PAD_PX * (x0 > 0), _WINDOW_PAD_PX * (y0 > 0)
         right, bottom = _WINDOW_PAD_PX * (x1 < w), _WINDOW_PAD_PX * (y1 < h)
-        gray = cv2.copyMakeBorder(_gray(color_bgr[y0:y1, x0:x1]), top, bottom, left, right,
-                                  cv2.BORDER_REPLICATE)
-        # The perimeter limits are fractions of the image's larger side: the same in pixels.
-        scale = max(w, h) / max(gray.shape)
-        self._params.minMarkerPerimeterRate = self._min_rate * scale
-        self._params.maxMarkerPerimeterRate = self._max_rate * scale
-        self._window.setDetectorParameters(self._params)
-        corners, ids, _ = self._window.detectMarkers(gray)
+        gray = self._gray_buffer(h, w)
+        gray[y0:y1, x0:x1] = _gray(color_bgr[y0:y1, x0:x1])
+        padded = cv2.copyMakeBorder(gray[y0:y1, x0:x1], top, bottom, left, right,
+                                    cv2.BORDER_REPLICATE)
+        corners, ids, _ = self._window_detector(max(padded.shape), max(w, h)).detectMarkers(padded)
         if ids is None or len(corners) == 0:
             return []
-        offset = np.array([x0 - left, y0 - top], float)
-        return [c.reshape(4, 2).astype(float) + offset
+        offset = np.array([x0 - left, y0 - top], np.float32)
+        # Refined in frame coordinates, on the frame-sized buffer (see refine_corners).
+        return [refine_corners(gray, c.reshape(4, 2) + offset, self._params)
                 for c, i in zip(corners, np.ravel(ids), strict=True) if int(i) == k]
+
+    def _window_detector(self, window_side: int, frame_side: int) -> cv2.aruco.ArucoDetector:
+        """A detector for windows of this larger side. The perimeter limits are fractions of the
+        image's larger side: rescaled, so that they are the frame's in pixels (OpenCV truncates
+        rate x side to whole pixels; the 1e-6 keeps float error from losing one)."""
+        key = (window_side, frame_side)
+        detector = self._window_detectors.get(key)
+        if detector is None:
+            params = self._full.getDetectorParameters()
+            params.minMarkerPerimeterRate = (self._min_rate * frame_side + 1e-6) / window_side
+            params.maxMarkerPerimeterRate = (self._max_rate * frame_side + 1e-6) / window_side
+            detector = cv2.aruco.ArucoDetector(self._full.getDictionary(), params)
+            self._window_detectors[key] = detector
+        return detector
+
+    def _gray_buffer(self, h: int, w: int) -> np.ndarray:
+        """A frame-sized grey image that holds this frame's pixels inside the windows only."""
+        if self._gray is None or self._gray.shape != (h, w):
+            self._gray = np.zeros((h, w), np.uint8)
+        return self._gray
 
 
 def _gray(image: np.ndarray) -> np.ndarray:

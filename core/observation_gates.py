@@ -32,8 +32,12 @@ def max_marker_speed_mps(lengths_m: np.ndarray, tendon_radius_m: float, marker_o
     """A bound on any marker's speed (m/s) at this shape: |J l_dot| <= sigma_max(J) |l_dot|,
     with every tendon at the speed limit."""
     j = shape_jacobian(np.asarray(lengths_m, float), tendon_radius_m, marker_offset_m)
-    n_tendons = j.shape[1]
-    return float(np.linalg.norm(j, 2) * max_tendon_speed_mps * np.sqrt(n_tendons))
+    return speed_bound_mps(float(np.linalg.norm(j, 2)), j.shape[1], max_tendon_speed_mps)
+
+
+def speed_bound_mps(sigma_max: float, n_tendons: int, max_tendon_speed_mps: float) -> float:
+    """max_marker_speed_mps from J_shape's largest singular value, when it is known already."""
+    return sigma_max * max_tendon_speed_mps * float(np.sqrt(n_tendons))
 
 
 def gate_observation(obs: Observation, intrinsics: Intrinsics, *,

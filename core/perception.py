@@ -16,6 +16,7 @@ import numpy as np
 from core.camera_model import Intrinsics
 
 ARUCO_DICTIONARY = cv2.aruco.DICT_4X4_50
+_MARKER_BITS = 4          # DICT_4X4: 4x4 bits inside the border
 
 
 @dataclass(frozen=True)
@@ -28,9 +29,40 @@ class Observation:
 
 
 def make_detector() -> cv2.aruco.ArucoDetector:
+    """The ArUco detector of the robot's markers, without its own corner refinement: use
+    detect_markers, which refines the corners itself (refine_corners)."""
     params = cv2.aruco.DetectorParameters()
-    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
     return cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY), params)
+
+
+def refine_corners(gray: np.ndarray, quad, params: cv2.aruco.DetectorParameters) -> np.ndarray:
+    """Sub-pixel corners (4, 2) of a detected quad, as ArUco's CORNER_REFINE_SUBPIX computes them
+    (cornerSubPix, its window from the module size, its criteria), bit for bit.
+
+    Done here rather than by the detector so that it runs in full-frame coordinates: cornerSubPix
+    is iterative, and on a poorly conditioned corner the float rounding of other coordinates (a
+    window's) can make it end 1 px away. gray: the frame (or a frame-sized buffer holding the
+    pixels around the quad)."""
+    q = np.ascontiguousarray(np.asarray(quad, np.float32).reshape(4, 1, 2))
+    side = np.mean(np.linalg.norm(q[:, 0] - np.roll(q[:, 0], 1, axis=0), axis=1))
+    modules = _MARKER_BITS + 2 * params.markerBorderBits
+    win = min(max(1, round(params.relativeCornerRefinmentWinSize * float(side) / modules)),
+              params.cornerRefinementWinSize)
+    criteria = (cv2.TERM_CRITERIA_MAX_ITER | cv2.TERM_CRITERIA_EPS,
+                params.cornerRefinementMaxIterations, params.cornerRefinementMinAccuracy)
+    return cv2.cornerSubPix(gray, q, (win, win), (-1, -1), criteria).reshape(4, 2).astype(float)
+
+
+def detect_markers(gray: np.ndarray, detector: cv2.aruco.ArucoDetector
+                   ) -> tuple[list[np.ndarray], list[int]]:
+    """(corners (4, 2) per marker, ids) found in a grey frame, corners refined to sub-pixel."""
+    corners, ids, _ = detector.detectMarkers(gray)
+    if ids is None or len(corners) == 0:
+        return [], []
+    params = detector.getDetectorParameters()
+    return ([refine_corners(gray, c, params) for c in corners],
+            [int(i) for i in np.ravel(ids)])
 
 
 def diagonal_intersection(corners) -> np.ndarray:
@@ -71,10 +103,8 @@ def observe(color_bgr: np.ndarray, depth_raw: np.ndarray, depth_scale_m: float, 
             detector: cv2.aruco.ArucoDetector, intrinsics: Intrinsics) -> Observation:
     """Detect the tip markers in the whole frame and build the features of every section."""
     gray = cv2.cvtColor(color_bgr, cv2.COLOR_BGR2GRAY) if color_bgr.ndim == 3 else color_bgr
-    corners, ids, _ = detector.detectMarkers(gray)
-    found = [] if ids is None else [int(i) for i in ids.ravel()]
-    return observation_from_markers([c.reshape(4, 2) for c in corners], found, depth_raw,
-                                    depth_scale_m, sections, intrinsics)
+    corners, ids = detect_markers(gray, detector)
+    return observation_from_markers(corners, ids, depth_raw, depth_scale_m, sections, intrinsics)
 
 
 def observation_from_markers(corners, ids, depth_raw: np.ndarray, depth_scale_m: float,

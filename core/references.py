@@ -21,7 +21,8 @@ from core.tendons import lengths_from_arc
 class ReferenceSpace:
     robot: RobotModel
     max_bend_rad: float = np.deg2rad(70.0)
-    max_marker_tilt_rad: float = np.deg2rad(55.0)
+    # The simulated 30 mm marker at 0.95 m (the 3-section camera) is lost at about 52 deg.
+    max_marker_tilt_rad: float = np.deg2rad(50.0)
     image_margin_px: float = 40.0
     length_margin_m: float = 0.002
 

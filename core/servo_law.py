@@ -51,6 +51,7 @@ class ServoStep:
     at_length_limit: bool         # some tendon was clipped at a length stop
     sigma_min: float              # smallest singular value of J_shape
     held: bool                    # the inputs were not usable (non-finite): setpoint unchanged
+    sigma_max: float = float("nan")   # largest singular value of J_shape (m/s per m/s)
 
 
 def dls_pinv(matrix: np.ndarray, damping: Damping) -> tuple[np.ndarray, float]:
@@ -101,7 +102,9 @@ def servo_step(
     point_velocity = solve_blocks(blocks, error)
     j_shape = shape_jacobian(lengths, tendon_radius_m, marker_offset_m)
     j_pinv, s_min = dls_pinv(j_shape, damping)
+    s_max = float(np.linalg.norm(j_shape, 2))
     raw = (-gain * (j_pinv @ point_velocity)).reshape(prev.shape)
     setpoint, scale, clipped = limit_setpoint(prev, raw, dt_s, limits)
     start = np.clip(prev, limits.length_min_m, limits.length_max_m)
-    return ServoStep(setpoint, (setpoint - start) / dt_s, raw, scale, clipped, s_min, False)
+    return ServoStep(setpoint, (setpoint - start) / dt_s, raw, scale, clipped, s_min, False,
+                     s_max)

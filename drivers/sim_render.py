@@ -8,6 +8,11 @@ RealSense-like error that grows with Z^2, 1 mm quantisation and holes (dropout a
 
 Hand-written because no listed library rasterises with a depth buffer on the CPU; OpenCV does the
 2-D work (warps, noise), numpy the per-pixel depth test.
+
+Speed: a frame redraws only its dirty box (what the robot, the markers and the objects cover, and
+what they covered last frame) on persistent buffers. Sensor noise is drawn fresh inside the box;
+outside it, the frame is one of a few noisy renderings of the static background made at start,
+so every pixel still carries noise and holes, but the static scene costs a copy.
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ from core.perception import ARUCO_DICTIONARY  # print the markers the detector r
 _MARKER_CELLS = 6          # 4x4 bits + a black border cell each side
 _QUIET_CELLS = 1           # white margin printed around the black border, in cells
 _TEXTURE_PX_PER_CELL = 16
+_BACKGROUND_BANK = 4       # noisy renderings of the static scene, one picked per frame
+_FIELD_CELLS = (6, 10)     # the low-frequency depth error field, rows x columns
 
 
 @dataclass(frozen=True)
@@ -67,11 +74,10 @@ class SceneRenderer:
         # Unit-Z ray for every pixel (x/z, y/z), used for plane depths.
         self._ray_x = ((np.arange(w) - intrinsics.cx) / intrinsics.fx).astype(np.float32)
         self._ray_y = ((np.arange(h) - intrinsics.cy) / intrinsics.fy).astype(np.float32)
-        self._sprites: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._sprites: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._scaled_sprites: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._textures = [self._marker_texture(i) for i in range(sections)]
         self._background_color, self._background_depth = self._render_background()
-        self._background_edges = cv2.morphologyEx(
-            self._background_depth, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)) > 0.03
         pad = 64
         self._noise_pad = pad
         # A bank of noise frames, cropped at random offsets per frame: generating ~3 M normal
@@ -81,6 +87,21 @@ class SceneRenderer:
                              for _ in range(3)]
         self._uniform = [self._rng.random((h + pad, w + pad), dtype=np.float32)
                          for _ in range(3)]
+        # Bilinear weights that cv2.resize (INTER_LINEAR) uses to blow the coarse depth error
+        # field up to the frame, per row and per column, so a box can be filled on its own.
+        self._field_rows = _linear_weights(h, _FIELD_CELLS[0])
+        self._field_cols = _linear_weights(w, _FIELD_CELLS[1])
+        self._color_work = self._background_color.copy()
+        self._depth_work = self._background_depth.copy()
+        self._last_dirty = (0, 0, 0, 0)
+        self._make_noisy_backgrounds()
+
+    def _make_noisy_backgrounds(self) -> None:
+        full = (0, 0, self.intr.width, self.intr.height)
+        self._noisy_color = [self._add_color_noise(self._background_color, full)
+                             for _ in range(_BACKGROUND_BANK)]
+        self._noisy_depth = [self._depth_to_sensor(self._background_depth, full)
+                             for _ in range(_BACKGROUND_BANK)]
 
     def _color_noise_bank(self, std: float) -> list[np.ndarray]:
         h, w, pad = self.intr.height, self.intr.width, self._noise_pad
@@ -98,6 +119,7 @@ class SceneRenderer:
         if depth_subpixel_std is not None:
             changes["depth_subpixel_std"] = depth_subpixel_std
         self.params = dataclasses.replace(self.params, **changes)
+        self._make_noisy_backgrounds()
 
     # ------------------------------------------------------------------ assets
 
@@ -109,7 +131,8 @@ class SceneRenderer:
         return cv2.copyMakeBorder(marker, q, q, q, q, cv2.BORDER_CONSTANT, value=255)
 
     def _sprite(self, radius_px: int):
-        """Shading, depth fraction and mask of a sphere of the given pixel radius."""
+        """Shading and depth fraction nz of a sphere of the given pixel radius; nz is -inf outside
+        the disk, so that a depth test against it never hits there."""
         if radius_px not in self._sprites:
             r = radius_px
             yy, xx = np.mgrid[-r:r + 1, -r:r + 1].astype(np.float32)
@@ -122,8 +145,17 @@ class SceneRenderer:
             lambert = np.clip(xx / max(r, 1) * light[0] + yy / max(r, 1) * light[1]
                               - nz * light[2], 0.0, 1.0)
             shade = (0.35 + 0.65 * lambert).astype(np.float32)
-            self._sprites[radius_px] = (shade, nz.astype(np.float32), mask)
+            self._sprites[radius_px] = (shade, np.where(mask, nz, -np.inf).astype(np.float32))
         return self._sprites[radius_px]
+
+    def _scaled_sprite(self, radius_px: int, radius_m: float, tone: float):
+        """(shade x tone, radius_m x nz): the sprite as one sphere of the tube draws it."""
+        key = (radius_px, radius_m, tone)
+        if key not in self._scaled_sprites:
+            shade, nz = self._sprite(radius_px)
+            self._scaled_sprites[key] = ((shade * np.float32(tone)).astype(np.float32),
+                                         (nz * np.float32(radius_m)).astype(np.float32))
+        return self._scaled_sprites[key]
 
     def _render_background(self):
         p, intr = self.params, self.intr
@@ -168,36 +200,45 @@ class SceneRenderer:
     # ------------------------------------------------------------------ rasterising
 
     def _draw_spheres(self, color, depth, centres_cam, radius_m, rgb, ring_phase=None):
-        """Z-buffered shaded spheres. centres_cam (M, 3); rgb: base colour (3,) float."""
+        """Z-buffered shaded spheres. centres_cam (M, 3); rgb: base colour (3,) float; ring_phase
+        (M,) bool: darker crease rings. Returns the box [x0, y0, x1, y1] drawn into.
+
+        The depth test runs sphere by sphere; the shade of the front-most sphere is kept per
+        pixel and turned into colour once, at the end."""
         intr = self.intr
         h, w = depth.shape
-        uv = project(centres_cam, intr)
-        box = [w, h, 0, 0]
-        for i, (c, (u, v)) in enumerate(zip(centres_cam, uv, strict=True)):
-            z = c[2]
-            if z <= 0.05:
-                continue
-            r_px = int(round(intr.fx * radius_m / z))
-            if r_px < 1:
-                continue
-            ui, vi = int(round(u)), int(round(v))
-            x0, x1 = max(ui - r_px, 0), min(ui + r_px + 1, w)
-            y0, y1 = max(vi - r_px, 0), min(vi + r_px + 1, h)
-            if x0 >= x1 or y0 >= y1:
-                continue
-            shade, nz, mask = self._sprite(r_px)
-            sx, sy = x0 - (ui - r_px), y0 - (vi - r_px)
-            sl = (slice(sy, sy + y1 - y0), slice(sx, sx + x1 - x0))
-            cand = z - radius_m * nz[sl]
-            region = depth[y0:y1, x0:x1]
-            hit = mask[sl] & (cand < region)
-            if not hit.any():
-                continue
-            region[hit] = cand[hit]
-            tone = rgb if ring_phase is None else rgb * (0.9 if ring_phase[i] else 1.0)
-            color[y0:y1, x0:x1][hit] = (shade[sl][hit][:, None] * tone).astype(np.uint8)
-            box = [min(box[0], x0), min(box[1], y0), max(box[2], x1), max(box[3], y1)]
-        return box
+        c = np.asarray(centres_cam, float)
+        front = c[:, 2] > 0.05
+        empty = [w, h, 0, 0]
+        if not front.any():
+            return empty
+        z = c[front, 2]
+        ui, vi = np.rint(project(c[front], intr)).astype(int).T
+        r_px = np.rint(intr.fx * radius_m / z).astype(int)
+        x0, x1 = np.maximum(ui - r_px, 0), np.minimum(ui + r_px + 1, w)
+        y0, y1 = np.maximum(vi - r_px, 0), np.minimum(vi + r_px + 1, h)
+        keep = (r_px >= 1) & (x0 < x1) & (y0 < y1)
+        if not keep.any():
+            return empty
+        tones = np.ones(len(c), np.float32) if ring_phase is None else \
+            np.where(np.asarray(ring_phase, bool), np.float32(0.9), np.float32(1.0))
+        tones = tones[front]
+        bx0, by0 = int(x0[keep].min()), int(y0[keep].min())
+        bx1, by1 = int(x1[keep].max()), int(y1[keep].max())
+        shade_box = np.zeros((by1 - by0, bx1 - bx0), np.float32)    # 0: no sphere here
+        for i in np.flatnonzero(keep):
+            shade, relief = self._scaled_sprite(int(r_px[i]), float(radius_m), float(tones[i]))
+            sx, sy = x0[i] - (ui[i] - r_px[i]), y0[i] - (vi[i] - r_px[i])
+            sl = (slice(sy, sy + y1[i] - y0[i]), slice(sx, sx + x1[i] - x0[i]))
+            cand = float(z[i]) - relief[sl]
+            region = depth[y0[i]:y1[i], x0[i]:x1[i]]
+            hit = cand < region
+            np.copyto(region, cand, where=hit)
+            np.copyto(shade_box[y0[i] - by0:y1[i] - by0, x0[i] - bx0:x1[i] - bx0], shade[sl],
+                      where=hit)
+        drawn = shade_box > 0
+        color[by0:by1, bx0:bx1][drawn] = (shade_box[drawn][:, None] * rgb).astype(np.uint8)
+        return [bx0, by0, bx1, by1]
 
     def _draw_marker(self, color, depth, base_T_tip, marker_id):
         p, intr = self.params, self.intr
@@ -316,17 +357,21 @@ class SceneRenderer:
         jaw_x = pose[:3, 0]
         centres = [pose[:3, 3] - pose[:3, 2] * f + sx * jaw_x * gap
                    for sx in (-1, 1) for f in (0.0, 0.01, 0.02)]
-        self._draw_spheres(color, depth, transform_points(self.cam_T_base, np.array(centres)),
-                           0.006, np.array([50, 50, 55], np.float32))
+        boxes.append(self._draw_spheres(
+            color, depth, transform_points(self.cam_T_base, np.array(centres)), 0.006,
+            np.array([50, 50, 55], np.float32)))
         return [b for b in boxes if b is not None]
 
     def render(self, true_bend: np.ndarray, objects=None) -> tuple[np.ndarray, np.ndarray]:
         """Colour (H, W, 3) uint8 BGR and depth (H, W) uint16 (0 = no depth) of the true shape
-        (and of the world's objects, drivers.sim_objects.ObjectWorld, if given)."""
+        (and of the world's objects, drivers.sim_objects.ObjectWorld, if given). The arrays are
+        new each frame: callers may keep them."""
         p = self.params
-        color = self._background_color.copy()
-        depth = self._background_depth.copy()
-        object_boxes = [] if objects is None else self._draw_objects(color, depth, objects)
+        color, depth = self._color_work, self._depth_work
+        x0, y0, x1, y1 = self._last_dirty      # what last frame drew over the background
+        color[y0:y1, x0:x1] = self._background_color[y0:y1, x0:x1]
+        depth[y0:y1, x0:x1] = self._background_depth[y0:y1, x0:x1]
+        boxes = [] if objects is None else self._draw_objects(color, depth, objects)
         q = np.atleast_2d(true_bend)
         samples = max(4, int(np.ceil(np.max(q[:, 0]) / p.sphere_spacing_m)))
         frames = frames_along_backbone(q, samples)
@@ -334,57 +379,80 @@ class SceneRenderer:
         # Yoshimura-like crease rings, every ~12 mm of arc, so the body reads as origami.
         arc = np.concatenate([[0.0], np.cumsum(np.repeat(q[:, 0] / samples, samples))])
         rings = (np.floor(arc / 0.012).astype(int) % 2) == 1
-        dirty = self._draw_spheres(color, depth, centres, p.body_radius_m,
-                                   np.array([205, 222, 232], np.float32), rings)
-        tips = frames[samples::samples]
-        for k, pose in enumerate(tips):
+        boxes.append(self._draw_spheres(color, depth, centres, p.body_radius_m,
+                                        np.array([205, 222, 232], np.float32), rings))
+        for k, pose in enumerate(frames[samples::samples]):
             box = self._draw_marker(color, depth, pose, k)
             if box is not None:
-                dirty = [min(dirty[0], box[0]), min(dirty[1], box[1]),
-                         max(dirty[2], box[2]), max(dirty[3], box[3])]
-        for box in object_boxes:
-            dirty = [min(dirty[0], box[0]), min(dirty[1], box[1]),
-                     max(dirty[2], box[2]), max(dirty[3], box[3])]
-        return self._add_color_noise(color), self._depth_to_sensor(depth, dirty)
+                boxes.append(box)
+        h, w = depth.shape
+        dirty = (max(min(b[0] for b in boxes), 0), max(min(b[1] for b in boxes), 0),
+                 min(max(b[2] for b in boxes), w), min(max(b[3] for b in boxes), h))
+        if dirty[0] >= dirty[2] or dirty[1] >= dirty[3]:
+            dirty = (0, 0, 0, 0)
+        self._last_dirty = dirty
+        k = int(self._rng.integers(_BACKGROUND_BANK))
+        out_color, out_depth = self._noisy_color[k].copy(), self._noisy_depth[k].copy()
+        x0, y0, x1, y1 = dirty
+        if x0 < x1:
+            out_color[y0:y1, x0:x1] = self._add_color_noise(color, dirty)
+            out_depth[y0:y1, x0:x1] = self._depth_to_sensor(depth, dirty)
+        return out_color, out_depth
 
-    def _crop(self, bank):
+    def _crop(self, bank, box):
+        """A box (x0, y0, x1, y1) of a randomly chosen and shifted noise frame."""
         pad = self._noise_pad
         k = int(self._rng.integers(len(bank)))
         oy, ox = (int(v) for v in self._rng.integers(0, pad, 2))
-        h, w = self.intr.height, self.intr.width
-        return bank[k][oy:oy + h, ox:ox + w]
+        x0, y0, x1, y1 = box
+        return bank[k][oy + y0:oy + y1, ox + x0:ox + x1]
 
-    def _add_color_noise(self, color: np.ndarray) -> np.ndarray:
+    def _add_color_noise(self, color: np.ndarray, box) -> np.ndarray:
+        """The box of colour with sensor noise (a new array)."""
+        x0, y0, x1, y1 = box
         if self.params.image_noise_std <= 0:
-            return color
-        return cv2.add(color, self._crop(self._color_noise), dtype=cv2.CV_8U)
+            return color[y0:y1, x0:x1].copy()
+        return cv2.add(color[y0:y1, x0:x1], self._crop(self._color_noise, box), dtype=cv2.CV_8U)
 
-    def _depth_to_sensor(self, depth: np.ndarray, dirty) -> np.ndarray:
-        """Metric depth -> z16 with noise and holes. dirty: (x0, y0, x1, y1) drawn this frame."""
+    def _depth_to_sensor(self, depth: np.ndarray, box) -> np.ndarray:
+        """The box (x0, y0, x1, y1) of metric depth -> z16 with noise and holes (a new array)."""
         p = self.params
+        x0, y0, x1, y1 = box
+        d = depth[y0:y1, x0:x1]
         k = p.depth_subpixel_std / (self.intr.fx * p.depth_baseline_m)
         # sigma_Z = k Z^2; in z16 units: Z/scale + (k/scale) Z^2 n
         # Per-pixel noise plus a smooth per-frame error field: stereo depth errors are spatially
         # correlated, so averaging over a marker does not remove them.
-        h, w = depth.shape
-        coarse = self._rng.normal(0.0, p.depth_correlated_std, (6, 10)).astype(np.float32)
-        field = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
-        noise = cv2.multiply(cv2.multiply(depth, depth),
-                             cv2.add(self._crop(self._depth_noise), field),
+        coarse = self._rng.normal(0.0, p.depth_correlated_std, _FIELD_CELLS).astype(np.float32)
+        field = self._field_rows[y0:y1] @ coarse @ self._field_cols[x0:x1].T
+        noise = cv2.multiply(cv2.multiply(d, d), cv2.add(self._crop(self._depth_noise, box), field),
                              scale=k / p.depth_scale_m)
-        raw = cv2.scaleAdd(depth, 1.0 / p.depth_scale_m, noise)
-        holes = self._crop(self._uniform) < p.depth_dropout
+        raw = cv2.scaleAdd(d, 1.0 / p.depth_scale_m, noise)
+        holes = self._crop(self._uniform, box) < p.depth_dropout
         if p.depth_edge_holes > 0:
-            edges = self._background_edges.copy()
-            x0, y0, x1, y1 = dirty
-            if x0 < x1 and y0 < y1:
-                x0, y0 = max(x0 - 2, 0), max(y0 - 2, 0)
-                grad = cv2.morphologyEx(depth[y0:y1 + 2, x0:x1 + 2], cv2.MORPH_GRADIENT,
-                                        np.ones((3, 3), np.uint8))
-                edges[y0:y1 + 2, x0:x1 + 2] = grad > 0.03
-            holes |= edges & (self._crop(self._uniform) > 1.0 - p.depth_edge_holes)
+            # The depth gradient needs the pixels around the box too.
+            h, w = depth.shape
+            ex0, ey0, ex1, ey1 = max(x0 - 1, 0), max(y0 - 1, 0), min(x1 + 1, w), min(y1 + 1, h)
+            grad = cv2.morphologyEx(depth[ey0:ey1, ex0:ex1], cv2.MORPH_GRADIENT,
+                                    np.ones((3, 3), np.uint8))
+            edges = grad[y0 - ey0:y0 - ey0 + (y1 - y0), x0 - ex0:x0 - ex0 + (x1 - x0)] > 0.03
+            holes |= edges & (self._crop(self._uniform, box) > 1.0 - p.depth_edge_holes)
         # Depths are positive and below 65 m, so adding 0.5 and truncating rounds to z16 units.
         np.add(raw, 0.5, out=raw)
         out = raw.astype(np.uint16)
         np.putmask(out, holes, 0)
         return out
+
+
+def _linear_weights(n_out: int, n_in: int) -> np.ndarray:
+    """(n_out, n_in) float32: row i holds the weights cv2.resize (INTER_LINEAR) gives the n_in
+    source samples for output sample i (pixel centres aligned, edges clamped)."""
+    src = np.clip((np.arange(n_out) + 0.5) * (n_in / n_out) - 0.5, 0.0, n_in - 1)
+    i0 = np.floor(src).astype(int)
+    i1 = np.minimum(i0 + 1, n_in - 1)
+    frac = (src - i0).astype(np.float32)
+    weights = np.zeros((n_out, n_in), np.float32)
+    rows = np.arange(n_out)
+    np.add.at(weights, (rows, i0), 1.0 - frac)
+    np.add.at(weights, (rows, i1), frac)
+    return weights

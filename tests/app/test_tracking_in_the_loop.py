@@ -11,7 +11,7 @@ import pytest
 from app.config import load_config
 from app.experiment import run_experiment
 from app.model import model_from_config
-from core.perception import make_detector
+from core.perception import detect_markers, make_detector
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -25,15 +25,15 @@ def test_windowed_markers_equal_full_frame_on_every_frame(scenario):
     detector = make_detector()
     windowed = 0
     for rec in result.records:
-        corners, ids, _ = detector.detectMarkers(cv2.cvtColor(rec.color_bgr, cv2.COLOR_BGR2GRAY))
+        corners, ids = detect_markers(cv2.cvtColor(rec.color_bgr, cv2.COLOR_BGR2GRAY), detector)
         full = np.full((model.sections, 4, 2), np.nan)
-        for c, i in zip(corners, np.ravel(ids), strict=True):
+        for c, i in zip(corners, ids, strict=True):
             if i < model.sections:
-                full[i] = c.reshape(4, 2)
+                full[i] = c
         assert np.array_equal(np.isfinite(full), np.isfinite(rec.marker_corners))
         seen = np.isfinite(full)
-        assert np.all(np.abs(full[seen] - rec.marker_corners[seen]) <= 0.1)
+        assert np.all(np.abs(full[seen] - rec.marker_corners[seen]) <= 0.1)   # px
         windowed += rec.full_frame_search is False
-    # One full search in 30 (and the first): the windows did the work.
+    # Full searches: the first frame, and one in [camera] full_frame_every: the windows work.
     assert windowed >= 0.9 * len(result.records)
     assert result.metrics["converged"]

@@ -1,17 +1,20 @@
-"""Benchmark: the time of each stage of one control cycle on a 1280x720 frame, the render time of
-the simulated camera, and the speed of a whole experiment against real time.
+"""Benchmark: the control cycle (detect + estimate + control) at 1280x720, the simulated camera's
+render, and whole experiments against real time, in ms and in bare detections (bd, measured
+first: tests/benchmarks/machine_unit.py).
 
-Pinned to one core (and OpenCV to one thread), as the target says: detection + estimation +
-control at most 10 ms p99 on one core; an experiment with images at least 5x real time.
-Run: `make bench` (or `python tests/benchmarks/bench_cycle.py [--cycles N]`).
+The cycles are those of real servo runs: the paper protocol's random references (the loop's own
+code, markers tracked in windows, the periodic full-frame search included), on one core with
+OpenCV on one thread. Targets (issue 12): cycle p99 <= 1 bd with 2 and 3 sections; an experiment
+costs <= 3 bd per cycle; and at least 5x real time at 10 Hz.
+Run: `make bench` (or `python tests/benchmarks/bench_cycle.py [--trials N] [--seconds S]`).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -20,18 +23,9 @@ sys.path.insert(0, str(ROOT))
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from app.clock import SimClock  # noqa: E402
-from app.config import load_config  # noqa: E402
-from app.experiment import reference_features, run_experiment  # noqa: E402
-from app.model import model_from_config  # noqa: E402
-from app.paper_protocol import reference_space  # noqa: E402
-from app.sim_devices import make_sim_devices  # noqa: E402
-from core.image_jacobian import image_jacobian_blocks  # noqa: E402
-from core.perception import make_detector, observe  # noqa: E402
-from core.references import sample_reference  # noqa: E402
-from core.servo_law import servo_step  # noqa: E402
-from core.shape_jacobian import shape_jacobian  # noqa: E402
-from core.state_estimation import estimate_shape  # noqa: E402
+from app.experiment import run_experiment  # noqa: E402
+from app.paper_protocol import protocol_configs  # noqa: E402
+from tests.benchmarks.machine_unit import Units, bare_detection_ms  # noqa: E402
 
 
 def pin_to_one_core() -> str:
@@ -44,83 +38,69 @@ def pin_to_one_core() -> str:
     return where
 
 
-def stats(ms) -> str:
-    ms = np.asarray(ms)
-    return f"p50 {np.percentile(ms, 50):6.2f} ms   p99 {np.percentile(ms, 99):6.2f} ms"
+def bench(sections: int, trials: int, seconds: float, unit: Units) -> None:
+    cycle, detect, estimate, control, render = [], [], [], [], []
+    full_cycles, full_searches, cycles = [], 0, 0
+    sim_s = wall_s = 0.0
+    converged = 0
+    for cfg in protocol_configs(sections, trials, seed0=500):
+        cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, duration_s=seconds))
+        result = run_experiment(cfg)
+        m = result.metrics
+        sim_s += m["sim_seconds"]
+        wall_s += m["wall_seconds"]
+        converged += bool(m["converged"])
+        for rec in result.records[1:]:       # the first cycle: nothing to track yet
+            t = rec.timings_ms
+            if "detect" not in t:
+                continue
+            total = t["detect"] + t["estimate"] + t["control"]
+            cycle.append(total)
+            detect.append(t["detect"])
+            estimate.append(t["estimate"])
+            control.append(t["control"])
+            if rec.full_frame_search:
+                full_searches += 1
+                full_cycles.append(total)
+        render.extend(result.read_ms[1:])
+        cycles += len(result.records)
 
+    def line(label, ms):
+        ms = np.asarray(ms)
+        return (f"  {label:<34} p50 {unit(np.percentile(ms, 50))}   "
+                f"p99 {unit(np.percentile(ms, 99))}")
 
-def bench_stages(scenario: Path, cycles: int) -> None:
-    cfg = load_config(scenario, need_reference=True)
-    model = model_from_config(cfg)
-    ref = reference_features(cfg, model)
-    clock = SimClock()
-    dev = make_sim_devices(cfg, model, clock.now)
-    detector = make_detector()
-    rng = np.random.default_rng(0)
-    space = reference_space(cfg)
-    timing = {k: [] for k in ("render", "detect", "estimate", "jacobians", "law", "total")}
-    bend = np.zeros((model.sections, 3))
-    for k in range(cycles):
-        # A new random reachable, visible shape every cycle, so the frames are not all alike.
-        dev.world.reset(sample_reference(rng, space)[0])
-        t0 = time.perf_counter()
-        frame = dev.camera.read(0.1)
-        t1 = time.perf_counter()
-        obs = observe(frame.color_bgr, frame.depth_raw, frame.depth_scale_m, model.sections,
-                      detector, model.intrinsics)
-        t2 = time.perf_counter()
-        est = estimate_shape(obs.features, obs.visible, bend, intrinsics=model.intrinsics,
-                             base_T_cam=model.base_T_cam, tendon_radius_m=model.tendon_radius_m,
-                             marker_offset_m=model.marker_offset_m)
-        bend = est.bend
-        t3 = time.perf_counter()
-        feats = np.where(obs.visible[:, None], obs.features, ref)
-        image_jacobian_blocks(feats, model.intrinsics, model.cam_R_base)
-        shape_jacobian(est.lengths_m, model.tendon_radius_m, model.marker_offset_m)
-        t4 = time.perf_counter()
-        servo_step(feats, ref, est.lengths_m, dev.actuator.accepted(),
-                   intrinsics=model.intrinsics, cam_R_base=model.cam_R_base,
-                   tendon_radius_m=model.tendon_radius_m, marker_offset_m=model.marker_offset_m,
-                   gain=0.5, dt_s=0.1, limits=model.limits)
-        t5 = time.perf_counter()
-        if k < 5:
-            continue  # warm-up
-        timing["render"].append((t1 - t0) * 1e3)
-        timing["detect"].append((t2 - t1) * 1e3)
-        timing["estimate"].append((t3 - t2) * 1e3)
-        timing["jacobians"].append((t4 - t3) * 1e3)
-        timing["law"].append((t5 - t4) * 1e3)   # includes its own Jacobians
-        timing["total"].append((t5 - t1) * 1e3)
-    print(f"\n{scenario.name}: {model.sections} sections, "
-          f"{model.intrinsics.width}x{model.intrinsics.height}, {cycles - 5} cycles")
-    print(f"  simulated camera render   {stats(timing['render'])}")
-    print(f"  marker detection + depth  {stats(timing['detect'])}")
-    print(f"  state estimation          {stats(timing['estimate'])}")
-    print(f"  Jacobians (image, shape)  {stats(timing['jacobians'])}")
-    print(f"  servo law (with its Jacobians, DLS, limits) {stats(timing['law'])}")
-    p99 = np.percentile(timing["total"], 99)
-    print(f"  detection + estimation + control: {stats(timing['total'])}   "
-          f"target p99 <= 10 ms: {'met' if p99 <= 10 else 'NOT met'}")
-
-
-def bench_experiment(scenario: Path) -> None:
-    cfg = load_config(scenario, need_reference=True)
-    m = run_experiment(cfg).metrics
-    ratio = m["sim_seconds"] / m["wall_seconds"]
-    print(f"  experiment {scenario.name}: {m['sim_seconds']:.0f} s simulated in "
-          f"{m['wall_seconds']:.2f} s wall = {ratio:.1f}x real time   "
-          f"target >= 5x: {'met' if ratio >= 5 else 'NOT met'}")
+    print(f"\n{sections} sections, 1280x720: {trials} random references x {seconds:g} s at 10 Hz "
+          f"({len(cycle)} cycles; {converged}/{trials} converged)")
+    print(line("marker detection + depth", detect))
+    print(line("state estimation", estimate))
+    print(line("servo law + command", control))
+    print(line("cycle: detect + estimate + control", cycle))
+    share = 100.0 * full_searches / max(len(cycle), 1)
+    if full_cycles:
+        print(f"  of which whole-frame searches: {full_searches} ({share:.1f} %), "
+              f"cycle p50 {unit(np.median(full_cycles))}")
+    print(line("simulated camera render", render))
+    per_cycle = wall_s / cycles * 1e3
+    p99 = np.percentile(cycle, 99) / unit.bare_ms
+    print(f"  experiment: {per_cycle:.2f} ms a cycle = {per_cycle / unit.bare_ms:.2f} bd, "
+          f"{sim_s / wall_s:.1f}x real time")
+    print(f"  targets: cycle p99 <= 1 bd: {'met' if p99 <= 1 else 'NOT met'} ({p99:.2f}); "
+          f"experiment <= 3 bd a cycle: "
+          f"{'met' if per_cycle / unit.bare_ms <= 3 else 'NOT met'}; "
+          f">= 5x real time: {'met' if sim_s / wall_s >= 5 else 'NOT met'}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cycles", type=int, default=300)
+    parser.add_argument("--trials", type=int, default=6)
+    parser.add_argument("--seconds", type=float, default=20.0)
     args = parser.parse_args()
     print(f"pinned to {pin_to_one_core()}, OpenCV threads: {cv2.getNumThreads()}")
-    for name in ("two_sections.toml", "three_sections.toml"):
-        scenario = ROOT / "static" / "scenarios" / name
-        bench_stages(scenario, args.cycles)
-        bench_experiment(scenario)
+    unit = Units(bare_detection_ms())
+    print(unit.header())
+    for sections in (2, 3):
+        bench(sections, args.trials, args.seconds, unit)
 
 
 if __name__ == "__main__":
