@@ -5,7 +5,9 @@ carries the reason)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 import sys
 
 from app.config import ConfigError, ReferenceConfig, load_config
@@ -27,6 +29,11 @@ def run(args) -> int:
         tangent=args.tangent, tangent_weight=args.tangent_weight, obstacles=args.obstacles,
         clearance_m=args.clearance_m, max_bend_deg=args.max_bend_deg)
     goal, opts = goal_and_options(ref, model)
+    budget = getattr(args, "time_budget_ms", None)
+    if budget is not None:
+        if not (math.isfinite(budget) and budget > 0):
+            raise ConfigError("--time-budget-ms: must be a positive number of milliseconds")
+        opts = dataclasses.replace(opts, time_budget_ms=budget)
     sol = solve(goal, model, opts)
     invalid = False
     try:

@@ -174,6 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
     am.add_argument("--obstacles", help="obstacle file (TOML)")
     am.add_argument("--clearance-m", type=float, default=0.035)
     am.add_argument("--max-bend-deg", type=float, default=90.0)
+    am.add_argument("--time-budget-ms", type=float, metavar="MS",
+                    help="answer within about this time, giving up if need be (default: none)")
     am.add_argument("--json", action="store_true", help="print one JSON object")
     am.set_defaults(func=_amorph)
     task = sub.add_parser("task", help="run a task (pick, pour, pull) in simulation")

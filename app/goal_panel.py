@@ -73,7 +73,8 @@ class GoalPanel:
             with self._show_lock:
                 if self.runtime.preview is None:
                     self.scene.clear_preview()
-            self.preview_md.content = (f"**Goal refused:** {sol.reason}  \n"
+            head = "No answer in time" if sol.gave_up else "Goal refused"
+            self.preview_md.content = (f"**{head}:** {sol.reason}  \n"
                                        "Click another goal: Start has nothing to servo to.")
             return preview
         with self._show_lock:

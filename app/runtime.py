@@ -30,7 +30,7 @@ from app.model import model_from_config
 from app.realtime import UI_THREAD_PRIORITY, threads_started_here_realtime
 from app.recorder import RunRecorder
 from app.task_world import build_world
-from core.amorph import Goal, Solution, SolverOptions, solve
+from core.amorph import INTERACTIVE_BUDGET_MS, Goal, Solution, SolverOptions, solve
 from core.camera_model import transform_points
 from core.metrics import error_norms
 from drivers.sim_objects import ObjectWorld, WorldParams
@@ -154,7 +154,8 @@ class OperatorRuntime:
         refused goal disarms the older preview: Start never servoes to a goal the operator
         clicked away from."""
         sequence = next(self._asked)
-        options = SolverOptions(balance=balance, warm_start_bend=self.loop.bend.copy())
+        options = SolverOptions(balance=balance, warm_start_bend=self.loop.bend.copy(),
+                                time_budget_ms=INTERACTIVE_BUDGET_MS)
         sol = solve(goal, self.model, options)
         preview = Preview(sol, goal_pixel, sol.goal_camera_m, sequence)
         with self._lock:

@@ -19,6 +19,9 @@ in which tip positions are analytic and tendon lengths are linear.
 3. Further starts (the warm start, a straight robot) are tried if one fails. If none reaches the
    goal, the same program without the goal equality minimises the distance to the goal, and that
    nearest shape is returned with reachable = False and the reason in words.
+4. A time budget (time_budget_ms) bounds all of it: the runs stop where they are when it is spent
+   and no further start is tried. Behind an obstacle the search gets most of it; what is left goes
+   to the nearest clear shape. A solve that ran out says so (gave_up, and the reason).
 In plane mode the bending vectors are restricted to the robot's plane (the plane through the
 base axis facing the camera), so every section bends within it, as in the paper's image-plane
 AMoRPH.
@@ -42,7 +45,7 @@ from core.robot_model import RobotModel
 from core.shape_jacobian import (
     backbone_point_jacobians_bend,
     end_effector_angular_jacobian_bend,
-    feature_point_jacobian_bend,
+    tip_position_jacobian_bend,
 )
 from core.state_estimation import bend_from_tip_point
 from core.tendons import lengths_from_bend, lengths_from_bend_matrix
@@ -52,10 +55,17 @@ _S_SCALE = 0.1          # m: variable scaling so that SLSQP sees unknowns of ord
 _KAPPA_SCALE = 5.0      # 1/m
 _LENGTH_SPREAD_SCALE = 0.05
 _BEND_PENALTY = 1e-4     # a tie-breaker only: the balance objective must dominate
-_TOL_M = 1e-8
-# SLSQP stopping tolerance: 1e-9 leaves the goal residual near 1e-9 m; tighter only costs
-# iterations on the flat directions of the balance objectives.
+_GOAL_TOL_PER_FTOL = 100.0   # a shape reaches the goal within 100 x the stopping tolerance (m)
+# SLSQP stopping tolerance: 1e-9 leaves the goal residual near 1e-9 m and the limits met to
+# 1e-9; tighter only costs iterations on the flat directions of the balance objectives. Behind
+# an obstacle the search stops at 1e-7 (a third of the p99 time), and the shape it finds is
+# polished at 1e-9 from there (a few iterations).
 _FTOL = 1e-9
+_FTOL_SEARCH = 1e-7
+_INACTIVE_MARGIN = 1e-3   # an inequality further than this from its bound is not active
+_SEARCH_SHARE = 0.75     # of the time budget, for finding a shape that reaches the goal
+# What an operator's click may cost: a preview within about 50 ms, even behind an obstacle.
+INTERACTIVE_BUDGET_MS = 40.0
 
 
 @dataclass(frozen=True)
@@ -82,6 +92,7 @@ class SolverOptions:
     obstacles: tuple[Obstacle, ...] = ()     # in the robot base frame
     length_margin_m: float = 0.001
     samples_per_section: int = 16
+    time_budget_ms: float | None = None      # None: no limit
 
 
 @dataclass
@@ -98,6 +109,7 @@ class Solution:
     clearance_mm: float | None = None
     solve_ms: float = 0.0
     warnings: list[str] = field(default_factory=list)
+    gave_up: bool = False                          # the time budget ran out first
 
     @property
     def arcs(self) -> list[dict]:
@@ -121,11 +133,37 @@ class Solution:
                 "goal_camera_m": listify(self.goal_camera_m),
                 "residual_mm": num(self.residual_mm), "residual_px": num(self.residual_px),
                 "clearance_mm": num(self.clearance_mm), "solve_ms": float(self.solve_ms),
-                "warnings": list(self.warnings)}
+                "warnings": list(self.warnings), "gave_up": self.gave_up}
 
 
 class InvalidGoal(ValueError):
     pass
+
+
+class _Budget:
+    """The solve's deadline, in phases: the search may use a fraction of the budget, the nearest
+    shape the rest. Also SLSQP's callback: it stops a run when the phase's time is spent."""
+
+    def __init__(self, budget_ms: float | None):
+        self.start = time.perf_counter()
+        self.total_s = np.inf if budget_ms is None else budget_ms / 1e3
+        self.phase_end = self.start + self.total_s
+        self.ran_out = False
+
+    def phase(self, fraction: float) -> None:
+        self.phase_end = self.start + fraction * self.total_s
+
+    def spent(self) -> bool:
+        if time.perf_counter() >= self.phase_end:
+            self.ran_out = True
+        return self.ran_out and time.perf_counter() >= self.phase_end
+
+    def elapsed_ms(self) -> float:
+        return (time.perf_counter() - self.start) * 1e3
+
+    def __call__(self, intermediate_result=None) -> None:
+        if self.spent():
+            raise StopIteration
 
 
 # ---------------------------------------------------------------- goals
@@ -203,6 +241,9 @@ class _Problem:
             e /= np.linalg.norm(e)
             blocks = [np.array([[_S_SCALE, 0.0], [0.0, e[0]], [0.0, e[1]]])] * n
         self.P = _block_diag(blocks)                          # (3N, m)
+        # P's columns are orthogonal (one per block row pattern), so its pseudo-inverse is P^T
+        # with each row divided by that column's squared norm: least squares, x of a q.
+        self._P_pinv = self.P.T / np.sum(self.P**2, axis=0)[:, None]
         self.plane_normal = plane_normal
         if plane_normal is not None:
             e3 = np.cross([0.0, 0.0, 1.0], plane_normal)
@@ -217,25 +258,39 @@ class _Problem:
         self._extra = 0.0
         self.exact_obstacles = False   # True: query trimesh at every evaluation (slow, robust)
         self.with_goal = True
+        self.budget = _Budget(None)
+        self.ftol = _FTOL
 
     def q(self, x) -> np.ndarray:
         return (self.P @ x).reshape(self.n, 3)
 
     def x_of(self, q) -> np.ndarray:
-        return np.linalg.lstsq(self.P, np.asarray(q, float).ravel(), rcond=None)[0]
+        return self._P_pinv @ np.asarray(q, float).ravel()
 
     def _eval(self, x):
+        """The tip poses at x (cached); the Jacobians are made when first asked for."""
         key = x.tobytes()
         if key != self._key:
-            q = self.q(x)
-            poses = chain_transforms(q)
-            self._poses = poses
-            self._tip_jac = feature_point_jacobian_bend(q)[-3:] @ self.P
-            self._ang_jac = (end_effector_angular_jacobian_bend(q) @ self.P
-                             if self.tangent is not None else None)
+            self._q_now = self.q(x)
+            self._poses = chain_transforms(self._q_now)
+            self._tip_jac_now = self._ang_jac_now = None
             self._obst = None
             self._key = key
         return self._poses
+
+    @property
+    def _tip_jac(self) -> np.ndarray:
+        """d tip / dx at the last _eval."""
+        if self._tip_jac_now is None:
+            self._tip_jac_now = tip_position_jacobian_bend(self._q_now, self._poses) @ self.P
+        return self._tip_jac_now
+
+    @property
+    def _ang_jac(self) -> np.ndarray:
+        """d omega_tip / dx at the last _eval (the tangent's derivatives)."""
+        if self._ang_jac_now is None:
+            self._ang_jac_now = end_effector_angular_jacobian_bend(self._q_now) @ self.P
+        return self._ang_jac_now
 
     def linearize_obstacles(self, x, extra_m: float = 0.0) -> None:
         """Query trimesh at the shape x and replace each nearby sample's clearance by the
@@ -372,9 +427,10 @@ class _Problem:
         return cons
 
     def feasible(self, x, hard_tangent: bool) -> bool:
-        if np.any(self.limits(x) < -1e-9):
+        if np.any(self.limits(x) < -self.ftol):
             return False
-        if self.with_goal and np.linalg.norm(self.goal_residual(x)) > _TOL_M * 10:
+        if self.with_goal and np.linalg.norm(self.goal_residual(x)) > \
+                _GOAL_TOL_PER_FTOL * self.ftol:
             return False
         if hard_tangent and (np.linalg.norm(self.tangent_eq(x)) > 1e-6
                              or self.tangent_side(x)[0] <= 0):
@@ -414,21 +470,60 @@ def _starts(problem: _Problem, goal_base: np.ndarray) -> list[np.ndarray]:
 
 def _first_feasible(problem: _Problem, starts, hard_tangent: bool):
     for x0 in starts:
+        if problem.budget.spent():
+            return None
+        settled = _settled(problem, x0, hard_tangent)
+        if settled is not None:
+            return settled
         x, ok = _run(problem, x0, hard_tangent)
         if ok:
             return x
     return None
 
 
+def _settled(problem: _Problem, x0, hard_tangent: bool):
+    """SLSQP's first iteration, in closed form, when only the goal equality is in play: from a
+    start on the goal with every inequality far from active, the step is the objective's gradient
+    projected on the goal's tangent space (SLSQP starts with an identity Hessian), shortened until
+    the objective does not rise. If that changes the objective by less than the stopping
+    tolerance, SLSQP would stop there too: the shape is
+    returned without the call (about 0.6 ms of scipy's set-up, most of a typical solve), else
+    None. The geometric start (the arc cut in equal pieces) is usually such a shape."""
+    if hard_tangent or problem.opts.obstacles or not problem.with_goal:
+        return None
+    if np.min(problem.limits(x0)) < _INACTIVE_MARGIN or \
+            np.linalg.norm(problem.goal_residual(x0)) > problem.ftol:
+        return None
+    f0, grad = problem.objective(x0)
+    a = problem.goal_jac(x0)
+    try:
+        multipliers = np.linalg.solve(a @ a.T, a @ grad)
+    except np.linalg.LinAlgError:
+        return None
+    step = -(grad - a.T @ multipliers)
+    # SLSQP's line search: halve the step until the objective does not increase.
+    for alpha in (1.0, 0.5, 0.25, 0.125):
+        x1 = x0 + alpha * step
+        f1, _ = problem.objective(x1)
+        if f1 <= f0:
+            break
+    if abs(f1 - f0) >= problem.ftol or np.min(problem.limits(x1)) < 0.0 or \
+            not problem.feasible(x1, hard_tangent):
+        return None        # it would move further: let SLSQP do it
+    return x1 if f1 <= f0 else x0
+
+
 def _run(problem: _Problem, x0, hard_tangent: bool, extra_m: float = 0.0):
+    """One SLSQP program from x0: (x, feasible). Not started when the budget is spent."""
+    if problem.budget.spent():
+        return x0, False
     if problem.opts.obstacles and not problem.exact_obstacles:
         problem.linearize_obstacles(x0, extra_m)
     problem._extra = extra_m
     problem._key = None
     res = minimize(problem.objective, x0, jac=True, method="SLSQP",
                    constraints=problem.constraints(hard_tangent),
-                   options={"maxiter": 200, "ftol": _FTOL})
-
+                   options={"maxiter": 200, "ftol": problem.ftol}, callback=problem.budget)
     return res.x, problem.feasible(res.x, hard_tangent)
 
 
@@ -448,6 +543,7 @@ def solve(goal: Goal, robot: RobotModel, options: SolverOptions = SolverOptions(
 def _solve(goal: Goal, robot: RobotModel, opts: SolverOptions) -> Solution:
     if opts.balance not in BALANCE_MODES:
         raise InvalidGoal(f"balance must be one of {', '.join(BALANCE_MODES)}")
+    budget = _Budget(opts.time_budget_ms)
     goal_cam = resolve_goal(goal, robot)
     base_T_cam = robot.base_T_cam
     goal_base = transform_points(base_T_cam, goal_cam)
@@ -463,13 +559,26 @@ def _solve(goal: Goal, robot: RobotModel, opts: SolverOptions) -> Solution:
         tangent_base = base_T_cam[:3, :3] @ (t / np.linalg.norm(t))
     hard = tangent_base is not None and goal.tangent_weight is None
     problem = _Problem(robot, opts, goal_base, tangent_base, goal.tangent_weight, plane_n)
+    problem.budget = budget
+    # Spheres and boxes have closed-form distances: as cheap as the linearised planes, and the
+    # program sees the obstacle as it is (no re-linearisation rounds).
+    problem.exact_obstacles = bool(opts.obstacles) and all(
+        o.primitive is not None for o in opts.obstacles)
+    if opts.obstacles:
+        problem.ftol = _FTOL_SEARCH
+    # The search may use most of the budget; the rest is for the nearest shape if it fails.
+    budget.phase(_SEARCH_SHARE)
 
     x_best = None
-    if opts.obstacles:
+    plain = _plain_reason(problem, goal_base)
+    if plain is not None:
+        pass                      # nothing to search: straight to the nearest shape
+    elif opts.obstacles:
         # Most goals are not blocked: solve without the obstacles first (fast) and keep that
         # shape if the whole backbone is clear; otherwise start the full program from it.
         free = _Problem(robot, dataclasses.replace(opts, obstacles=()), goal_base, tangent_base,
                         goal.tangent_weight, plane_n)
+        free.budget = budget
         x_free = _first_feasible(free, _starts(free, goal_base), hard)
         if x_free is not None:
             dense = backbone_points(free.q(x_free), 80)
@@ -479,7 +588,7 @@ def _solve(goal: Goal, robot: RobotModel, opts: SolverOptions) -> Solution:
         if x_best is None:
             x_best = next((x for x in (_avoid(problem, x0, hard) for x0 in starts)
                            if x is not None), None)
-        if x_best is None:
+        if x_best is None and not budget.spent():
             # The linearised planes can make a start's first program inconsistent; the exact
             # queries at every step are slower but see the obstacle as it is.
             problem.exact_obstacles = True
@@ -490,18 +599,27 @@ def _solve(goal: Goal, robot: RobotModel, opts: SolverOptions) -> Solution:
     if x_best is not None:
         return _finish(problem, x_best, goal_cam, True, None)
 
-    # Unreachable: the nearest shape within the limits (and clear of the obstacles).
-    reason = _why_unreachable(problem, goal_base, hard)
+    # Unreachable, or out of time: the nearest shape within the limits (and clear of the
+    # obstacles), from the starts while the budget lasts.
+    reason = plain or (None if budget.ran_out else _why_unreachable(problem, goal_base, hard))
+    gave_up = plain is None and budget.ran_out
+    if gave_up:
+        reason = (f"gave up after {budget.elapsed_ms():.0f} ms (the solver's time budget) "
+                  "without finding a shape that reaches the goal"
+                  + (" clear of the obstacles" if opts.obstacles else ""))
+    budget.phase(1.0)
     problem.with_goal = False
     best_x, best_r = None, np.inf
     for x0 in _starts(problem, goal_base):
         x, _ = _run(problem, x0, False)
         r = np.linalg.norm(problem._eval(x)[-1, :3, 3] - goal_base)
-        if np.all(problem.limits(x) >= -1e-9) and r < best_r:
+        if np.all(problem.limits(x) >= -1e-9) and r < best_r and \
+                (not opts.obstacles or problem.clear(x)):
             best_x, best_r = x, r
     if best_x is None:
-        return Solution(False, reason, goal_camera_m=goal_cam)
+        return Solution(False, reason, goal_camera_m=goal_cam, gave_up=gave_up)
     sol = _finish(problem, best_x, goal_cam, False, reason)
+    sol.gave_up = gave_up
     sol.reason = f"{reason}; the nearest shape within the limits ends {sol.residual_mm:.1f} mm away"
     return sol
 
@@ -512,11 +630,13 @@ def _avoid(problem: _Problem, x0, hard: bool, rounds: int = 8):
     grows when the samples are clear but the backbone dips between them."""
     x, extra = x0, 0.0
     for _ in range(rounds):
+        if problem.budget.spent():
+            return None
         x_new, ok = _run(problem, x, hard, extra)
         if not ok:
             return None
         if problem.clear(x_new):
-            return x_new
+            return _polish(problem, x_new, hard, extra)
         if not problem.exact_obstacles:
             problem.linearize_obstacles(x_new, extra)
         if np.all(problem.obstacle_margin(x_new) >= -1e-7):
@@ -525,7 +645,22 @@ def _avoid(problem: _Problem, x0, hard: bool, rounds: int = 8):
     return None
 
 
-def _why_unreachable(problem: _Problem, goal_base, hard: bool) -> str:
+def _polish(problem: _Problem, x, hard: bool, extra: float):
+    """The shape x, found at the search's looser tolerance, refined at the strict one; x itself
+    when that fails or the time is spent (it is within 1e-5 m of the goal and 1e-7 of the
+    limits)."""
+    if problem.ftol <= _FTOL:
+        return x
+    loose, problem.ftol = problem.ftol, _FTOL
+    try:
+        x_fine, ok = _run(problem, x, hard, extra)
+    finally:
+        problem.ftol = loose
+    return x_fine if ok and problem.clear(x_fine) else x
+
+
+def _plain_reason(problem: _Problem, goal_base) -> str | None:
+    """Why the goal cannot be reached, when a glance shows it (no program to run), else None."""
     r = problem.robot
     opts = problem.opts
     reach = r.sections * (r.length_max_m - opts.length_margin_m)
@@ -540,8 +675,19 @@ def _why_unreachable(problem: _Problem, goal_base, hard: bool) -> str:
         if d is not None and d < opts.clearance_m:
             return (f"the goal is {'inside' if d < 0 else 'too close to'} an obstacle "
                     f"(clearance {d * 1e3:.0f} mm, {opts.clearance_m * 1e3:.0f} mm required)")
+    return None
+
+
+def _why_unreachable(problem: _Problem, goal_base, hard: bool) -> str:
+    r = problem.robot
+    opts = problem.opts
+    plain = _plain_reason(problem, goal_base)
+    if plain is not None:
+        return plain
+    if opts.obstacles:
         free = _Problem(r, dataclasses.replace(opts, obstacles=()), goal_base, problem.tangent,
                         problem.tangent_weight, problem.plane_normal)
+        free.budget = problem.budget
         if any(_run(free, x0, hard)[1] for x0 in _starts(free, goal_base)):
             return "the obstacles block every shape within the limits that reaches the goal"
     if hard:

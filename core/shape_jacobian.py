@@ -44,6 +44,25 @@ def feature_point_jacobian_bend(qs, marker_offset_m=(0.0, 0.0, 0.0)) -> np.ndarr
     return jac
 
 
+def tip_position_jacobian_bend(qs, poses=None) -> np.ndarray:
+    """d p_tip / d q: (3, 3N), the last row block of feature_point_jacobian_bend (no offset),
+    without the blocks of the other tips: the solver evaluates it at every step. poses: the
+    chain_transforms of qs, when already known."""
+    qs = np.atleast_2d(np.asarray(qs, float))
+    n = len(qs)
+    poses = chain_transforms(qs) if poses is None else poses
+    tip = poses[-1, :3, 3]
+    jac = np.empty((3, 3 * n))
+    base_rot = np.eye(3)
+    for j in range(n):
+        lx, ly, lz = base_rot.T @ (tip - poses[j, :3, 3])
+        lever_x = np.array([[0.0, -lz, ly], [lz, 0.0, -lx], [-ly, lx, 0.0]])
+        jac[:, 3 * j:3 * j + 3] = base_rot @ (section_position_jacobian(qs[j])
+                                             - lever_x @ section_angular_jacobian(qs[j]))
+        base_rot = poses[j, :3, :3]
+    return jac
+
+
 def shape_jacobian(lengths_m, radius_m: float, marker_offset_m=(0.0, 0.0, 0.0)) -> np.ndarray:
     """J_shape (3N, 3N): tendon velocities (m/s, section-major) -> feature point velocities (m/s)
     in the base frame. lengths_m: (N, 3) tendon lengths."""

@@ -2,8 +2,12 @@
 obstacles in the way, and a plain baseline on the same goals: scipy.optimize.minimize over all
 arc parameters (s, kappa, phi per section) from a fixed straight start, minimising the squared
 distance to the goal within bounds on s and kappa, with its success rate and the time ratio.
+Every time is also given in bare detections (bd, tests/benchmarks/machine_unit.py).
 
-Targets: median <= 10 ms and p99 <= 50 ms without obstacles, median <= 50 ms with them.
+With an obstacle the solver runs with the app's interactive time budget
+(core.amorph.INTERACTIVE_BUDGET_MS), as an operator's click does; the goals it gave up on are
+counted. Targets (issue 12): median at least 10x faster than the baseline with 100 % reached;
+p99 within 50 ms with an obstacle in the way.
 Run: `make bench` (or `python tests/benchmarks/bench_amorph.py [--goals N]`).
 """
 
@@ -21,13 +25,14 @@ import numpy as np  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 
 from core import obstacles as ob  # noqa: E402
-from core.amorph import Goal, SolverOptions, solve  # noqa: E402
+from core.amorph import INTERACTIVE_BUDGET_MS, Goal, SolverOptions, solve  # noqa: E402
 from core.camera_model import Intrinsics, transform_points  # noqa: E402
 from core.pcc import backbone_points, bend_from_arc, tip_positions  # noqa: E402
 from core.references import ReferenceSpace, sample_reference  # noqa: E402
 from core.robot_model import RobotModel  # noqa: E402
 from core.rotations import invert_transform, make_transform, wxyz_to_matrix  # noqa: E402
 from core.tendons import lengths_from_arc  # noqa: E402
+from tests.benchmarks.machine_unit import Units, bare_detection_ms  # noqa: E402
 
 INTR = Intrinsics()
 OFFSET = (0.0, 0.035, 0.0)
@@ -83,15 +88,18 @@ def baseline(robot: RobotModel, goal_cam):
     return ms, bool(ok)
 
 
-def line(label, ms) -> str:
+def line(label, ms, unit: Units) -> str:
     ms = np.asarray(ms)
-    return f"  {label:<38} median {np.median(ms):7.2f} ms   p99 {np.percentile(ms, 99):7.2f} ms"
+    return (f"  {label:<38} median {unit(np.median(ms))}   "
+            f"p99 {unit(np.percentile(ms, 99))}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--goals", type=int, default=100)
     args = parser.parse_args()
+    unit = Units(bare_detection_ms())
+    print(unit.header())
     for n in (2, 3):
         robot, goals = goals_for(n, args.goals, seed=100 + n)
         solve(Goal(point_camera_m=tuple(goals[0])), robot)            # warm-up
@@ -100,13 +108,15 @@ def main() -> None:
             sol = solve(Goal(point_camera_m=tuple(g)), robot)
             ours.append(sol.solve_ms)
             ours_ok += sol.reachable and sol.residual_mm < 0.5
-        with_obs, obs_ok, blocking, blocked_ms = [], 0, 0, []
+        with_obs, obs_ok, gave_up, blocking, blocked_ms = [], 0, 0, 0, []
         for i, g in enumerate(goals):
             obstacle = obstacle_in_the_way(robot, g, i)
-            opts = SolverOptions(obstacles=(obstacle,), clearance_m=0.03)
+            opts = SolverOptions(obstacles=(obstacle,), clearance_m=0.03,
+                                 time_budget_ms=INTERACTIVE_BUDGET_MS)
             sol = solve(Goal(point_camera_m=tuple(g)), robot, opts)
             with_obs.append(sol.solve_ms)
             obs_ok += sol.reachable
+            gave_up += sol.gave_up
             # Was it really in the way: does the shape solved without it come too close?
             free = solve(Goal(point_camera_m=tuple(g)), robot)
             base_pts = backbone_points(free.bend, 80)
@@ -114,18 +124,21 @@ def main() -> None:
                 blocking += 1
                 blocked_ms.append(sol.solve_ms)
         base, base_ok = zip(*(baseline(robot, g) for g in goals), strict=True)
+        ratio = np.median(base) / np.median(ours)
         print(f"\n{n} sections, {len(goals)} random reachable goals (3-D mode)")
-        print(line("ours, no obstacles", ours) + f"   reached {ours_ok}/{len(goals)}")
-        print(line("ours, an obstacle in the way", with_obs)
-              + f"   reached {obs_ok}/{len(goals)} (the rest: unreachable, with a reason)")
-        print(line(f"  of which it blocked the free shape ({blocking})", blocked_ms))
-        print(line("baseline: minimize from straight", base)
+        print(line("ours, no obstacles", ours, unit) + f"   reached {ours_ok}/{len(goals)}")
+        print(line("ours, an obstacle in the way", with_obs, unit)
+              + f"   reached {obs_ok}/{len(goals)}, gave up (budget "
+              f"{INTERACTIVE_BUDGET_MS:g} ms) on {gave_up}, the rest unreachable with a reason")
+        print(line(f"  of which it blocked the free shape ({blocking})", blocked_ms, unit))
+        print(line("baseline: minimize from straight", base, unit)
               + f"   reached {sum(base_ok)}/{len(goals)}")
-        print(f"  time ratio baseline / ours (median): {np.median(base) / np.median(ours):.1f}x")
-        met = (np.median(ours) <= 10 and np.percentile(ours, 99) <= 50
-               and np.median(with_obs) <= 50 and np.median(blocked_ms) <= 50)
-        print(f"  targets (median <= 10 ms, p99 <= 50 ms; with obstacles median <= 50 ms, also "
-              f"over the goals it blocked): {'met' if met else 'NOT met'}")
+        print(f"  time ratio baseline / ours (median): {ratio:.1f}x")
+        fast = ratio >= 10 and ours_ok == len(goals)
+        timely = np.percentile(with_obs, 99) <= 50
+        print(f"  targets: median >= 10x faster than the baseline at 100 % reached: "
+              f"{'met' if fast else 'NOT met'}; p99 <= 50 ms with an obstacle in the way: "
+              f"{'met' if timely else 'NOT met'}")
 
 
 if __name__ == "__main__":

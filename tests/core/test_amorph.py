@@ -263,3 +263,47 @@ def test_warm_start_stays_close_to_the_current_shape():
         scale = np.array([0.1, 1.0, 1.0])
         assert np.linalg.norm((warm.bend - current) / scale) <= \
             np.linalg.norm((cold.bend - current) / scale) + 1e-9
+
+
+# A goal that a 30 mm box blocks for every shape: the search tries every start (a few hundred ms).
+BLOCKED_GOAL = (0.14508, 0.05417, 0.80604)
+BLOCKING_BOX_CENTRE = (0.02741, -0.05302, 0.17361)
+
+
+def test_a_time_budget_gives_up_saying_so_and_returns_the_nearest_clear_shape():
+    r = robot(2)
+    goal = Goal(point_camera_m=BLOCKED_GOAL)
+    box = ob.box(BLOCKING_BOX_CENTRE, [0.03, 0.03, 0.03])
+    full = solve(goal, r, SolverOptions(obstacles=(box,), clearance_m=0.03))
+    assert not full.reachable and not full.gave_up and "block" in full.reason
+    quick = solve(goal, r, SolverOptions(obstacles=(box,), clearance_m=0.03,
+                                         time_budget_ms=10.0))
+    assert not quick.reachable and quick.gave_up
+    assert quick.reason.startswith("gave up after") and "time budget" in quick.reason
+    assert quick.solve_ms < full.solve_ms
+    assert quick.to_json()["gave_up"] is True
+    if quick.bend is not None:        # the best answer it had: within the limits and clear
+        lengths = lengths_from_arc(*arcs_array(quick).T, 0.02)
+        assert np.all(lengths >= 0.08 - 1e-7) and np.all(lengths <= 0.2 + 1e-7)
+        assert quick.clearance_mm >= 30.0 - 1e-3
+
+
+def test_a_budget_that_is_not_reached_changes_nothing():
+    r = robot(3)
+    for goal in random_goals(3, 5, seed=11):
+        free = solve(Goal(point_camera_m=tuple(goal)), r)
+        timed = solve(Goal(point_camera_m=tuple(goal)), r, SolverOptions(time_budget_ms=1e4))
+        assert free.reachable and timed.reachable and not timed.gave_up
+        np.testing.assert_allclose(timed.bend, free.bend, atol=1e-12)
+
+
+def test_goals_beyond_reach_or_inside_an_obstacle_are_refused_without_a_search():
+    r = robot(2)
+    inside = ob.sphere(transform_points(r.base_T_cam, np.array(BLOCKED_GOAL)), 0.02)
+    for goal, opts, words in (
+            (Goal(point_camera_m=(0.0, 0.5, 0.7)), SolverOptions(time_budget_ms=1e-3),
+             "beyond its reach"),
+            (Goal(point_camera_m=BLOCKED_GOAL), SolverOptions(obstacles=(inside,),
+                                                              time_budget_ms=1e-3), "inside")):
+        sol = solve(goal, r, opts)
+        assert not sol.reachable and not sol.gave_up and words in sol.reason

@@ -81,3 +81,19 @@ def test_backbone_point_jacobians_match_finite_differences(arcs):
         np.testing.assert_allclose(jac[:, :, i], (pp - pm) / (2 * h), atol=2e-6)
     from core.pcc import backbone_points
     np.testing.assert_allclose(pts[2::3], backbone_points(q, 1)[1:], atol=1e-12)
+
+
+@given(st.integers(1, 4).flatmap(lambda n: arcs_strategy(n, max_theta=2.5)))
+def test_tip_jacobian_matches_finite_differences_of_the_tip(arcs):
+    from core.pcc import bend_from_arc, tip_positions
+    from core.shape_jacobian import tip_position_jacobian_bend
+
+    q = bend_from_arc(*arcs.T)
+    h = 1e-7
+    cols = []
+    for i in range(q.size):
+        d = np.zeros(q.size)
+        d[i] = h
+        cols.append((tip_positions((q.ravel() + d).reshape(q.shape))[-1]
+                     - tip_positions((q.ravel() - d).reshape(q.shape))[-1]) / (2 * h))
+    np.testing.assert_allclose(tip_position_jacobian_bend(q), np.stack(cols, axis=1), atol=2e-6)
