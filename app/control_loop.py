@@ -28,7 +28,7 @@ import numpy as np
 
 from app.model import RobotModel
 from core.camera_model import points_from_features
-from core.marker_tracker import MarkerTracker, TrackerSettings, predicted_pixel_shift
+from core.marker_tracker import MarkerTracker, TrackerSettings
 from core.observation_gates import REASONS as GATE_REASONS
 from core.observation_gates import gate_observation, max_marker_speed_mps, speed_bound_mps
 from core.servo_law import servo_step
@@ -353,16 +353,13 @@ class ControlLoop:
             return False
         if self._stop_flag.is_set():
             return False          # a Stop came during this cycle: it is applied at the next
-        before = self.actuator.accepted()
         report = self.actuator.command(step.setpoint_m)
         self._note_report(report)
         if report.rejected:
             self._hold(Mode.FAULT, f"actuator refused the command: {report.reason}")
             return False
         # Where the markers should be next frame: the model's image of the commanded motion.
-        self._pixel_shift = predicted_pixel_shift(
-            est.lengths_m, self.actuator.accepted() - before, self.model.tendon_radius_m,
-            self.model.marker_offset_m, self.model.cam_T_base, self.model.intrinsics)
+        self._pixel_shift = step.feature_velocity[:, :2] * dt
         self._last_command_s = now
         self.message = None
         return True

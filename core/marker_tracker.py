@@ -2,7 +2,8 @@
 predicted to be, instead of in the whole frame.
 
 A window is the bounding box of the marker's last corners moved by the predicted pixel motion
-(the model's image of the commanded tendon motion, `predicted_pixel_shift`), padded by a margin.
+(the model's image of the commanded tendon motion, core.servo_law.ServoStep.feature_velocity),
+padded by a margin.
 ArUco's detection is local (adaptive threshold windows of at most 23 px, contours, corner
 refinement in 5 px windows), so a marker well inside its window is found with the same corners as
 in the whole frame, provided the size filters are the same in pixels: the detector's perimeter
@@ -25,8 +26,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from core.camera_model import Intrinsics, project, transform_points
-from core.pcc import feature_points
+from core.camera_model import Intrinsics
 from core.perception import (
     Observation,
     detect_markers,
@@ -34,9 +34,9 @@ from core.perception import (
     observation_from_markers,
     refine_corners,
 )
-from core.tendons import bend_from_lengths
 
 _WINDOW_PAD_PX = 16
+_MERGE_AREA_PX = 10_000
 
 
 @dataclass(frozen=True)
@@ -51,20 +51,6 @@ class TrackerReport:
     full_frame: bool                # the whole frame was searched this time
     why: str | None                 # why it was, or None
     windows: tuple = ()             # (x0, y0, x1, y1) per marker searched in a window
-
-
-def predicted_pixel_shift(lengths_m: np.ndarray, delta_lengths_m: np.ndarray, radius_m: float,
-                          marker_offset_m, cam_T_base: np.ndarray,
-                          intrinsics: Intrinsics) -> np.ndarray:
-    """(N, 2) pixel motion of each marker centre when the tendons (N, 3) in m move by delta (N, 3):
-    the model's projection at the new lengths minus at the old. Differences of the model cancel
-    most of its bias, so the prediction is good where the absolute projection is not."""
-    before = feature_points(bend_from_lengths(lengths_m, radius_m), marker_offset_m)
-    after = feature_points(bend_from_lengths(np.asarray(lengths_m) + delta_lengths_m, radius_m),
-                           marker_offset_m)
-    uv = project(transform_points(cam_T_base, np.vstack([before, after])), intrinsics)
-    n = len(before)
-    return uv[n:] - uv[:n]
 
 
 class MarkerTracker:
@@ -104,15 +90,20 @@ class MarkerTracker:
             shift = np.zeros((n, 2)) if shift_px is None else np.asarray(shift_px, float)
             if not np.all(np.isfinite(shift)):
                 shift = np.zeros((n, 2))
-            for k in range(n):
-                box = self._window_of(k, shift[k], w, h)
-                quads = self._detect_in(color_bgr, box, k, w, h)
+            found: dict[int, np.ndarray] = {}
+            for box, members in _merged([self._window_of(k, shift[k], w, h) for k in range(n)]):
+                quads = self._detect_in(color_bgr, box, w, h)
                 windows.append(box)
-                if len(quads) != 1:
-                    why = (f"marker {k} not found in its window" if not quads
-                           else f"marker {k} seen twice in its window")
+                for k in members:
+                    mine = quads.get(k, [])
+                    if len(mine) != 1:
+                        why = (f"marker {k} not found in its window" if not mine
+                               else f"marker {k} seen twice in its window")
+                        break
+                    found[k] = mine[0]
+                if why is not None:
                     break
-                found_corners.append(quads[0])
+            found_corners = [found.get(k) for k in range(n)]
         if why is None:
             self.window_frames += 1
             self._since_full += 1
@@ -152,10 +143,11 @@ class MarkerTracker:
         return (max(math.floor(lo[0]), 0), max(math.floor(lo[1]), 0),
                 min(math.ceil(hi[0]) + 1, w), min(math.ceil(hi[1]) + 1, h))
 
-    def _detect_in(self, color_bgr, box, k: int, w: int, h: int) -> list[np.ndarray]:
+    def _detect_in(self, color_bgr, box, w: int, h: int) -> dict[int, list[np.ndarray]]:
+        """The markers found in a window: id -> corners (4, 2) in frame coordinates."""
         x0, y0, x1, y1 = box
         if x1 - x0 < 8 or y1 - y0 < 8:
-            return []
+            return {}
         # Where the window's edge cuts a shape (the body), OpenCV sees a quad touching the image
         # border; near a marker it joins the marker's group of candidates, and a group whose
         # largest quad is too near the border is dropped whole. Replicating the edge outward
@@ -168,12 +160,15 @@ class MarkerTracker:
         padded = cv2.copyMakeBorder(gray[y0:y1, x0:x1], top, bottom, left, right,
                                     cv2.BORDER_REPLICATE)
         corners, ids, _ = self._window_detector(max(padded.shape), max(w, h)).detectMarkers(padded)
+        out: dict[int, list[np.ndarray]] = {}
         if ids is None or len(corners) == 0:
-            return []
+            return out
         offset = np.array([x0 - left, y0 - top], np.float32)
-        # Refined in frame coordinates, on the frame-sized buffer (see refine_corners).
-        return [refine_corners(gray, c.reshape(4, 2) + offset, self._params)
-                for c, i in zip(corners, np.ravel(ids), strict=True) if int(i) == k]
+        for c, i in zip(corners, np.ravel(ids), strict=True):
+            # Refined in frame coordinates, on the frame-sized buffer (see refine_corners).
+            out.setdefault(int(i), []).append(
+                refine_corners(gray, c.reshape(4, 2) + offset, self._params))
+        return out
 
     def _window_detector(self, window_side: int, frame_side: int) -> cv2.aruco.ArucoDetector:
         """A detector for windows of this larger side. The perimeter limits are fractions of the
@@ -194,6 +189,27 @@ class MarkerTracker:
         if self._gray is None or self._gray.shape != (h, w):
             self._gray = np.zeros((h, w), np.uint8)
         return self._gray
+
+
+def _merged(boxes) -> list[tuple[tuple[int, int, int, int], list[int]]]:
+    """Windows that lie close together become one (their bounding box), when that adds less
+    area than a detection's fixed cost is worth: one detection call costs about as much as
+    _MERGE_AREA_PX more pixels. Returns (box, the markers it holds)."""
+    groups: list[tuple[tuple[int, int, int, int], list[int]]] = []
+    for k, box in enumerate(boxes):
+        for g, (other, members) in enumerate(groups):
+            union = (min(box[0], other[0]), min(box[1], other[1]),
+                     max(box[2], other[2]), max(box[3], other[3]))
+            if _area(union) - _area(box) - _area(other) < _MERGE_AREA_PX:
+                groups[g] = (union, [*members, k])
+                break
+        else:
+            groups.append((box, [k]))
+    return groups
+
+
+def _area(box) -> int:
+    return max(box[2] - box[0], 0) * max(box[3] - box[1], 0)
 
 
 def _gray(image: np.ndarray) -> np.ndarray:

@@ -52,16 +52,22 @@ class ServoStep:
     sigma_min: float              # smallest singular value of J_shape
     held: bool                    # the inputs were not usable (non-finite): setpoint unchanged
     sigma_max: float = float("nan")   # largest singular value of J_shape (m/s per m/s)
+    feature_velocity: np.ndarray | None = None   # (N, 3) feature rates the model predicts, /s
 
 
 def dls_pinv(matrix: np.ndarray, damping: Damping) -> tuple[np.ndarray, float]:
     """Damped least-squares pseudo-inverse and the smallest singular value."""
+    pinv, s = _dls_pinv_and_singular_values(matrix, damping)
+    return pinv, float(s[-1])
+
+
+def _dls_pinv_and_singular_values(matrix: np.ndarray, damping: Damping):
     u, s, vt = np.linalg.svd(matrix)
     s_min = float(s[-1])
     lam2 = 0.0
     if s_min < damping.threshold:
         lam2 = damping.max_damping**2 * (1 - (s_min / damping.threshold) ** 2)
-    return (vt.T * (s / (s**2 + lam2))) @ u.T, s_min
+    return (vt.T * (s / (s**2 + lam2))) @ u.T, s
 
 
 def limit_setpoint(previous_m, velocity_mps, dt_s: float, limits: TendonLimits):
@@ -101,10 +107,13 @@ def servo_step(
     blocks = image_jacobian_blocks(f, intrinsics, cam_R_base)
     point_velocity = solve_blocks(blocks, error)
     j_shape = shape_jacobian(lengths, tendon_radius_m, marker_offset_m)
-    j_pinv, s_min = dls_pinv(j_shape, damping)
-    s_max = float(np.linalg.norm(j_shape, 2))
+    j_pinv, singular = _dls_pinv_and_singular_values(j_shape, damping)
     raw = (-gain * (j_pinv @ point_velocity)).reshape(prev.shape)
     setpoint, scale, clipped = limit_setpoint(prev, raw, dt_s, limits)
     start = np.clip(prev, limits.length_min_m, limits.length_max_m)
-    return ServoStep(setpoint, (setpoint - start) / dt_s, raw, scale, clipped, s_min, False,
-                     s_max)
+    velocity = (setpoint - start) / dt_s
+    # What the model expects the features to do under this command: J_img' J_shape v.
+    feature_velocity = np.einsum("nij,nj->ni", blocks,
+                                 (j_shape @ velocity.ravel()).reshape(-1, 3))
+    return ServoStep(setpoint, velocity, raw, scale, clipped, float(singular[-1]), False,
+                     float(singular[0]), feature_velocity)

@@ -55,7 +55,10 @@ def bend_from_feature_point(point, marker_offset_m, iterations: int = 8,
         if residual < tol_m:
             break
         jac = section_position_jacobian(q) - skew(rm) @ section_angular_jacobian(q)
-        step = np.linalg.lstsq(jac, diff, rcond=None)[0]
+        try:
+            step = np.linalg.solve(jac, diff)
+        except np.linalg.LinAlgError:     # singular (rare): the least-squares step instead
+            step = np.linalg.lstsq(jac, diff, rcond=None)[0]
         q = q - step
         q[0] = max(q[0], 1e-6)
     return q, residual

@@ -27,6 +27,7 @@ import numpy as np  # noqa: E402
 from app.config import load_config  # noqa: E402
 from app.operator_app import OperatorApp  # noqa: E402
 from tests.app.browser import browser_page, screen_point_of_pixel  # noqa: E402
+from tests.benchmarks.machine_unit import Units, bare_detection_ms  # noqa: E402
 
 # Timestamps (epoch ms) of the click reaching the page, the preview text entering the DOM, and the
 # frame after the one that drew it (two animation frames later: that frame has been painted).
@@ -84,6 +85,8 @@ def main() -> None:
                         help="the control thread's SCHED_FIFO priority (app.realtime_priority; "
                              "0: normal scheduling)")
     args = parser.parse_args()
+    unit = Units(bare_detection_ms())
+    print(unit.header())
     cfg = load_config(None)
     cfg = dataclasses.replace(cfg, controller=dataclasses.replace(cfg.controller,
                                                                   rate_hz=args.rate_hz))
@@ -142,24 +145,23 @@ def main() -> None:
              else "app and Chromium sharing both cores")
     print(f"control loop at {args.rate_hz:g} Hz for {elapsed:.0f} s with a browser connected "
           f"({where}; control thread: {scheduling}):")
-    print(f"  period p50 {p50:.2f} ms, p99 {p99:.2f} ms (nominal {nominal:.2f} ms; "
+    print(f"  period p50 {unit(p50)}, p99 {unit(p99)} (nominal {unit(nominal)}; "
           f"p99 within 10 %: {'met' if p99 <= 1.1 * nominal else 'NOT met'}), "
           f"overruns {status.overruns}, achieved {status.achieved_rate_hz:.1f} Hz")
     print(f"  image stream {fps:.1f} fps sent to the browser "
           f"({'>= 15: met' if fps >= 15 else '< 15: NOT met'})")
     shown = lat[:, 2]
     print(f"click-to-preview ({len(lat)} clicks), shown in the browser: median "
-          f"{np.median(shown):.0f} ms, max {shown.max():.0f} ms "
+          f"{unit(np.median(shown))}, max {unit(shown.max())} "
           f"(<= 150 ms: {'met' if shown.max() <= 150 else 'NOT met'})")
-    print(f"  in the app (ray -> pixel -> solve -> scene): median {np.median(server_ms):.1f} ms, "
-          f"max {np.max(server_ms):.1f} ms")
+    print(f"  in the app (ray -> pixel -> solve -> scene): median {unit(np.median(server_ms))}, "
+          f"max {unit(np.max(server_ms))}")
     print(f"  in the browser, medians after the click was sent: reaches the page "
-          f"{np.median(lat[:, 0]):.0f} ms, preview in the page {np.median(lat[:, 1]):.0f} ms, "
-          f"painted {np.median(shown):.0f} ms")
-    print(f"  browser frame time while streaming: median {np.median(frame_ms):.0f} ms "
+          f"{unit(np.median(lat[:, 0]))}, preview in the page {unit(np.median(lat[:, 1]))}, "
+          f"painted {unit(np.median(shown))}")
+    print(f"  browser frame time while streaming: median {unit(np.median(frame_ms))} "
           f"({1e3 / np.median(frame_ms):.0f} frames/s drawn), p90 "
-          f"{np.percentile(frame_ms, 90):.0f} ms (viewport {w}x{h}; WebGL renderer: {renderer})")
-
+          f"{unit(np.percentile(frame_ms, 90))} (viewport {w}x{h}; WebGL renderer: {renderer})")
 
 if __name__ == "__main__":
     main()

@@ -1,6 +1,6 @@
 """Benchmark: the control cycle (detect + estimate + control) at 1280x720, the simulated camera's
-render, and whole experiments against real time, in ms and in bare detections (bd, measured
-first: tests/benchmarks/machine_unit.py).
+render, and whole experiments against real time, in ms and in bare detections (bd: measured
+first and between the runs, tests/benchmarks/machine_unit.py, since the machine drifts).
 
 The cycles are those of real servo runs: the paper protocol's random references (the loop's own
 code, markers tracked in windows, the periodic full-frame search included), on one core with
@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 
 from app.experiment import run_experiment  # noqa: E402
 from app.paper_protocol import protocol_configs  # noqa: E402
-from tests.benchmarks.machine_unit import Units, bare_detection_ms  # noqa: E402
+from tests.benchmarks.machine_unit import BareDetection, Units  # noqa: E402
 
 
 def pin_to_one_core() -> str:
@@ -38,13 +38,14 @@ def pin_to_one_core() -> str:
     return where
 
 
-def bench(sections: int, trials: int, seconds: float, unit: Units) -> None:
+def bench(sections: int, trials: int, seconds: float, bare: BareDetection) -> None:
     cycle, detect, estimate, control, render = [], [], [], [], []
     full_cycles, full_searches, cycles = [], 0, 0
     sim_s = wall_s = 0.0
     converged = 0
     for cfg in protocol_configs(sections, trials, seed0=500):
         cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, duration_s=seconds))
+        bare.measure()          # the unit, between the runs: it follows the machine's drift
         result = run_experiment(cfg)
         m = result.metrics
         sim_s += m["sim_seconds"]
@@ -64,6 +65,7 @@ def bench(sections: int, trials: int, seconds: float, unit: Units) -> None:
                 full_cycles.append(total)
         render.extend(result.read_ms[1:])
         cycles += len(result.records)
+    unit = Units(bare.measure())
 
     def line(label, ms):
         ms = np.asarray(ms)
@@ -72,6 +74,7 @@ def bench(sections: int, trials: int, seconds: float, unit: Units) -> None:
 
     print(f"\n{sections} sections, 1280x720: {trials} random references x {seconds:g} s at 10 Hz "
           f"({len(cycle)} cycles; {converged}/{trials} converged)")
+    print(f"  {unit.header()}, measured between the runs")
     print(line("marker detection + depth", detect))
     print(line("state estimation", estimate))
     print(line("servo law + command", control))
@@ -97,10 +100,10 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=20.0)
     args = parser.parse_args()
     print(f"pinned to {pin_to_one_core()}, OpenCV threads: {cv2.getNumThreads()}")
-    unit = Units(bare_detection_ms())
-    print(unit.header())
     for sections in (2, 3):
-        bench(sections, args.trials, args.seconds, unit)
+        bare = BareDetection()
+        bare.measure(frames=20)
+        bench(sections, args.trials, args.seconds, bare)
 
 
 if __name__ == "__main__":

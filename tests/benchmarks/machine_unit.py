@@ -18,37 +18,50 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def bare_detection_ms(frames: int = 40, repeats: int = 5) -> float:
-    """Median time (ms) of one bare full-frame detection, over `frames` rendered frames."""
-    from app.config import load_config
-    from app.model import model_from_config
-    from app.paper_protocol import reference_space
-    from core.perception import detect_markers, make_detector
-    from core.references import sample_reference
-    from drivers.sim_render import RenderParams, SceneRenderer
+class BareDetection:
+    """Times bare full-frame detections on rendered frames of the 2-section robot; measure() may
+    be called between the parts of a benchmark, so that the unit follows the machine's drift."""
 
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
+    def __init__(self, seed: int = 7):
+        from app.config import load_config
+        from app.model import model_from_config
+        from app.paper_protocol import reference_space
+        from core.perception import make_detector
+        from drivers.sim_render import RenderParams, SceneRenderer
+
         cfg = load_config(ROOT / "static" / "scenarios" / "two_sections.toml")
         model = model_from_config(cfg)
-        renderer = SceneRenderer(model.intrinsics, model.cam_T_base, model.sections,
-                                 RenderParams())
-        space = reference_space(cfg)
-        rng = np.random.default_rng(7)
-        detector = make_detector()
-        times = []
-        for _ in range(frames):
-            color, _ = renderer.render(sample_reference(rng, space)[0])
-            gray = cv2.cvtColor(color, cv2.COLOR_BGR2GRAY)
-            detect_markers(gray, detector)            # warm
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                detect_markers(gray, detector)
-                times.append(time.perf_counter() - t0)
-        return float(np.median(times) * 1e3)
-    finally:
-        cv2.setNumThreads(threads)
+        self._renderer = SceneRenderer(model.intrinsics, model.cam_T_base, model.sections,
+                                       RenderParams())
+        self._space = reference_space(cfg)
+        self._rng = np.random.default_rng(seed)
+        self._detector = make_detector()
+        self.times_ms: list[float] = []
+
+    def measure(self, frames: int = 10, repeats: int = 5) -> float:
+        """Add `frames` x `repeats` timings; returns the median of all so far (ms)."""
+        from core.perception import detect_markers
+        from core.references import sample_reference
+
+        threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        try:
+            for _ in range(frames):
+                color, _ = self._renderer.render(sample_reference(self._rng, self._space)[0])
+                gray = cv2.cvtColor(color, cv2.COLOR_BGR2GRAY)
+                detect_markers(gray, self._detector)            # warm
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    detect_markers(gray, self._detector)
+                    self.times_ms.append((time.perf_counter() - t0) * 1e3)
+        finally:
+            cv2.setNumThreads(threads)
+        return float(np.median(self.times_ms))
+
+
+def bare_detection_ms(frames: int = 40, repeats: int = 5) -> float:
+    """Median time (ms) of one bare full-frame detection, over `frames` rendered frames."""
+    return BareDetection().measure(frames, repeats)
 
 
 class Units:

@@ -2,15 +2,11 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from app.config import load_config
 from app.model import model_from_config
-from core.image_jacobian import image_jacobian_blocks
-from core.marker_tracker import MarkerTracker, TrackerSettings, predicted_pixel_shift
+from core.marker_tracker import MarkerTracker, TrackerSettings
 from core.perception import make_detector, observe
-from core.shape_jacobian import shape_jacobian
 from core.tendons import bend_from_lengths
 from drivers.sim_render import RenderParams, SceneRenderer
 
@@ -53,9 +49,8 @@ def test_windows_equal_full_frame_along_a_motion(scene):
     path = [a + s * (b - a) for s in np.linspace(0.0, 1.0, 40)]
     windowed = 0
     for k, length in enumerate(path):
-        shift = None if k == 0 else predicted_pixel_shift(
-            path[k - 1], length - path[k - 1], model.tendon_radius_m, model.marker_offset_m,
-            model.cam_T_base, model.intrinsics)
+        shift = None if k == 0 else (model.features_of_lengths(length)
+                                     - model.features_of_lengths(path[k - 1]))[:, :2]
         color, depth = render(renderer, model, length)
         obs, report = tracker.observe(color, depth, 0.001, model.intrinsics, shift)
         same_as_full_frame(obs, color, depth, model)
@@ -139,23 +134,3 @@ def test_periodic_full_frame_search():
 def _small_intrinsics():
     from core.camera_model import Intrinsics
     return Intrinsics(width=160, height=120, fx=150.0, fy=150.0, cx=80.0, cy=60.0)
-
-
-@settings(max_examples=40, deadline=None)
-@given(st.lists(st.floats(0.09, 0.19), min_size=6, max_size=6),
-       st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6))
-def test_predicted_shift_matches_the_image_and_shape_jacobians(start, direction):
-    """For a small motion the model's pixel shift is the image Jacobian times the shape Jacobian
-    times the tendon motion (an independent, first-order computation)."""
-    cfg = load_config(None)
-    model = model_from_config(cfg)
-    l0 = np.array(start).reshape(2, 3)
-    dl = np.array(direction).reshape(2, 3) * 1e-5
-    shift = predicted_pixel_shift(l0, dl, model.tendon_radius_m, model.marker_offset_m,
-                                  model.cam_T_base, model.intrinsics)
-    feats = model.features_of_lengths(l0)
-    blocks = image_jacobian_blocks(feats, model.intrinsics, model.cam_R_base)   # (N, 3, 3)
-    j_shape = shape_jacobian(l0, model.tendon_radius_m, model.marker_offset_m)  # (3N, 3N)
-    point_rates = (j_shape @ dl.ravel()).reshape(2, 3)
-    linear = np.einsum("nij,nj->ni", blocks, point_rates)[:, :2]
-    np.testing.assert_allclose(shift, linear, atol=2e-3 * max(1.0, np.abs(linear).max()))

@@ -1,5 +1,5 @@
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from core.camera_model import Intrinsics, features_from_points, transform_points
@@ -94,3 +94,29 @@ def test_dls_is_the_inverse_away_from_singularities(arcs):
         np.testing.assert_allclose(inv @ jac, np.eye(6), atol=1e-8)
     assert np.all(np.isfinite(inv))
     assert np.linalg.norm(inv, 2) <= max(1 / s_min, 1 / (2 * Damping().max_damping)) * (1 + 1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(0.09, 0.19), min_size=6, max_size=6),
+       st.lists(st.floats(-3.0, 3.0), min_size=6, max_size=6))
+def test_predicted_feature_velocity_is_the_models_image_of_the_command(start, ref_offset):
+    """ServoStep.feature_velocity (J_img' J_shape v) against the model's own features before and
+    after the commanded step, computed by forward kinematics (first order: a small step)."""
+    intr = Intrinsics()
+    cam_T_base = make_transform(wxyz_to_matrix([0.7071068, -0.7071068, 0, 0]), [0, -0.25, 0.7])
+    offset = (0.0, 0.035, 0.0)
+
+    def features(lengths):
+        pts = feature_points(bend_from_lengths(lengths, 0.02), offset)
+        return features_from_points(transform_points(cam_T_base, pts), intr)
+
+    l0 = np.array(start).reshape(2, 3)
+    f0 = features(l0)
+    ref = f0 + np.array(ref_offset).reshape(2, 3) * [1.0, 1.0, 0.001]
+    dt = 1e-3                         # a small step, so that first order is exact enough
+    step = servo_step(f0, ref, l0, l0, intrinsics=intr, cam_R_base=cam_T_base[:3, :3],
+                      tendon_radius_m=0.02, marker_offset_m=offset, gain=0.5, dt_s=dt,
+                      limits=TendonLimits(0.08, 0.2, 0.02))
+    moved = (features(step.setpoint_m) - f0) / dt
+    np.testing.assert_allclose(step.feature_velocity, moved,
+                               atol=2e-3 * max(1.0, np.abs(moved).max()))
