@@ -87,10 +87,10 @@ class SceneRenderer:
                              for _ in range(3)]
         self._uniform = [self._rng.random((h + pad, w + pad), dtype=np.float32)
                          for _ in range(3)]
-        # Bilinear weights that cv2.resize (INTER_LINEAR) uses to blow the coarse depth error
-        # field up to the frame, per row and per column, so a box can be filled on its own.
-        self._field_rows = _linear_weights(h, _FIELD_CELLS[0])
-        self._field_cols = _linear_weights(w, _FIELD_CELLS[1])
+        # Where cv2.resize (INTER_LINEAR) takes each row and column of the coarse depth error
+        # field from, when it blows it up to the frame: so that a box can be filled on its own.
+        self._field_rows = _linear_taps(h, _FIELD_CELLS[0])
+        self._field_cols = _linear_taps(w, _FIELD_CELLS[1])
         self._color_work = self._background_color.copy()
         self._depth_work = self._background_depth.copy()
         self._last_dirty = (0, 0, 0, 0)
@@ -424,7 +424,8 @@ class SceneRenderer:
         # Per-pixel noise plus a smooth per-frame error field: stereo depth errors are spatially
         # correlated, so averaging over a marker does not remove them.
         coarse = self._rng.normal(0.0, p.depth_correlated_std, _FIELD_CELLS).astype(np.float32)
-        field = self._field_rows[y0:y1] @ coarse @ self._field_cols[x0:x1].T
+        field = _interpolate(_interpolate(coarse.T, self._field_rows, y0, y1).T,
+                             self._field_cols, x0, x1)
         noise = cv2.multiply(cv2.multiply(d, d), cv2.add(self._crop(self._depth_noise, box), field),
                              scale=k / p.depth_scale_m)
         raw = cv2.scaleAdd(d, 1.0 / p.depth_scale_m, noise)
@@ -444,15 +445,18 @@ class SceneRenderer:
         return out
 
 
-def _linear_weights(n_out: int, n_in: int) -> np.ndarray:
-    """(n_out, n_in) float32: row i holds the weights cv2.resize (INTER_LINEAR) gives the n_in
-    source samples for output sample i (pixel centres aligned, edges clamped)."""
+def _linear_taps(n_out: int, n_in: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(i0, i1, frac) per output sample: the two source samples cv2.resize (INTER_LINEAR) blends
+    for it (pixel centres aligned, edges clamped) and the weight of the second."""
     src = np.clip((np.arange(n_out) + 0.5) * (n_in / n_out) - 0.5, 0.0, n_in - 1)
     i0 = np.floor(src).astype(int)
-    i1 = np.minimum(i0 + 1, n_in - 1)
-    frac = (src - i0).astype(np.float32)
-    weights = np.zeros((n_out, n_in), np.float32)
-    rows = np.arange(n_out)
-    np.add.at(weights, (rows, i0), 1.0 - frac)
-    np.add.at(weights, (rows, i1), frac)
-    return weights
+    return i0, np.minimum(i0 + 1, n_in - 1), (src - i0).astype(np.float32)
+
+
+def _interpolate(values: np.ndarray, taps, start: int, stop: int) -> np.ndarray:
+    """Linear interpolation along the last axis of values, at output samples start..stop.
+
+    Gathers rather than a matrix product: numpy's BLAS hands a product this size to a worker
+    thread that then spins at 100 % of a core between frames, beside the control loop."""
+    i0, i1, frac = (t[start:stop] for t in taps)
+    return values[..., i0] * (1.0 - frac) + values[..., i1] * frac

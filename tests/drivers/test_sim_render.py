@@ -7,7 +7,7 @@ import numpy as np
 from app.config import load_config
 from app.model import model_from_config
 from core.tendons import bend_from_lengths
-from drivers.sim_render import RenderParams, SceneRenderer, _linear_weights
+from drivers.sim_render import RenderParams, SceneRenderer, _interpolate, _linear_taps
 
 NOISELESS = RenderParams(image_noise_std=0.0, depth_subpixel_std=0.0, depth_correlated_std=0.0,
                          depth_dropout=0.0, depth_edge_holes=0.0)
@@ -54,8 +54,10 @@ def test_noise_and_holes_are_fresh_on_the_robot_and_present_everywhere():
     assert np.array_equal(kept, frames[0][0])
 
 
-def test_depth_field_weights_are_those_of_cv2_resize():
+def test_the_depth_field_of_a_box_is_that_box_of_cv2_resize():
     coarse = np.random.default_rng(1).normal(size=(6, 10)).astype(np.float32)
     expected = cv2.resize(coarse, (1280, 720), interpolation=cv2.INTER_LINEAR)
-    got = _linear_weights(720, 6) @ coarse @ _linear_weights(1280, 10).T
-    np.testing.assert_allclose(got, expected, atol=1e-5)
+    rows, cols = _linear_taps(720, 6), _linear_taps(1280, 10)
+    for x0, y0, x1, y1 in ((0, 0, 1280, 720), (517, 33, 790, 401)):
+        got = _interpolate(_interpolate(coarse.T, rows, y0, y1).T, cols, x0, x1)
+        np.testing.assert_allclose(got, expected[y0:y1, x0:x1], atol=1e-5)
