@@ -501,8 +501,9 @@ def _settled(problem: _Problem, x0, hard_tangent: bool):
     except np.linalg.LinAlgError:
         return None
     step = -(grad - a.T @ multipliers)
-    # SLSQP's line search: halve the step until the objective does not increase.
-    for alpha in (1.0, 0.5, 0.25, 0.125):
+    # A line search as SLSQP's: shorten the step until the objective does not increase (half
+    # the step first: from this start the full one overshoots in most cases).
+    for alpha in (0.5, 1.0, 0.25, 0.125):
         x1 = x0 + alpha * step
         f1, _ = problem.objective(x1)
         if f1 <= f0:
