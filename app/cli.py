@@ -16,9 +16,12 @@ from drivers.interfaces import DeviceError
 
 def _experiment(args) -> int:
     from app.experiment import run_experiment
+    from app.model import model_from_config
+    from app.reference import reference_lengths
     from app.run_results import write_outputs
 
     cfg = _load(args, args.scenario, need_reference=True)
+    reference_lengths(cfg, model_from_config(cfg))   # a reference refused leaves no folder
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")

@@ -9,6 +9,7 @@ from app.config import Config, ConfigError, ReferenceConfig, reference_lengths_m
 from app.model import RobotModel
 from app.obstacles_file import load_obstacles
 from core.amorph import Goal, Solution, SolverOptions, solve
+from core.tendons import bend_from_lengths
 
 
 def goal_and_options(ref: ReferenceConfig, model: RobotModel, warm_start_bend=None):
@@ -36,7 +37,13 @@ def reference_lengths(cfg: Config, model: RobotModel) -> np.ndarray:
     if cfg.reference is None:
         raise ConfigError("reference: required")
     if not cfg.reference.is_goal:
-        return reference_lengths_m(cfg)
+        lengths = reference_lengths_m(cfg)
+        # Checked as the solver's shapes are: a marker the camera would not see at the reference
+        # would end the run in a "marker lost" fault seconds after it started.
+        problems = model.marker_view_problems(bend_from_lengths(lengths, model.tendon_radius_m))
+        if problems:
+            raise ConfigError("reference: " + "; ".join(problems))
+        return lengths
     sol = solve_reference(cfg, model)
     if not sol.reachable:
         raise ConfigError(f"reference: the goal cannot be reached: {sol.reason}")

@@ -145,12 +145,10 @@ def check_waypoints(task: Task, model: RobotModel | None = None) -> None:
             if np.any(lengths < r.length_min_m - 1e-9) or np.any(lengths > r.length_max_m + 1e-9):
                 raise ConfigError(f"waypoint {wp.name!r}: a tendon length is outside the stops "
                                   f"[{r.length_min_m}, {r.length_max_m}] m")
-            feats = model.features_of_lengths(lengths)
-            points = model.feature_points_camera(lengths)
-            for k in range(model.sections):
-                if points[k, 2] <= 0 or not model.intrinsics.contains(feats[k, :2]):
-                    raise ConfigError(f"waypoint {wp.name!r}: the marker of section {k + 1} "
-                                      "would be outside the camera image")
+            problems = model.marker_view_problems(
+                bend_from_lengths(lengths, model.tendon_radius_m))
+            if problems:
+                raise ConfigError(f"waypoint {wp.name!r}: " + "; ".join(problems))
         else:
             waypoint_reference(wp, model, bend)   # raises ConfigError with the solver's reason
 

@@ -710,16 +710,6 @@ def _finish(problem: _Problem, x, goal_cam, reachable: bool, reason) -> Solution
     px = float(np.linalg.norm(project(tips[-1], robot.intrinsics) - project(goal_cam,
                                                                              robot.intrinsics)))
     clearance = min_clearance(backbone_points(q, 80), opts.obstacles) if opts.obstacles else None
-    warnings = []
-    intr = robot.intrinsics
-    for k, (f, p) in enumerate(zip(feats, markers, strict=True)):
-        if p[2] <= 0 or not intr.contains(f[:2]):
-            warnings.append(f"the marker of section {k + 1} would be outside the camera image")
-    normals = poses[:, :3, :3] @ (m / max(np.linalg.norm(m), 1e-12))
-    to_cam = -markers / np.linalg.norm(markers, axis=1, keepdims=True)
-    tilt = np.degrees(np.arccos(np.clip(np.sum(normals * to_cam, axis=1), -1, 1)))
-    for k in np.flatnonzero(tilt > 60):
-        warnings.append(f"the marker of section {k + 1} would face {tilt[k]:.0f} deg away from "
-                        "the camera (hard to detect)")
+    warnings = robot.marker_view_problems(q)
     return Solution(reachable, reason, q, lengths, tips, feats, goal_cam, residual * 1e3, px,
                     None if clearance is None else clearance * 1e3, 0.0, warnings)

@@ -1,0 +1,55 @@
+"""A reference given as arcs or tendon lengths is checked as the solver's shapes are: a marker
+the camera would not see there is refused at load, naming its section, before anything moves."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.config import ConfigError, loads_config
+from app.model import model_from_config
+from app.reference import reference_lengths
+from core.pcc import bend_from_arc
+from core.references import ReferenceSpace, marker_view
+
+ROOT = Path(__file__).resolve().parents[2]
+# Section 2 bent 80 deg about the camera's side: its tip marker turns edge-on.
+EDGE_ON = """
+[reference]
+arcs = [{length_m = 0.12, curvature_per_m = 0.0, direction_deg = 0.0},
+        {length_m = 0.12, curvature_per_m = 11.636, direction_deg = 90.0}]
+"""
+
+
+def test_a_reference_whose_marker_turns_edge_on_is_refused_naming_the_section():
+    cfg = loads_config(EDGE_ON)
+    with pytest.raises(ConfigError, match=r"reference: the marker of section 2 would face "
+                                          r"8\d\.\d deg away from the camera"):
+        reference_lengths(cfg, model_from_config(cfg))
+
+
+def test_the_experiment_refuses_it_with_status_2_and_runs_nothing(tmp_path):
+    scenario = tmp_path / "edge_on.toml"
+    scenario.write_text(EDGE_ON)
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "app", "experiment", str(scenario), "--out",
+                           str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert "section 2" in proc.stderr and not out.exists()
+
+
+def test_the_tilt_agrees_with_the_reference_samplers():
+    model = model_from_config(loads_config(""))
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        bend = bend_from_arc(rng.uniform(0.08, 0.2, 2), rng.uniform(0.0, 10.0, 2),
+                             rng.uniform(-np.pi, np.pi, 2))
+        _, tilt = marker_view(bend, ReferenceSpace(model))
+        problems = model.marker_view_problems(bend, max_tilt_deg=40.0)
+        turned = [k for k in range(2) if any(f"section {k + 1} would face" in p
+                                             for p in problems)]
+        inside = [k for k in range(2) if not any(f"section {k + 1} would be" in p
+                                                 for p in problems)]
+        assert turned == [k for k in inside if np.degrees(tilt[k]) > 40.0]
