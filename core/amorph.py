@@ -602,7 +602,10 @@ def _solve(goal: Goal, robot: RobotModel, opts: SolverOptions) -> Solution:
 
     # Unreachable, or out of time: the nearest shape within the limits (and clear of the
     # obstacles), from the starts while the budget lasts.
-    reason = plain or (None if budget.ran_out else _why_unreachable(problem, goal_base, hard))
+    reason = plain
+    if reason is None and not budget.ran_out:
+        reason = _why_unreachable(problem, goal_base, hard)
+    # Out of time in the search, or in the runs that would have told why: say that instead.
     gave_up = plain is None and budget.ran_out
     if gave_up:
         reason = (f"gave up after {budget.elapsed_ms():.0f} ms (the solver's time budget) "

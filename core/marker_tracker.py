@@ -50,7 +50,7 @@ class TrackerSettings:
 class TrackerReport:
     full_frame: bool                # the whole frame was searched this time
     why: str | None                 # why it was, or None
-    windows: tuple = ()             # (x0, y0, x1, y1) per marker searched in a window
+    windows: tuple = ()             # (x0, y0, x1, y1) of each window searched (close ones merged)
 
 
 class MarkerTracker:

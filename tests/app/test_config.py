@@ -34,6 +34,8 @@ def test_defaults_match_the_issue():
      "reference.tendon_lengths_m"),
     ("[reference]\narcs = [{length_m = 0.15, curvature_per_m = 5.0}]\n", "direction_deg"),
     ("[run]\nstart = 'sideways'\n" + REF2, "run.start"),
+    ("[camera]\ntracking = 'roi'\n" + REF2, "camera.tracking"),
+    ("[camera]\nfull_frame_every = 0\n" + REF2, "camera.full_frame_every"),
     ("", "reference"),
 ])
 def test_bad_input_names_the_key(text, key):
@@ -99,3 +101,12 @@ def test_non_utf8_file_is_a_message(tmp_path):
 def test_limits_without_bounds_are_refused(text, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         loads_config(text + REF2, need_reference=True)
+
+
+def test_tracking_settings_reach_the_loop():
+    from app.control_loop import LoopSettings
+
+    assert LoopSettings.from_config(loads_config(REF2)).track_in_windows
+    cfg = loads_config("[camera]\ntracking = 'full_frame'\nfull_frame_every = 7\n" + REF2)
+    settings = LoopSettings.from_config(cfg)
+    assert not settings.track_in_windows and settings.full_frame_every == 7

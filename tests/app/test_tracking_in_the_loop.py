@@ -37,3 +37,17 @@ def test_windowed_markers_equal_full_frame_on_every_frame(scenario):
     # Full searches: the first frame, and one in [camera] full_frame_every: the windows work.
     assert windowed >= 0.9 * len(result.records)
     assert result.metrics["converged"]
+
+
+def test_full_frame_tracking_searches_the_whole_frame_every_cycle():
+    from tests.app.test_control_loop import make_loop, run
+
+    loop, clock, _, ref = make_loop(track_in_windows=False)
+    loop.submit("set_reference", ref)
+    loop.submit("start")
+    recs = run(loop, clock, 6)
+    assert all(r.full_frame_search for r in recs) and all(r.commanded for r in recs[1:])
+    loop, clock, _, ref = make_loop()
+    loop.submit("set_reference", ref)
+    loop.submit("start")
+    assert [r.full_frame_search for r in run(loop, clock, 6)] == [True] + [False] * 5
