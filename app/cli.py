@@ -21,11 +21,11 @@ def _experiment(args) -> int:
     from app.run_results import write_outputs
 
     cfg = _load(args, args.scenario, need_reference=True)
-    reference_lengths(cfg, model_from_config(cfg))   # a reference refused leaves no folder
+    ref_lengths = reference_lengths(cfg, model_from_config(cfg))   # refused: no folder made
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")
-    result = run_experiment(cfg, log_path=out / "log.csv")
+    result = run_experiment(cfg, log_path=out / "log.csv", ref_lengths=ref_lengths)
     write_outputs(cfg, result, out, Path(args.scenario).stem, write_log=False)
     m = result.metrics
     ss = m["steady_state"]

@@ -50,11 +50,14 @@ def start_lengths(cfg: Config, model: RobotModel) -> np.ndarray:
 
 
 def run_experiment(cfg: Config, keep_images: bool = False,
-                   log_path: Path | None = None) -> ExperimentResult:
+                   log_path: Path | None = None,
+                   ref_lengths: np.ndarray | None = None) -> ExperimentResult:
     """Run one servo experiment on the configured devices and compute its metrics. log_path:
-    stream log.csv there as the cycles come (flushed every second)."""
+    stream log.csv there as the cycles come (flushed every second). ref_lengths: the reference
+    as app.reference.reference_lengths gave it, when the caller checked it already."""
     model = model_from_config(cfg)
-    ref_lengths = reference_lengths(cfg, model)
+    if ref_lengths is None:
+        ref_lengths = reference_lengths(cfg, model)
     simulated = cfg.devices.simulated
     clock = SimClock() if simulated else WallClock()
     start = start_lengths(cfg, model)

@@ -154,9 +154,10 @@ class _Budget:
         self.phase_end = self.start + fraction * self.total_s
 
     def spent(self) -> bool:
-        if time.perf_counter() >= self.phase_end:
-            self.ran_out = True
-        return self.ran_out and time.perf_counter() >= self.phase_end
+        if time.perf_counter() < self.phase_end:
+            return False
+        self.ran_out = True
+        return True
 
     def elapsed_ms(self) -> float:
         return (time.perf_counter() - self.start) * 1e3
@@ -683,11 +684,9 @@ def _plain_reason(problem: _Problem, goal_base) -> str | None:
 
 
 def _why_unreachable(problem: _Problem, goal_base, hard: bool) -> str:
+    """Why a goal that passed _plain_reason was not reached (runs programs to find out)."""
     r = problem.robot
     opts = problem.opts
-    plain = _plain_reason(problem, goal_base)
-    if plain is not None:
-        return plain
     if opts.obstacles:
         free = _Problem(r, dataclasses.replace(opts, obstacles=()), goal_base, problem.tangent,
                         problem.tangent_weight, problem.plane_normal)

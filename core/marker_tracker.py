@@ -29,9 +29,10 @@ import numpy as np
 from core.camera_model import Intrinsics
 from core.perception import (
     Observation,
-    detect_markers,
+    gray_image,
     make_detector,
     observation_from_markers,
+    observe,
     refine_corners,
 )
 
@@ -69,12 +70,6 @@ class MarkerTracker:
         self._corners: np.ndarray | None = None     # (N, 4, 2) last found, NaN where not
         self._gray: np.ndarray | None = None
         self._since_full = 0
-        self.full_frames = 0
-        self.window_frames = 0
-
-    def reset(self) -> None:
-        """Forget the last positions: the next frame is searched whole."""
-        self._corners = None
 
     def observe(self, color_bgr: np.ndarray, depth_raw: np.ndarray, depth_scale_m: float,
                 intrinsics: Intrinsics, shift_px: np.ndarray | None = None
@@ -105,15 +100,12 @@ class MarkerTracker:
                     break
             found_corners = [found.get(k) for k in range(n)]
         if why is None:
-            self.window_frames += 1
             self._since_full += 1
             obs = observation_from_markers(found_corners, range(n), depth_raw, depth_scale_m, n,
                                            intrinsics)
             self._corners = obs.corners.copy()
             return obs, TrackerReport(False, None, tuple(windows))
-        corners, ids = detect_markers(_gray(color_bgr), self._full)
-        obs = observation_from_markers(corners, ids, depth_raw, depth_scale_m, n, intrinsics)
-        self.full_frames += 1
+        obs = observe(color_bgr, depth_raw, depth_scale_m, n, self._full, intrinsics)
         self._since_full = 0
         # Only markers found once are tracked; the others keep the next frame a full search.
         self._corners = obs.corners.copy()
@@ -156,7 +148,7 @@ class MarkerTracker:
         left, top = _WINDOW_PAD_PX * (x0 > 0), _WINDOW_PAD_PX * (y0 > 0)
         right, bottom = _WINDOW_PAD_PX * (x1 < w), _WINDOW_PAD_PX * (y1 < h)
         gray = self._gray_buffer(h, w)
-        gray[y0:y1, x0:x1] = _gray(color_bgr[y0:y1, x0:x1])
+        gray[y0:y1, x0:x1] = gray_image(color_bgr[y0:y1, x0:x1])
         padded = cv2.copyMakeBorder(gray[y0:y1, x0:x1], top, bottom, left, right,
                                     cv2.BORDER_REPLICATE)
         corners, ids, _ = self._window_detector(max(padded.shape), max(w, h)).detectMarkers(padded)
@@ -210,7 +202,3 @@ def _merged(boxes) -> list[tuple[tuple[int, int, int, int], list[int]]]:
 
 def _area(box) -> int:
     return max(box[2] - box[0], 0) * max(box[3] - box[1], 0)
-
-
-def _gray(image: np.ndarray) -> np.ndarray:
-    return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image

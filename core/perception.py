@@ -54,6 +54,11 @@ def refine_corners(gray: np.ndarray, quad, params: cv2.aruco.DetectorParameters)
     return cv2.cornerSubPix(gray, q, (win, win), (-1, -1), criteria).reshape(4, 2).astype(float)
 
 
+def gray_image(image: np.ndarray) -> np.ndarray:
+    """The grey image ArUco reads: BGR converted, grey passed through."""
+    return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+
+
 def detect_markers(gray: np.ndarray, detector: cv2.aruco.ArucoDetector
                    ) -> tuple[list[np.ndarray], list[int]]:
     """(corners (4, 2) per marker, ids) found in a grey frame, corners refined to sub-pixel."""
@@ -102,8 +107,7 @@ def depth_at_marker(depth_raw: np.ndarray, depth_scale_m: float, corners,
 def observe(color_bgr: np.ndarray, depth_raw: np.ndarray, depth_scale_m: float, sections: int,
             detector: cv2.aruco.ArucoDetector, intrinsics: Intrinsics) -> Observation:
     """Detect the tip markers in the whole frame and build the features of every section."""
-    gray = cv2.cvtColor(color_bgr, cv2.COLOR_BGR2GRAY) if color_bgr.ndim == 3 else color_bgr
-    corners, ids = detect_markers(gray, detector)
+    corners, ids = detect_markers(gray_image(color_bgr), detector)
     return observation_from_markers(corners, ids, depth_raw, depth_scale_m, sections, intrinsics)
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.camera_model import project, transform_points
-from core.pcc import backbone_points, chain_transforms
+from core.pcc import backbone_points
 from core.robot_model import RobotModel
 from core.tendons import lengths_from_arc
 
@@ -30,12 +30,7 @@ class ReferenceSpace:
 def marker_view(bends, space: ReferenceSpace):
     """Pixels (N, 2) of the markers and the angle (N,) between each marker's normal and the
     direction to the camera."""
-    poses = space.robot.cam_T_base @ chain_transforms(bends)
-    m = np.asarray(space.robot.marker_offset_m, float)
-    centres = poses[:, :3, 3] + poses[:, :3, :3] @ m
-    normals = poses[:, :3, :3] @ (m / np.linalg.norm(m))
-    to_cam = -centres / np.linalg.norm(centres, axis=1, keepdims=True)
-    tilt = np.arccos(np.clip(np.sum(normals * to_cam, axis=1), -1, 1))
+    centres, tilt = space.robot.marker_view(bends)
     return project(centres, space.robot.intrinsics), tilt
 
 

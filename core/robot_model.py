@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.camera_model import Intrinsics, features_from_points, transform_points
+from core.camera_model import Intrinsics, features_from_points, project, transform_points
 from core.pcc import chain_transforms, feature_points, tip_positions
 from core.rotations import invert_transform
 from core.servo_law import TendonLimits
@@ -63,27 +63,29 @@ class RobotModel:
         qs = bend_from_lengths(np.asarray(lengths_m, float), self.tendon_radius_m)
         return transform_points(self.cam_T_base, tip_positions(qs))
 
+    def marker_view(self, bend) -> tuple[np.ndarray, np.ndarray]:
+        """Marker centres (N, 3) in the camera frame at the shape bend (N, 3), and the angle (N,)
+        in rad between each marker's normal and the direction to the camera."""
+        poses = self.cam_T_base @ chain_transforms(np.atleast_2d(np.asarray(bend, float)))
+        m = self.marker_offset_m
+        centres = poses[:, :3, 3] + poses[:, :3, :3] @ m
+        normals = poses[:, :3, :3] @ (m / max(float(np.linalg.norm(m)), 1e-12))
+        to_cam = -centres / np.linalg.norm(centres, axis=1, keepdims=True)
+        return centres, np.arccos(np.clip(np.sum(normals * to_cam, axis=1), -1.0, 1.0))
+
     def marker_view_problems(self, bend, max_tilt_deg: float = MAX_MARKER_TILT_DEG) -> list[str]:
         """Why the camera would not see some markers at the shape bend (N, 3): one sentence per
         section whose marker is behind the camera or outside the image, or faces more than
         max_tilt_deg away from it (ArUco stops finding a marker seen that edge-on). Empty when
         every marker is in view."""
-        poses = self.cam_T_base @ chain_transforms(np.atleast_2d(np.asarray(bend, float)))
-        m = self.marker_offset_m
-        centres = poses[:, :3, 3] + poses[:, :3, :3] @ m
-        normals = poses[:, :3, :3] @ (m / max(float(np.linalg.norm(m)), 1e-12))
+        centres, tilts = self.marker_view(bend)
         out = []
-        for k, (c, n) in enumerate(zip(centres, normals, strict=True)):
+        for k, (c, tilt) in enumerate(zip(centres, np.degrees(tilts), strict=True)):
             if c[2] <= 0:
                 out.append(f"the marker of section {k + 1} would be behind the camera")
-                continue
-            uv = c[:2] / c[2] * [self.intrinsics.fx, self.intrinsics.fy] + [
-                self.intrinsics.cx, self.intrinsics.cy]
-            if not self.intrinsics.contains(uv):
+            elif not self.intrinsics.contains(project(c, self.intrinsics)):
                 out.append(f"the marker of section {k + 1} would be outside the camera image")
-                continue
-            tilt = float(np.degrees(np.arccos(np.clip(-n @ c / np.linalg.norm(c), -1.0, 1.0))))
-            if tilt > max_tilt_deg:
+            elif tilt > max_tilt_deg:
                 out.append(f"the marker of section {k + 1} would face {tilt:.1f} deg away from "
                            f"the camera (more than {max_tilt_deg:g}: it would not be seen)")
         return out

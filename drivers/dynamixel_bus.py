@@ -242,12 +242,11 @@ class DynamixelBus:
     def _sync_read_once(self, sdk, port, ph, address, size, servos, signed,
                         tolerate_alert) -> dict[int, int]:
         result = ph.syncReadTx(port, address, size, list(servos), len(servos), False)
-        if result == sdk.COMM_SUCCESS:
-            reply_bytes = len(servos) * (11 + size)
-            port.setPacketTimeoutMillis(1e3 * (reply_bytes * 10 / self.baudrate + USB_LATENCY_S))
         if result != sdk.COMM_SUCCESS:
             raise DeviceError(f"servos {', '.join(map(str, servos))}: sync read of address "
                               f"{address}: {self._comm_text(result)}")
+        reply_bytes = len(servos) * (11 + size)
+        port.setPacketTimeoutMillis(1e3 * (reply_bytes * 10 / self.baudrate + USB_LATENCY_S))
         values = {}
         for servo in servos:
             data, result, error = ph.readRx(port, servo, size)

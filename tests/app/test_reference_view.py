@@ -11,8 +11,9 @@ import pytest
 from app.config import ConfigError, loads_config
 from app.model import model_from_config
 from app.reference import reference_lengths
+from core.camera_model import project
 from core.pcc import bend_from_arc
-from core.references import ReferenceSpace, marker_view
+from core.pup import pup_chain_transforms
 
 ROOT = Path(__file__).resolve().parents[2]
 # Section 2 bent 80 deg about the camera's side: its tip marker turns edge-on.
@@ -40,16 +41,25 @@ def test_the_experiment_refuses_it_with_status_2_and_runs_nothing(tmp_path):
     assert "section 2" in proc.stderr and not out.exists()
 
 
-def test_the_tilt_agrees_with_the_reference_samplers():
+def test_the_tilt_agrees_with_a_second_kinematic_model():
+    """The tilt against the PUP (modified Denavit-Hartenberg) chain, an independent model."""
     model = model_from_config(loads_config(""))
     rng = np.random.default_rng(4)
+    m = model.marker_offset_m
     for _ in range(50):
-        bend = bend_from_arc(rng.uniform(0.08, 0.2, 2), rng.uniform(0.0, 10.0, 2),
-                             rng.uniform(-np.pi, np.pi, 2))
-        _, tilt = marker_view(bend, ReferenceSpace(model))
-        problems = model.marker_view_problems(bend, max_tilt_deg=40.0)
+        arcs = np.stack([rng.uniform(0.08, 0.2, 2), rng.uniform(0.0, 10.0, 2),
+                         rng.uniform(-np.pi, np.pi, 2)], axis=1)
+        poses = model.cam_T_base @ pup_chain_transforms(arcs)
+        centres = poses[:, :3, 3] + poses[:, :3, :3] @ m
+        normals = poses[:, :3, :3] @ (m / np.linalg.norm(m))
+        expected = np.degrees([np.arccos(np.clip(-n @ c / np.linalg.norm(c), -1, 1))
+                               for c, n in zip(centres, normals, strict=True)])
+        got_centres, tilt = model.marker_view(bend_from_arc(*arcs.T))
+        np.testing.assert_allclose(got_centres, centres, atol=1e-9)
+        np.testing.assert_allclose(np.degrees(tilt), expected, atol=1e-6)
+        problems = model.marker_view_problems(bend_from_arc(*arcs.T), max_tilt_deg=40.0)
+        inside = [k for k in range(2) if centres[k, 2] > 0 and model.intrinsics.contains(
+            project(centres[k], model.intrinsics))]
         turned = [k for k in range(2) if any(f"section {k + 1} would face" in p
                                              for p in problems)]
-        inside = [k for k in range(2) if not any(f"section {k + 1} would be" in p
-                                                 for p in problems)]
-        assert turned == [k for k in inside if np.degrees(tilt[k]) > 40.0]
+        assert turned == [k for k in inside if expected[k] > 40.0]
