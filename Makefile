@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,realsense,dynamixel]'
+	$(PY) -m pip install --quiet -e '.[test,realsense,dynamixel,cosserat]'
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -42,6 +42,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) tests/benchmarks/bench_cycle.py
 	$(PY) tests/benchmarks/bench_amorph.py
+	$(PY) tests/benchmarks/bench_plant.py
 	$(PY) tests/benchmarks/bench_app.py
 	$(PY) tests/benchmarks/bench_app.py --split-cores
 	$(PY) tests/benchmarks/bench_app.py --realtime-priority 0

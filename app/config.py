@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from core.amorph import BALANCE_MODES
+from drivers.cosserat_params import CosseratParams
 
 
 class ConfigError(ValueError):
@@ -67,6 +68,11 @@ class CameraConfig:
 
 @dataclass
 class SimConfig:
+    # The simulated robot: "pcc", the controller's own model with a radius error and a lag
+    # (drivers.sim_world); "cosserat", a soft rod with tendons and gravity (drivers.sim_cosserat,
+    # needs the cosserat extra: pip install -e '.[cosserat]').
+    plant: str = "pcc"
+    cosserat: CosseratParams = field(default_factory=CosseratParams)
     seed: int = 0
     tendon_radius_error: float = 0.10
     actuator_time_constant_s: float = 0.3
@@ -209,6 +215,7 @@ class Config:
 
 START_MODES = ("retracted", "given")
 TRACKING_MODES = ("windows", "full_frame")
+PLANTS = ("pcc", "cosserat")
 MAX_TENDON_SPEED_MPS = 0.2      # a tendon motor faster than this is no soft robot's
 MAX_DURATION_S = 3600.0
 DYNAMIXEL_BAUDRATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)
@@ -287,6 +294,28 @@ def _require(cond: bool, key: str, message: str) -> None:
         raise ConfigError(f"{key}: {message}")
 
 
+def _check_cosserat(c: CosseratParams) -> None:
+    key = "sim.cosserat."
+    _require(4 <= c.elements_per_section <= 100, key + "elements_per_section",
+             "must be between 4 and 100")
+    # 2e-4 s already gives wrong tendon tensions (the servo's damping on a light node).
+    _require(0 < c.time_step_s <= 1.5e-4, key + "time_step_s", "must be in (0, 1.5e-4] s")
+    for name in ("axial_stiffness_n", "bending_stiffness_nm2", "shear_stiffness_n",
+                 "torsional_stiffness_nm2", "mass_per_section_kg", "servo_stiffness_n_per_m"):
+        _require(math.isfinite(getattr(c, name)) and getattr(c, name) > 0, key + name,
+                 "must be > 0")
+    for name in ("gravity_mps2", "damping_per_s", "servo_damping_ns_per_m", "settle_s"):
+        _require(math.isfinite(getattr(c, name)) and getattr(c, name) >= 0, key + name,
+                 "must be >= 0")
+    stiff, damp = c.servo_step_numbers()
+    _require(stiff <= 0.5, key + "servo_stiffness_n_per_m",
+             f"too stiff for time_step_s (sqrt(k/m) dt = {stiff:.2f} > 0.5, m the lightest "
+             "node's mass): lower it or the time step")
+    _require(damp <= 0.15, key + "servo_damping_ns_per_m",
+             f"too high for time_step_s (c dt / m = {damp:.2f} > 0.15, m the lightest node's "
+             "mass): the tensions would chatter")
+
+
 def validate(cfg: Config, *, need_reference: bool) -> Config:
     """Check values and cross-key consistency. Returns cfg for chaining."""
     r, c, s, k, run = cfg.robot, cfg.camera, cfg.sim, cfg.controller, cfg.run
@@ -316,6 +345,8 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     _require(s.depth_subpixel_std >= 0, "sim.depth_subpixel_std", "must be >= 0")
     _require(0 <= s.depth_dropout < 0.5, "sim.depth_dropout", "must be in [0, 0.5)")
     _require(0 <= s.gravity_sag < 1, "sim.gravity_sag", "must be in [0, 1)")
+    _require(s.plant in PLANTS, "sim.plant", f"must be one of {', '.join(PLANTS)}")
+    _check_cosserat(s.cosserat)
     _require(k.rate_hz > 0, "controller.rate_hz", "must be > 0")
     _require(1 <= k.rate_hz <= 200, "controller.rate_hz", "must be in [1, 200] Hz")
     _require(k.gain > 0, "controller.gain", "must be > 0")

@@ -8,18 +8,19 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from app.config import Config
+from app.config import Config, ConfigError
 from app.model import RobotModel
 from core.rotations import make_transform, wxyz_to_matrix
 from drivers.sim_actuator import SimTendonActuator
 from drivers.sim_camera import SimCamera
+from drivers.sim_plant import SimPlant
 from drivers.sim_render import RenderParams, SceneRenderer
 from drivers.sim_world import SimRobotParams, SimWorld
 
 
 @dataclass
 class SimDevices:
-    world: SimWorld
+    world: SimPlant
     camera: SimCamera
     actuator: SimTendonActuator
     renderer: SceneRenderer
@@ -40,13 +41,14 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
                      start_lengths_m: np.ndarray | None = None, objects=None) -> SimDevices:
     """objects: a drivers.sim_objects.ObjectWorld to render and act on (tasks), or None."""
     r, s = cfg.robot, cfg.sim
-    world = SimWorld(SimRobotParams(
+    params = SimRobotParams(
         sections=r.sections, model_tendon_radius_m=r.tendon_radius_m,
         tendon_radius_error=s.tendon_radius_error,
         actuator_time_constant_s=s.actuator_time_constant_s,
         max_tendon_speed_mps=cfg.controller.max_tendon_speed_mps,
-        length_min_m=r.length_min_m, length_max_m=r.length_max_m, gravity_sag=s.gravity_sag,
-    ), start_lengths_m, objects)
+        length_min_m=r.length_min_m, length_max_m=r.length_max_m, gravity_sag=s.gravity_sag)
+    world = (_cosserat_world(params, s.cosserat, start_lengths_m, objects)
+             if s.plant == "cosserat" else SimWorld(params, start_lengths_m, objects))
     renderer = SceneRenderer(model.intrinsics, true_cam_T_base(cfg), r.sections,
                              RenderParams(
         body_radius_m=r.body_radius_m, marker_size_m=r.marker_size_m,
@@ -55,3 +57,12 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
         **({} if objects is None else {"table_height_below_base_m": objects.params.table_z_m})))
     return SimDevices(world, SimCamera(world, renderer, now), SimTendonActuator(world, now),
                       renderer)
+
+
+def _cosserat_world(params, rod, start_lengths_m, objects):
+    try:
+        from drivers.sim_cosserat import CosseratWorld  # PyElastica: only when configured
+    except ImportError as exc:
+        raise ConfigError(f"sim.plant: \"cosserat\" needs PyElastica ({exc}); install the "
+                          "cosserat extra: pip install -e '.[cosserat]'") from exc
+    return CosseratWorld(params, rod, start_lengths_m, objects)

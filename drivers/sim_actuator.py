@@ -7,14 +7,14 @@ from collections.abc import Callable
 import numpy as np
 
 from drivers.interfaces import ActuatorReport, DeviceLifecycle
-from drivers.sim_world import SimWorld
+from drivers.sim_plant import SimPlant
 
 
 class SimTendonActuator(DeviceLifecycle):
     """Implements drivers.interfaces.TendonActuator. The world is advanced to the clock's time
     before a new setpoint takes effect, so the old one acts until then."""
 
-    def __init__(self, world: SimWorld, now: Callable[[], float]):
+    def __init__(self, world: SimPlant, now: Callable[[], float]):
         self._world = world
         self._now = now
 

@@ -1,4 +1,4 @@
-"""Simulated RGB-D camera: renders the true robot of a SimWorld at the clock's time."""
+"""Simulated RGB-D camera: renders the true robot of a simulated plant at the clock's time."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ from collections.abc import Callable
 
 from core.camera_model import Intrinsics
 from drivers.interfaces import DeviceLifecycle, Frame
+from drivers.sim_plant import SimPlant
 from drivers.sim_render import SceneRenderer
-from drivers.sim_world import SimWorld
 
 
 class SimCamera(DeviceLifecycle):
@@ -15,7 +15,7 @@ class SimCamera(DeviceLifecycle):
     world is advanced to that time before each render. stop_after_frames simulates a camera that
     stops delivering (read then returns None)."""
 
-    def __init__(self, world: SimWorld, renderer: SceneRenderer, now: Callable[[], float],
+    def __init__(self, world: SimPlant, renderer: SceneRenderer, now: Callable[[], float],
                  stop_after_frames: int | None = None):
         self._world = world
         self._renderer = renderer
@@ -32,7 +32,8 @@ class SimCamera(DeviceLifecycle):
             return None
         t = self._now()
         self._world.advance_to(t)
-        color, depth = self._renderer.render(self._world.true_bend(), self._world.objects)
+        color, depth = self._renderer.render(
+            self._world.backbone(self._renderer.params.sphere_spacing_m), self._world.objects)
         self._frames += 1
         return Frame(t, color, depth, self._renderer.params.depth_scale_m, self._renderer.intr)
 

@@ -5,13 +5,13 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from drivers.interfaces import DeviceLifecycle, GripperReport
-from drivers.sim_world import SimWorld
+from drivers.sim_plant import SimPlant
 
 
 class SimGripper(DeviceLifecycle):
-    """Implements drivers.interfaces.Gripper on a SimWorld with objects."""
+    """Implements drivers.interfaces.Gripper on a simulated plant with objects."""
 
-    def __init__(self, world: SimWorld, now: Callable[[], float]):
+    def __init__(self, world: SimPlant, now: Callable[[], float]):
         if world.objects is None:
             raise ValueError("a simulated gripper needs a world with objects")
         self._world = world

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from core.backbone import Backbone, pcc_backbone
 from core.camera_model import Intrinsics, project, transform_points
-from core.pcc import frames_along_backbone
 from core.perception import ARUCO_DICTIONARY  # print the markers the detector reads
 
 _MARKER_CELLS = 6          # 4x4 bits + a black border cell each side
@@ -362,26 +362,25 @@ class SceneRenderer:
             np.array([50, 50, 55], np.float32)))
         return [b for b in boxes if b is not None]
 
-    def render(self, true_bend: np.ndarray, objects=None) -> tuple[np.ndarray, np.ndarray]:
-        """Colour (H, W, 3) uint8 BGR and depth (H, W) uint16 (0 = no depth) of the true shape
-        (and of the world's objects, drivers.sim_objects.ObjectWorld, if given). The arrays are
-        new each frame: callers may keep them."""
+    def render(self, shape, objects=None) -> tuple[np.ndarray, np.ndarray]:
+        """Colour (H, W, 3) uint8 BGR and depth (H, W) uint16 (0 = no depth) of the true shape:
+        a core.backbone.Backbone from any plant, or PCC bend coordinates (N, 3). The world's
+        objects (drivers.sim_objects.ObjectWorld) are drawn too, if given. The arrays are new
+        each frame: callers may keep them."""
         p = self.params
+        backbone = (shape if isinstance(shape, Backbone)
+                    else pcc_backbone(shape, p.sphere_spacing_m)).resampled(p.sphere_spacing_m)
         color, depth = self._color_work, self._depth_work
         x0, y0, x1, y1 = self._last_dirty      # what last frame drew over the background
         color[y0:y1, x0:x1] = self._background_color[y0:y1, x0:x1]
         depth[y0:y1, x0:x1] = self._background_depth[y0:y1, x0:x1]
         boxes = [] if objects is None else self._draw_objects(color, depth, objects)
-        q = np.atleast_2d(true_bend)
-        samples = max(4, int(np.ceil(np.max(q[:, 0]) / p.sphere_spacing_m)))
-        frames = frames_along_backbone(q, samples)
-        centres = transform_points(self.cam_T_base, frames[:, :3, 3])
+        centres = transform_points(self.cam_T_base, backbone.points_m)
         # Yoshimura-like crease rings, every ~12 mm of arc, so the body reads as origami.
-        arc = np.concatenate([[0.0], np.cumsum(np.repeat(q[:, 0] / samples, samples))])
-        rings = (np.floor(arc / 0.012).astype(int) % 2) == 1
+        rings = (np.floor(backbone.arc_length_m() / 0.012).astype(int) % 2) == 1
         boxes.append(self._draw_spheres(color, depth, centres, p.body_radius_m,
                                         np.array([205, 222, 232], np.float32), rings))
-        for k, pose in enumerate(frames[samples::samples]):
+        for k, pose in enumerate(backbone.tip_poses):
             box = self._draw_marker(color, depth, pose, k)
             if box is not None:
                 boxes.append(box)

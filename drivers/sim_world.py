@@ -13,8 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.backbone import Backbone, pcc_backbone
 from core.pcc import chain_transforms
 from core.tendons import bend_from_lengths
+from drivers.sim_motors import motor_step
 
 
 @dataclass(frozen=True)
@@ -75,12 +77,9 @@ class SimWorld:
         start = self.time_s
         while self.time_s < time_s - 1e-12:
             h = min(self._SUBSTEP_S, time_s - self.time_s)
-            tau = p.actuator_time_constant_s
-            alpha = 1.0 - np.exp(-h / tau) if tau > 0 else 1.0
-            step = (self.setpoint_m - self.lengths_m) * alpha
-            cap = p.max_tendon_speed_mps * h
-            self.lengths_m = np.clip(self.lengths_m + np.clip(step, -cap, cap),
-                                     p.length_min_m, p.length_max_m)
+            self.lengths_m = motor_step(self.lengths_m, self.setpoint_m, h,
+                                        p.actuator_time_constant_s, p.max_tendon_speed_mps,
+                                        p.length_min_m, p.length_max_m)
             self.time_s += h
         if self.objects is not None and self.time_s > start:
             self.objects.step(self.true_tip_poses()[-1], self.time_s - start)
@@ -99,3 +98,7 @@ class SimWorld:
     def true_tip_poses(self) -> np.ndarray:
         """base_T_tip (N, 4, 4) of the true shape."""
         return chain_transforms(self.true_bend())
+
+    def backbone(self, spacing_m: float) -> Backbone:
+        """The true shape, sampled no coarser than spacing_m (for the renderer)."""
+        return pcc_backbone(self.true_bend(), spacing_m)

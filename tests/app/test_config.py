@@ -35,6 +35,14 @@ def test_defaults_match_the_issue():
     ("[reference]\narcs = [{length_m = 0.15, curvature_per_m = 5.0}]\n", "direction_deg"),
     ("[run]\nstart = 'sideways'\n" + REF2, "run.start"),
     ("[camera]\ntracking = 'roi'\n" + REF2, "camera.tracking"),
+    ("[sim]\nplant = 'fem'\n" + REF2, "sim.plant"),
+    ("[sim.cosserat]\nelements = 10\n" + REF2, "sim.cosserat.elements"),
+    ("[sim.cosserat]\ntime_step_s = 2e-4\n" + REF2, "sim.cosserat.time_step_s"),
+    ("[sim.cosserat]\naxial_stiffness_n = -1\n" + REF2, "sim.cosserat.axial_stiffness_n"),
+    ("[sim.cosserat]\nservo_damping_ns_per_m = 2.0\n" + REF2,
+     "sim.cosserat.servo_damping_ns_per_m"),
+    ("[sim.cosserat]\nservo_stiffness_n_per_m = 1e5\n" + REF2,
+     "sim.cosserat.servo_stiffness_n_per_m"),
     ("[camera]\nfull_frame_every = 0\n" + REF2, "camera.full_frame_every"),
     ("", "reference"),
 ])
@@ -101,6 +109,14 @@ def test_non_utf8_file_is_a_message(tmp_path):
 def test_limits_without_bounds_are_refused(text, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         loads_config(text + REF2, need_reference=True)
+
+
+def test_the_cosserat_table_is_read():
+    cfg = loads_config("[sim]\nplant = 'cosserat'\n[sim.cosserat]\nelements_per_section = 12\n"
+                       "gravity_mps2 = 0\n" + REF2)
+    assert cfg.sim.plant == "cosserat"
+    assert cfg.sim.cosserat.elements_per_section == 12 and cfg.sim.cosserat.gravity_mps2 == 0.0
+    assert loads_config(REF2).sim.plant == "pcc"
 
 
 def test_tracking_settings_reach_the_loop():
