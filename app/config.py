@@ -84,6 +84,13 @@ class SimConfig:
     # a translation in the camera frame, and x-y-z angles applied on the left of the rotation.
     camera_position_error_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     camera_rotation_error_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # What a lab's hardware adds (all off here; static/scenarios/realistic_*.toml turns them on):
+    motor_deadband_m: float = 0.0        # friction: a motor stops this close to its setpoint
+    tendon_backlash_m: float = 0.0       # play between a motor's spool and its tendon
+    camera_latency_s: float = 0.0        # capture to delivery
+    camera_jitter_s: float = 0.0         # a further delay, uniform in [0, jitter], per frame
+    camera_drop_rate: float = 0.0        # fraction of reads that get no frame
+    marker_occlusion_rate: float = 0.0   # fraction of frames in which a cable crosses a marker
 
 
 @dataclass
@@ -148,6 +155,9 @@ class CameraDeviceConfig:
     # 40-80 ms old.
     max_frame_age_s: float = 0.15
     read_timeout_s: float | None = None   # deadline of one read (None: one control period)
+    # Reads in a row that may get no frame while the robot runs (each such cycle holds the
+    # tendons) before the loop faults: a camera drops a frame now and then, a dead one stays.
+    missed_frames_limit: int = 3
     min_depth_m: float = 0.1        # a marker's depth outside [min, max] is rejected
     max_depth_m: float = 3.0
 
@@ -346,6 +356,17 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     _require(0 <= s.depth_dropout < 0.5, "sim.depth_dropout", "must be in [0, 0.5)")
     _require(0 <= s.gravity_sag < 1, "sim.gravity_sag", "must be in [0, 1)")
     _require(s.plant in PLANTS, "sim.plant", f"must be one of {', '.join(PLANTS)}")
+    _require(0 <= s.motor_deadband_m <= 0.01, "sim.motor_deadband_m", "must be in [0, 0.01] m")
+    _require(0 <= s.tendon_backlash_m <= 0.01, "sim.tendon_backlash_m", "must be in [0, 0.01] m")
+    _require(s.camera_latency_s >= 0 and s.camera_jitter_s >= 0, "sim.camera_latency_s",
+             "latency and jitter must be >= 0")
+    _require(k.rate_hz <= 0 or s.camera_latency_s + s.camera_jitter_s < 1.0 / k.rate_hz,
+             "sim.camera_latency_s",
+             "latency + jitter must be below one control period (the simulated camera cannot "
+             "capture before the last command)")
+    _require(0 <= s.camera_drop_rate < 0.5, "sim.camera_drop_rate", "must be in [0, 0.5)")
+    _require(0 <= s.marker_occlusion_rate < 0.5, "sim.marker_occlusion_rate",
+             "must be in [0, 0.5)")
     _check_cosserat(s.cosserat)
     _require(k.rate_hz > 0, "controller.rate_hz", "must be > 0")
     _require(1 <= k.rate_hz <= 200, "controller.rate_hz", "must be in [1, 200] Hz")
@@ -412,6 +433,8 @@ def _validate_devices(cfg: Config) -> None:
     _require(0 < cam.fps <= 90, "devices.camera.fps", "must be in (0, 90]")
     _require(0 < cam.max_frame_age_s <= 2.0, "devices.camera.max_frame_age_s",
              "must be in (0, 2] s")
+    _require(1 <= cam.missed_frames_limit <= 30, "devices.camera.missed_frames_limit",
+             "must be between 1 and 30")
     _require(0 < cam.min_depth_m < cam.max_depth_m <= 20, "devices.camera.min_depth_m",
              "must be > 0 and below devices.camera.max_depth_m (at most 20 m)")
     if cam.read_timeout_s is not None:

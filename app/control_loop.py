@@ -5,14 +5,15 @@ A cycle: read a frame -> detect markers -> fit PCC arcs (state estimate) -> serv
 tendon setpoint. Operator commands arrive through a thread-safe queue and are applied at the start
 of a cycle; if a batch holds a Stop, the loop ends the cycle holding, whatever else came with it.
 
-Safety: a missing frame, a frame older than max_frame_age_s when it is read (or stamped in the
-future, or one already used), a marker lost longer than marker_loss_timeout_s, a device error,
-or any exception inside the cycle makes the loop hold the tendons and enter FAULT with the
-reason; only an operator Start leaves it. If even the hold fails, the fault says that the
-robot's state is unknown. A marker missing (or rejected by the plausibility gates) for a shorter
-time holds the tendons for that cycle. The speed limit is applied over the time since the last
-command, never more than one period's travel, so that a late cycle does not make the tendons
-faster. A cycle that sends no command polls the actuator (faults show while idle; a bus
+Safety: missed_frames_limit reads in a row without a frame (or one from a camera that says its
+stream ended), a frame older than max_frame_age_s when it is read (or stamped in the future, or
+one already used), a marker lost longer than marker_loss_timeout_s, a device error, or any
+exception inside the cycle makes the loop hold the tendons and enter FAULT with the reason; only
+an operator Start leaves it. If even the hold fails, the fault says that the robot's state is
+unknown. A read without a frame, or a marker missing (or rejected by the plausibility gates),
+for a shorter time holds the tendons for that cycle. The speed limit is applied over the time
+since the last command, never more than one period's travel, so that a late cycle does not make
+the tendons faster. A cycle that sends no command polls the actuator (faults show while idle; a bus
 watchdog stays fed). A Stop raises a flag that the cycle in flight checks before it commands.
 """
 
@@ -59,6 +60,7 @@ class LoopSettings:
     jump_margin_m: float = 0.01            # sensor noise allowed beyond the robot's own motion
     track_in_windows: bool = True          # markers searched near their predicted position
     full_frame_every: int = 150            # ... and in the whole frame this often
+    missed_frames_limit: int = 3           # reads in a row with no frame before a fault
 
     @property
     def period_s(self) -> float:
@@ -73,7 +75,8 @@ class LoopSettings:
                    frame_timeout_s=cam.read_timeout_s, max_frame_age_s=cam.max_frame_age_s,
                    depth_range_m=(cam.min_depth_m, cam.max_depth_m),
                    track_in_windows=cfg.camera.tracking == "windows",
-                   full_frame_every=cfg.camera.full_frame_every)
+                   full_frame_every=cfg.camera.full_frame_every,
+                   missed_frames_limit=cam.missed_frames_limit)
 
 
 @dataclass(frozen=True)
@@ -134,6 +137,7 @@ class ControlLoop:
         self._last_frame_s: float | None = None     # capture time of the last frame used
         self._measured: np.ndarray | None = None
         self._frame_age_s: float | None = None
+        self._missed_frames = 0
 
     # ------------------------------------------------------------ operator side (any thread)
 
@@ -232,15 +236,24 @@ class ControlLoop:
         n = self.model.sections
         self._frame_age_s = None
         if frame is None:
+            self._missed_frames += 1
             if self.mode is Mode.RUNNING:
                 # A driver that knows why its stream ended (unplugged, a replay at its end)
-                # says so in `ended`.
+                # says so in `ended`: no point waiting for more.
                 ended = getattr(self.camera, "ended", None)
-                self._hold(Mode.FAULT, f"no camera frame: {ended}" if ended else
-                           "no camera frame: the camera stopped or is too slow")
+                limit = self.settings.missed_frames_limit
+                if ended or self._missed_frames >= limit:
+                    self._hold(Mode.FAULT, f"no camera frame: {ended}" if ended else
+                               "no camera frame: the camera stopped or is too slow"
+                               + (f" ({limit} reads in a row)" if limit > 1 else ""))
+                else:
+                    self._note_report(self.actuator.hold())
+                    self.message = (f"no camera frame ({self._missed_frames} of {limit} "
+                                    "allowed in a row): holding this cycle")
             else:
                 self._poll()
             return self._record(now, None, np.zeros(n, bool), False, timings)
+        self._missed_frames = 0
         age = now - frame.timestamp_s
         self._frame_age_s = age
         repeated = self._last_frame_s is not None and frame.timestamp_s <= self._last_frame_s

@@ -12,7 +12,7 @@ from app.config import Config, ConfigError
 from app.model import RobotModel
 from core.rotations import make_transform, wxyz_to_matrix
 from drivers.sim_actuator import SimTendonActuator
-from drivers.sim_camera import SimCamera
+from drivers.sim_camera import CameraTiming, SimCamera
 from drivers.sim_plant import SimPlant
 from drivers.sim_render import RenderParams, SceneRenderer
 from drivers.sim_world import SimRobotParams, SimWorld
@@ -46,7 +46,8 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
         tendon_radius_error=s.tendon_radius_error,
         actuator_time_constant_s=s.actuator_time_constant_s,
         max_tendon_speed_mps=cfg.controller.max_tendon_speed_mps,
-        length_min_m=r.length_min_m, length_max_m=r.length_max_m, gravity_sag=s.gravity_sag)
+        length_min_m=r.length_min_m, length_max_m=r.length_max_m, gravity_sag=s.gravity_sag,
+        motor_deadband_m=s.motor_deadband_m, tendon_backlash_m=s.tendon_backlash_m)
     world = (_cosserat_world(params, s.cosserat, start_lengths_m, objects)
              if s.plant == "cosserat" else SimWorld(params, start_lengths_m, objects))
     renderer = SceneRenderer(model.intrinsics, true_cam_T_base(cfg), r.sections,
@@ -54,9 +55,11 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
         body_radius_m=r.body_radius_m, marker_size_m=r.marker_size_m,
         marker_offset_m=tuple(r.marker_offset_m), image_noise_std=s.image_noise_std,
         depth_subpixel_std=s.depth_subpixel_std, depth_dropout=s.depth_dropout, seed=s.seed,
+        marker_occlusion_rate=s.marker_occlusion_rate,
         **({} if objects is None else {"table_height_below_base_m": objects.params.table_z_m})))
-    return SimDevices(world, SimCamera(world, renderer, now), SimTendonActuator(world, now),
-                      renderer)
+    timing = CameraTiming(s.camera_latency_s, s.camera_jitter_s, s.camera_drop_rate, s.seed)
+    return SimDevices(world, SimCamera(world, renderer, now, timing=timing),
+                      SimTendonActuator(world, now), renderer)
 
 
 def _cosserat_world(params, rod, start_lengths_m, objects):

@@ -50,7 +50,7 @@ class SimTendonActuator(DeviceLifecycle):
         Thread-safe (an out-of-band Stop calls it from another thread)."""
         with self._world.lock:
             self._world.advance_to(self._now())
-            self._world.set_setpoint(self._world.lengths_m.copy())
+            self._world.set_setpoint(self._world.motor_m.copy())
             return ActuatorReport(self.accepted(), False, False, "hold")
 
     def close(self) -> None:

@@ -16,7 +16,7 @@ length-controlled motors pull.
   dilatation at every step (_Loads).
 
 Implements the plant interface the PCC SimWorld has (drivers.sim_world): advance_to, set_setpoint,
-reset, lengths_m (the motors), backbone, true_tip_poses. PyElastica is imported only here, and
+reset, motor_m, lengths_m, backbone, true_tip_poses. PyElastica is imported only here, and
 this module only when `[sim] plant = "cosserat"`.
 """
 
@@ -32,7 +32,7 @@ from core.backbone import Backbone
 from core.pcc import frames_along_backbone
 from core.tendons import TENDON_ANGLES_RAD, bend_from_lengths
 from drivers.cosserat_params import CosseratParams
-from drivers.sim_motors import motor_step
+from drivers.sim_motors import motor_step, play
 from drivers.sim_world import SimRobotParams
 from drivers.tendon_loads import apply_tendon_loads, path_lengths
 
@@ -69,7 +69,7 @@ class _Loads(ea.NoForces):
                      w.end_nodes, w.offsets, w.path_m)
         rate = (w.path_m - w.last_path_m) / w.rod.time_step_s
         w.last_path_m[:] = w.path_m
-        stretch = w.path_m - w.motor_m.reshape(-1)
+        stretch = w.path_m - w.tendon_m.reshape(-1)
         w.tension_n[:] = np.maximum(0.0, w.rod.servo_stiffness_n_per_m * stretch
                                     + w.rod.servo_damping_ns_per_m * rate)
         apply_tendon_loads(system.position_collection, system.director_collection, w.start_nodes,
@@ -160,6 +160,7 @@ class CosseratWorld:
         start = (np.full((p.sections, 3), p.length_min_m) if lengths_m is None
                  else np.array(lengths_m, float).reshape(p.sections, 3))
         self.motor_m = np.clip(start, p.length_min_m, p.length_max_m)
+        self.tendon_m = self.motor_m.copy()     # the motor's end of the tendon, after backlash
         self.setpoint_m = self.motor_m.copy()
         self._build(self.motor_m)
         path_lengths(self._rod.position_collection, self._rod.director_collection,
@@ -171,8 +172,9 @@ class CosseratWorld:
 
     @property
     def lengths_m(self) -> np.ndarray:
-        """(N, 3) where the motors hold the tendons (the length each motor has paid out)."""
-        return self.motor_m
+        """(N, 3) the tendon lengths the motors hold (paid out by the motor, after backlash);
+        the path through the eyelets is longer by the tendon's stretch, or shorter if slack."""
+        return self.tendon_m
 
     def reset(self, lengths_m: np.ndarray | None = None) -> None:
         with self.lock:
@@ -191,7 +193,8 @@ class CosseratWorld:
                 h = min(self._MOTOR_SUBSTEP_S, time_s - self.time_s)
                 self.motor_m = motor_step(self.motor_m, self.setpoint_m, h,
                                           p.actuator_time_constant_s, p.max_tendon_speed_mps,
-                                          p.length_min_m, p.length_max_m)
+                                          p.length_min_m, p.length_max_m, p.motor_deadband_m)
+                self.tendon_m = play(self.tendon_m, self.motor_m, p.tendon_backlash_m)
                 for _ in range(max(1, int(round(h / dt)))):
                     self._sim_time = self._stepper.step(self._sim, self._sim_time, dt)
                 self.time_s += h

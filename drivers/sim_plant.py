@@ -20,9 +20,11 @@ class SimPlant(Protocol):
     time_s: float               # the plant's simulated time
     setpoint_m: np.ndarray      # (N, 3) the motors' setpoints
 
+    motor_m: np.ndarray         # (N, 3) where the motors are now
+
     @property
     def lengths_m(self) -> np.ndarray:
-        """(N, 3) the tendon lengths the motors hold now."""
+        """(N, 3) the tendon lengths the motors hold now (the motors' after backlash)."""
         ...
 
     def reset(self, lengths_m: np.ndarray | None = None) -> None: ...

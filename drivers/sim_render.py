@@ -49,6 +49,7 @@ class RenderParams:
     sphere_spacing_m: float = 0.008                  # < a third of the radius: a smooth tube
     wall_distance_m: float = 1.6
     table_height_below_base_m: float = 0.58    # the task worlds set their own table
+    marker_occlusion_rate: float = 0.0         # frames in which a cable crosses one marker
     seed: int = 0
 
 
@@ -256,6 +257,8 @@ class SceneRenderer:
         if np.any(corners[:, 2] <= 0.05):
             return
         uv = project(corners, intr).astype(np.float32)
+        inner = _QUIET_CELLS / (_MARKER_CELLS + 2 * _QUIET_CELLS)   # quiet margin -> black edge
+        self._black_corners = uv + (uv[[2, 3, 0, 1]] - uv) * inner
         x0, y0 = np.floor(uv.min(axis=0)).astype(int)
         x1, y1 = np.ceil(uv.max(axis=0)).astype(int) + 1
         x0, y0 = max(x0, 0), max(y0, 0)
@@ -284,6 +287,26 @@ class SceneRenderer:
         tone = (0.55 + 0.4 * facing) * warped[hit].astype(np.float32)
         color[y0:y1, x0:x1][hit] = np.clip(tone + 8.0, 0, 255)[:, None].astype(np.uint8)
         return x0, y0, x1, y1
+
+    def _draw_occluder(self, color, depth, box, black_corners) -> None:
+        """A light cable (or a finger), 3 cm in front of a marker, across one corner of its black
+        square: the border is cut, so the marker is not found in this frame. (A dark one would
+        merge with the border and hide nothing from the detector.)"""
+        x0, y0, x1, y1 = box
+        c = black_corners - np.array([x0, y0], np.float32)
+        k = int(self._rng.integers(4))
+        corner, along, across = c[k], c[(k + 1) % 4] - c[k], c[(k + 3) % 4] - c[k]
+        a = corner + along * self._rng.uniform(0.2, 0.4)
+        b = corner + across * self._rng.uniform(0.2, 0.4)
+        side = float(np.linalg.norm(along))
+        mask = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.line(mask, tuple(int(v) for v in np.rint(a)), tuple(int(v) for v in np.rint(b)), 1,
+                 thickness=max(3, int(side / 8)))
+        region = depth[y0:y1, x0:x1]
+        z = float(region.min()) - 0.03
+        hit = mask.astype(bool) & (z < region)
+        region[hit] = z
+        color[y0:y1, x0:x1][hit] = (175, 190, 215)
 
     # ------------------------------------------------------------------ frames
 
@@ -380,10 +403,14 @@ class SceneRenderer:
         rings = (np.floor(backbone.arc_length_m() / 0.012).astype(int) % 2) == 1
         boxes.append(self._draw_spheres(color, depth, centres, p.body_radius_m,
                                         np.array([205, 222, 232], np.float32), rings))
+        markers = []
         for k, pose in enumerate(backbone.tip_poses):
             box = self._draw_marker(color, depth, pose, k)
             if box is not None:
-                boxes.append(box)
+                markers.append((box, self._black_corners))
+        if markers and p.marker_occlusion_rate and self._rng.random() < p.marker_occlusion_rate:
+            self._draw_occluder(color, depth, *markers[int(self._rng.integers(len(markers)))])
+        boxes += [box for box, _ in markers]
         h, w = depth.shape
         dirty = (max(min(b[0] for b in boxes), 0), max(min(b[1] for b in boxes), 0),
                  min(max(b[2] for b in boxes), w), min(max(b[3] for b in boxes), h))

@@ -16,7 +16,7 @@ import numpy as np
 from core.backbone import Backbone, pcc_backbone
 from core.pcc import chain_transforms
 from core.tendons import bend_from_lengths
-from drivers.sim_motors import motor_step
+from drivers.sim_motors import motor_step, play
 
 
 @dataclass(frozen=True)
@@ -29,6 +29,8 @@ class SimRobotParams:
     length_min_m: float = 0.08
     length_max_m: float = 0.20
     gravity_sag: float = 0.0               # fraction of bending lost at the most loaded section
+    motor_deadband_m: float = 0.0          # friction: a motor stops this close to its setpoint
+    tendon_backlash_m: float = 0.0         # play between a motor and its tendon
 
     @property
     def true_tendon_radius_m(self) -> float:
@@ -37,7 +39,10 @@ class SimRobotParams:
 
 class SimWorld:
     """True tendon lengths evolving in simulated time. One owner advances it; `lock` (held by
-    every method) lets an out-of-band hold from another thread act between two steps."""
+    every method) lets an out-of-band hold from another thread act between two steps.
+
+    motor_m: where the motors are; lengths_m: the true tendon lengths, which differ from the
+    motors' by the backlash."""
 
     _SUBSTEP_S = 0.005
 
@@ -51,6 +56,7 @@ class SimWorld:
                  else np.array(start_lengths_m, float).reshape(n, 3))
         self.time_s = 0.0
         self.lengths_m = np.clip(start, params.length_min_m, params.length_max_m)
+        self.motor_m = self.lengths_m.copy()
         self.setpoint_m = self.lengths_m.copy()
 
     def reset(self, lengths_m: np.ndarray | None = None) -> None:
@@ -61,6 +67,7 @@ class SimWorld:
         p = self.params
         start = np.full((p.sections, 3), p.length_min_m) if lengths_m is None else lengths_m
         self.lengths_m = np.clip(np.array(start, float), p.length_min_m, p.length_max_m)
+        self.motor_m = self.lengths_m.copy()
         self.setpoint_m = self.lengths_m.copy()
 
     def set_setpoint(self, setpoint_m: np.ndarray) -> None:
@@ -77,9 +84,11 @@ class SimWorld:
         start = self.time_s
         while self.time_s < time_s - 1e-12:
             h = min(self._SUBSTEP_S, time_s - self.time_s)
-            self.lengths_m = motor_step(self.lengths_m, self.setpoint_m, h,
-                                        p.actuator_time_constant_s, p.max_tendon_speed_mps,
-                                        p.length_min_m, p.length_max_m)
+            self.motor_m = motor_step(self.motor_m, self.setpoint_m, h,
+                                      p.actuator_time_constant_s, p.max_tendon_speed_mps,
+                                      p.length_min_m, p.length_max_m, p.motor_deadband_m)
+            self.lengths_m = np.clip(play(self.lengths_m, self.motor_m, p.tendon_backlash_m),
+                                     p.length_min_m, p.length_max_m)
             self.time_s += h
         if self.objects is not None and self.time_s > start:
             self.objects.step(self.true_tip_poses()[-1], self.time_s - start)

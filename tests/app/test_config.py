@@ -1,7 +1,10 @@
+from pathlib import Path
+
 import pytest
 
 from app.config import ConfigError, load_config, loads_config
 
+ROOT = Path(__file__).resolve().parents[2]
 REF2 = """
 [reference]
 arcs = [{length_m = 0.15, curvature_per_m = 5.0, direction_deg = 30.0},
@@ -36,6 +39,12 @@ def test_defaults_match_the_issue():
     ("[run]\nstart = 'sideways'\n" + REF2, "run.start"),
     ("[camera]\ntracking = 'roi'\n" + REF2, "camera.tracking"),
     ("[sim]\nplant = 'fem'\n" + REF2, "sim.plant"),
+    ("[sim]\nmotor_deadband_m = -0.001\n" + REF2, "sim.motor_deadband_m"),
+    ("[sim]\ntendon_backlash_m = 0.5\n" + REF2, "sim.tendon_backlash_m"),
+    ("[sim]\ncamera_latency_s = 0.08\ncamera_jitter_s = 0.03\n" + REF2, "sim.camera_latency_s"),
+    ("[sim]\ncamera_drop_rate = 0.9\n" + REF2, "sim.camera_drop_rate"),
+    ("[sim]\nmarker_occlusion_rate = -0.1\n" + REF2, "sim.marker_occlusion_rate"),
+    ("[devices.camera]\nmissed_frames_limit = 0\n" + REF2, "devices.camera.missed_frames_limit"),
     ("[sim.cosserat]\nelements = 10\n" + REF2, "sim.cosserat.elements"),
     ("[sim.cosserat]\ntime_step_s = 2e-4\n" + REF2, "sim.cosserat.time_step_s"),
     ("[sim.cosserat]\naxial_stiffness_n = -1\n" + REF2, "sim.cosserat.axial_stiffness_n"),
@@ -109,6 +118,16 @@ def test_non_utf8_file_is_a_message(tmp_path):
 def test_limits_without_bounds_are_refused(text, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         loads_config(text + REF2, need_reference=True)
+
+
+@pytest.mark.parametrize("name", ["realistic_two_sections.toml", "realistic_three_sections.toml"])
+def test_the_realistic_profiles_turn_on_what_a_lab_meets(name):
+    cfg = load_config(ROOT / "static" / "scenarios" / name, need_reference=True)
+    s = cfg.sim
+    assert s.plant == "cosserat" and s.cosserat.gravity_mps2 > 9
+    assert min(s.motor_deadband_m, s.tendon_backlash_m, s.camera_latency_s, s.camera_jitter_s,
+               s.camera_drop_rate, s.marker_occlusion_rate) > 0
+    assert any(s.camera_position_error_m) and any(s.camera_rotation_error_deg)
 
 
 def test_the_cosserat_table_is_read():

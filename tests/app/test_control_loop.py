@@ -56,15 +56,32 @@ def test_camera_that_stops_faults_and_holds_until_the_operator_starts():
     loop.submit("start")
     run(loop, clock, 5)
     dev.camera.stop_after_frames = 0
-    rec = run(loop, clock, 1, start=5)[0]
-    assert rec.mode is Mode.FAULT and "camera" in rec.message
+    recs = run(loop, clock, 3, start=5)
+    # Two reads without a frame hold the tendons, the third (missed_frames_limit) faults.
+    assert [r.mode for r in recs] == [Mode.RUNNING, Mode.RUNNING, Mode.FAULT]
+    assert not any(r.commanded for r in recs)
+    assert "holding this cycle" in recs[0].message and "camera" in recs[2].message
     held = dev.actuator.accepted()
+    np.testing.assert_allclose(held, dev.world.motor_m)      # held where the motors were
     dev.camera.stop_after_frames = None      # the camera comes back ...
-    recs = run(loop, clock, 5, start=6)
+    recs = run(loop, clock, 5, start=8)
     assert all(r.mode is Mode.FAULT and not r.commanded for r in recs)   # ... nothing resumes
     np.testing.assert_array_equal(dev.actuator.accepted(), held)
     loop.submit("start")
-    assert run(loop, clock, 1, start=11)[0].mode is Mode.RUNNING
+    assert run(loop, clock, 1, start=13)[0].mode is Mode.RUNNING
+
+
+def test_a_dropped_frame_holds_one_cycle_and_the_run_goes_on():
+    loop, clock, dev, ref = make_loop()
+    loop.submit("set_reference", ref)
+    loop.submit("start")
+    run(loop, clock, 5)
+    dev.camera.stop_after_frames = dev.camera._frames       # one read gets nothing ...
+    rec = run(loop, clock, 1, start=5)[0]
+    assert rec.mode is Mode.RUNNING and not rec.commanded and "1 of 3" in rec.message
+    dev.camera.stop_after_frames = None                     # ... the next one a frame
+    rec = run(loop, clock, 1, start=6)[0]
+    assert rec.mode is Mode.RUNNING and rec.commanded
 
 
 def test_stale_frame_faults():

@@ -12,18 +12,30 @@ from app.sim_devices import make_sim_devices
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_the_loop_converges_on_the_cosserat_plant():
+@pytest.mark.parametrize("scenario, truth_mm", [
+    ("two_sections.toml", 3.0),
+    # Drops, occlusions, latency, friction, backlash; the camera 4 mm and 0.4 deg off, so the
+    # true tip is off by about that much where the image says it is right.
+    ("realistic_two_sections.toml", 10.0),
+])
+def test_the_loop_converges_on_the_cosserat_plant(scenario, truth_mm):
     pytest.importorskip("elastica")
-    cfg = load_config(ROOT / "static" / "scenarios" / "two_sections.toml", need_reference=True)
+    cfg = load_config(ROOT / "static" / "scenarios" / scenario, need_reference=True)
     cfg.sim = dataclasses.replace(cfg.sim, plant="cosserat")
-    cfg.run = dataclasses.replace(cfg.run, duration_s=12.0)
+    cfg.run = dataclasses.replace(cfg.run, duration_s=14.0)
     result = run_experiment(cfg)
     m = result.metrics
     assert m["converged"], m
     assert m["steady_state"]["task_px"] < 3 and m["steady_state"]["task_mm"] < 2
     # The true tip (the rod's, not the model's) where the reference puts it.
-    assert m["truth"]["tip_error_mm"] < 3.0
-    assert m["markers_lost"] == 0
+    assert m["truth"]["tip_error_mm"] < truth_mm
+    if scenario == "two_sections.toml":
+        assert m["markers_lost"] == 0
+    else:   # the faults it meets hold single cycles and never end the run
+        assert result.fault is None
+        dropped = sum(r.frame_time_s is None for r in result.records)
+        unseen = sum(r.frame_time_s is not None and not r.visible.all() for r in result.records)
+        assert dropped >= 1 and unseen >= 1, (dropped, unseen)   # the seed's draw met both
 
 
 def test_a_missing_pyelastica_is_named_with_its_fix(monkeypatch):
