@@ -72,6 +72,9 @@ def _calibrate(args) -> int:
     cfg = _load(args, args.config)
     if args.what == "camera":
         return calibrate_camera_command(cfg, Path(args.out), args.settle_s)
+    if args.what == "reach":
+        from app.reach_identification import identify_reach_command
+        return identify_reach_command(cfg, Path(args.out))
     return calibrate_tendons_command(cfg, Path(args.out), args.length_m)
 
 
@@ -195,8 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
     dev.add_argument("--release", action="store_true",
                      help="turn the torque of every configured servo off (tendons go slack)")
     dev.set_defaults(func=_devices)
-    cal = sub.add_parser("calibrate", help="calibrate the camera pose or the tendon zeros")
-    cal.add_argument("what", choices=["camera", "tendons"])
+    cal = sub.add_parser("calibrate", help="calibrate the camera pose or the tendon zeros, or "
+                                           "identify what the tendons can hold (reach)")
+    cal.add_argument("what", choices=["camera", "tendons", "reach"])
     cal.add_argument("--config", default=argparse.SUPPRESS,
                      help="robot, camera and devices (TOML)")
     cal.add_argument("--out", required=True, help="the file to write (TOML)")

@@ -36,6 +36,11 @@ class RobotConfig:
     # Marker centre in each section's tip frame: on a 10 mm stand-off from the body surface (so
     # that the next section cannot hide it), facing the camera at rest.
     marker_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.035, 0.0])
+    # What the tendons can hold (core.reach): a section's length with every tendon slack, and
+    # how far a tendon may be longer than the centreline per m the section is shortened.
+    # `python -m app calibrate reach` identifies both from the plant. None: no coupling.
+    reach_rest_length_m: float | None = None
+    reach_bend_coupling: float | None = None
 
 
 @dataclass
@@ -100,6 +105,9 @@ class ControllerConfig:
     max_tendon_speed_mps: float = 0.02
     settle_threshold_px: float = 3.0      # "settled": every section's pixel error below this
     settle_threshold_mm: float = 3.0      # ... and every depth error below this
+    # Unsettled, and the error has not fallen by 5 % for this long: the reference is out of
+    # reach; the loop holds and names the section.
+    stall_timeout_s: float = 4.0
 
 
 @dataclass
@@ -337,6 +345,14 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     _require(r.body_radius_m > 0, "robot.body_radius_m", "must be > 0")
     _require(r.marker_size_m > 0, "robot.marker_size_m", "must be > 0")
     _require(len(r.marker_offset_m) == 3, "robot.marker_offset_m", "must have 3 numbers")
+    _require((r.reach_rest_length_m is None) == (r.reach_bend_coupling is None),
+             "robot.reach_bend_coupling", "give both reach_rest_length_m and reach_bend_coupling, "
+             "or neither")
+    if r.reach_bend_coupling is not None:
+        _require(0 < r.reach_bend_coupling <= 2, "robot.reach_bend_coupling", "must be in (0, 2]")
+        _require(r.length_min_m < r.reach_rest_length_m <= 2 * r.length_max_m,
+                 "robot.reach_rest_length_m", "must be above robot.length_min_m and at most "
+                 "twice robot.length_max_m")
     _require(c.width > 0 and c.height > 0, "camera.width", "image size must be positive")
     _require(c.fx > 0, "camera.fx", "must be > 0")
     _require(c.tracking in TRACKING_MODES, "camera.tracking",
@@ -379,6 +395,8 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
              "controller.max_tendon_speed_mps", f"must be in (0, {MAX_TENDON_SPEED_MPS}] m/s")
     _require(0 < k.settle_threshold_px <= 100, "controller.settle_threshold_px",
              "must be in (0, 100] px")
+    _require(0.5 <= k.stall_timeout_s <= 600, "controller.stall_timeout_s",
+             "must be in [0.5, 600] s")
     _require(0 < k.settle_threshold_mm <= 100, "controller.settle_threshold_mm",
              "must be in (0, 100] mm")
     _require(0 < run.duration_s <= MAX_DURATION_S, "run.duration_s",

@@ -33,6 +33,7 @@ from core.marker_tracker import MarkerTracker, TrackerSettings
 from core.observation_gates import REASONS as GATE_REASONS
 from core.observation_gates import gate_observation, max_marker_speed_mps, speed_bound_mps
 from core.servo_law import servo_step
+from core.stall_watch import StallSettings, StallWatch, stall_cause, stuck_section
 from core.state_estimation import estimate_shape
 from core.tendons import bend_from_lengths, lengths_from_bend
 from drivers.interfaces import Camera, Frame, TendonActuator
@@ -61,6 +62,9 @@ class LoopSettings:
     track_in_windows: bool = True          # markers searched near their predicted position
     full_frame_every: int = 150            # ... and in the whole frame this often
     missed_frames_limit: int = 3           # reads in a row with no frame before a fault
+    stall_timeout_s: float = 4.0           # the error has not fallen this long: out of reach
+    settle_px: float = 3.0                 # ... unless every section is settled (below both)
+    settle_mm: float = 3.0
 
     @property
     def period_s(self) -> float:
@@ -76,7 +80,10 @@ class LoopSettings:
                    depth_range_m=(cam.min_depth_m, cam.max_depth_m),
                    track_in_windows=cfg.camera.tracking == "windows",
                    full_frame_every=cfg.camera.full_frame_every,
-                   missed_frames_limit=cam.missed_frames_limit)
+                   missed_frames_limit=cam.missed_frames_limit,
+                   stall_timeout_s=cfg.controller.stall_timeout_s,
+                   settle_px=cfg.controller.settle_threshold_px,
+                   settle_mm=cfg.controller.settle_threshold_mm)
 
 
 @dataclass(frozen=True)
@@ -138,6 +145,9 @@ class ControlLoop:
         self._measured: np.ndarray | None = None
         self._frame_age_s: float | None = None
         self._missed_frames = 0
+        self._stall = StallWatch(StallSettings(settings.stall_timeout_s,
+                                               settle_px=settings.settle_px,
+                                               settle_mm=settings.settle_mm))
 
     # ------------------------------------------------------------ operator side (any thread)
 
@@ -177,6 +187,7 @@ class ControlLoop:
                 else:
                     self.mode, self.message = Mode.RUNNING, None
                     self._last_command_s = None
+                    self._stall.reset()
         if stop:
             self.stops += 1
         if fault is not None:
@@ -199,6 +210,7 @@ class ControlLoop:
             self.message = f"reference refused: needs finite ({self.model.sections}, 3) features"
             return
         self.reference = ref
+        self._stall.reset()
 
     def _hold(self, mode: Mode, message: str) -> None:
         self.mode, self.message = mode, message
@@ -307,6 +319,9 @@ class ControlLoop:
                     for i in np.flatnonzero(lost)) + " not seen: holding this cycle"
             else:
                 commanded = self._servo(obs, est)
+                if commanded and self._stall.update(frame.timestamp_s, obs.features,
+                                                    self.reference):
+                    self._out_of_reach(obs, est)
         else:
             self._poll()
         timings["control"] = (time.perf_counter() - t2) * 1e3
@@ -376,6 +391,18 @@ class ControlLoop:
         self._last_command_s = now
         self.message = None
         return True
+
+    def _out_of_reach(self, obs, est) -> None:
+        """The error has stopped falling short of the reference: hold, saying which section
+        and what the motors and the image show there."""
+        m = self.model
+        accepted = self.actuator.accepted()
+        causes = [stall_cause(k, accepted, est.lengths_m, m.length_min_m, m.length_max_m)
+                  for k in range(m.sections)]
+        k = stuck_section(self._stall.unsettled(obs.features, self.reference), causes)
+        why = "" if causes[k] is None else f"{causes[k]}, and "
+        self._hold(Mode.FAULT, f"section {k + 1} cannot reach its reference: {why}the error "
+                               f"has not fallen for {self.settings.stall_timeout_s:g} s")
 
     def _poll(self) -> None:
         self._note_report(self.actuator.poll())

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from app.config import Config
 from core.camera_model import Intrinsics
+from core.reach import Reach
 from core.robot_model import RobotModel
 from core.rotations import make_transform, wxyz_to_matrix
 
@@ -20,4 +21,6 @@ def model_from_config(cfg: Config) -> RobotModel:
         intrinsics=Intrinsics(c.width, c.height, c.fx, c.fy, c.cx, c.cy),
         cam_T_base=make_transform(wxyz_to_matrix(wxyz), position),
         body_radius_m=r.body_radius_m,
-        max_tendon_speed_mps=cfg.controller.max_tendon_speed_mps)
+        max_tendon_speed_mps=cfg.controller.max_tendon_speed_mps,
+        reach=(None if r.reach_bend_coupling is None
+               else Reach(r.reach_rest_length_m, r.reach_bend_coupling)))

@@ -9,7 +9,6 @@ from app.config import Config, ConfigError, ReferenceConfig, reference_lengths_m
 from app.model import RobotModel
 from app.obstacles_file import load_obstacles
 from core.amorph import Goal, Solution, SolverOptions, solve
-from core.tendons import bend_from_lengths
 
 
 def goal_and_options(ref: ReferenceConfig, model: RobotModel, warm_start_bend=None):
@@ -39,8 +38,9 @@ def reference_lengths(cfg: Config, model: RobotModel) -> np.ndarray:
     if not cfg.reference.is_goal:
         lengths = reference_lengths_m(cfg)
         # Checked as the solver's shapes are: a marker the camera would not see at the reference
-        # would end the run in a "marker lost" fault seconds after it started.
-        problems = model.marker_view_problems(bend_from_lengths(lengths, model.tendon_radius_m))
+        # would end the run in a "marker lost" fault seconds after it started, and a shape the
+        # tendons cannot hold would servo a motor into its stop.
+        problems = model.shape_problems(lengths)
         if problems:
             raise ConfigError("reference: " + "; ".join(problems))
         return lengths

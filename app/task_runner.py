@@ -145,8 +145,7 @@ def check_waypoints(task: Task, model: RobotModel | None = None) -> None:
             if np.any(lengths < r.length_min_m - 1e-9) or np.any(lengths > r.length_max_m + 1e-9):
                 raise ConfigError(f"waypoint {wp.name!r}: a tendon length is outside the stops "
                                   f"[{r.length_min_m}, {r.length_max_m}] m")
-            problems = model.marker_view_problems(
-                bend_from_lengths(lengths, model.tendon_radius_m))
+            problems = model.shape_problems(lengths)
             if problems:
                 raise ConfigError(f"waypoint {wp.name!r}: " + "; ".join(problems))
         else:

@@ -253,6 +253,11 @@ class _Problem:
             self.goal_rows = np.eye(3)
         c = lengths_from_bend_matrix(robot.tendon_radius_m)   # l = C q per section
         self.L = _block_diag([c] * n) @ self.P                # l = L x
+        if robot.reach is not None:     # what the tendons can hold: linear in l (core.reach)
+            g, h = robot.reach.linear_rows(n)
+            self._reach_rows, self._reach_offset = g @ self.L, h - opts.length_margin_m
+        else:
+            self._reach_rows, self._reach_offset = np.zeros((0, self.L.shape[1])), np.zeros(0)
         self.fractions = np.arange(1, opts.samples_per_section + 1) / opts.samples_per_section
         self._key = None
         self._planes = (np.zeros(0, int), np.zeros((0, 3)), np.zeros(0))
@@ -401,14 +406,15 @@ class _Problem:
         l = self.L @ x
         q = self.q(x)
         bend = self.opts.max_bend_rad**2 - np.sum(q[:, 1:] ** 2, axis=1)
-        return np.concatenate([l - (r.length_min_m + m), (r.length_max_m - m) - l, bend])
+        return np.concatenate([l - (r.length_min_m + m), (r.length_max_m - m) - l, bend,
+                               self._reach_rows @ x + self._reach_offset])
 
     def limits_jac(self, x):
         q = self.q(x)
         bend_q = np.zeros((self.n, 3 * self.n))
         for k in range(self.n):
             bend_q[k, 3 * k + 1:3 * k + 3] = -2 * q[k, 1:]
-        return np.vstack([self.L, -self.L, bend_q @ self.P])
+        return np.vstack([self.L, -self.L, bend_q @ self.P, self._reach_rows])
 
     def obstacle_margin(self, x):
         return self._obstacles(x)[0]
@@ -693,6 +699,15 @@ def _why_unreachable(problem: _Problem, goal_base, hard: bool) -> str:
         free.budget = problem.budget
         if any(_run(free, x0, hard)[1] for x0 in _starts(free, goal_base)):
             return "the obstacles block every shape within the limits that reaches the goal"
+    if r.reach is not None:
+        unheld = dataclasses.replace(r, reach=None)
+        free = _Problem(unheld, opts, goal_base, problem.tangent, problem.tangent_weight,
+                        problem.plane_normal)
+        free.budget = problem.budget
+        if any(_run(free, x0, hard)[1] for x0 in _starts(free, goal_base)):
+            return ("every shape that reaches the goal needs a section bent more than its "
+                    "tendons can hold at its length (the tension that bends a section also "
+                    "shortens it)")
     if hard:
         return "no shape within the length and bending limits reaches the goal with that tangent"
     return ("no shape within the length and bending limits reaches the goal "

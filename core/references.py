@@ -1,6 +1,7 @@
 """Random reachable reference shapes, for the paper's protocol and the convergence sweeps.
 
-A reference is accepted when every tendon length is inside the limits (with a margin), every
+A reference is accepted when every tendon length is inside the limits (with a margin), the
+tendons can hold it (the robot's core.reach model, if it has one, with the same margin), every
 section's bending angle is at most max_bend_rad, every marker lands inside the image (with a
 margin) facing the camera within max_marker_tilt_rad, and the backbone stays below the base.
 """
@@ -40,6 +41,9 @@ def is_acceptable(lengths_m, bends, space: ReferenceSpace) -> bool:
     hi = robot.length_max_m - space.length_margin_m
     if np.any(lengths_m < lo) or np.any(lengths_m > hi):
         return False
+    if robot.reach is not None and np.any(robot.reach.margins_m(lengths_m)
+                                          < space.length_margin_m):
+        return False    # the tendons could not hold it
     if np.any(np.hypot(bends[:, 1], bends[:, 2]) > space.max_bend_rad):
         return False
     uv, tilt = marker_view(bends, space)

@@ -11,6 +11,7 @@ import numpy as np
 
 from core.camera_model import Intrinsics, features_from_points, project, transform_points
 from core.pcc import chain_transforms, feature_points, tip_positions
+from core.reach import Reach
 from core.rotations import invert_transform
 from core.servo_law import TendonLimits
 from core.tendons import bend_from_lengths
@@ -30,6 +31,7 @@ class RobotModel:
     cam_T_base: np.ndarray           # 4x4: base coordinates -> camera coordinates
     body_radius_m: float = 0.025
     max_tendon_speed_mps: float = 0.02
+    reach: Reach | None = None       # the length-bending coupling; None: the PCC box only
     base_T_cam: np.ndarray = field(init=False, repr=False)   # 4x4: camera -> base
 
     def __post_init__(self):
@@ -89,3 +91,13 @@ class RobotModel:
                 out.append(f"the marker of section {k + 1} would face {tilt:.1f} deg away from "
                            f"the camera (more than {max_tilt_deg:g}: it would not be seen)")
         return out
+
+    def shape_problems(self, lengths_m) -> list[str]:
+        """Why a shape given as tendon lengths (N, 3) would not work as a reference: markers
+        the camera would not see (marker_view_problems), sections whose tendons could not hold
+        it (core.reach). Empty when it is fine."""
+        lengths = np.atleast_2d(np.asarray(lengths_m, float))
+        problems = self.marker_view_problems(bend_from_lengths(lengths, self.tendon_radius_m))
+        if self.reach is not None:
+            problems += self.reach.problems(lengths, self.tendon_radius_m)
+        return problems

@@ -54,3 +54,33 @@ def test_a_missing_pyelastica_is_named_with_its_fix(monkeypatch):
     from app.model import model_from_config
     with pytest.raises(ConfigError, match=r"sim.plant.*\.\[cosserat\]"):
         make_sim_devices(cfg, model_from_config(cfg), lambda: 0.0)
+
+
+def test_a_reference_out_of_reach_ends_in_a_hold_that_names_the_section():
+    """Forced past the load check (which refuses it), a section asked to be near its rest
+    length and bent: the rod cannot, the loop notices the error no longer falls and holds."""
+    pytest.importorskip("elastica")
+    import numpy as np
+
+    from app.config import ReferenceConfig
+    from app.control_loop import Mode
+    from app.model import model_from_config
+    from app.reference import reference_lengths
+    from core.tendons import lengths_from_arc
+
+    cfg = load_config(ROOT / "static" / "scenarios" / "two_sections.toml", need_reference=True)
+    cfg.sim = dataclasses.replace(cfg.sim, plant="cosserat")
+    cfg.robot = dataclasses.replace(cfg.robot, reach_rest_length_m=0.2, reach_bend_coupling=0.4)
+    cfg.run = dataclasses.replace(cfg.run, duration_s=40.0)
+    lengths = np.vstack([lengths_from_arc(0.185, 2.5, 0.0, 0.02),
+                         lengths_from_arc(0.12, 3.0, np.pi, 0.02)])
+    cfg.reference = ReferenceConfig(tendon_lengths_m=lengths.tolist())
+    with pytest.raises(ConfigError, match="section 1 cannot hold its shape"):
+        reference_lengths(cfg, model_from_config(cfg))
+    result = run_experiment(cfg, ref_lengths=lengths)
+    assert result.fault is not None and result.fault.startswith(
+        "section 1 cannot reach its reference"), result.fault
+    assert result.records[-1].mode is Mode.FAULT
+    t_fault = result.records[-1].time_s
+    # The motors need about 6 s to pay the tendons out; then the timeout (4 s) and a margin.
+    assert t_fault < 20.0, t_fault
