@@ -66,6 +66,23 @@ def _task(args) -> int:
     return 0 if summary["successes"] == summary["trials"] else 1
 
 
+def _compare(args) -> int:
+    from app.compare import LAWS, PROFILES
+    from app.compare import main as compare_main
+
+    for law in args.laws:
+        if law not in LAWS:
+            raise ConfigError(f"--laws: unknown law {law!r} (one of {', '.join(LAWS)})")
+    for profile in args.profiles:
+        if profile not in PROFILES:
+            raise ConfigError(f"--profiles: unknown profile {profile!r} "
+                              f"(one of {', '.join(PROFILES)})")
+    if args.references < 1 or not 1.0 <= args.duration_s <= 600:
+        raise ConfigError("--references must be >= 1 and --duration-s in [1, 600]")
+    return compare_main(Path(args.out), args.references, args.duration_s, args.jobs,
+                        tuple(args.laws), tuple(args.profiles), tuple(args.sections))
+
+
 def _calibrate(args) -> int:
     from app.calibrate import calibrate_camera_command, calibrate_tendons_command
 
@@ -210,6 +227,18 @@ def build_parser() -> argparse.ArgumentParser:
                      help="tendons: the length every tendon has now, the robot straight "
                           "(default: robot.length_min_m)")
     cal.set_defaults(func=_calibrate)
+    cmp = sub.add_parser("compare", help="every servo law on the same references, on the "
+                                         "ideal and the realistic plant, side by side")
+    cmp.add_argument("--out", required=True, help="output folder")
+    cmp.add_argument("--references", type=int, default=20, help="per robot (default 20)")
+    cmp.add_argument("--duration-s", type=float, default=20.0, help="per run (default 20)")
+    cmp.add_argument("--jobs", type=int, default=None, help="processes (default 2)")
+    cmp.add_argument("--laws", nargs="+", default=["paper", "end_effector", "broyden",
+                                                   "integral"], help="which laws")
+    cmp.add_argument("--profiles", nargs="+", default=["ideal", "realistic"],
+                     help="which plants: ideal (PCC), realistic (Cosserat)")
+    cmp.add_argument("--sections", nargs="+", type=int, default=[2, 3], choices=[2, 3])
+    cmp.set_defaults(func=_compare)
     paper = sub.add_parser("paper",
                            help="run the paper's protocol and print its tables beside ours")
     paper.add_argument("--out", default="runs/paper", help="output folder")

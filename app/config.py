@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from core.amorph import BALANCE_MODES
+from core.servo_laws import LAWS
 from drivers.cosserat_params import CosseratParams
 
 
@@ -41,6 +42,8 @@ class RobotConfig:
     # `python -m app calibrate reach` identifies both from the plant. None: no coupling.
     reach_rest_length_m: float | None = None
     reach_bend_coupling: float | None = None
+    reach_gravity_coupling_m_per_nm: float = 0.0   # d L0 / EI: what the weight carried costs
+    section_mass_kg: float = 0.0         # one section, weighed (for gravity's part of the reach)
 
 
 @dataclass
@@ -100,6 +103,10 @@ class SimConfig:
 
 @dataclass
 class ControllerConfig:
+    # The servo law (core.servo_laws): "paper" (the whole shape), "end_effector" (the tip
+    # only), "broyden" (model-free, the Jacobian learnt online), "integral" (the paper's law
+    # with integral action against friction, backlash and gravity).
+    law: str = "paper"
     gain: float = 0.5
     rate_hz: float = 10.0
     max_tendon_speed_mps: float = 0.02
@@ -353,6 +360,9 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
         _require(r.length_min_m < r.reach_rest_length_m <= 2 * r.length_max_m,
                  "robot.reach_rest_length_m", "must be above robot.length_min_m and at most "
                  "twice robot.length_max_m")
+    _require(0 <= r.reach_gravity_coupling_m_per_nm <= 100,
+             "robot.reach_gravity_coupling_m_per_nm", "must be in [0, 100] m/(N m)")
+    _require(0 <= r.section_mass_kg <= 10, "robot.section_mass_kg", "must be in [0, 10] kg")
     _require(c.width > 0 and c.height > 0, "camera.width", "image size must be positive")
     _require(c.fx > 0, "camera.fx", "must be > 0")
     _require(c.tracking in TRACKING_MODES, "camera.tracking",
@@ -395,6 +405,7 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
              "controller.max_tendon_speed_mps", f"must be in (0, {MAX_TENDON_SPEED_MPS}] m/s")
     _require(0 < k.settle_threshold_px <= 100, "controller.settle_threshold_px",
              "must be in (0, 100] px")
+    _require(k.law in LAWS, "controller.law", f"must be one of {', '.join(LAWS)}")
     _require(0.5 <= k.stall_timeout_s <= 600, "controller.stall_timeout_s",
              "must be in [0.5, 600] s")
     _require(0 < k.settle_threshold_mm <= 100, "controller.settle_threshold_mm",

@@ -32,7 +32,7 @@ from core.camera_model import points_from_features
 from core.marker_tracker import MarkerTracker, TrackerSettings
 from core.observation_gates import REASONS as GATE_REASONS
 from core.observation_gates import gate_observation, max_marker_speed_mps, speed_bound_mps
-from core.servo_law import servo_step
+from core.servo_laws import LawContext, make_law
 from core.stall_watch import StallSettings, StallWatch, stall_cause, stuck_section
 from core.state_estimation import estimate_shape
 from core.tendons import bend_from_lengths, lengths_from_bend
@@ -63,6 +63,7 @@ class LoopSettings:
     full_frame_every: int = 150            # ... and in the whole frame this often
     missed_frames_limit: int = 3           # reads in a row with no frame before a fault
     stall_timeout_s: float = 4.0           # the error has not fallen this long: out of reach
+    law: str = "paper"                     # core.servo_laws.LAWS
     settle_px: float = 3.0                 # ... unless every section is settled (below both)
     settle_mm: float = 3.0
 
@@ -81,7 +82,7 @@ class LoopSettings:
                    track_in_windows=cfg.camera.tracking == "windows",
                    full_frame_every=cfg.camera.full_frame_every,
                    missed_frames_limit=cam.missed_frames_limit,
-                   stall_timeout_s=cfg.controller.stall_timeout_s,
+                   stall_timeout_s=cfg.controller.stall_timeout_s, law=cfg.controller.law,
                    settle_px=cfg.controller.settle_threshold_px,
                    settle_mm=cfg.controller.settle_threshold_mm)
 
@@ -145,6 +146,10 @@ class ControlLoop:
         self._measured: np.ndarray | None = None
         self._frame_age_s: float | None = None
         self._missed_frames = 0
+        self._law = make_law(settings.law)
+        self._law_context = LawContext(
+            model.intrinsics, model.cam_R_base, model.tendon_radius_m, model.marker_offset_m,
+            settings.gain, model.limits)
         self._stall = StallWatch(StallSettings(settings.stall_timeout_s,
                                                settle_px=settings.settle_px,
                                                settle_mm=settings.settle_mm))
@@ -188,6 +193,7 @@ class ControlLoop:
                     self.mode, self.message = Mode.RUNNING, None
                     self._last_command_s = None
                     self._stall.reset()
+                    self._law.reset()
         if stop:
             self.stops += 1
         if fault is not None:
@@ -211,6 +217,7 @@ class ControlLoop:
             return
         self.reference = ref
         self._stall.reset()
+        self._law.reset()
 
     def _hold(self, mode: Mode, message: str) -> None:
         self.mode, self.message = mode, message
@@ -319,9 +326,10 @@ class ControlLoop:
                     for i in np.flatnonzero(lost)) + " not seen: holding this cycle"
             else:
                 commanded = self._servo(obs, est)
-                if commanded and self._stall.update(frame.timestamp_s, obs.features,
-                                                    self.reference):
-                    self._out_of_reach(obs, est)
+                watched = self._law.watched(n)
+                if commanded and self._stall.update(frame.timestamp_s, obs.features[watched],
+                                                    self.reference[watched]):
+                    self._out_of_reach(obs, est, watched)
         else:
             self._poll()
         timings["control"] = (time.perf_counter() - t2) * 1e3
@@ -366,12 +374,8 @@ class ControlLoop:
         if dt <= 0:
             self._poll()
             return False
-        step = servo_step(
-            obs.features, self.reference, est.lengths_m, self.actuator.accepted(),
-            intrinsics=self.model.intrinsics, cam_R_base=self.model.cam_R_base,
-            tendon_radius_m=self.model.tendon_radius_m,
-            marker_offset_m=self.model.marker_offset_m, gain=self.settings.gain,
-            dt_s=dt, limits=self.model.limits)
+        step = self._law.step(self._law_context, obs.features, self.reference, est.lengths_m,
+                              self.actuator.accepted(), dt)
         if np.isfinite(step.sigma_max):   # the next cycle's jump gate needs it at this shape
             self._speed_bound = (est.lengths_m.copy(), speed_bound_mps(
                 step.sigma_max, est.lengths_m.size, self.model.max_tendon_speed_mps))
@@ -392,14 +396,17 @@ class ControlLoop:
         self.message = None
         return True
 
-    def _out_of_reach(self, obs, est) -> None:
+    def _out_of_reach(self, obs, est, watched) -> None:
         """The error has stopped falling short of the reference: hold, saying which section
         and what the motors and the image show there."""
         m = self.model
         accepted = self.actuator.accepted()
         causes = [stall_cause(k, accepted, est.lengths_m, m.length_min_m, m.length_max_m)
                   for k in range(m.sections)]
-        k = stuck_section(self._stall.unsettled(obs.features, self.reference), causes)
+        unsettled = np.zeros(m.sections, bool)
+        unsettled[watched] = self._stall.unsettled(obs.features[watched],
+                                                   self.reference[watched])
+        k = stuck_section(unsettled, causes)
         why = "" if causes[k] is None else f"{causes[k]}, and "
         self._hold(Mode.FAULT, f"section {k + 1} cannot reach its reference: {why}the error "
                                f"has not fallen for {self.settings.stall_timeout_s:g} s")

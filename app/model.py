@@ -23,4 +23,5 @@ def model_from_config(cfg: Config) -> RobotModel:
         body_radius_m=r.body_radius_m,
         max_tendon_speed_mps=cfg.controller.max_tendon_speed_mps,
         reach=(None if r.reach_bend_coupling is None
-               else Reach(r.reach_rest_length_m, r.reach_bend_coupling)))
+               else Reach(r.reach_rest_length_m, r.reach_bend_coupling,
+                          r.reach_gravity_coupling_m_per_nm, r.section_mass_kg)))

@@ -407,14 +407,34 @@ class _Problem:
         q = self.q(x)
         bend = self.opts.max_bend_rad**2 - np.sum(q[:, 1:] ** 2, axis=1)
         return np.concatenate([l - (r.length_min_m + m), (r.length_max_m - m) - l, bend,
-                               self._reach_rows @ x + self._reach_offset])
+                               self._reach_rows @ x + self._reach_offset + self._gravity(x)])
 
     def limits_jac(self, x):
         q = self.q(x)
         bend_q = np.zeros((self.n, 3 * self.n))
         for k in range(self.n):
             bend_q[k, 3 * k + 1:3 * k + 3] = -2 * q[k, 1:]
-        return np.vstack([self.L, -self.L, bend_q @ self.P, self._reach_rows])
+        return np.vstack([self.L, -self.L, bend_q @ self.P,
+                          self._reach_rows + self._gravity_jac(x)])
+
+    def _gravity(self, x) -> np.ndarray:
+        """What the weight takes from the reach margins (core.reach), (3N,) or (0,)."""
+        reach = self.robot.reach
+        if reach is None or not (reach.gravity_coupling_m_per_nm and reach.section_mass_kg):
+            return np.zeros(len(self._reach_offset))
+        return reach.gravity_terms_m((self.L @ x).reshape(self.n, 3),
+                                     self.robot.tendon_radius_m).ravel()
+
+    def _gravity_jac(self, x) -> np.ndarray:
+        """Its Jacobian by central differences: a smooth term of a few forward kinematics, which
+        SLSQP needs only to first order (the linear part of the margins is exact)."""
+        base = self._gravity(x)
+        if not base.size or not np.any(base):
+            return np.zeros((len(base), len(x)))
+        h = 1e-6
+        cols = [(self._gravity(x + h * e) - self._gravity(x - h * e)) / (2 * h)
+                for e in np.eye(len(x))]
+        return np.stack(cols, axis=1)
 
     def obstacle_margin(self, x):
         return self._obstacles(x)[0]

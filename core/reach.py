@@ -12,9 +12,18 @@ linearly in the tendon lengths l_j (mean s):
 that is, no tendon may be longer than the centreline by more than k times the section's
 shortening: the longest tendon is the one that goes slack. At L0 the section can only be
 straight; far from it, the length stops bind first. (In bend coordinates it reads
-w . nu_j <= (k / d)(L0 - s) with nu_j pointing away from tendon j.) k and L0 are identified
-from the plant (app.reach_identification) and stored in the robot file; without them the
-model has no coupling (the PCC box of tendon lengths).
+w . nu_j <= (k / d)(L0 - s) with nu_j pointing away from tendon j.)
+
+Gravity: the robot hangs along its base's +z. The weight of a section and of everything beyond
+it is a torque tau about the section's base that its tendons must also hold, and a pull W along
+its axis that they must also take up (which enlarges what they can do). With c_g = d L0 / EI:
+
+    l_j - s <= k (L0 - s) + c_g (B(tau) . nu_j + (d / 2) W),   B(tau) = (tau_y, -tau_x),
+
+B(tau) being the bend the torque would cause, in the section's base frame. Each section's mass
+is taken at its arc's midpoint. k, L0 and c_g are identified from the plant
+(app.reach_identification) and stored in the robot file; without them the model has no
+coupling (the PCC box of tendon lengths).
 """
 
 from __future__ import annotations
@@ -23,13 +32,46 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.tendons import TENDON_ANGLES_RAD
+from core.pcc import chain_transforms, section_tip_position
+from core.tendons import TENDON_ANGLES_RAD, bend_from_lengths
+
+GRAVITY_MPS2 = 9.81
+_NU = -np.stack([np.cos(TENDON_ANGLES_RAD), np.sin(TENDON_ANGLES_RAD)], axis=1)  # (3, 2)
 
 
 @dataclass(frozen=True)
 class Reach:
     rest_length_m: float      # L0: a section's length with every tendon slack
     bend_coupling: float      # k: how far past the centreline a tendon may be, per m shortened
+    gravity_coupling_m_per_nm: float = 0.0   # c_g = d L0 / EI
+    section_mass_kg: float = 0.0
+
+    def gravity_terms_m(self, lengths_m, tendon_radius_m: float) -> np.ndarray:
+        """(N, 3): what gravity adds to each tendon's margin (negative: it takes away)."""
+        l = np.atleast_2d(np.asarray(lengths_m, float))
+        n = len(l)
+        if not (self.gravity_coupling_m_per_nm and self.section_mass_kg):
+            return np.zeros((n, 3))
+        q = bend_from_lengths(l, tendon_radius_m)
+        tips = chain_transforms(q)
+        bases = np.concatenate([np.eye(4)[None], tips[:-1]])
+        # Each section's mass at its arc's midpoint, in the base frame.
+        mids = np.array([bases[k, :3, :3] @ section_tip_position(q[k] / 2) + bases[k, :3, 3]
+                         for k in range(n)])
+        weight = np.array([0.0, 0.0, self.section_mass_kg * GRAVITY_MPS2])
+        out = np.empty((n, 3))
+        for k in range(n):
+            r = mids[k:] - bases[k, :3, 3]
+            tau = bases[k, :3, :3].T @ np.cross(r, weight).sum(axis=0)
+            pull = bases[k, :3, :3].T @ (weight * (n - k))
+            bend = np.array([tau[1], -tau[0]])
+            out[k] = self.gravity_coupling_m_per_nm * (_NU @ bend
+                                                       + 0.5 * tendon_radius_m * pull[2])
+        return out
+
+    def holding_margins_m(self, lengths_m, tendon_radius_m: float) -> np.ndarray:
+        """(N, 3): margins_m with gravity's part: negative where a tendon would go slack."""
+        return self.margins_m(lengths_m) + self.gravity_terms_m(lengths_m, tendon_radius_m)
 
     def margins_m(self, lengths_m) -> np.ndarray:
         """(N, 3): how much each tendon could still lengthen before it goes slack; negative
@@ -59,16 +101,22 @@ class Reach:
 
         l = np.atleast_2d(np.asarray(lengths_m, float))
         out = []
-        for k, margins in enumerate(self.margins_m(l)):
+        gravity = self.gravity_terms_m(l, tendon_radius_m)
+        for k, margins in enumerate(self.margins_m(l) + gravity):
             if np.min(margins) >= margin_m:
                 continue
             s, kappa, phi = (float(v) for v in arc_from_lengths(l[k], tendon_radius_m))
+            j = int(np.argmin(margins))
+            if gravity[k, j] < 0 and margins[j] - gravity[k, j] >= margin_m:
+                out.append(f"section {k + 1} cannot hold its shape against the weight it "
+                           f"carries: tendon {j + 1} would go slack")
+                continue
             most = self.max_bend_rad(s, phi, tendon_radius_m)
             out.append(
                 f"section {k + 1} cannot hold its shape: at {s * 1e3:.0f} mm long it bends at "
                 f"most {np.rad2deg(most):.0f} deg towards {np.rad2deg(phi) % 360:.0f} deg, not "
                 f"{np.rad2deg(kappa * s):.0f} (the tension that bends it also shortens it; "
-                f"tendon {int(np.argmin(margins)) + 1} would go slack)")
+                f"tendon {j + 1} would go slack)")
         return out
 
 

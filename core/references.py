@@ -1,7 +1,7 @@
 """Random reachable reference shapes, for the paper's protocol and the convergence sweeps.
 
 A reference is accepted when every tendon length is inside the limits (with a margin), the
-tendons can hold it (the robot's core.reach model, if it has one, with the same margin), every
+tendons can hold it (the robot's core.reach model, if it has one, with reach_margin_m), every
 section's bending angle is at most max_bend_rad, every marker lands inside the image (with a
 margin) facing the camera within max_marker_tilt_rad, and the backbone stays below the base.
 """
@@ -26,6 +26,10 @@ class ReferenceSpace:
     max_marker_tilt_rad: float = np.deg2rad(50.0)
     image_margin_px: float = 40.0
     length_margin_m: float = 0.002
+    # Inside the robot's reach model (core.reach) by this much: on the Cosserat plant under
+    # gravity, references 2-6 mm inside the modelled edge still left a tendon slack (measured
+    # by `python -m app compare`), 15-35 mm inside never did.
+    reach_margin_m: float = 0.008
 
 
 def marker_view(bends, space: ReferenceSpace):
@@ -41,8 +45,8 @@ def is_acceptable(lengths_m, bends, space: ReferenceSpace) -> bool:
     hi = robot.length_max_m - space.length_margin_m
     if np.any(lengths_m < lo) or np.any(lengths_m > hi):
         return False
-    if robot.reach is not None and np.any(robot.reach.margins_m(lengths_m)
-                                          < space.length_margin_m):
+    if robot.reach is not None and np.any(robot.reach.holding_margins_m(
+            lengths_m, robot.tendon_radius_m) < space.reach_margin_m):
         return False    # the tendons could not hold it
     if np.any(np.hypot(bends[:, 1], bends[:, 2]) > space.max_bend_rad):
         return False

@@ -62,7 +62,7 @@ def dls_pinv(matrix: np.ndarray, damping: Damping) -> tuple[np.ndarray, float]:
 
 
 def _dls_pinv_and_singular_values(matrix: np.ndarray, damping: Damping):
-    u, s, vt = np.linalg.svd(matrix)
+    u, s, vt = np.linalg.svd(matrix, full_matrices=False)   # wide: the end-effector law
     s_min = float(s[-1])
     lam2 = 0.0
     if s_min < damping.threshold:
@@ -96,12 +96,7 @@ def servo_step(
     usable = (np.all(np.isfinite(f)) and np.all(np.isfinite(f_ref)) and np.all(np.isfinite(lengths))
               and np.all(np.isfinite(prev)) and np.isfinite(gain) and dt_s > 0)
     if not usable:
-        # NaN in the previous setpoint has no safe meaning; the retracted stop is the one length
-        # every tendon can take.
-        hold = np.clip(np.nan_to_num(prev, nan=limits.length_min_m), limits.length_min_m,
-                       limits.length_max_m)
-        zeros = np.zeros_like(hold)
-        return ServoStep(hold, zeros, zeros, 0.0, False, float("nan"), True)
+        return held_step(prev, limits)
 
     error = f - f_ref
     blocks = image_jacobian_blocks(f, intrinsics, cam_R_base)
@@ -109,11 +104,33 @@ def servo_step(
     j_shape = shape_jacobian(lengths, tendon_radius_m, marker_offset_m)
     j_pinv, singular = _dls_pinv_and_singular_values(j_shape, damping)
     raw = (-gain * (j_pinv @ point_velocity)).reshape(prev.shape)
-    setpoint, scale, clipped = limit_setpoint(prev, raw, dt_s, limits)
+    return finish_step(raw, prev, dt_s, limits, blocks, j_shape, singular)
+
+
+def held_step(previous_setpoint_m, limits: TendonLimits) -> ServoStep:
+    """Hold: the previous setpoint, clipped into the limits (NaN: the retracted stop, the one
+    length every tendon can take)."""
+    prev = np.asarray(previous_setpoint_m, float)
+    hold = np.clip(np.nan_to_num(prev, nan=limits.length_min_m), limits.length_min_m,
+                   limits.length_max_m)
+    zeros = np.zeros_like(hold)
+    return ServoStep(hold, zeros, zeros, 0.0, False, float("nan"), True)
+
+
+def finish_step(raw_mps, previous_m, dt_s: float, limits: TendonLimits, blocks, predict,
+                singular) -> ServoStep:
+    """A law's raw tendon velocity (N, 3) through the speed and length limits, with what the
+    law predicts the features will do: predict (3N, 3N) maps tendon velocities to base-frame
+    point velocities (J_shape, or a law's own estimate), blocks are J_img'. singular: J_shape's
+    singular values (the loop's jump gate bounds marker speed by the largest)."""
+    prev = np.asarray(previous_m, float)
+    if not np.all(np.isfinite(raw_mps)):
+        return held_step(prev, limits)
+    setpoint, scale, clipped = limit_setpoint(prev, raw_mps, dt_s, limits)
     start = np.clip(prev, limits.length_min_m, limits.length_max_m)
     velocity = (setpoint - start) / dt_s
-    # What the model expects the features to do under this command: J_img' J_shape v.
+    # What the law expects the features to do under this command: J_img' J v.
     feature_velocity = np.einsum("nij,nj->ni", blocks,
-                                 (j_shape @ velocity.ravel()).reshape(-1, 3))
-    return ServoStep(setpoint, velocity, raw, scale, clipped, float(singular[-1]), False,
-                     float(singular[0]), feature_velocity)
+                                 (predict @ velocity.ravel()).reshape(-1, 3))
+    return ServoStep(setpoint, velocity, np.asarray(raw_mps, float), scale, clipped,
+                     float(singular[-1]), False, float(singular[0]), feature_velocity)

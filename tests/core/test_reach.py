@@ -89,7 +89,7 @@ def test_the_sampler_proposes_only_shapes_the_tendons_hold():
     space = ReferenceSpace(ROBOT)
     for _ in range(30):
         lengths, _ = sample_reference(rng, space)
-        assert np.all(REACH.margins_m(lengths) >= space.length_margin_m - 1e-12)
+        assert np.all(REACH.margins_m(lengths) >= space.reach_margin_m - 1e-12)
         assert all(tensions_exist(section) for section in lengths)
 
 
