@@ -52,6 +52,7 @@ bench-faults: $(STAMP)
 
 bench-paper: $(STAMP)
 	$(PY) -m app paper --out runs/paper
+	$(PY) -m app paper --profile realistic --out runs/paper_realistic
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache

@@ -112,7 +112,7 @@ def _devices(args) -> int:
 def _paper(args) -> int:
     from app.paper_protocol import main as paper_main
 
-    return paper_main(out_dir=Path(args.out), trials=args.trials)
+    return paper_main(out_dir=Path(args.out), trials=args.trials, profile=args.profile)
 
 
 def _serve(args) -> int:
@@ -243,6 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
                            help="run the paper's protocol and print its tables beside ours")
     paper.add_argument("--out", default="runs/paper", help="output folder")
     paper.add_argument("--trials", type=int, default=6, help="references per section count")
+    paper.add_argument("--profile", choices=["ideal", "realistic"], default="ideal",
+                       help="ideal: the PCC plant; realistic: the Cosserat plant and what a "
+                            "lab's hardware adds (static/scenarios/realistic_*.toml)")
     paper.set_defaults(func=_paper)
     return parser
 

@@ -23,14 +23,11 @@ import numpy as np
 
 from app.config import ReferenceConfig, load_config, validate
 from app.model import model_from_config
-from app.paper_protocol import PAPER_TABLE1, PAPER_TABLE2, SCENARIOS
+from app.paper_protocol import PAPER_TABLE1, PAPER_TABLE2, PROFILES, SCENARIOS
 from core.references import ReferenceSpace, sample_reference
 from core.servo_laws import LAWS
 
-PROFILES = {
-    "ideal": {2: "two_sections.toml", 3: "three_sections.toml"},
-    "realistic": {2: "realistic_two_sections.toml", 3: "realistic_three_sections.toml"},
-}
+__all__ = ["LAWS", "PROFILES", "main"]
 FIGURES = ("task_px", "task_mm", "config_px", "config_mm")
 
 

@@ -2,8 +2,8 @@
 each starting fully retracted, with the default mismatch and noise; prints the paper's Table 1
 (steady-state errors) and Table 2 (transient response) beside ours.
 
-`python -m app paper --out DIR` (what `make bench-paper` runs). Writes DIR/summary.json and one
-experiment folder per run.
+`python -m app paper --out DIR [--profile ideal|realistic]` (`make bench-paper` runs both).
+Writes DIR/summary.json and one experiment folder per run.
 """
 
 from __future__ import annotations
@@ -21,6 +21,12 @@ from app.run_results import write_outputs
 from core.references import ReferenceSpace, sample_reference
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "static" / "scenarios"
+# The shipped robots and cameras: "ideal" on the PCC plant, "realistic" on the Cosserat plant
+# with what a lab's hardware adds (static/scenarios/realistic_*.toml).
+PROFILES = {
+    "ideal": {2: "two_sections.toml", 3: "three_sections.toml"},
+    "realistic": {2: "realistic_two_sections.toml", 3: "realistic_three_sections.toml"},
+}
 
 # The paper's hardware figures (mean, std): Table 1 (px / mm) and Table 2 (s).
 PAPER_TABLE1 = {
@@ -40,10 +46,9 @@ def reference_space(cfg) -> ReferenceSpace:
     return ReferenceSpace(model_from_config(cfg))
 
 
-def protocol_configs(sections: int, trials: int, seed0: int = 0):
+def protocol_configs(sections: int, trials: int, seed0: int = 0, profile: str = "ideal"):
     """The scenario for each trial: the shipped robot/camera of that size, a random reference."""
-    base = load_config(SCENARIOS / ("two_sections.toml" if sections == 2
-                                    else "three_sections.toml"))
+    base = load_config(SCENARIOS / PROFILES[profile][sections])
     space = reference_space(base)
     rng = np.random.default_rng(1000 * sections + seed0)
     out = []
@@ -65,11 +70,12 @@ def _fmt(ms) -> str:
     return f"{ms[0]:5.2f} +- {ms[1]:4.2f}"
 
 
-def main(out_dir: Path, trials: int = 6) -> int:
+def main(out_dir: Path, trials: int = 6, profile: str = "ideal") -> int:
     runs = {}
+    print(f"profile: {profile} ({', '.join(PROFILES[profile].values())})")
     for sections in (2, 3):
         metrics = []
-        for i, cfg in enumerate(protocol_configs(sections, trials)):
+        for i, cfg in enumerate(protocol_configs(sections, trials, profile=profile)):
             result = run_experiment(cfg)
             write_outputs(cfg, result, out_dir / f"{sections}_sections_{i}",
                           f"{sections} sections, reference {i}")

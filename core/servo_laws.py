@@ -13,11 +13,14 @@ input holds.
   each command, v = -gain J_est^+ (p - p*), p the markers' 3-D points from the features. Only
   its first estimate comes from the model (at the start); the camera's calibration turns
   features into points.
-- "integral": ours. The paper's law with integral action on the point error (what friction,
-  backlash, gravity and a wrong tendon radius leave as steady-state error), with anti-windup:
-  the integral grows only near the reference (every point within integrate_within_m) while the
-  command is at neither the speed limit nor a length stop, and it is bounded. Far from the
-  reference it is the paper's law, so the transient is the paper's.
+- "integral": ours. The paper's law with integral action on the point error. The paper's law
+  integrates its velocity into the setpoint, so a constant offset (friction, backlash, a wrong
+  tendon radius) already leaves no steady-state error; a constant drift (a tendon creeping or
+  slipping on its spool, a slowly moving target) leaves drift / gain, which the integral
+  removes. Anti-windup: the integral grows only near the reference (every point within
+  integrate_within_m) while the command is at neither the speed limit nor a length stop, and
+  it is bounded. Far from the reference it is the paper's law, so the transient is the
+  paper's.
 
 Every law is an object with state (reset at every start and reference) and no I/O.
 """

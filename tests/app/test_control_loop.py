@@ -163,3 +163,19 @@ def test_a_frozen_camera_faults_at_once():
     run(loop, clock, 1, start=3)
     rec = run(loop, clock, 1, start=4)[0]
     assert rec.mode is Mode.FAULT and "gave before" in rec.message
+
+
+def test_the_configured_law_runs_in_the_loop():
+    from app.config import loads_config
+
+    cfg = loads_config("[controller]\nlaw = 'broyden'\n[reference]\n"
+                       "tendon_lengths_m = [[0.12, 0.16, 0.15], [0.16, 0.12, 0.14]]\n")
+    assert LoopSettings.from_config(cfg).law == "broyden"
+    loop, clock, dev, ref = make_loop(law="end_effector")
+    assert loop._law.name == "end_effector"
+    loop.submit("set_reference", ref)
+    loop.submit("start")
+    # 3 s: later the first section, which this law does not servo, may turn its marker away.
+    recs = run(loop, clock, 30)
+    tip = [np.linalg.norm(r.features[-1, :2] - ref[-1, :2]) for r in (recs[1], recs[-1])]
+    assert all(r.mode is Mode.RUNNING for r in recs) and tip[1] < 0.5 * tip[0]
