@@ -27,6 +27,18 @@ class ConfigError(ValueError):
 
 
 @dataclass
+class ExtraMarker:
+    """One more marker on a section's tip, for when its own turns away from the camera. The
+    extra markers carry the ids after the sections' own, in the order listed: with 2 sections,
+    the first extra marker is id 2, the next id 3."""
+
+    section: int                       # 1-based: the tip it sits on
+    offset_m: list[float]              # its centre in the tip frame
+    # The way it faces, in the tip frame; None: along offset_m (a marker on the tip ring).
+    normal: list[float] | None = None
+
+
+@dataclass
 class RobotConfig:
     sections: int = 2
     tendon_radius_m: float = 0.02
@@ -37,6 +49,7 @@ class RobotConfig:
     # Marker centre in each section's tip frame: on a 10 mm stand-off from the body surface (so
     # that the next section cannot hide it), facing the camera at rest.
     marker_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.035, 0.0])
+    extra_markers: list[ExtraMarker] = field(default_factory=list)
     # What the tendons can hold (core.reach): a section's length with every tendon slack, and
     # how far a tendon may be longer than the centreline per m the section is shortened.
     # `python -m app calibrate reach` identifies both from the plant. None: no coupling.
@@ -352,6 +365,20 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     _require(r.body_radius_m > 0, "robot.body_radius_m", "must be > 0")
     _require(r.marker_size_m > 0, "robot.marker_size_m", "must be > 0")
     _require(len(r.marker_offset_m) == 3, "robot.marker_offset_m", "must have 3 numbers")
+    # The detector reads DICT_4X4_50: ids 0..49.
+    _require(r.sections + len(r.extra_markers) <= 50, "robot.extra_markers",
+             "at most 50 markers in all (the marker dictionary's size)")
+    for i, em in enumerate(r.extra_markers):
+        key = f"robot.extra_markers[{i}]"
+        _require(1 <= em.section <= r.sections, key + ".section",
+                 f"must be between 1 and {r.sections}")
+        _require(len(em.offset_m) == 3 and all(math.isfinite(v) for v in em.offset_m)
+                 and 0 < np.linalg.norm(em.offset_m) <= 0.2, key + ".offset_m",
+                 "must be 3 finite numbers, at most 0.2 m from the tip (and not at it)")
+        if em.normal is not None:
+            _require(len(em.normal) == 3 and all(math.isfinite(v) for v in em.normal)
+                     and np.linalg.norm(em.normal) > 1e-6, key + ".normal",
+                     "must be a non-zero direction of 3 finite numbers")
     _require((r.reach_rest_length_m is None) == (r.reach_bend_coupling is None),
              "robot.reach_bend_coupling", "give both reach_rest_length_m and reach_bend_coupling, "
              "or neither")

@@ -19,6 +19,7 @@ watchdog stays fed). A Stop raises a flag that the cycle in flight checks before
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import queue
 import threading
@@ -28,10 +29,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.model import RobotModel
-from core.camera_model import points_from_features
+from core.camera_model import features_from_points, points_from_features, transform_points
 from core.marker_tracker import MarkerTracker, TrackerSettings
 from core.observation_gates import REASONS as GATE_REASONS
 from core.observation_gates import gate_observation, max_marker_speed_mps, speed_bound_mps
+from core.pcc import feature_points
 from core.servo_laws import LawContext, make_law
 from core.stall_watch import StallSettings, StallWatch, stall_cause, stuck_section
 from core.state_estimation import estimate_shape
@@ -128,7 +130,13 @@ class ControlLoop:
         self.reference: np.ndarray | None = None
         self._commands: queue.SimpleQueue = queue.SimpleQueue()
         n = model.sections
-        self._tracker = MarkerTracker(n, TrackerSettings(
+        self._layout = model.markers               # every marker: the sections' own, extras
+        m_count = self._layout.count
+        self._choice: np.ndarray | None = None     # (N,) marker each section was read from
+        # The jump gate's marker speed bound, for the marker furthest from its tip.
+        self._gate_offset = self._layout.offsets[np.argmax(
+            np.linalg.norm(self._layout.offsets, axis=1))]
+        self._tracker = MarkerTracker(m_count, TrackerSettings(
             full_frame_every=settings.full_frame_every if settings.track_in_windows else 1))
         self._pixel_shift: np.ndarray | None = None   # (N, 2) predicted by the last command
         self._full_frame_search: bool | None = None
@@ -139,9 +147,9 @@ class ControlLoop:
         self._stop_flag = threading.Event()
         self.stops = 0                       # operator Stops applied so far
         self.rejections = dict.fromkeys(GATE_REASONS, 0)
-        self._rejected: tuple = (None,) * n
-        self._accepted_points = np.full((n, 3), np.nan)   # last accepted marker points (camera)
-        self._accepted_time = np.full(n, -np.inf)
+        self._rejected: tuple = (None,) * m_count
+        self._accepted_points = np.full((m_count, 3), np.nan)   # last accepted points (camera)
+        self._accepted_time = np.full(m_count, -np.inf)
         self._last_frame_s: float | None = None     # capture time of the last frame used
         self._measured: np.ndarray | None = None
         self._frame_age_s: float | None = None
@@ -299,13 +307,13 @@ class ControlLoop:
                                               self._pixel_shift)
         self._pixel_shift = None
         self._full_frame_search = report.full_frame
-        obs = self._gate(found, frame.timestamp_s)
+        obs, offsets = self._per_section(self._gate(found, frame.timestamp_s))
         t1 = time.perf_counter()
         est = estimate_shape(obs.features, obs.visible, self.bend,
                              intrinsics=self.model.intrinsics, base_T_cam=self.model.base_T_cam,
-                             tendon_radius_m=self.model.tendon_radius_m,
-                             marker_offset_m=self.model.marker_offset_m)
+                             tendon_radius_m=self.model.tendon_radius_m, marker_offset_m=offsets)
         self.bend = est.bend
+        obs = self._as_own_markers(obs, est)
         t2 = time.perf_counter()
         timings["detect"] = (t1 - t0) * 1e3
         timings["estimate"] = (t2 - t1) * 1e3
@@ -336,6 +344,39 @@ class ControlLoop:
         return self._record(now, frame, obs.visible, commanded, timings, obs.features,
                             est.lengths_m, obs.corners)
 
+    def _per_section(self, obs):
+        """The markers' observation (M) as one per section (N): each section read from its own
+        marker if seen, else from an extra one on its tip (MarkerLayout.choose); and the offset
+        (N, 3) of the marker each was read from."""
+        layout, n = self._layout, self.model.sections
+        if layout.count == n:
+            return obs, self.model.marker_offset_m
+        choice = layout.choose(obs.visible, n, self._choice)
+        self._choice = choice
+        seen = choice >= 0
+        pick = np.where(seen, choice, np.arange(n))
+        features = np.where(seen[:, None], obs.features[pick], np.nan)
+        offsets = layout.offsets[pick]
+        duplicated = None if obs.duplicated is None else obs.duplicated[:n]
+        return dataclasses.replace(obs, features=features, visible=seen,
+                                   corners=obs.corners[:n], depth_missing=obs.depth_missing[:n],
+                                   duplicated=duplicated), offsets
+
+    def _as_own_markers(self, obs, est):
+        """Sections read from an extra marker get the features their own marker has at the
+        estimated shape: the reference and the servo law are in the sections' own markers, and
+        the estimate (an exact fit of the marker that was seen) carries the change."""
+        if self._choice is None:
+            return obs
+        n = self.model.sections
+        other = (self._choice >= 0) & (self._choice != np.arange(n))
+        if not np.any(other):
+            return obs
+        own = features_from_points(transform_points(
+            self.model.cam_T_base, feature_points(est.bend, self.model.marker_offset_m)),
+            self.model.intrinsics)
+        return dataclasses.replace(obs, features=np.where(other[:, None], own, obs.features))
+
     def _gate(self, obs, frame_time_s: float):
         """Plausibility gates (core.observation_gates); counts what they reject. The jump gate
         acts only while servoing, so that tracking starts from wherever the robot is."""
@@ -346,7 +387,7 @@ class ControlLoop:
             if self._speed_bound is not None and np.array_equal(self._speed_bound[0], lengths):
                 speed = self._speed_bound[1]      # the servo step of last cycle had it
             else:
-                speed = max_marker_speed_mps(lengths, m.tendon_radius_m, m.marker_offset_m,
+                speed = max_marker_speed_mps(lengths, m.tendon_radius_m, self._gate_offset,
                                              m.max_tendon_speed_mps)
             elapsed = np.clip(frame_time_s - self._accepted_time, 0.0, 10.0)
             previous, step = self._accepted_points, speed * elapsed + s.jump_margin_m
@@ -390,8 +431,9 @@ class ControlLoop:
         if report.rejected:
             self._hold(Mode.FAULT, f"actuator refused the command: {report.reason}")
             return False
-        # Where the markers should be next frame: the model's image of the commanded motion.
-        self._pixel_shift = step.feature_velocity[:, :2] * dt
+        # Where the markers should be next frame: the model's image of the commanded motion
+        # (an extra marker moves about as its section's own).
+        self._pixel_shift = step.feature_velocity[self._layout.sections, :2] * dt
         self._last_command_s = now
         self.message = None
         return True

@@ -18,6 +18,9 @@ def model_from_config(cfg: Config) -> RobotModel:
         sections=r.sections, tendon_radius_m=r.tendon_radius_m,
         length_min_m=r.length_min_m, length_max_m=r.length_max_m,
         marker_offset_m=r.marker_offset_m,
+        extra_markers=tuple((m.section - 1, tuple(m.offset_m),
+                             tuple(m.offset_m if m.normal is None else m.normal))
+                            for m in r.extra_markers),
         intrinsics=Intrinsics(c.width, c.height, c.fx, c.fy, c.cx, c.cy),
         cam_T_base=make_transform(wxyz_to_matrix(wxyz), position),
         body_radius_m=r.body_radius_m,

@@ -53,7 +53,8 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
     renderer = SceneRenderer(model.intrinsics, true_cam_T_base(cfg), r.sections,
                              RenderParams(
         body_radius_m=r.body_radius_m, marker_size_m=r.marker_size_m,
-        marker_offset_m=tuple(r.marker_offset_m), image_noise_std=s.image_noise_std,
+        marker_offset_m=tuple(r.marker_offset_m), extra_markers=model.extra_markers,
+        image_noise_std=s.image_noise_std,
         depth_subpixel_std=s.depth_subpixel_std, depth_dropout=s.depth_dropout, seed=s.seed,
         marker_occlusion_rate=s.marker_occlusion_rate,
         **({} if objects is None else {"table_height_below_base_m": objects.params.table_z_m})))

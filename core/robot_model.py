@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from core.camera_model import Intrinsics, features_from_points, project, transform_points
+from core.markers import MarkerLayout
 from core.pcc import chain_transforms, feature_points, tip_positions
 from core.reach import Reach
 from core.rotations import invert_transform
@@ -32,6 +33,9 @@ class RobotModel:
     body_radius_m: float = 0.025
     max_tendon_speed_mps: float = 0.02
     reach: Reach | None = None       # the length-bending coupling; None: the PCC box only
+    # More markers per tip: (section 0-based, offset (3,), normal (3,)) in the tip frame, ids
+    # sections, sections + 1, ... in this order (core.markers).
+    extra_markers: tuple = ()
     base_T_cam: np.ndarray = field(init=False, repr=False)   # 4x4: camera -> base
 
     def __post_init__(self):
@@ -65,13 +69,21 @@ class RobotModel:
         qs = bend_from_lengths(np.asarray(lengths_m, float), self.tendon_radius_m)
         return transform_points(self.cam_T_base, tip_positions(qs))
 
-    def marker_view(self, bend) -> tuple[np.ndarray, np.ndarray]:
-        """Marker centres (N, 3) in the camera frame at the shape bend (N, 3), and the angle (N,)
-        in rad between each marker's normal and the direction to the camera."""
+    @property
+    def markers(self) -> MarkerLayout:
+        """Every marker: the sections' own (ids 0..N-1), then the extra ones."""
+        return MarkerLayout.of(self.sections, self.marker_offset_m, self.extra_markers)
+
+    def marker_view(self, bend, layout: MarkerLayout | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """Marker centres (M, 3) in the camera frame at the shape bend (N, 3), and the angle
+        (M,) in rad between each marker's normal and the direction to the camera; M markers of
+        the layout (default: each section's own marker only)."""
+        layout = layout or MarkerLayout.of(self.sections, self.marker_offset_m)
         poses = self.cam_T_base @ chain_transforms(np.atleast_2d(np.asarray(bend, float)))
-        m = self.marker_offset_m
-        centres = poses[:, :3, 3] + poses[:, :3, :3] @ m
-        normals = poses[:, :3, :3] @ (m / max(float(np.linalg.norm(m)), 1e-12))
+        rot = poses[layout.sections, :3, :3]
+        centres = poses[layout.sections, :3, 3] + np.einsum("mij,mj->mi", rot, layout.offsets)
+        normals = np.einsum("mij,mj->mi", rot, layout.normals)
         to_cam = -centres / np.linalg.norm(centres, axis=1, keepdims=True)
         return centres, np.arccos(np.clip(np.sum(normals * to_cam, axis=1), -1.0, 1.0))
 
@@ -80,16 +92,28 @@ class RobotModel:
         section whose marker is behind the camera or outside the image, or faces more than
         max_tilt_deg away from it (ArUco stops finding a marker seen that edge-on). Empty when
         every marker is in view."""
-        centres, tilts = self.marker_view(bend)
+        layout = self.markers
+        centres, tilts = self.marker_view(bend, layout)
         out = []
-        for k, (c, tilt) in enumerate(zip(centres, np.degrees(tilts), strict=True)):
-            if c[2] <= 0:
-                out.append(f"the marker of section {k + 1} would be behind the camera")
-            elif not self.intrinsics.contains(project(c, self.intrinsics)):
-                out.append(f"the marker of section {k + 1} would be outside the camera image")
-            elif tilt > max_tilt_deg:
-                out.append(f"the marker of section {k + 1} would face {tilt:.1f} deg away from "
-                           f"the camera (more than {max_tilt_deg:g}: it would not be seen)")
+        for k in range(self.sections):
+            why = []
+            for m in np.flatnonzero(layout.sections == k):
+                c, tilt = centres[m], float(np.degrees(tilts[m]))
+                if c[2] <= 0:
+                    why.append((m, "be behind the camera"))
+                elif not self.intrinsics.contains(project(c, self.intrinsics)):
+                    why.append((m, "be outside the camera image"))
+                elif tilt > max_tilt_deg:
+                    why.append((m, f"face {tilt:.1f} deg away from the camera (more than "
+                                   f"{max_tilt_deg:g}: it would not be seen)"))
+                else:
+                    why = []
+                    break          # one marker of the section in view is enough
+            if len(why) == 1:
+                out.append(f"the marker of section {k + 1} would {why[0][1]}")
+            elif why:
+                out.append(f"no marker of section {k + 1} would be seen: " + "; ".join(
+                    f"marker {m} would {reason}" for m, reason in why))
         return out
 
     def shape_problems(self, lengths_m) -> list[str]:

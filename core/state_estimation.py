@@ -78,18 +78,20 @@ def estimate_shape(features, visible, previous_bend, *, intrinsics, base_T_cam,
 
     features: (N, 3) rows [u, v, log Z] (rows of unseen markers are ignored); visible: (N,) bool;
     previous_bend: (N, 3), kept for sections whose marker is not visible; base_T_cam: 4x4 mapping
-    camera coordinates to base coordinates."""
+    camera coordinates to base coordinates; marker_offset_m: (3,) for every section, or (N, 3)
+    one per section (the marker each was read from)."""
     f = np.asarray(features, float)
     seen = np.asarray(visible, bool) & np.all(np.isfinite(f), axis=1)
     points_base = transform_points(base_T_cam, points_from_features(np.where(seen[:, None], f, 0.0),
                                                                     intrinsics))
     bends = np.array(previous_bend, float, copy=True)
     residual = np.zeros(len(f))
+    offsets = np.broadcast_to(np.asarray(marker_offset_m, float), (len(f), 3))
     acc = np.eye(4)  # base frame of the current section
     for k in range(len(f)):
         if seen[k]:
             local = transform_points(invert_transform(acc), points_base[k])
-            bends[k], residual[k] = bend_from_feature_point(local, marker_offset_m)
+            bends[k], residual[k] = bend_from_feature_point(local, offsets[k])
         acc = acc @ section_transform(bends[k])
     return ShapeEstimate(bends, lengths_from_bend(bends, tendon_radius_m), ~seen, residual)
 

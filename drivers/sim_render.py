@@ -25,6 +25,7 @@ import numpy as np
 
 from core.backbone import Backbone, pcc_backbone
 from core.camera_model import Intrinsics, project, transform_points
+from core.markers import MarkerLayout
 from core.perception import ARUCO_DICTIONARY  # print the markers the detector reads
 
 _MARKER_CELLS = 6          # 4x4 bits + a black border cell each side
@@ -39,6 +40,7 @@ class RenderParams:
     body_radius_m: float = 0.025
     marker_size_m: float = 0.03                      # side of the black square
     marker_offset_m: tuple = (0.0, 0.035, 0.0)       # marker centre in the tip frame
+    extra_markers: tuple = ()          # ((section, offset (3,), normal (3,)), ...): ids N, N+1..
     image_noise_std: float = 2.0                     # colour noise, grey levels
     depth_subpixel_std: float = 0.08                 # disparity noise (px): sigma_Z = Z^2 s/(f b)
     depth_baseline_m: float = 0.05                   # stereo baseline of a D435
@@ -77,7 +79,8 @@ class SceneRenderer:
         self._ray_y = ((np.arange(h) - intrinsics.cy) / intrinsics.fy).astype(np.float32)
         self._sprites: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._scaled_sprites: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
-        self._textures = [self._marker_texture(i) for i in range(sections)]
+        self._layout = MarkerLayout.of(sections, params.marker_offset_m, params.extra_markers)
+        self._textures = [self._marker_texture(i) for i in range(self._layout.count)]
         self._background_color, self._background_depth = self._render_background()
         pad = 64
         self._noise_pad = pad
@@ -245,12 +248,18 @@ class SceneRenderer:
         p, intr = self.params, self.intr
         cam_T_tip = self.cam_T_base @ base_T_tip
         rot = cam_T_tip[:3, :3]
-        offset = np.asarray(p.marker_offset_m, float)
+        offset = self._layout.offsets[marker_id]
+        local_normal = self._layout.normals[marker_id]
         centre = transform_points(cam_T_tip, offset)
-        normal = rot @ (offset / np.linalg.norm(offset))
+        normal = rot @ local_normal
         if normal @ (-centre) <= 0.1 * np.linalg.norm(centre):
             return  # faces away from the camera (or nearly edge-on): not visible
-        right, down = rot[:, 0], rot[:, 2]
+        # The printed square's axes: the tip's x made square to the normal (its y if the
+        # normal is near x), and down = right x normal (a tip-ring marker: x and z).
+        hint = np.array([1.0, 0.0, 0.0]) if abs(local_normal[0]) < 0.9 else np.array([0, 1.0, 0])
+        right_local = hint - local_normal * (hint @ local_normal)
+        right_local /= np.linalg.norm(right_local)
+        right, down = rot @ right_local, rot @ np.cross(right_local, local_normal)
         half = 0.5 * p.marker_size_m * (_MARKER_CELLS + 2 * _QUIET_CELLS) / _MARKER_CELLS
         corners = np.array([centre + half * (-right - down), centre + half * (right - down),
                             centre + half * (right + down), centre + half * (-right + down)])
@@ -404,8 +413,8 @@ class SceneRenderer:
         boxes.append(self._draw_spheres(color, depth, centres, p.body_radius_m,
                                         np.array([205, 222, 232], np.float32), rings))
         markers = []
-        for k, pose in enumerate(backbone.tip_poses):
-            box = self._draw_marker(color, depth, pose, k)
+        for m, k in enumerate(self._layout.sections):
+            box = self._draw_marker(color, depth, backbone.tip_poses[k], m)
             if box is not None:
                 markers.append((box, self._black_corners))
         if markers and p.marker_occlusion_rate and self._rng.random() < p.marker_occlusion_rate:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.config import ConfigError, loads_config
+from app.config import ConfigError, load_config, loads_config
 from app.model import model_from_config
 from app.reference import reference_lengths
 from core.camera_model import project
@@ -63,3 +63,25 @@ def test_the_tilt_agrees_with_a_second_kinematic_model():
         turned = [k for k in range(2) if any(f"section {k + 1} would face" in p
                                              for p in problems)]
         assert turned == [k for k in inside if expected[k] > 40.0]
+
+
+def test_with_a_second_marker_on_the_tip_a_reference_bent_80_deg_to_the_camera_converges():
+    """Refused with the tip's own marker only; with the wedge marker of the scenario the loop
+    reads the end effector from it (its own marker out of sight) and converges."""
+    import dataclasses
+
+    from app.experiment import run_experiment
+
+    cfg = load_config(ROOT / "static" / "scenarios" / "two_sections_toward_camera.toml",
+                      need_reference=True)
+    alone = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, extra_markers=[]))
+    with pytest.raises(ConfigError, match="the marker of section 2 would face"):
+        reference_lengths(alone, model_from_config(alone))
+    cfg.run = dataclasses.replace(cfg.run, duration_s=14.0)
+    result = run_experiment(cfg)
+    assert result.metrics["converged"] and result.fault is None
+    assert result.metrics["steady_state"]["task_px"] < 1.0
+    assert result.metrics["truth"]["tip_error_mm"] < 2.0
+    last = result.records[-1]
+    # Seen through the extra marker: its own (corners NaN) is not in sight.
+    assert last.visible.all() and np.isnan(last.marker_corners[1]).all()
