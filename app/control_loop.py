@@ -202,6 +202,9 @@ class ControlLoop:
                     self._last_command_s = None
                     self._stall.reset()
                     self._law.reset()
+                    # A marker's loss is timed from the start at the earliest: one not in the
+                    # first frame (a cable across it) holds, it does not fault at once.
+                    self._last_seen_s = np.maximum(self._last_seen_s, self.clock.now())
         if stop:
             self.stops += 1
         if fault is not None:

@@ -179,3 +179,27 @@ def test_the_configured_law_runs_in_the_loop():
     recs = run(loop, clock, 30)
     tip = [np.linalg.norm(r.features[-1, :2] - ref[-1, :2]) for r in (recs[1], recs[-1])]
     assert all(r.mode is Mode.RUNNING for r in recs) and tip[1] < 0.5 * tip[0]
+
+
+def test_a_marker_missing_when_the_run_starts_holds_before_it_faults():
+    loop, clock, dev, ref = make_loop()
+    loop.submit("set_reference", ref)
+    real_read = dev.camera.read
+    covered = {"on": True}
+
+    def first_frames_without_marker_0(timeout):
+        f = real_read(timeout)
+        if covered["on"]:
+            f.color_bgr[:, :] = 128          # nothing to see: both markers unseen
+        return f
+
+    dev.camera.read = first_frames_without_marker_0
+    loop.submit("start")
+    recs = run(loop, clock, 3)
+    assert all(r.mode is Mode.RUNNING and not r.commanded for r in recs)
+    assert "not seen: holding this cycle" in recs[0].message
+    covered["on"] = False
+    assert run(loop, clock, 1, start=3)[0].commanded
+    covered["on"] = True                      # gone for longer than the timeout: a fault
+    recs = run(loop, clock, 12, start=4)
+    assert recs[-1].mode is Mode.FAULT and "lost for more than 1 s" in recs[-1].message
