@@ -79,8 +79,12 @@ def _compare(args) -> int:
                               f"(one of {', '.join(PROFILES)})")
     if args.references < 1 or not 1.0 <= args.duration_s <= 600:
         raise ConfigError("--references must be >= 1 and --duration-s in [1, 600]")
-    return compare_main(Path(args.out), args.references, args.duration_s, args.jobs,
-                        tuple(args.laws), tuple(args.profiles), tuple(args.sections))
+    try:
+        return compare_main(Path(args.out), args.references, args.duration_s, args.jobs,
+                            tuple(args.laws), tuple(args.profiles), tuple(args.sections),
+                            from_runs=args.from_runs)
+    except FileNotFoundError as exc:
+        raise ConfigError(f"--from-runs: {exc}") from exc
 
 
 def _calibrate(args) -> int:
@@ -238,6 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--profiles", nargs="+", default=["ideal", "realistic"],
                      help="which plants: ideal (PCC), realistic (Cosserat)")
     cmp.add_argument("--sections", nargs="+", type=int, default=[2, 3], choices=[2, 3])
+    cmp.add_argument("--from-runs", action="store_true",
+                     help="rewrite the table and the figure from DIR's run folders, run nothing")
     cmp.set_defaults(func=_compare)
     paper = sub.add_parser("paper",
                            help="run the paper's protocol and print its tables beside ours")

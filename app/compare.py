@@ -24,6 +24,7 @@ import numpy as np
 from app.config import ReferenceConfig, load_config, validate
 from app.model import model_from_config
 from app.paper_protocol import PAPER_TABLE1, PAPER_TABLE2, PROFILES, SCENARIOS
+from app.report_plot import _nice_ticks
 from core.references import ReferenceSpace, sample_reference
 from core.servo_laws import LAWS
 
@@ -72,17 +73,20 @@ def _mean_std(values) -> list[float] | None:
 
 
 def summarize(rows: list[dict]) -> dict:
-    """Per profile, robot and law: how many converged, and the means (+- std) over the
-    converged runs of the steady state, settling, and the true tip and whole-shape error."""
+    """Per profile, robot and law: how many converged (the paper's criterion: the whole
+    shape's error within 10 % of its start), how many ended in a fault, and the means (+- std)
+    over the runs that did not fault (a fault's last seconds are not a steady state) of the
+    steady state, settling, and the true tip and whole-shape error."""
     out: dict = {}
     for row in rows:
         key = (row["profile"], row["sections"], row["law"])
         out.setdefault(key, []).append(row)
     summary = {}
     for (profile, sections, law), group in sorted(out.items()):
-        ok = [r["metrics"] for r in group if r["metrics"]["converged"]]
+        ok = [r["metrics"] for r in group if not r["fault"]]
         entry = {
-            "runs": len(group), "converged": len(ok),
+            "runs": len(group), "converged": sum(r["metrics"]["converged"] for r in group),
+            "faulted": sum(bool(r["fault"]) for r in group),
             "faults": sorted({r["fault"].split(":")[0] for r in group if r["fault"]}),
             **{k: _mean_std([m["steady_state"][k] for m in ok]) for k in FIGURES},
             "settling_s": {c: _mean_std([m["settling_time_s"][c] for m in ok])
@@ -99,13 +103,14 @@ def _cell(ms, digits=2) -> str:
 
 
 def table_markdown(summary: dict) -> str:
-    lines = ["| profile | sections | law | converged | task px | task mm | config px | "
+    lines = ["| profile | sections | law | converged | faults | task px | task mm | config px | "
              "config mm | settling s (5 % / 10 %) | true tip mm | true shape mm |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for sections in (2, 3):
         p1 = PAPER_TABLE1[sections]
         p2 = PAPER_TABLE2["2 (stringent)" if sections == 2 else "3"]
-        lines.append(f"| paper (hardware) | {sections} | paper | 6/6 | {_cell(p1['task_px'], 1)}"
+        lines.append(f"| paper (hardware) | {sections} | paper | 6/6 | - | "
+                     f"{_cell(p1['task_px'], 1)}"
                      f" | {_cell(p1['task_mm'], 1)} | {_cell(p1['config_px'], 1)} | "
                      f"{_cell(p1['config_mm'], 1)} | {_cell(p2['settle'], 1)} | - | - |")
     for profile, robots in summary.items():
@@ -114,15 +119,16 @@ def table_markdown(summary: dict) -> str:
                 settle = " / ".join(_cell(e["settling_s"][c], 1) for c in ("stringent", "relaxed"))
                 lines.append(
                     f"| {profile} | {robot.split('_')[0]} | {law} | {e['converged']}/{e['runs']} "
-                    f"| {_cell(e['task_px'])} | {_cell(e['task_mm'])} | {_cell(e['config_px'])} "
+                    f"| {e['faulted']} | {_cell(e['task_px'])} | {_cell(e['task_mm'])} | "
+                    f"{_cell(e['config_px'])} "
                     f"| {_cell(e['config_mm'])} | {settle} | {_cell(e['true_tip_mm'])} | "
                     f"{_cell(e['true_shape_mm'])} |")
     return "\n".join(lines) + "\n"
 
 
 def comparison_figure(summary: dict) -> np.ndarray:
-    """Bars of the configuration-space error (px, converged runs) per law, one panel per
-    profile and robot, the paper's hardware figure dashed, the convergence above each bar."""
+    """Bars of the configuration-space error (px, the runs without a fault) per law, one panel
+    per profile and robot, the paper's hardware figure dashed, the convergence above each bar."""
     panels = [(p, r) for p in summary for r in summary[p]]
     w, h = 560, 360
     fig = np.full((h * ((len(panels) + 1) // 2), 2 * w, 3), 255, np.uint8)
@@ -139,9 +145,9 @@ def comparison_figure(summary: dict) -> np.ndarray:
                     (ox + 20, oy + 28), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
         cv2.line(fig, (x0, y0), (x0, y1), (0, 0, 0), 1)
         cv2.line(fig, (x0, y1), (ox + w - 20, y1), (0, 0, 0), 1)
-        for tick in np.linspace(0, top, 5):
+        for tick in _nice_ticks(0.0, top):
             y = int(y1 - tick / top * (y1 - y0))
-            cv2.putText(fig, f"{tick:.0f}", (ox + 20, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+            cv2.putText(fig, f"{tick:g}", (ox + 20, y + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
                         (80, 80, 80), 1, cv2.LINE_AA)
         y_paper = int(y1 - paper / top * (y1 - y0))
         for xd in range(x0, ox + w - 20, 12):
@@ -163,8 +169,36 @@ def comparison_figure(summary: dict) -> np.ndarray:
     return fig
 
 
+def rows_from_runs(out_dir: Path) -> list[dict]:
+    """The rows of a comparison already run, from its run folders' metrics.json."""
+    rows = []
+    for path in sorted((out_dir / "runs").glob("*_sections/*/ref_*/metrics.json")):
+        profile, n = path.parts[-4].rsplit("_", 2)[0], int(path.parts[-4].split("_")[-2])
+        metrics = json.loads(path.read_text())
+        rows.append({"profile": profile, "sections": n, "law": path.parts[-3],
+                     "index": int(path.parts[-2].split("_")[1]), "metrics": metrics,
+                     "fault": metrics.get("fault")})
+    return rows
+
+
+def write_summary(out_dir: Path, rows: list[dict]) -> None:
+    summary = summarize(rows)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table = table_markdown(summary)
+    (out_dir / "table.md").write_text(table)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    cv2.imwrite(str(out_dir / "comparison.png"), comparison_figure(summary))
+    print("\n" + table + f"wrote {out_dir / 'table.md'}, summary.json, comparison.png")
+
+
 def main(out_dir: Path, count: int = 20, duration_s: float = 20.0, jobs: int | None = None,
-         laws=LAWS, profiles=tuple(PROFILES), sections=(2, 3)) -> int:
+         laws=LAWS, profiles=tuple(PROFILES), sections=(2, 3), from_runs: bool = False) -> int:
+    if from_runs:
+        rows = rows_from_runs(out_dir)
+        if not rows:
+            raise FileNotFoundError(f"no runs under {out_dir / 'runs'}")
+        write_summary(out_dir, rows)
+        return 0
     jobs = jobs or min(2, os.cpu_count() or 1)
     work = []
     for n in sections:
@@ -184,11 +218,5 @@ def main(out_dir: Path, count: int = 20, duration_s: float = 20.0, jobs: int | N
                   f"{m['steady_state']['config_px']:.2f} px"
                   + (f"  ({row['fault']})" if row["fault"] else ""), flush=True)
             rows.append(row)
-    summary = summarize(rows)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    table = table_markdown(summary)
-    (out_dir / "table.md").write_text(table)
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    cv2.imwrite(str(out_dir / "comparison.png"), comparison_figure(summary))
-    print("\n" + table + f"wrote {out_dir / 'table.md'}, summary.json, comparison.png")
+    write_summary(out_dir, rows)
     return 0
