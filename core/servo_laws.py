@@ -59,8 +59,12 @@ class LawContext:
     damping: Damping = field(default_factory=Damping)
 
 
-def _usable(*arrays) -> bool:
-    return all(np.all(np.isfinite(a)) for a in arrays)
+def _inputs(ctx: LawContext, features, reference, lengths_m, previous_m, dt_s: float):
+    """(f, f_ref, lengths, previous) as float arrays, or None when any is not usable (NaN,
+    inf, a non-finite gain, no time step): every law then holds."""
+    arrays = tuple(np.asarray(a, float) for a in (features, reference, lengths_m, previous_m))
+    usable = all(np.all(np.isfinite(a)) for a in arrays) and np.isfinite(ctx.gain) and dt_s > 0
+    return arrays if usable else None
 
 
 class PaperLaw:
@@ -74,19 +78,16 @@ class PaperLaw:
         looks at these only)."""
         return np.ones(sections, bool)
 
-    def point_error(self, ctx, f, f_ref, blocks) -> np.ndarray:
-        return solve_blocks(blocks, f - f_ref)
-
     def step(self, ctx: LawContext, features, reference, lengths_m, previous_m,
              dt_s: float) -> ServoStep:
-        f, f_ref = np.asarray(features, float), np.asarray(reference, float)
-        lengths, prev = np.asarray(lengths_m, float), np.asarray(previous_m, float)
-        if not (_usable(f, f_ref, lengths, prev) and np.isfinite(ctx.gain) and dt_s > 0):
-            return held_step(prev, ctx.limits)
+        inputs = _inputs(ctx, features, reference, lengths_m, previous_m, dt_s)
+        if inputs is None:
+            return held_step(previous_m, ctx.limits)
+        f, f_ref, lengths, prev = inputs
         blocks = image_jacobian_blocks(f, ctx.intrinsics, ctx.cam_R_base)
         j_shape = shape_jacobian(lengths, ctx.tendon_radius_m, ctx.marker_offset_m)
         j_pinv, singular = _dls_pinv_and_singular_values(j_shape, ctx.damping)
-        error = self.point_error(ctx, f, f_ref, blocks)
+        error = solve_blocks(blocks, f - f_ref)
         raw = self.shape_velocity(ctx, j_pinv, error, dt_s).reshape(prev.shape)
         step = finish_step(raw, prev, dt_s, ctx.limits, blocks, j_shape, singular)
         self.after(step, error, dt_s)
@@ -143,10 +144,10 @@ class EndEffectorLaw:
 
     def step(self, ctx: LawContext, features, reference, lengths_m, previous_m,
              dt_s: float) -> ServoStep:
-        f, f_ref = np.asarray(features, float), np.asarray(reference, float)
-        lengths, prev = np.asarray(lengths_m, float), np.asarray(previous_m, float)
-        if not (_usable(f, f_ref, lengths, prev) and np.isfinite(ctx.gain) and dt_s > 0):
-            return held_step(prev, ctx.limits)
+        inputs = _inputs(ctx, features, reference, lengths_m, previous_m, dt_s)
+        if inputs is None:
+            return held_step(previous_m, ctx.limits)
+        f, f_ref, lengths, prev = inputs
         blocks = image_jacobian_blocks(f, ctx.intrinsics, ctx.cam_R_base)
         j_shape = shape_jacobian(lengths, ctx.tendon_radius_m, ctx.marker_offset_m)
         singular = np.linalg.svd(j_shape, compute_uv=False)
@@ -177,10 +178,10 @@ class BroydenLaw:
 
     def step(self, ctx: LawContext, features, reference, lengths_m, previous_m,
              dt_s: float) -> ServoStep:
-        f, f_ref = np.asarray(features, float), np.asarray(reference, float)
-        lengths, prev = np.asarray(lengths_m, float), np.asarray(previous_m, float)
-        if not (_usable(f, f_ref, lengths, prev) and np.isfinite(ctx.gain) and dt_s > 0):
-            return held_step(prev, ctx.limits)
+        inputs = _inputs(ctx, features, reference, lengths_m, previous_m, dt_s)
+        if inputs is None:
+            return held_step(previous_m, ctx.limits)
+        f, f_ref, lengths, prev = inputs
         points = points_from_features(f, ctx.intrinsics).reshape(-1)
         target = points_from_features(f_ref, ctx.intrinsics).reshape(-1)
         # The jump gate and the window tracker need the model's marker speed bound: computed,
