@@ -205,6 +205,7 @@ class ControlLoop:
                     # A marker's loss is timed from the start at the earliest: one not in the
                     # first frame (a cable across it) holds, it does not fault at once.
                     self._last_seen_s = np.maximum(self._last_seen_s, self.clock.now())
+                    self._missed_frames = 0     # ... and so are reads without a frame
         if stop:
             self.stops += 1
         if fault is not None:
