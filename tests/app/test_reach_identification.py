@@ -35,7 +35,7 @@ def test_the_identified_coupling_is_the_rods():
     k_model = k_rod * cfg.robot.tendon_radius_m / d_true
     assert reach.bend_coupling == pytest.approx(k_model, rel=0.08)
     assert reach.rest_length_m == pytest.approx(cfg.robot.length_max_m, abs=0.003)
-    assert len(points) == 4
+    assert len(points) == 6      # 2 pulls x (2 slack towards a tendon + 1 between two)
 
 
 @pytest.mark.parametrize("margin_mm, holds", [(3.0, True), (-3.0, False)])
