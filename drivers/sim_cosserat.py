@@ -93,7 +93,7 @@ class CosseratWorld:
         self.rod = CosseratParams() if rod is None else rod
         self.objects = objects
         self.lock = threading.RLock()
-        n, e = params.sections, rod.elements_per_section
+        n, e = params.sections, self.rod.elements_per_section
         self.start_nodes = np.repeat(np.arange(n) * e, 3).astype(np.int64)
         self.end_nodes = np.repeat(np.arange(1, n + 1) * e, 3).astype(np.int64)
         self.path_m = np.zeros(3 * n)

@@ -100,3 +100,8 @@ def test_the_plant_interface_motors_hold_and_backbone():
     np.testing.assert_allclose(bb.points_m[-1], world.true_tip_poses()[-1, :3, 3], atol=1e-12)
     world.reset()
     assert world.time_s == 1.0 and np.all(world.lengths_m == IDEAL.length_min_m)
+
+
+def test_the_default_physics_is_used_when_none_is_given():
+    world = CosseratWorld(dataclasses.replace(IDEAL, sections=1))
+    assert world.rod == CosseratParams() and world.true_tip_poses().shape == (1, 4, 4)
