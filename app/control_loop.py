@@ -308,7 +308,7 @@ class ControlLoop:
         t0 = time.perf_counter()
         found, report = self._tracker.observe(frame.color_bgr, frame.depth_raw,
                                               frame.depth_scale_m, self.model.intrinsics,
-                                              self._pixel_shift)
+                                              self._pixel_shift, self._wanted_markers())
         self._pixel_shift = None
         self._full_frame_search = report.full_frame
         obs, offsets = self._per_section(self._gate(found, frame.timestamp_s))
@@ -347,6 +347,16 @@ class ControlLoop:
         timings["control"] = (time.perf_counter() - t2) * 1e3
         return self._record(now, frame, obs.visible, commanded, timings, obs.features,
                             est.lengths_m, obs.corners)
+
+    def _wanted_markers(self) -> np.ndarray | None:
+        """The markers to track in windows this frame: the one each section is read from (all of
+        a section's when it has none). A spare out of view would otherwise make every frame a
+        full search; the spares are found in the full searches, a section read from an extra
+        marker goes back to its own at the next one (every [camera] full_frame_every frames)."""
+        if self._choice is None or self._layout.count == self.model.sections:
+            return None
+        in_use = self._choice[self._layout.sections]
+        return (in_use < 0) | (in_use == np.arange(self._layout.count))
 
     def _per_section(self, obs):
         """The markers' observation (M) as one per section (N): each section read from its own

@@ -72,21 +72,26 @@ class MarkerTracker:
         self._since_full = 0
 
     def observe(self, color_bgr: np.ndarray, depth_raw: np.ndarray, depth_scale_m: float,
-                intrinsics: Intrinsics, shift_px: np.ndarray | None = None
-                ) -> tuple[Observation, TrackerReport]:
+                intrinsics: Intrinsics, shift_px: np.ndarray | None = None,
+                wanted: np.ndarray | None = None) -> tuple[Observation, TrackerReport]:
         """Observation of the frame (as core.perception.observe) and how it was found.
-        shift_px: (N, 2) predicted motion of each marker since the last frame, or None."""
+        shift_px: (N, 2) predicted motion of each marker since the last frame, or None.
+        wanted: (N,) bool, the markers the caller needs this frame (None: all). The others are
+        looked for only in the full searches, so that a spare marker out of view does not make
+        every frame a full search."""
         n = self.sections
         h, w = color_bgr.shape[:2]
-        why = self._full_frame_reason()
+        wanted = np.ones(n, bool) if wanted is None else np.asarray(wanted, bool)
+        why = self._full_frame_reason(wanted)
         windows: list[tuple[int, int, int, int]] = []
-        found_corners: list[np.ndarray] = []
         if why is None:
             shift = np.zeros((n, 2)) if shift_px is None else np.asarray(shift_px, float)
             if not np.all(np.isfinite(shift)):
                 shift = np.zeros((n, 2))
             found: dict[int, np.ndarray] = {}
-            for box, members in _merged([self._window_of(k, shift[k], w, h) for k in range(n)]):
+            tracked = [k for k in range(n) if wanted[k]]
+            for box, members in _merged([self._window_of(k, shift[k], w, h) for k in tracked],
+                                        tracked):
                 quads = self._detect_in(color_bgr, box, w, h)
                 windows.append(box)
                 for k in members:
@@ -98,11 +103,10 @@ class MarkerTracker:
                     found[k] = mine[0]
                 if why is not None:
                     break
-            found_corners = [found.get(k) for k in range(n)]
         if why is None:
             self._since_full += 1
-            obs = observation_from_markers(found_corners, range(n), depth_raw, depth_scale_m, n,
-                                           intrinsics)
+            obs = observation_from_markers(list(found.values()), list(found), depth_raw,
+                                           depth_scale_m, n, intrinsics)
             self._corners = obs.corners.copy()
             return obs, TrackerReport(False, None, tuple(windows))
         obs = observe(color_bgr, depth_raw, depth_scale_m, n, self._full, intrinsics)
@@ -113,12 +117,12 @@ class MarkerTracker:
 
     # ------------------------------------------------------------------ internals
 
-    def _full_frame_reason(self) -> str | None:
+    def _full_frame_reason(self, wanted: np.ndarray) -> str | None:
         if self._corners is None:
             return "no last position"
         if self._since_full + 1 >= self.settings.full_frame_every:
             return f"every {self.settings.full_frame_every} frames"
-        missing = np.flatnonzero(~np.all(np.isfinite(self._corners), axis=(1, 2)))
+        missing = np.flatnonzero(~np.all(np.isfinite(self._corners), axis=(1, 2)) & wanted)
         if missing.size:
             return f"marker {int(missing[0])} was not seen last frame"
         return None
@@ -183,12 +187,13 @@ class MarkerTracker:
         return self._gray
 
 
-def _merged(boxes) -> list[tuple[tuple[int, int, int, int], list[int]]]:
+def _merged(boxes, markers=None) -> list[tuple[tuple[int, int, int, int], list[int]]]:
     """Windows that lie close together become one (their bounding box), when that adds less
     area than a detection's fixed cost is worth: one detection call costs about as much as
-    _MERGE_AREA_PX more pixels. Returns (box, the markers it holds)."""
+    _MERGE_AREA_PX more pixels. markers: the marker of each box (default 0, 1, ...). Returns
+    (box, the markers it holds)."""
     groups: list[tuple[tuple[int, int, int, int], list[int]]] = []
-    for k, box in enumerate(boxes):
+    for k, box in zip(range(len(boxes)) if markers is None else markers, boxes, strict=True):
         for g, (other, members) in enumerate(groups):
             union = (min(box[0], other[0]), min(box[1], other[1]),
                      max(box[2], other[2]), max(box[3], other[3]))

@@ -85,3 +85,6 @@ def test_with_a_second_marker_on_the_tip_a_reference_bent_80_deg_to_the_camera_c
     last = result.records[-1]
     # Seen through the extra marker: its own (corners NaN) is not in sight.
     assert last.visible.all() and np.isnan(last.marker_corners[1]).all()
+    # The spare markers out of view do not make every frame a full search (measured: 3 of 141).
+    full = sum(bool(r.full_frame_search) for r in result.records)
+    assert full <= 0.1 * len(result.records), full
