@@ -1,4 +1,5 @@
-"""The 2-1/2-D shape visual-servo law (paper, eq. control-law) with the safety limits.
+"""The 2-1/2-D shape visual-servo law (paper, eq. control-law): its pieces and the safety limits
+every law goes through. The law itself is core.servo_laws.PaperLaw (servo_step, one call).
 
     v_cable = -gain * J_shape^+ J_img'^+ e,   e = f - f*
 
@@ -20,10 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from core.camera_model import Intrinsics
-from core.image_jacobian import image_jacobian_blocks, solve_blocks
-from core.shape_jacobian import shape_jacobian
 
 
 @dataclass(frozen=True)
@@ -81,30 +78,6 @@ def limit_setpoint(previous_m, velocity_mps, dt_s: float, limits: TendonLimits):
     target = prev + np.clip(vel * scale, -limits.max_speed_mps, limits.max_speed_mps) * dt_s
     setpoint = np.clip(target, limits.length_min_m, limits.length_max_m)
     return setpoint, scale, bool(np.any(setpoint != target))
-
-
-def servo_step(
-    features, reference, estimated_lengths_m, previous_setpoint_m, *,
-    intrinsics: Intrinsics, cam_R_base, tendon_radius_m: float, marker_offset_m,
-    gain: float, dt_s: float, limits: TendonLimits, damping: Damping = Damping(),
-) -> ServoStep:
-    """One control cycle. features, reference: (N, 3) rows [u, v, log Z]; lengths (N, 3) in m."""
-    prev = np.asarray(previous_setpoint_m, float)
-    f = np.asarray(features, float)
-    f_ref = np.asarray(reference, float)
-    lengths = np.asarray(estimated_lengths_m, float)
-    usable = (np.all(np.isfinite(f)) and np.all(np.isfinite(f_ref)) and np.all(np.isfinite(lengths))
-              and np.all(np.isfinite(prev)) and np.isfinite(gain) and dt_s > 0)
-    if not usable:
-        return held_step(prev, limits)
-
-    error = f - f_ref
-    blocks = image_jacobian_blocks(f, intrinsics, cam_R_base)
-    point_velocity = solve_blocks(blocks, error)
-    j_shape = shape_jacobian(lengths, tendon_radius_m, marker_offset_m)
-    j_pinv, singular = _dls_pinv_and_singular_values(j_shape, damping)
-    raw = (-gain * (j_pinv @ point_velocity)).reshape(prev.shape)
-    return finish_step(raw, prev, dt_s, limits, blocks, j_shape, singular)
 
 
 def held_step(previous_setpoint_m, limits: TendonLimits) -> ServoStep:

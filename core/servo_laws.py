@@ -211,6 +211,18 @@ class BroydenLaw:
         return step
 
 
+def servo_step(features, reference, estimated_lengths_m, previous_setpoint_m, *,
+               intrinsics: Intrinsics, cam_R_base, tendon_radius_m: float, marker_offset_m,
+               gain: float, dt_s: float, limits: TendonLimits,
+               damping: Damping | None = None) -> ServoStep:
+    """The paper's law as one call (PaperLaw, stateless): features, reference (N, 3) rows
+    [u, v, log Z]; lengths (N, 3) in m."""
+    ctx = LawContext(intrinsics, cam_R_base, tendon_radius_m, np.asarray(marker_offset_m, float),
+                     gain, limits, Damping() if damping is None else damping)
+    return PaperLaw().step(ctx, features, reference, estimated_lengths_m, previous_setpoint_m,
+                           dt_s)
+
+
 def make_law(name: str):
     """A fresh law by its `[controller] law` name."""
     laws = {"paper": PaperLaw, "end_effector": EndEffectorLaw, "broyden": BroydenLaw,

@@ -5,7 +5,8 @@ from hypothesis import strategies as st
 from core.camera_model import Intrinsics, features_from_points, transform_points
 from core.pcc import feature_points
 from core.rotations import make_transform, wxyz_to_matrix
-from core.servo_law import Damping, TendonLimits, dls_pinv, limit_setpoint, servo_step
+from core.servo_law import Damping, TendonLimits, dls_pinv, limit_setpoint
+from core.servo_laws import servo_step
 from core.shape_jacobian import shape_jacobian
 from core.tendons import bend_from_lengths, lengths_from_arc
 from tests.conftest import RADIUS, arcs_strategy

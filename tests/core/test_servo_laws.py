@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from core.camera_model import Intrinsics, features_from_points, transform_points
 from core.pcc import feature_points
 from core.rotations import make_transform, wxyz_to_matrix
-from core.servo_law import TendonLimits, servo_step
+from core.servo_law import TendonLimits
 from core.servo_laws import LAWS, BroydenLaw, IntegralLaw, LawContext, make_law
 from core.tendons import bend_from_lengths, lengths_from_arc
 
@@ -73,14 +73,6 @@ def _arcs(q):
     s = q[:, 0]
     theta = np.hypot(q[:, 1], q[:, 2])
     return s, theta / s, np.arctan2(q[:, 2], q[:, 1])
-
-
-def test_the_paper_law_is_servo_step():
-    out = make_law("paper").step(CTX, features_of(START), features_of(GOAL), START, START, 0.1)
-    ref = servo_step(features_of(START), features_of(GOAL), START, START, intrinsics=INTR,
-                     cam_R_base=CAM_T_BASE[:3, :3], tendon_radius_m=RADIUS,
-                     marker_offset_m=OFFSET, gain=0.5, dt_s=0.1, limits=LIMITS)
-    np.testing.assert_array_equal(out.setpoint_m, ref.setpoint_m)
 
 
 @pytest.mark.parametrize("name", ["paper", "broyden", "integral"])
