@@ -29,11 +29,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.model import RobotModel
-from core.camera_model import features_from_points, points_from_features, transform_points
+from core.camera_model import points_from_features
 from core.marker_tracker import MarkerTracker, TrackerSettings
 from core.observation_gates import REASONS as GATE_REASONS
 from core.observation_gates import gate_observation, max_marker_speed_mps, speed_bound_mps
-from core.pcc import feature_points
 from core.servo_laws import LawContext, make_law
 from core.stall_watch import StallSettings, StallWatch, stall_cause, stuck_section
 from core.state_estimation import estimate_shape
@@ -386,9 +385,7 @@ class ControlLoop:
         other = (self._choice >= 0) & (self._choice != np.arange(n))
         if not np.any(other):
             return obs
-        own = features_from_points(transform_points(
-            self.model.cam_T_base, feature_points(est.bend, self.model.marker_offset_m)),
-            self.model.intrinsics)
+        own = self.model.features_of_lengths(est.lengths_m)
         return dataclasses.replace(obs, features=np.where(other[:, None], own, obs.features))
 
     def _gate(self, obs, frame_time_s: float):
