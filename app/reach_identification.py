@@ -10,8 +10,8 @@ On the edge, for the slack tendons j,
 
     l_j - s = k L0 - k s + c_g G_j,   G_j = core.reach's gravity term for c_g = 1,
 
-a linear least-squares problem in (k L0, k, c_g), with the robot file's section_mass_kg (a
-weighed module; without it, or without gravity, c_g is not fitted).
+a linear least-squares problem in (k L0, k, c_g) (core.reach.fit_reach), with the robot
+file's section_mass_kg (a weighed module; without it, or without gravity, c_g is not fitted).
 
 `python -m app calibrate reach --config F --out FILE` prints the [robot] keys to store in the
 robot file (reach_rest_length_m, reach_bend_coupling, reach_gravity_coupling_m_per_nm) and writes
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from app.config import Config, ConfigError
-from core.reach import Reach
+from core.reach import Reach, fit_reach
 from core.rotations import invert_transform
 from core.state_estimation import bend_from_tip_point
 from core.tendons import lengths_from_bend
@@ -65,23 +65,11 @@ def edge_shapes(cfg: Config, pulls_m, sections: int = 1):
 
 def identify_reach(cfg: Config, pulls_m=PULLS_M) -> tuple[Reach, np.ndarray]:
     """(the fitted Reach, rows (s, max slack excess l_j - s, fitted excess) in m)."""
-    mass = cfg.robot.section_mass_kg
-    with_gravity = bool(mass) and cfg.sim.cosserat.gravity_mps2 > 0
-    shapes = edge_shapes(cfg, pulls_m) + (edge_shapes(cfg, pulls_m, 2) if with_gravity else [])
-    unit = Reach(1.0, 1.0, 1.0, mass)         # its gravity term with c_g = 1
-    rows, rhs = [], []
-    for lengths, slack in shapes:
-        s = lengths[0].mean()
-        g = unit.gravity_terms_m(lengths, cfg.robot.tendon_radius_m)[0]
-        for j in slack:
-            rows.append([1.0, -s, g[j]] if with_gravity else [1.0, -s])
-            rhs.append(lengths[0, j] - s)
-    coef, *_ = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)
-    k = float(coef[1])
-    reach = Reach(float(coef[0] / k), k, float(coef[2]) if with_gravity else 0.0, mass)
-    fitted = np.array(rows) @ coef
-    s_col = -np.array(rows)[:, 1]
-    return reach, np.stack([s_col, np.array(rhs), fitted], axis=1)
+    mass = cfg.robot.section_mass_kg if cfg.sim.cosserat.gravity_mps2 > 0 else 0.0
+    shapes = edge_shapes(cfg, pulls_m) + (edge_shapes(cfg, pulls_m, 2) if mass else [])
+    reach, rows = fit_reach(shapes, cfg.robot.tendon_radius_m, mass)
+    # The weighed mass goes to the robot file even when gravity's part was not fitted.
+    return dataclasses.replace(reach, section_mass_kg=cfg.robot.section_mass_kg), rows
 
 
 def identify_reach_command(cfg: Config, out: Path) -> int:

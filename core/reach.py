@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.pcc import chain_transforms, section_tip_position
-from core.tendons import TENDON_ANGLES_RAD, bend_from_lengths
+from core.tendons import TENDON_ANGLES_RAD, arc_from_lengths, bend_from_lengths
 
 GRAVITY_MPS2 = 9.81
 _NU = -np.stack([np.cos(TENDON_ANGLES_RAD), np.sin(TENDON_ANGLES_RAD)], axis=1)  # (3, 2)
@@ -97,8 +97,6 @@ class Reach:
 
     def problems(self, lengths_m, tendon_radius_m: float, margin_m: float = 0.0) -> list[str]:
         """One sentence per section whose shape its tendons cannot hold (empty if all can)."""
-        from core.tendons import arc_from_lengths
-
         l = np.atleast_2d(np.asarray(lengths_m, float))
         out = []
         gravity = self.gravity_terms_m(l, tendon_radius_m)
@@ -120,13 +118,29 @@ class Reach:
         return out
 
 
-def fit_reach(rest_length_m: float, edge_lengths_m: np.ndarray) -> Reach:
-    """The coupling k that best explains shapes on the edge of the reachable set: edge_lengths_m
-    (M, 3) tendon paths of sections held by some tendons with the others just slack (for each,
-    max_j (l_j - s) = k (L0 - s)). Least squares through the origin."""
-    l = np.atleast_2d(np.asarray(edge_lengths_m, float))
-    s = l.mean(axis=1)
-    excess = np.max(l - s[:, None], axis=1)
-    shortening = rest_length_m - s
-    k = float(excess @ shortening / (shortening @ shortening))
-    return Reach(rest_length_m, k)
+def fit_reach(edges, tendon_radius_m: float, section_mass_kg: float = 0.0
+              ) -> tuple[Reach, np.ndarray]:
+    """The Reach that best explains shapes on the edge of the reachable set. edges: a list of
+    (tendon lengths (N, 3) of a shape whose first section is held by some tendons with the
+    others just slack, those slack tendons' indices). On the edge, for each slack tendon j,
+
+        l_j - s = k L0 - k s + c_g G_j      (G_j: gravity's term with c_g = 1),
+
+    linear least squares in (k L0, k, c_g); c_g only with a section mass. Returns the Reach and
+    rows (s, l_j - s, fitted l_j - s) in m."""
+    with_gravity = bool(section_mass_kg)
+    unit = Reach(1.0, 1.0, 1.0, section_mass_kg)
+    rows, rhs = [], []
+    for lengths, slack in edges:
+        l = np.atleast_2d(np.asarray(lengths, float))
+        s = l[0].mean()
+        g = unit.gravity_terms_m(l, tendon_radius_m)[0]
+        for j in slack:
+            rows.append([1.0, -s, g[j]] if with_gravity else [1.0, -s])
+            rhs.append(l[0, j] - s)
+    a, b = np.array(rows), np.array(rhs)
+    coef, *_ = np.linalg.lstsq(a, b, rcond=None)
+    k = float(coef[1])
+    reach = Reach(float(coef[0] / k), k, float(coef[2]) if with_gravity else 0.0,
+                  section_mass_kg)
+    return reach, np.stack([-a[:, 1], b, a @ coef], axis=1)

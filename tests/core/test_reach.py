@@ -68,9 +68,13 @@ def test_the_most_bend_is_on_the_edge(s, phi):
 
 
 def test_fit_recovers_the_coupling_from_edge_shapes():
-    edge = [lengths_from_arc(s, REACH.max_bend_rad(s, phi, D) / s, phi, D)
+    edge = [lengths_from_arc(s, REACH.max_bend_rad(s, phi, D) / s, phi, D)[None]
             for s in (0.11, 0.14, 0.17) for phi in (0.3, 1.9)]
-    assert fit_reach(L0, np.array(edge)).bend_coupling == pytest.approx(K, rel=1e-9)
+    fitted, rows = fit_reach([(lengths, [int(np.argmin(REACH.margins_m(lengths)))])
+                              for lengths in edge], D)
+    assert fitted.bend_coupling == pytest.approx(K, rel=1e-9)
+    assert fitted.rest_length_m == pytest.approx(L0, rel=1e-9)
+    np.testing.assert_allclose(rows[:, 2], rows[:, 1], atol=1e-12)   # on the edge exactly
 
 
 def test_problems_name_the_section_and_the_slack_tendon():
