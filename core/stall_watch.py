@@ -37,7 +37,7 @@ class StallWatch:
         """True when the error has not fallen for timeout_s while some section is unsettled."""
         s = self.settings
         duv, dz = section_errors(features, reference)
-        if np.all(duv < s.settle_px) and np.all(dz < s.settle_mm):
+        if not np.any(self._unsettled(duv, dz)):
             self._best, self._since_s = np.inf, time_s      # settled: nothing to watch
             return False
         error = float(np.sum(duv) + np.sum(dz))            # px + mm: both in the same scale
@@ -48,7 +48,9 @@ class StallWatch:
 
     def unsettled(self, features: np.ndarray, reference: np.ndarray) -> np.ndarray:
         """(N,) bool: sections not within the settle thresholds."""
-        duv, dz = section_errors(features, reference)
+        return self._unsettled(*section_errors(features, reference))
+
+    def _unsettled(self, duv: np.ndarray, dz: np.ndarray) -> np.ndarray:
         return (duv >= self.settings.settle_px) | (dz >= self.settings.settle_mm)
 
 

@@ -51,13 +51,8 @@ class SimWorld:
         self.params = params
         self.objects = objects          # drivers.sim_objects.ObjectWorld, or None
         self.lock = threading.RLock()
-        n = params.sections
-        start = (np.full((n, 3), params.length_min_m) if start_lengths_m is None
-                 else np.array(start_lengths_m, float).reshape(n, 3))
         self.time_s = 0.0
-        self.lengths_m = np.clip(start, params.length_min_m, params.length_max_m)
-        self.motor_m = self.lengths_m.copy()
-        self.setpoint_m = self.lengths_m.copy()
+        self._reset(start_lengths_m)
 
     def reset(self, lengths_m: np.ndarray | None = None) -> None:
         with self.lock:
@@ -65,8 +60,9 @@ class SimWorld:
 
     def _reset(self, lengths_m) -> None:
         p = self.params
-        start = np.full((p.sections, 3), p.length_min_m) if lengths_m is None else lengths_m
-        self.lengths_m = np.clip(np.array(start, float), p.length_min_m, p.length_max_m)
+        start = (np.full((p.sections, 3), p.length_min_m) if lengths_m is None
+                 else np.array(lengths_m, float).reshape(p.sections, 3))
+        self.lengths_m = np.clip(start, p.length_min_m, p.length_max_m)
         self.motor_m = self.lengths_m.copy()
         self.setpoint_m = self.lengths_m.copy()
 
