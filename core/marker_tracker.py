@@ -2,7 +2,7 @@
 predicted to be, instead of in the whole frame.
 
 A window is the bounding box of the marker's last corners moved by the predicted pixel motion
-(the model's image of the commanded tendon motion, core.servo_law.ServoStep.feature_velocity),
+(the model's image of the commanded tendon motion, core.servo.limits.ServoStep.feature_velocity),
 padded by a margin.
 ArUco's detection is local (adaptive threshold windows of at most 23 px, contours, corner
 refinement in 5 px windows), so a marker well inside its window is found with the same corners as

@@ -22,7 +22,7 @@ its axis that they must also take up (which enlarges what they can do). With c_g
 
 B(tau) being the bend the torque would cause, in the section's base frame. Each section's mass
 is taken at its arc's midpoint. k, L0 and c_g are identified from the plant
-(app.reach_identification) and stored in the robot file; without them the model has no
+(app.runs.reach_identification) and stored in the robot file; without them the model has no
 coupling (the PCC box of tendon lengths).
 """
 

@@ -14,7 +14,7 @@ from core.markers import MarkerLayout
 from core.pcc import chain_transforms, feature_points, tip_positions
 from core.reach import Reach
 from core.rotations import invert_transform
-from core.servo_law import TendonLimits
+from core.servo.limits import TendonLimits
 from core.tendons import bend_from_lengths
 
 # A marker turned further than this from the camera is not found reliably (the simulated 30 mm

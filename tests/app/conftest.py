@@ -1,6 +1,6 @@
 import pytest
 
-from tests.app.hardware_setup import make_hardware_recording
+from tests.app.devices.hardware_setup import make_hardware_recording
 
 
 @pytest.fixture(scope="session")

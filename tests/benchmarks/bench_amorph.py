@@ -28,7 +28,7 @@ from core import obstacles as ob  # noqa: E402
 from core.amorph import INTERACTIVE_BUDGET_MS, Goal, SolverOptions, solve  # noqa: E402
 from core.camera_model import Intrinsics, transform_points  # noqa: E402
 from core.pcc import backbone_points, bend_from_arc, tip_positions  # noqa: E402
-from core.references import ReferenceSpace, sample_reference  # noqa: E402
+from core.reference_sampler import ReferenceSpace, sample_reference  # noqa: E402
 from core.robot_model import RobotModel  # noqa: E402
 from core.rotations import invert_transform, make_transform, wxyz_to_matrix  # noqa: E402
 from core.tendons import lengths_from_arc  # noqa: E402

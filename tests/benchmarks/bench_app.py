@@ -25,8 +25,8 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from app.config import load_config  # noqa: E402
-from app.operator_app import OperatorApp  # noqa: E402
-from tests.app.browser import browser_page, screen_point_of_pixel  # noqa: E402
+from app.ui.operator_app import OperatorApp  # noqa: E402
+from tests.app.ui.browser import browser_page, screen_point_of_pixel  # noqa: E402
 from tests.benchmarks.machine_unit import Units, bare_detection_ms  # noqa: E402
 
 # Timestamps (epoch ms) of the click reaching the page, the preview text entering the DOM, and the

@@ -23,8 +23,8 @@ sys.path.insert(0, str(ROOT))
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from app.experiment import run_experiment  # noqa: E402
-from app.paper_protocol import protocol_configs  # noqa: E402
+from app.runs.experiment import run_experiment  # noqa: E402
+from app.runs.paper_protocol import protocol_configs  # noqa: E402
 from tests.benchmarks.machine_unit import BareDetection, Units  # noqa: E402
 
 

@@ -22,18 +22,18 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from app.camera_deadline import DeadlineCamera  # noqa: E402
 from app.config import ConfigError, loads_config  # noqa: E402
-from app.control_loop import Mode  # noqa: E402
-from app.runtime import OperatorRuntime  # noqa: E402
+from app.control.loop import Mode  # noqa: E402
+from app.devices.deadline_camera import DeadlineCamera  # noqa: E402
+from app.ui.runtime import OperatorRuntime  # noqa: E402
 from core.amorph import Goal  # noqa: E402
-from tests.app.test_control_faults import CountingActuator  # noqa: E402
-from tests.app.test_control_thread import make_thread  # noqa: E402
-from tests.app.test_perception_gates import (  # noqa: E402
+from tests.app.control.test_faults import CountingActuator  # noqa: E402
+from tests.app.control.test_perception_gates import (  # noqa: E402
     shifted,
     with_depth,
     with_second_marker,
 )
+from tests.app.control.test_thread import make_thread  # noqa: E402
 
 RATE_HZ = 10.0
 PERIOD_S = 1.0 / RATE_HZ
@@ -103,16 +103,16 @@ def run_fault(name: str, inject, watch_s: float = 2.0) -> dict:
 
 def dynamixel_faults() -> list[dict]:
     """The tendon servos on the emulated bus: a hardware error, a silent bus, corrupt replies."""
-    from app.clock import WallClock
     from app.config import load_config
-    from app.control_loop import ControlLoop, LoopSettings
-    from app.control_thread import ControlThread
-    from app.model import model_from_config
-    from app.sim_devices import make_sim_devices
-    from drivers.dynamixel_actuator import DynamixelTendonActuator, DynamixelTendonSettings
-    from drivers.dynamixel_bus import DynamixelBus
-    from drivers.spool_calibration import SpoolCalibration
-    from tests.drivers.dxl_emulator import DynamixelEmulator
+    from app.config.robot_model import model_from_config
+    from app.control.clock import WallClock
+    from app.control.loop import ControlLoop, LoopSettings
+    from app.control.thread import ControlThread
+    from app.devices.sim import make_sim_devices
+    from drivers.dynamixel.actuator import DynamixelTendonActuator, DynamixelTendonSettings
+    from drivers.dynamixel.bus import DynamixelBus
+    from drivers.dynamixel.spool import SpoolCalibration
+    from tests.drivers.dynamixel.dxl_emulator import DynamixelEmulator
 
     ids = [[1, 2, 3], [4, 5, 6]]
     flat = [i for row in ids for i in row]

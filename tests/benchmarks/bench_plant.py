@@ -22,11 +22,11 @@ sys.path.insert(0, str(ROOT))
 import numpy as np  # noqa: E402
 
 from app.config import load_config  # noqa: E402
-from app.experiment import run_experiment  # noqa: E402
+from app.runs.experiment import run_experiment  # noqa: E402
 from core.tendons import lengths_from_arc  # noqa: E402
-from drivers.cosserat_params import CosseratParams  # noqa: E402
-from drivers.sim_cosserat import CosseratWorld  # noqa: E402
-from drivers.sim_world import SimRobotParams  # noqa: E402
+from drivers.sim.cosserat_params import CosseratParams  # noqa: E402
+from drivers.sim.cosserat_plant import CosseratPlant  # noqa: E402
+from drivers.sim.pcc_plant import SimRobotParams  # noqa: E402
 
 
 def setpoints(n: int, count: int, rng) -> list[np.ndarray]:
@@ -41,7 +41,7 @@ def setpoints(n: int, count: int, rng) -> list[np.ndarray]:
 
 def plant_ratio(n: int, seconds: float) -> tuple[float, float]:
     """(simulated / wall seconds, wall ms per simulated 0.1 s period)."""
-    world = CosseratWorld(SimRobotParams(sections=n), CosseratParams())
+    world = CosseratPlant(SimRobotParams(sections=n), CosseratParams())
     rng = np.random.default_rng(n)
     targets = setpoints(n, max(1, int(seconds // 4)), rng)
     periods = int(round(seconds / 0.1))

@@ -24,10 +24,10 @@ class BareDetection:
 
     def __init__(self, seed: int = 7):
         from app.config import load_config
-        from app.model import model_from_config
-        from app.paper_protocol import reference_space
+        from app.config.robot_model import model_from_config
+        from app.runs.paper_protocol import reference_space
         from core.perception import make_detector
-        from drivers.sim_render import RenderParams, SceneRenderer
+        from drivers.sim.render import RenderParams, SceneRenderer
 
         cfg = load_config(ROOT / "static" / "scenarios" / "two_sections.toml")
         model = model_from_config(cfg)
@@ -41,7 +41,7 @@ class BareDetection:
     def measure(self, frames: int = 10, repeats: int = 5) -> float:
         """Add `frames` x `repeats` timings; returns the median of all so far (ms)."""
         from core.perception import detect_markers
-        from core.references import sample_reference
+        from core.reference_sampler import sample_reference
 
         threads = cv2.getNumThreads()
         cv2.setNumThreads(1)

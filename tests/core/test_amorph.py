@@ -10,7 +10,7 @@ from core.amorph import Goal, SolverOptions, plane_normal_base, solve
 from core.camera_model import Intrinsics, project, transform_points
 from core.pcc import tip_positions
 from core.pup import pup_chain_transforms, pup_section_transform
-from core.references import ReferenceSpace, sample_reference
+from core.reference_sampler import ReferenceSpace, sample_reference
 from core.robot_model import RobotModel
 from core.rotations import invert_transform, make_transform, wxyz_to_matrix
 from core.tendons import lengths_from_arc

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from app.config import load_config
-from app.model import model_from_config
+from app.config.robot_model import model_from_config
 from core.marker_tracker import MarkerTracker, TrackerSettings
 from core.perception import make_detector, observe
 from core.tendons import bend_from_lengths
-from drivers.sim_render import RenderParams, SceneRenderer
+from drivers.sim.render import RenderParams, SceneRenderer
 
 CORNER_TOLERANCE_PX = 0.1
 

@@ -12,7 +12,7 @@ from scipy.optimize import linprog
 from core.amorph import Goal, solve
 from core.camera_model import Intrinsics, transform_points
 from core.reach import Reach, fit_reach
-from core.references import ReferenceSpace, sample_reference
+from core.reference_sampler import ReferenceSpace, sample_reference
 from core.robot_model import RobotModel
 from core.rotations import make_transform, wxyz_to_matrix
 from core.tendons import TENDON_ANGLES_RAD, bend_from_lengths, lengths_from_arc

@@ -87,15 +87,15 @@ def record_simulated_robot(path, cfg, seconds: float, fps: int = 15,
                            target_lengths_m=None) -> list:
     """A recording of the simulated robot moving from retracted toward target_lengths_m, as the
     simulated camera renders it. Returns the frames written (colour, depth) for comparison."""
-    from app.clock import SimClock
-    from app.model import model_from_config
-    from app.sim_devices import make_sim_devices
+    from app.config.robot_model import model_from_config
+    from app.control.clock import SimClock
+    from app.devices.sim import make_sim_devices
 
     model = model_from_config(cfg)
     clock = SimClock()
     sim = make_sim_devices(cfg, model, clock.now)
     if target_lengths_m is not None:
-        sim.world.set_setpoint(np.asarray(target_lengths_m, float))
+        sim.plant.set_setpoint(np.asarray(target_lengths_m, float))
     frames = []
     for k in range(int(round(seconds * fps))):
         clock.sleep_until(k / fps)

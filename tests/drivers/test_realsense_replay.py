@@ -6,11 +6,11 @@ import time
 import numpy as np
 import pytest
 
-from app.clock import WallClock
 from app.config import loads_config
+from app.control.clock import WallClock
 from core.perception import make_detector, observe
 from drivers.interfaces import DeviceError
-from drivers.realsense_camera import ClockMapping, RealSenseCamera
+from drivers.realsense import ClockMapping, RealSenseCamera
 from tests.drivers.realsense_recording import SMALL_CAMERA_TOML, record_simulated_robot
 
 
@@ -57,7 +57,7 @@ def test_replay_delivers_the_recorded_frames_fresh_and_paced(recording):
 def test_markers_seen_in_the_replay_as_in_the_original(recording):
     path, frames, cfg = recording
     detector = make_detector()
-    from app.model import model_from_config
+    from app.config.robot_model import model_from_config
 
     intr = model_from_config(cfg).intrinsics
     camera = RealSenseCamera(WallClock().now, replay_path=str(path))
@@ -107,10 +107,10 @@ def test_repeated_replay_keeps_delivering_fresh_frames(recording):
 
 
 def test_a_run_on_a_replay_that_ends_faults_saying_why(recording):
-    from app.clock import WallClock as Clock
-    from app.control_loop import ControlLoop, LoopSettings, Mode
-    from app.model import model_from_config
-    from app.sim_devices import make_sim_devices
+    from app.config.robot_model import model_from_config
+    from app.control.clock import WallClock as Clock
+    from app.control.loop import ControlLoop, LoopSettings, Mode
+    from app.devices.sim import make_sim_devices
 
     path, frames, cfg = recording
     model = model_from_config(cfg)
@@ -129,7 +129,7 @@ def test_a_run_on_a_replay_that_ends_faults_saying_why(recording):
 
 
 def test_markers_tracked_in_windows_equal_full_frame_on_every_replayed_frame(recording):
-    from app.model import model_from_config
+    from app.config.robot_model import model_from_config
     from core.marker_tracker import MarkerTracker
 
     path, frames, cfg = recording

@@ -1,0 +1,187 @@
+"""`python -m app calibrate camera|tendons --config F --out FILE`.
+
+camera: the robot moves, open loop and under the speed limit, through a few safe poses within
+its length stops; at each the markers are observed and deprojected, and the camera-to-base
+transform is fitted (core.camera_calibration: a rigid fit, then a refinement on reprojection).
+Prints the residuals; a poor fit is refused and nothing is written. FILE holds [camera]
+base_position_m and base_wxyz, which `--calibration FILE` or `[camera] calibration = FILE`
+applies. The robot ends retracted.
+
+tendons: with the robot held straight at a known length (--length-m, default the shortest),
+records every tendon servo's present position as its zero and writes the tendons file
+(length_at_zero_m, zero_ticks) that `[devices.actuator] calibration` names.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+from app.config import Config, ConfigError
+from app.config.robot_model import model_from_config
+from app.control.clock import SimClock, WallClock
+from app.control.start_pose import move_to
+from app.devices.factory import open_devices
+from core.camera_calibration import calibrate_camera
+from core.perception import make_detector, observe
+from core.robot_model import RobotModel
+from core.rotations import matrix_to_wxyz
+from core.tendons import lengths_from_arc
+from drivers.interfaces import DeviceError
+
+MAX_RESIDUAL_PX = 3.0
+MAX_RESIDUAL_MM = 5.0
+
+
+def calibration_poses(model: RobotModel) -> np.ndarray:
+    """Tendon lengths (P, N, 3) of safe poses that make the camera pose observable: straight
+    at two lengths, each section bent about 25 degrees in four directions, and S-shapes. Poses
+    outside the stops or with a marker outside the image (by the configured camera) are left
+    out."""
+    n = model.sections
+    lo, hi = model.limits.length_min_m, model.limits.length_max_m
+    mid = lo + 0.35 * (hi - lo)
+    arcs = [[(lo + 0.15 * (hi - lo), 0.0, 0.0)] * n, [(lo + 0.6 * (hi - lo), 0.0, 0.0)] * n]
+    for k in range(n):
+        for direction in (0.0, 90.0, 180.0, 270.0):
+            pose = [(mid, 0.0, 0.0)] * n
+            pose[k] = (mid, 0.45 / mid, direction)
+            arcs.append(pose)
+    for direction in (0.0, 90.0):
+        arcs.append([(mid, 0.4 / mid, direction + 180.0 * (k % 2)) for k in range(n)])
+    poses = []
+    for pose in arcs:
+        a = np.array(pose)
+        lengths = lengths_from_arc(a[:, 0], a[:, 1], np.deg2rad(a[:, 2]), model.tendon_radius_m)
+        if np.any(lengths < lo) or np.any(lengths > hi):
+            continue
+        points = model.feature_points_camera(lengths)
+        feats = model.features_of_lengths(lengths)
+        if np.all(points[:, 2] > 0) and np.all(model.intrinsics.contains(feats[:, :2])):
+            poses.append(lengths)
+    return np.array(poses)
+
+
+def observe_poses(cfg: Config, model: RobotModel, poses: np.ndarray, settle_s: float,
+                  frames_per_pose: int = 5, progress=print):
+    """Move through the poses and observe the markers. Returns (features (P, N, 3), visible
+    (P, N)), and the model with the camera's own intrinsics."""
+    simulated = cfg.devices.simulated
+    clock = SimClock() if simulated else WallClock()
+    devices, model = open_devices(cfg, model, clock.now,
+                                  start_lengths_m=model.retracted_lengths() if simulated
+                                  else None)
+    detector = make_detector()
+    speed = cfg.controller.max_tendon_speed_mps
+    period = 1.0 / cfg.controller.rate_hz
+    features = np.full(poses.shape, np.nan)
+    visible = np.zeros(poses.shape[:2], bool)
+    with devices:
+        for p, lengths in enumerate(poses):
+            move_to(devices.actuator, lengths, speed, clock, period)
+            clock.sleep_until(clock.now() + settle_s)
+            seen = []
+            for _ in range(frames_per_pose):
+                clock.sleep_until(clock.now() + period)
+                frame = devices.camera.read(1.0)
+                if frame is None:
+                    raise DeviceError("calibration: the camera gave no frame")
+                obs = observe(frame.color_bgr, frame.depth_raw, frame.depth_scale_m,
+                              model.sections, detector, model.intrinsics)
+                seen.append(np.where(obs.visible[:, None], obs.features, np.nan))
+            seen = np.array(seen)
+            ok = np.all(np.isfinite(seen), axis=2).sum(axis=0) >= (frames_per_pose + 1) // 2
+            features[p] = np.nanmedian(np.where(ok[None, :, None], seen, 0.0), axis=0)
+            visible[p] = ok
+            progress(f"pose {p + 1}/{len(poses)}: {int(ok.sum())}/{model.sections} markers seen")
+        move_to(devices.actuator, model.retracted_lengths(), speed, clock, period)
+    return features, visible, model
+
+
+def calibrate_camera_command(cfg: Config, out: Path, settle_s: float, progress=print) -> int:
+    model = model_from_config(cfg)
+    poses = calibration_poses(model)
+    if len(poses) < 4:
+        raise ConfigError("calibrate camera: fewer than 4 safe poses keep every marker in the "
+                          "image: check [camera] and the length stops")
+    features, visible, model = observe_poses(cfg, model, poses, settle_s, progress=progress)
+    try:
+        result = calibrate_camera(poses, features, visible, model.intrinsics,
+                                  model.tendon_radius_m, model.marker_offset_m)
+    except ValueError as exc:
+        progress(f"calibration failed: {exc}")
+        return 1
+    progress(f"fit over {result.markers} markers: reprojection {result.residual_px_rms:.2f} px "
+             f"rms ({result.residual_px_max:.2f} max), 3-D {result.residual_mm_rms:.2f} mm rms; "
+             f"effective tendon radius {result.tendon_radius_m * 1e3:.2f} mm "
+             f"(configured {model.tendon_radius_m * 1e3:.2f})")
+    if result.residual_px_rms > MAX_RESIDUAL_PX or result.residual_mm_rms > MAX_RESIDUAL_MM:
+        progress(f"refused: the fit is poor (limits {MAX_RESIDUAL_PX:g} px, "
+                 f"{MAX_RESIDUAL_MM:g} mm rms); nothing written")
+        return 1
+    position = result.cam_T_base[:3, 3]
+    wxyz = matrix_to_wxyz(result.cam_T_base[:3, :3])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(
+        f"# Camera calibration by `python -m app calibrate camera`, "
+        f"{time.strftime('%Y-%m-%d %H:%M')}.\n"
+        "# Apply it with --calibration FILE or [camera] calibration = FILE.\n"
+        "[camera]\n"
+        f"base_position_m = [{', '.join(f'{v:.6f}' for v in position)}]\n"
+        f"base_wxyz = [{', '.join(f'{v:.8f}' for v in wxyz)}]\n\n"
+        "[calibration]\n"
+        f"markers = {result.markers}\n"
+        f"residual_px_rms = {result.residual_px_rms:.3f}\n"
+        f"residual_mm_rms = {result.residual_mm_rms:.3f}\n"
+        f"tendon_radius_m = {result.tendon_radius_m:.6f}\n")
+    progress(f"wrote {out}")
+    return 0
+
+
+def calibrate_tendons_command(cfg: Config, out: Path, length_m: float | None,
+                              progress=print) -> int:
+    act, r = cfg.devices.actuator, cfg.robot
+    if act.type != "dynamixel":
+        raise ConfigError("devices.actuator.type: the tendon calibration is for the Dynamixel "
+                          "actuator (the simulated robot needs none)")
+    length = r.length_min_m if length_m is None else length_m
+    if not r.length_min_m <= length <= r.length_max_m:
+        raise ConfigError(f"--length-m: must be within the length stops [{r.length_min_m}, "
+                          f"{r.length_max_m}] m")
+    from drivers.dynamixel.bus import PRESENT_POSITION, DynamixelBus
+
+    bus = DynamixelBus(act.port, act.baudrate)
+    bus.open()
+    try:
+        ids = [i for row in act.ids for i in row]
+        for servo in ids:
+            try:
+                bus.ping(servo)
+            except DeviceError as exc:
+                raise DeviceError(f"servo {servo} does not answer on {act.port}: {exc}") from exc
+        present = bus.sync_read(PRESENT_POSITION, ids, signed=True)
+    finally:
+        bus.close()
+    ticks = [[present[i] for i in row] for row in act.ids]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(
+        f"# Tendon calibration by `python -m app calibrate tendons`, "
+        f"{time.strftime('%Y-%m-%d %H:%M')}:\n"
+        f"# the robot straight with every tendon {length:g} m long.\n"
+        f"length_at_zero_m = {length:.6f}\n"
+        f"zero_ticks = {ticks}\n")
+    progress(f"zero positions: {ticks}; wrote {out}")
+    return 0
+
+
+def with_calibration(cfg: Config, path: str | None) -> Config:
+    """cfg with a camera calibration file applied (None: as it is)."""
+    if path is None:
+        return cfg
+    from app.config import apply_camera_calibration
+
+    return apply_camera_calibration(dataclasses.replace(
+        cfg, camera=dataclasses.replace(cfg.camera)), Path(path).resolve())

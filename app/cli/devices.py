@@ -1,0 +1,172 @@
+"""`python -m app devices [--config F] [--json] [--release]`: what is connected, and whether the
+configured devices answer.
+
+Lists the RealSense cameras and the serial ports found, then checks each configured device:
+the camera (its serial among those found, or the recording plays), every tendon servo and the
+gripper servo (id, model number, firmware, present position, hardware error). Exit status 0
+when every configured device answers, 1 when one does not (named), 2 for an invalid config.
+--release turns the torque of every configured servo off (the tendons go slack).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from app.config import Config, load_config
+from app.control.clock import WallClock
+from drivers.interfaces import DeviceError
+
+
+def serial_ports() -> list[dict]:
+    from serial.tools import list_ports
+
+    return [{"device": p.device, "description": p.description, "serial": p.serial_number or ""}
+            for p in list_ports.comports()]
+
+
+def realsense_devices() -> tuple[list[dict], str | None]:
+    try:
+        from drivers.realsense import list_devices
+
+        return list_devices(), None
+    except DeviceError as exc:
+        return [], str(exc)
+
+
+def check_camera(cfg: Config, found: list[dict]) -> dict:
+    cam = cfg.devices.camera
+    out = {"type": cam.type}
+    if cam.type == "sim":
+        out["ok"] = True
+        return out
+    if cam.type == "realsense":
+        serials = [d["serial"] for d in found]
+        if cam.serial:
+            out["ok"] = cam.serial in serials
+            out["problem"] = None if out["ok"] else f"RealSense {cam.serial} not found"
+        else:
+            out["ok"] = len(found) == 1
+            out["problem"] = (None if out["ok"] else
+                              f"{len(found)} RealSense cameras found: set devices.camera.serial "
+                              "to one" if found else "no RealSense camera found")
+        return out
+    from drivers.realsense import RealSenseCamera
+
+    camera = RealSenseCamera(WallClock().now, replay_path=cam.path)
+    out["path"] = cam.path
+    try:
+        camera.connect()
+        intr = camera.intrinsics
+        out.update(ok=True, width=intr.width, height=intr.height, fx=intr.fx, fy=intr.fy)
+    except DeviceError as exc:
+        out.update(ok=False, problem=str(exc))
+    finally:
+        camera.close()
+    return out
+
+
+def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
+    """Every configured servo as a row; the first problem in words, or None."""
+    act, grip = cfg.devices.actuator, cfg.devices.gripper
+    if act.type != "dynamixel":
+        return [], None
+    from drivers.dynamixel.bus import (
+        FIRMWARE_VERSION,
+        HARDWARE_ERROR_STATUS,
+        MODEL_NAMES,
+        MODEL_NUMBER,
+        PRESENT_POSITION,
+        TORQUE_ENABLE,
+        DynamixelBus,
+        HardwareAlert,
+        describe_hardware_error,
+    )
+
+    bus = DynamixelBus(act.port, act.baudrate)
+    bus.open()
+    servos = [(i, f"section {k + 1}, tendon {j + 1}") for k, row in enumerate(act.ids)
+              for j, i in enumerate(row)]
+    if grip.type == "dynamixel":
+        servos.append((grip.id, "gripper"))
+    rows, problem = [], None
+    try:
+        for servo, role in servos:
+            row = {"id": servo, "role": role}
+            try:
+                row["model_number"] = bus.ping(servo)
+            except HardwareAlert:
+                row["model_number"] = bus.read(servo, MODEL_NUMBER, tolerate_alert=True)
+            except DeviceError as exc:
+                row["answers"] = False
+                problem = problem or f"servo {servo} ({role}) does not answer: {exc}"
+                rows.append(row)
+                continue
+            row["answers"] = True
+            row["model"] = MODEL_NAMES.get(row.get("model_number"), "unknown")
+            row["firmware"] = bus.read(servo, FIRMWARE_VERSION, tolerate_alert=True)
+            row["present_position"] = bus.read(servo, PRESENT_POSITION, signed=True,
+                                               tolerate_alert=True)
+            status = bus.read(servo, HARDWARE_ERROR_STATUS, tolerate_alert=True)
+            row["hardware_error"] = describe_hardware_error(status) if status else None
+            if status:
+                problem = problem or (f"servo {servo} ({role}) hardware error: "
+                                      f"{row['hardware_error']}")
+            if release:
+                bus.write(servo, TORQUE_ENABLE, 0, tolerate_alert=True)
+                row["torque"] = "off"
+            rows.append(row)
+    finally:
+        bus.close()
+    return rows, problem
+
+
+def run(args) -> int:
+    cfg = load_config(args.config)
+    found, rs_problem = realsense_devices()
+    report = {"realsense": found, "serial_ports": serial_ports()}
+    if rs_problem:
+        report["realsense_problem"] = rs_problem
+    problems = []
+    report["camera"] = check_camera(cfg, found)
+    if not report["camera"]["ok"]:
+        problems.append(f"camera: {report['camera']['problem']}")
+    try:
+        report["servos"], problem = check_servos(cfg, args.release)
+        if problem:
+            problems.append(problem)
+    except DeviceError as exc:
+        report["servos"] = []
+        problems.append(str(exc))
+    report["ok"] = not problems
+    report["problems"] = problems
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        _print_text(cfg, report)
+    return 0 if not problems else 1
+
+
+def _print_text(cfg: Config, report: dict) -> None:
+    print("RealSense cameras: " + (", ".join(f"{d['name']} {d['serial']} (firmware "
+                                             f"{d['firmware']})" for d in report["realsense"])
+                                   or report.get("realsense_problem", "none found")))
+    print("serial ports: " + (", ".join(f"{p['device']} ({p['description']})"
+                                        for p in report["serial_ports"]) or "none found"))
+    cam = report["camera"]
+    print(f"configured camera: {cam['type']}: {'answers' if cam['ok'] else cam['problem']}")
+    act = cfg.devices.actuator
+    if act.type == "dynamixel":
+        print(f"servos on {act.port} at {act.baudrate} baud:")
+        for row in report["servos"]:
+            if not row["answers"]:
+                print(f"  id {row['id']:3d} ({row['role']}): does not answer")
+                continue
+            print(f"  id {row['id']:3d} ({row['role']}): {row['model']} (model "
+                  f"{row['model_number']}), firmware {row['firmware']}, present position "
+                  f"{row['present_position']}, hardware error: {row['hardware_error'] or 'none'}"
+                  + (", torque off" if row.get("torque") == "off" else ""))
+    else:
+        print(f"configured actuator: {act.type}")
+    for problem in report["problems"]:
+        print(f"problem: {problem}", file=sys.stderr)

@@ -1,0 +1,290 @@
+"""Command line: `python -m app <command>` (or the `shapeservo` console script).
+
+Exit status: 0 done, 1 the run failed (e.g. a fault), 2 invalid input (the message names the key).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from app.config import ConfigError, load_config, to_dict
+from drivers.interfaces import DeviceError
+
+
+def _experiment(args) -> int:
+    from app.config.reference_shape import reference_lengths
+    from app.config.robot_model import model_from_config
+    from app.runs.experiment import run_experiment
+    from app.runs.results import write_outputs
+
+    cfg = _load(args, args.scenario, need_reference=True)
+    ref_lengths = reference_lengths(cfg, model_from_config(cfg))   # refused: no folder made
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")
+    result = run_experiment(cfg, log_path=out / "log.csv", ref_lengths=ref_lengths)
+    write_outputs(cfg, result, out, Path(args.scenario).stem, write_log=False)
+    m = result.metrics
+    ss = m["steady_state"]
+    truth = ("" if m["truth"] is None else
+             f"truth tip {m['truth']['tip_error_mm']:.2f} mm, ")
+    print(f"{Path(args.scenario).name}: converged={m['converged']} "
+          f"task {ss['task_px']:.2f} px / {ss['task_mm']:.2f} mm, "
+          f"settling {m['settling_time_s']['stringent']} s, {truth}"
+          f"{m['sim_seconds'] / max(m['wall_seconds'], 1e-9):.1f}x real time")
+    print(f"wrote {out / 'metrics.json'}, {out / 'log.csv'}, {out / 'plot.png'}")
+    if result.fault:
+        print(f"fault: {result.fault}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _amorph(args) -> int:
+    from app.cli.amorph import run
+
+    return run(args)
+
+
+def _task(args) -> int:
+    from app.tasks.runner import run_task
+    from app.tasks.task_file import load_task
+
+    task = load_task(args.task)
+    if args.trials < 1:
+        raise ConfigError("--trials: must be at least 1")
+
+    def progress(r):
+        status = "success" if r.success else f"failed: {r.reason}"
+        print(f"  seed {r.seed}: {status} ({r.duration_s:.0f} s simulated)", flush=True)
+
+    summary = run_task(task, args.trials, Path(args.out), args.first_seed, progress)
+    print(f"{summary['task']}: {summary['successes']}/{summary['trials']} succeeded; "
+          f"wrote {Path(args.out) / 'results.json'}")
+    return 0 if summary["successes"] == summary["trials"] else 1
+
+
+def _compare(args) -> int:
+    from app.runs.compare import LAWS, PROFILES
+    from app.runs.compare import main as compare_main
+
+    for law in args.laws:
+        if law not in LAWS:
+            raise ConfigError(f"--laws: unknown law {law!r} (one of {', '.join(LAWS)})")
+    for profile in args.profiles:
+        if profile not in PROFILES:
+            raise ConfigError(f"--profiles: unknown profile {profile!r} "
+                              f"(one of {', '.join(PROFILES)})")
+    if args.references < 1 or not 1.0 <= args.duration_s <= 600:
+        raise ConfigError("--references must be >= 1 and --duration-s in [1, 600]")
+    try:
+        return compare_main(Path(args.out), args.references, args.duration_s, args.jobs,
+                            tuple(args.laws), tuple(args.profiles), tuple(args.sections),
+                            from_runs=args.from_runs)
+    except FileNotFoundError as exc:
+        raise ConfigError(f"--from-runs: {exc}") from exc
+
+
+def _calibrate(args) -> int:
+    from app.cli.calibrate import calibrate_camera_command, calibrate_tendons_command
+
+    cfg = _load(args, args.config)
+    if args.what == "camera":
+        return calibrate_camera_command(cfg, Path(args.out), args.settle_s)
+    if args.what == "reach":
+        from app.runs.reach_identification import identify_reach_command
+        return identify_reach_command(cfg, Path(args.out))
+    return calibrate_tendons_command(cfg, Path(args.out), args.length_m)
+
+
+def _load(args, path, need_reference: bool = False):
+    """The configuration at path, with --calibration applied."""
+    from app.cli.calibrate import with_calibration
+
+    return with_calibration(load_config(path, need_reference=need_reference),
+                            getattr(args, "calibration", None))
+
+
+def _devices(args) -> int:
+    from app.cli.devices import run
+
+    return run(args)
+
+
+def _paper(args) -> int:
+    from app.runs.paper_protocol import main as paper_main
+
+    return paper_main(out_dir=Path(args.out), trials=args.trials, profile=args.profile)
+
+
+def _serve(args) -> int:
+    import time
+
+    from app.ui.operator_app import OperatorApp
+
+    task = None
+    if args.task is not None:
+        from app.tasks.task_file import load_task
+
+        task = load_task(args.task)
+        cfg = task.config if args.config is None else _load(args, args.config)
+    else:
+        cfg = _load(args, args.config)
+    from app.ui.web_access import LOOPBACK_HOSTS
+
+    if args.host not in LOOPBACK_HOSTS:
+        print(f"warning: serving on {args.host}: anyone with the URL below (it holds the token) "
+              "can move the robot", file=sys.stderr)
+    app = OperatorApp(cfg, host=args.host, port=args.port, task=task)
+    failed = None
+    try:   # from here on, whatever happens (Ctrl-C included), the app closes and the robot holds
+        what = ("simulated robot and camera" if cfg.devices.simulated else
+                f"camera {cfg.devices.camera.type}, actuator {cfg.devices.actuator.type}")
+        print(f"shapeservo: open {app.url} in a browser ({what}); Ctrl-C quits", flush=True)
+        print(f"control thread at {cfg.controller.rate_hz:g} Hz: {app.thread.wait_scheduled()}",
+              flush=True)
+        if args.record is not None:
+            print(f"recording to {app.runtime.start_recording(args.record)}", flush=True)
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        failed = app.close()
+    if failed:
+        print(f"shapeservo: stopped, but the last hold failed: {failed}", file=sys.stderr)
+        return 1
+    print("shapeservo: stopped; the robot holds", flush=True)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="shapeservo", description=__doc__.splitlines()[0],
+        epilog="Without a command: serve the operator app in the browser.")
+    parser.add_argument("--config", help="robot, camera and devices (TOML; see static/robots/)")
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="address to listen on (default 127.0.0.1: this machine only)")
+    parser.add_argument("--port", type=int, default=8080, help="port (an error if taken)")
+    parser.add_argument("--task", help="load a task: its world, robot and waypoints "
+                                       "(static/tasks/)")
+    parser.add_argument("--calibration", help="a camera calibration file to apply "
+                                              "(what `calibrate camera` writes)")
+    parser.add_argument("--record", metavar="DIR",
+                        help="record from the start (the app's Recording panel's formats)")
+    parser.set_defaults(func=_serve)
+    sub = parser.add_subparsers(dest="command")
+    exp = sub.add_parser("experiment", help="run one servo experiment in simulation")
+    exp.add_argument("scenario", help="scenario TOML file")
+    exp.add_argument("--out", required=True, help="output folder")
+    exp.add_argument("--calibration", default=argparse.SUPPRESS,
+                     help="a camera calibration file to apply")
+    exp.set_defaults(func=_experiment)
+    am = sub.add_parser("amorph", help="solve a reference shape for an end-effector goal")
+    am.add_argument("--scenario", help="robot and camera (scenario TOML; defaults if omitted)")
+    goal = am.add_mutually_exclusive_group(required=True)
+    goal.add_argument("--goal-point-m", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                      help="goal in the camera frame (m)")
+    goal.add_argument("--goal-pixel", nargs=2, type=float, metavar=("U", "V"),
+                      help="goal pixel; needs --goal-depth-m or --plane")
+    depth = am.add_mutually_exclusive_group()
+    depth.add_argument("--goal-depth-m", type=float, metavar="Z", help="depth Z of the pixel (m)")
+    depth.add_argument("--plane", action="store_true",
+                       help="intersect the pixel's ray with the robot's plane")
+    am.add_argument("--balance", choices=["curvature", "length", "none"], default="curvature")
+    am.add_argument("--tangent", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                    help="desired end-effector direction in the camera frame")
+    am.add_argument("--tangent-weight", type=float,
+                    help="weight of the tangent (default: a hard constraint)")
+    am.add_argument("--obstacles", help="obstacle file (TOML)")
+    am.add_argument("--clearance-m", type=float, default=0.035)
+    am.add_argument("--max-bend-deg", type=float, default=90.0)
+    am.add_argument("--time-budget-ms", type=float, metavar="MS",
+                    help="answer within about this time, giving up if need be (default: none)")
+    am.add_argument("--json", action="store_true", help="print one JSON object")
+    am.set_defaults(func=_amorph)
+    task = sub.add_parser("task", help="run a task (pick, pour, pull) in simulation")
+    task.add_argument("task", help="task TOML file (see static/tasks/)")
+    task.add_argument("--trials", type=int, default=1)
+    task.add_argument("--first-seed", type=int, default=0)
+    task.add_argument("--out", required=True, help="output folder")
+    task.set_defaults(func=_task)
+    dev = sub.add_parser("devices", help="list cameras and serial ports; check the configured "
+                                         "devices (exit 1 when one does not answer)")
+    dev.add_argument("--config", default=argparse.SUPPRESS,
+                     help="robot, camera and devices (TOML)")
+    dev.add_argument("--json", action="store_true", help="print one JSON object")
+    dev.add_argument("--release", action="store_true",
+                     help="turn the torque of every configured servo off (tendons go slack)")
+    dev.set_defaults(func=_devices)
+    cal = sub.add_parser("calibrate", help="calibrate the camera pose or the tendon zeros, or "
+                                           "identify what the tendons can hold (reach)")
+    cal.add_argument("what", choices=["camera", "tendons", "reach"])
+    cal.add_argument("--config", default=argparse.SUPPRESS,
+                     help="robot, camera and devices (TOML)")
+    cal.add_argument("--out", required=True, help="the file to write (TOML)")
+    cal.add_argument("--settle-s", type=float, default=1.5,
+                     help="camera: wait this long at each pose before looking (default 1.5)")
+    cal.add_argument("--length-m", type=float,
+                     help="tendons: the length every tendon has now, the robot straight "
+                          "(default: robot.length_min_m)")
+    cal.set_defaults(func=_calibrate)
+    cmp = sub.add_parser("compare", help="every servo law on the same references, on the "
+                                         "ideal and the realistic plant, side by side")
+    cmp.add_argument("--out", required=True, help="output folder")
+    cmp.add_argument("--references", type=int, default=20, help="per robot (default 20)")
+    cmp.add_argument("--duration-s", type=float, default=20.0, help="per run (default 20)")
+    cmp.add_argument("--jobs", type=int, default=None, help="processes (default 2)")
+    cmp.add_argument("--laws", nargs="+", default=["paper", "end_effector", "broyden",
+                                                   "integral"], help="which laws")
+    cmp.add_argument("--profiles", nargs="+", default=["ideal", "realistic"],
+                     help="which plants: ideal (PCC), realistic (Cosserat)")
+    cmp.add_argument("--sections", nargs="+", type=int, default=[2, 3], choices=[2, 3])
+    cmp.add_argument("--from-runs", action="store_true",
+                     help="rewrite the table and the figure from DIR's run folders, run nothing")
+    cmp.set_defaults(func=_compare)
+    paper = sub.add_parser("paper",
+                           help="run the paper's protocol and print its tables beside ours")
+    paper.add_argument("--out", default="runs/paper", help="output folder")
+    paper.add_argument("--trials", type=int, default=6, help="references per section count")
+    paper.add_argument("--profile", choices=["ideal", "realistic"], default="ideal",
+                       help="ideal: the PCC plant; realistic: the Cosserat plant and what a "
+                            "lab's hardware adds (static/scenarios/realistic_*.toml)")
+    paper.set_defaults(func=_paper)
+    return parser
+
+
+def _terminate_as_interrupt() -> None:
+    """SIGTERM (a service manager, kill) takes Ctrl-C's path: the robot holds, the devices
+    close, and the outputs are written."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def handler(_signum, _frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    _terminate_as_interrupt()
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except DeviceError as exc:
+        print(f"device error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

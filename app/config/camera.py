@@ -1,0 +1,55 @@
+"""[camera]: the camera's intrinsics, where it sees the robot's base from, how markers are
+tracked."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from app.config.errors import require as _require
+
+TRACKING_MODES = ("windows", "full_frame")
+
+
+@dataclass
+class CameraConfig:
+    # A calibration file written by `python -m app calibrate camera` (its [camera]
+    # base_position_m and base_wxyz replace these), relative to the config file.
+    calibration: str | None = None
+    width: int = 1280
+    height: int = 720
+    fx: float = 910.0
+    fy: float = 910.0
+    cx: float = 640.0
+    cy: float = 360.0
+    base_position_m: list[float] = field(default_factory=lambda: [0.0, -0.25, 0.7])
+    base_wxyz: list[float] = field(default_factory=lambda: [0.7071068, -0.7071068, 0.0, 0.0])
+    # Markers searched in windows around where they are predicted (core.marker_tracker), the
+    # whole frame every full_frame_every frames and whenever one is missing; "full_frame": always.
+    tracking: str = "windows"
+    full_frame_every: int = 150
+    # Set from the calibration file, never from TOML: (base_position_m, base_wxyz) that the
+    # controller uses in place of the configured ones. The simulated camera stays where the
+    # configured pose and [sim] camera_*_error put it.
+    calibrated_pose: tuple | None = field(default=None, metadata={"internal": True})
+
+    def pose(self) -> tuple[list[float], list[float]]:
+        """(base_position_m, base_wxyz) the controller uses: calibrated when a calibration was
+        applied."""
+        return self.calibrated_pose or (self.base_position_m, self.base_wxyz)
+
+
+
+def validate_camera(c: CameraConfig) -> None:
+    _require(c.width > 0 and c.height > 0, "camera.width", "image size must be positive")
+    _require(c.fx > 0, "camera.fx", "must be > 0")
+    _require(c.tracking in TRACKING_MODES, "camera.tracking",
+             f"must be one of {', '.join(TRACKING_MODES)}")
+    _require(1 <= c.full_frame_every <= 1000, "camera.full_frame_every", "must be in [1, 1000]")
+    _require(c.fy > 0, "camera.fy", "must be > 0")
+    _require(len(c.base_position_m) == 3, "camera.base_position_m", "must have 3 numbers")
+    _require(c.base_position_m[2] > 0, "camera.base_position_m",
+             "the robot base must be in front of the camera (z > 0)")
+    _require(len(c.base_wxyz) == 4 and np.linalg.norm(c.base_wxyz) > 1e-6, "camera.base_wxyz",
+             "must be a non-zero quaternion (w, x, y, z)")

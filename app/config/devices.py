@@ -1,0 +1,142 @@
+"""[devices]: which drivers the app and the runners use (the simulated twins or hardware), with
+each device's own settings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from app.config.errors import require as _require
+
+CAMERA_TYPES = ("sim", "realsense", "replay")
+ACTUATOR_TYPES = ("sim", "dynamixel")
+GRIPPER_TYPES = ("none", "sim", "dynamixel")
+DYNAMIXEL_BAUDRATES = (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)
+
+
+@dataclass
+class CameraDeviceConfig:
+    type: str = "sim"               # sim | realsense | replay
+    serial: str = ""                # realsense: which device ("" = the only one)
+    fps: int = 30                   # realsense: colour and depth rate (width, height: [camera])
+    path: str = ""                  # replay: a RealSense recording (.db3), relative to the file
+    repeat: bool = False            # replay: play it again and again
+    # A frame older than this (capture to use) is not used: a D435 at 30 Hz delivers frames
+    # 40-80 ms old.
+    max_frame_age_s: float = 0.15
+    read_timeout_s: float | None = None   # deadline of one read (None: one control period)
+    # Reads in a row that may get no frame while the robot runs (each such cycle holds the
+    # tendons) before the loop faults: a camera drops a frame now and then, a dead one stays.
+    missed_frames_limit: int = 3
+    min_depth_m: float = 0.1        # a marker's depth outside [min, max] is rejected
+    max_depth_m: float = 3.0
+
+
+@dataclass
+class ActuatorDeviceConfig:
+    type: str = "sim"               # sim | dynamixel
+    port: str = "/dev/ttyUSB0"      # a device path or a pyserial URL
+    baudrate: int = 57600
+    ids: list[list[int]] = field(default_factory=lambda: [[1, 2, 3], [4, 5, 6]])
+    spool_radius_m: float = 0.01
+    calibration: str = "tendons.toml"   # length_at_zero_m, zero_ticks (relative to the file)
+    # +1: shortening the tendon winds the spool to higher ticks; -1 where a servo is mounted
+    # the other way round. None: every servo +1.
+    directions: list[list[int]] | None = None
+    watchdog_s: float = 0.5         # the servos stop by themselves when the host is this silent
+    profile_velocity: int = 0       # X-series units of 0.229 rpm; 0: the servo's fastest
+    error_poll_s: float = 0.25      # hardware error status read at least this often
+
+
+@dataclass
+class GripperDeviceConfig:
+    type: str = "none"              # none | sim | dynamixel (on the tendon actuator's bus)
+    id: int = 7
+    open_position: int = 2048       # goal position ticks
+    closed_position: int = 1024
+
+
+@dataclass
+class DevicesConfig:
+    """Which drivers the app and the runners use: the simulated twins or real hardware."""
+
+    camera: CameraDeviceConfig = field(default_factory=CameraDeviceConfig)
+    actuator: ActuatorDeviceConfig = field(default_factory=ActuatorDeviceConfig)
+    gripper: GripperDeviceConfig = field(default_factory=GripperDeviceConfig)
+
+    @property
+    def simulated(self) -> bool:
+        return self.camera.type == "sim"
+
+
+
+def validate_devices(d: DevicesConfig, sections: int, rate_hz: float) -> None:
+    """sections: the robot's (one servo row each); rate_hz: the control rate (the servos'
+    watchdog must outlast three periods)."""
+    cam, act, grip = d.camera, d.actuator, d.gripper
+    _require(cam.type in CAMERA_TYPES, "devices.camera.type",
+             f"must be one of {', '.join(CAMERA_TYPES)}")
+    _require(act.type in ACTUATOR_TYPES, "devices.actuator.type",
+             f"must be one of {', '.join(ACTUATOR_TYPES)}")
+    _require(grip.type in GRIPPER_TYPES, "devices.gripper.type",
+             f"must be one of {', '.join(GRIPPER_TYPES)}")
+    # The simulated camera sees only the simulated robot, and the simulated robot is seen only
+    # by it: a mix would servo one robot on images of another.
+    _require((cam.type == "sim") == (act.type == "sim"), "devices.actuator.type",
+             'a simulated camera goes with the simulated actuator ("sim" for both), and a real '
+             "camera with a real actuator")
+    _require(grip.type != "sim" or act.type == "sim", "devices.gripper.type",
+             '"sim" needs the simulated robot (devices.actuator.type = "sim")')
+    _require(grip.type != "dynamixel" or act.type == "dynamixel", "devices.gripper.type",
+             '"dynamixel" sits on the tendon bus: devices.actuator.type must be "dynamixel"')
+    _validate_camera_device(cam)
+    _validate_actuator(act, grip, sections, rate_hz)
+    _require(0 <= grip.id <= 252, "devices.gripper.id", "servo ids are 0 to 252")
+
+
+def _validate_camera_device(cam: CameraDeviceConfig) -> None:
+    _require(cam.type != "replay" or cam.path != "", "devices.camera.path",
+             'a replay camera needs the path of a recording (.db3)')
+    _require(0 < cam.fps <= 90, "devices.camera.fps", "must be in (0, 90]")
+    _require(0 < cam.max_frame_age_s <= 2.0, "devices.camera.max_frame_age_s",
+             "must be in (0, 2] s")
+    _require(1 <= cam.missed_frames_limit <= 30, "devices.camera.missed_frames_limit",
+             "must be between 1 and 30")
+    _require(0 < cam.min_depth_m < cam.max_depth_m <= 20, "devices.camera.min_depth_m",
+             "must be > 0 and below devices.camera.max_depth_m (at most 20 m)")
+    if cam.read_timeout_s is not None:
+        _require(0 < cam.read_timeout_s <= 2.0, "devices.camera.read_timeout_s",
+                 "must be in (0, 2] s")
+
+
+def _validate_actuator(act: ActuatorDeviceConfig, grip: GripperDeviceConfig, sections: int,
+                       rate_hz: float) -> None:
+    if act.type == "dynamixel":
+        _require(len(act.ids) == sections and all(len(r) == 3 for r in act.ids),
+                 "devices.actuator.ids",
+                 f"needs {sections} lists of 3 servo ids (one per tendon)")
+        flat = [i for row in act.ids for i in row]
+        _require(all(0 <= i <= 252 for i in flat), "devices.actuator.ids",
+                 "servo ids are 0 to 252")
+        _require(len(set(flat)) == len(flat), "devices.actuator.ids", "an id appears twice")
+        if grip.type == "dynamixel":
+            _require(grip.id not in flat, "devices.gripper.id",
+                     "is also a tendon servo's id")
+        _require(act.watchdog_s >= 3.0 / rate_hz, "devices.actuator.watchdog_s",
+                 "must be at least three control periods (the loop talks to the servos once "
+                 "a period)")
+    _require(act.baudrate in DYNAMIXEL_BAUDRATES, "devices.actuator.baudrate",
+             f"must be one of {', '.join(map(str, DYNAMIXEL_BAUDRATES))}")
+    _require(0.001 <= act.spool_radius_m <= 0.1, "devices.actuator.spool_radius_m",
+             "must be in [0.001, 0.1] m")
+    if act.directions is not None:
+        _require(np.array(act.directions).shape == (sections, 3)
+                 and all(v in (-1, 1) for row in act.directions for v in row),
+                 "devices.actuator.directions", "needs one +1 or -1 per servo, shaped as ids")
+    _require(0.02 <= act.watchdog_s <= 2.5, "devices.actuator.watchdog_s",
+             "must be in [0.02, 2.5] s (the servos count it in units of 20 ms)")
+    _require(0 <= act.profile_velocity <= 32767, "devices.actuator.profile_velocity",
+             "must be in [0, 32767]")
+    _require(0.02 <= act.error_poll_s <= 0.5, "devices.actuator.error_poll_s",
+             "must be in [0.02, 0.5] s (at least twice a second)")

@@ -1,0 +1,114 @@
+"""[reference]: the shape to servo to, given as arcs, tendon lengths or a goal for the
+reference-shape solver; and the checks that tendon lengths lie within the stops."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.config.errors import ConfigError
+from app.config.errors import require as _require
+from core.amorph import BALANCE_MODES
+
+
+@dataclass
+class ArcSpec:
+    length_m: float
+    curvature_per_m: float
+    direction_deg: float
+
+
+@dataclass
+class ReferenceConfig:
+    """One of: arcs, tendon_lengths_m, or a goal for the reference-shape solver (goal_point_m in
+    the camera frame, or goal_pixel with goal_depth_m or plane = true) with its options."""
+
+    arcs: list[ArcSpec] | None = None
+    tendon_lengths_m: list[list[float]] | None = None
+    goal_point_m: list[float] | None = None
+    goal_pixel: list[float] | None = None
+    goal_depth_m: float | None = None
+    plane: bool = False
+    balance: str = "curvature"
+    tangent: list[float] | None = None
+    tangent_weight: float | None = None     # none: the tangent is a hard constraint
+    obstacles: str | None = None            # obstacle file, relative to the scenario file
+    clearance_m: float = 0.035
+    max_bend_deg: float = 90.0
+
+    @property
+    def is_goal(self) -> bool:
+        return self.goal_point_m is not None or self.goal_pixel is not None
+
+
+
+def validate_goal(ref: ReferenceConfig) -> None:
+    kinds = [n for n in ("arcs", "tendon_lengths_m", "goal_point_m", "goal_pixel")
+             if getattr(ref, n) is not None]
+    _require(len(kinds) == 1, "reference",
+             "give exactly one of arcs, tendon_lengths_m, goal_point_m, goal_pixel")
+    if ref.goal_point_m is not None:
+        _require(len(ref.goal_point_m) == 3, "reference.goal_point_m", "must have 3 numbers")
+        _require(ref.goal_depth_m is None and not ref.plane, "reference.goal_point_m",
+                 "a 3-D goal takes no goal_depth_m or plane")
+    else:
+        _require(len(ref.goal_pixel) == 2, "reference.goal_pixel", "must have 2 numbers")
+        _require((ref.goal_depth_m is not None) != ref.plane, "reference.goal_pixel",
+                 "needs either goal_depth_m or plane = true")
+        if ref.goal_depth_m is not None:
+            _require(ref.goal_depth_m > 0, "reference.goal_depth_m", "must be > 0")
+    _require(ref.balance in BALANCE_MODES, "reference.balance",
+             f"must be one of {', '.join(BALANCE_MODES)}")
+    if ref.tangent is not None:
+        _require(len(ref.tangent) == 3 and np.linalg.norm(ref.tangent) > 0, "reference.tangent",
+                 "must be a non-zero 3-vector")
+    if ref.tangent_weight is not None:
+        _require(ref.tangent_weight >= 0, "reference.tangent_weight", "must be >= 0")
+    _require(ref.clearance_m >= 0, "reference.clearance_m", "must be >= 0")
+    _require(0 < ref.max_bend_deg < 180, "reference.max_bend_deg", "must be in (0, 180)")
+
+
+def check_lengths(lengths, robot, key: str) -> np.ndarray:
+    """lengths as an (N, 3) array; ConfigError naming key when a length is outside robot's
+    stops or the shape is wrong. robot: a RobotConfig."""
+    r = robot
+    _require(len(lengths) == r.sections, key,
+             f"needs one entry per section ({r.sections}), got {len(lengths)}")
+    arr = np.array(lengths, float)
+    _require(arr.shape == (r.sections, 3), key, "each entry must be [l1, l2, l3]")
+    tol = 1e-9
+    bad = np.argwhere((arr < r.length_min_m - tol) | (arr > r.length_max_m + tol))
+    if len(bad):
+        i, j = bad[0]
+        raise ConfigError(
+            f"{key}: section {i + 1} tendon {j + 1} length {arr[i, j]:.4f} m is outside the limits "
+            f"[{r.length_min_m}, {r.length_max_m}] m")
+    return arr
+
+
+def reference_lengths_m(cfg) -> np.ndarray:
+    """The reference as tendon lengths (N, 3) by the model's tendon radius, validated."""
+    from core.tendons import lengths_from_arc
+
+    ref = cfg.reference
+    if ref is None:
+        raise ConfigError("reference: required")
+    if ref.is_goal:
+        raise ConfigError("reference: a goal needs the solver (app.config.reference_shape)")
+    given = [name for name in ("arcs", "tendon_lengths_m") if getattr(ref, name) is not None]
+    _require(len(given) == 1, "reference",
+             "give exactly one of arcs, tendon_lengths_m, goal_point_m, goal_pixel")
+    if ref.tendon_lengths_m is not None:
+        return check_lengths(ref.tendon_lengths_m, cfg.robot, "reference.tendon_lengths_m")
+    arcs = ref.arcs
+    _require(len(arcs) == cfg.robot.sections, "reference.arcs",
+             f"needs one arc per section ({cfg.robot.sections}), got {len(arcs)}")
+    for i, a in enumerate(arcs):
+        _require(a.length_m > 0, f"reference.arcs[{i}].length_m", "must be > 0")
+        _require(a.curvature_per_m >= 0, f"reference.arcs[{i}].curvature_per_m", "must be >= 0")
+    lengths = lengths_from_arc(
+        np.array([a.length_m for a in arcs]), np.array([a.curvature_per_m for a in arcs]),
+        np.deg2rad([a.direction_deg for a in arcs]), cfg.robot.tendon_radius_m)
+    return check_lengths(lengths.tolist(), cfg.robot, "reference.arcs")
+

@@ -1,0 +1,50 @@
+"""The reference shape of a configuration: explicit (arcs, tendon lengths) or solved from a goal
+by the reference-shape solver (core.amorph) with the configured options."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.config import Config, ConfigError, ReferenceConfig, reference_lengths_m
+from app.config.obstacles_file import load_obstacles
+from core.amorph import Goal, Solution, SolverOptions, solve
+from core.robot_model import RobotModel
+
+
+def goal_and_options(ref: ReferenceConfig, model: RobotModel, warm_start_bend=None):
+    """The solver's Goal and SolverOptions for a goal reference."""
+    goal = Goal(
+        point_camera_m=None if ref.goal_point_m is None else tuple(ref.goal_point_m),
+        pixel=None if ref.goal_pixel is None else tuple(ref.goal_pixel),
+        depth_m=ref.goal_depth_m, plane=ref.plane,
+        tangent_camera=None if ref.tangent is None else tuple(ref.tangent),
+        tangent_weight=ref.tangent_weight)
+    obstacles = () if ref.obstacles is None else load_obstacles(ref.obstacles, model.base_T_cam)
+    opts = SolverOptions(balance=ref.balance, warm_start_bend=warm_start_bend,
+                         max_bend_rad=float(np.deg2rad(ref.max_bend_deg)),
+                         clearance_m=ref.clearance_m, obstacles=obstacles)
+    return goal, opts
+
+
+def solve_reference(cfg: Config, model: RobotModel) -> Solution:
+    goal, opts = goal_and_options(cfg.reference, model)
+    return solve(goal, model, opts)
+
+
+def reference_lengths(cfg: Config, model: RobotModel) -> np.ndarray:
+    """Tendon lengths (N, 3) of the reference; a goal that cannot be reached is a ConfigError."""
+    if cfg.reference is None:
+        raise ConfigError("reference: required")
+    if not cfg.reference.is_goal:
+        lengths = reference_lengths_m(cfg)
+        # Checked as the solver's shapes are: a marker the camera would not see at the reference
+        # would end the run in a "marker lost" fault seconds after it started, and a shape the
+        # tendons cannot hold would servo a motor into its stop.
+        problems = model.shape_problems(lengths)
+        if problems:
+            raise ConfigError("reference: " + "; ".join(problems))
+        return lengths
+    sol = solve_reference(cfg, model)
+    if not sol.reachable:
+        raise ConfigError(f"reference: the goal cannot be reached: {sol.reason}")
+    return sol.tendon_lengths_m

@@ -1,0 +1,53 @@
+"""The configuration's schema: one dataclass per TOML table (app.config.robot, camera, sim,
+controller, reference, run, devices, app_settings), composed here, and `validate`, which checks
+each table with its own function and then what spans tables.
+
+One schema serves scenario files (experiments) and robot files (the app). Every key has a
+default except [reference] in a scenario.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from app.config.app_settings import AppConfig, validate_app
+from app.config.camera import CameraConfig, validate_camera
+from app.config.controller import ControllerConfig, validate_controller
+from app.config.devices import DevicesConfig, validate_devices
+from app.config.errors import require as _require
+from app.config.reference import ReferenceConfig, reference_lengths_m, validate_goal
+from app.config.robot import RobotConfig, validate_robot
+from app.config.run import RunConfig, validate_run
+from app.config.sim import SimConfig, validate_sim
+
+
+@dataclass
+class Config:
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    reference: ReferenceConfig | None = None
+    run: RunConfig = field(default_factory=RunConfig)
+    devices: DevicesConfig = field(default_factory=DevicesConfig)
+    app: AppConfig = field(default_factory=AppConfig)
+
+
+
+def validate(cfg: Config, *, need_reference: bool) -> Config:
+    """Check values and cross-key consistency. Returns cfg for chaining."""
+    validate_robot(cfg.robot)
+    validate_camera(cfg.camera)
+    validate_sim(cfg.sim, cfg.controller.rate_hz)
+    validate_controller(cfg.controller)
+    validate_run(cfg.run, cfg.robot)
+    validate_devices(cfg.devices, cfg.robot.sections, cfg.controller.rate_hz)
+    validate_app(cfg.app)
+    if need_reference:
+        _require(cfg.reference is not None, "reference", "required")
+    if cfg.reference is not None:
+        if cfg.reference.is_goal:
+            validate_goal(cfg.reference)
+        else:
+            reference_lengths_m(cfg)  # raises with the key on a bad reference
+    return cfg

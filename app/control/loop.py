@@ -1,0 +1,374 @@
+"""The one control loop. The experiment runner, the app's background thread and the task runner all
+drive this code; they differ only in the clock (simulated or wall) and in who sends commands.
+
+A cycle: read a frame -> detect markers -> fit PCC arcs (state estimate) -> servo law -> send the
+tendon setpoint. Operator commands arrive through a thread-safe queue and are applied at the start
+of a cycle; if a batch holds a Stop, the loop ends the cycle holding, whatever else came with it.
+
+Safety: missed_frames_limit reads in a row without a frame (or one from a camera that says its
+stream ended), a frame older than max_frame_age_s when it is read (or stamped in the future, or
+one already used), a marker lost longer than marker_loss_timeout_s, a device error, or any
+exception inside the cycle makes the loop hold the tendons and enter FAULT with the reason; only
+an operator Start leaves it. If even the hold fails, the fault says that the robot's state is
+unknown. A read without a frame, or a marker missing (or rejected by the plausibility gates),
+for a shorter time holds the tendons for that cycle. The speed limit is applied over the time
+since the last command, never more than one period's travel, so that a late cycle does not make
+the tendons faster. A cycle that sends no command polls the actuator (faults show while idle; a bus
+watchdog stays fed). A Stop raises a flag that the cycle in flight checks before it commands.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+
+import numpy as np
+
+from app.control.cycle_record import CycleRecord, LoopSettings, Mode
+from app.control.marker_choice import MarkerChoice
+from core.camera_model import points_from_features
+from core.marker_tracker import MarkerTracker, TrackerSettings
+from core.observation_gates import REASONS as GATE_REASONS
+from core.observation_gates import gate_observation, max_marker_speed_mps, speed_bound_mps
+from core.robot_model import RobotModel
+from core.servo.laws import LawContext, make_law
+from core.stall_watch import StallSettings, StallWatch, stall_cause, stuck_section
+from core.state_estimation import estimate_shape
+from core.tendons import bend_from_lengths, lengths_from_bend
+from drivers.interfaces import Camera, Frame, TendonActuator
+
+__all__ = ["COMMANDS", "UNKNOWN_STATE", "ControlLoop", "CycleRecord", "LoopSettings", "Mode"]
+UNKNOWN_STATE = "the robot's state is unknown"
+COMMANDS = ("start", "stop", "set_reference", "fault")
+
+
+class ControlLoop:
+    """Not thread-safe by itself: one thread calls step(); others talk to it via submit()."""
+
+    def __init__(self, model: RobotModel, camera: Camera, actuator: TendonActuator, clock,
+                 settings: LoopSettings):
+        self.model = model
+        self.camera = camera
+        self.actuator = actuator
+        self.clock = clock
+        self.settings = settings
+        self.mode = Mode.IDLE
+        self.message: str | None = None
+        self.reference: np.ndarray | None = None
+        self._commands: queue.SimpleQueue = queue.SimpleQueue()
+        n = model.sections
+        self._layout = model.markers               # every marker: the sections' own, extras
+        m_count = self._layout.count
+        self._markers = MarkerChoice(model)        # which marker each section is read from
+        # The jump gate's marker speed bound, for the marker furthest from its tip.
+        self._gate_offset = self._layout.offsets[np.argmax(
+            np.linalg.norm(self._layout.offsets, axis=1))]
+        self._tracker = MarkerTracker(m_count, TrackerSettings(
+            full_frame_every=settings.full_frame_every if settings.track_in_windows else 1))
+        self._pixel_shift: np.ndarray | None = None   # (N, 2) predicted by the last command
+        self._full_frame_search: bool | None = None
+        self._speed_bound: tuple | None = None     # (lengths, marker speed bound) J_shape gave
+        self.bend = bend_from_lengths(model.retracted_lengths(), model.tendon_radius_m)
+        self._last_seen_s = np.full(n, -np.inf)
+        self._last_command_s: float | None = None
+        self._stop_flag = threading.Event()
+        self.stops = 0                       # operator Stops applied so far
+        self.rejections = dict.fromkeys(GATE_REASONS, 0)
+        self._rejected: tuple = (None,) * m_count
+        self._accepted_points = np.full((m_count, 3), np.nan)   # last accepted points (camera)
+        self._accepted_time = np.full(m_count, -np.inf)
+        self._last_frame_s: float | None = None     # capture time of the last frame used
+        self._measured: np.ndarray | None = None
+        self._frame_age_s: float | None = None
+        self._missed_frames = 0
+        self._law = make_law(settings.law)
+        self._law_context = LawContext(
+            model.intrinsics, model.cam_R_base, model.tendon_radius_m, model.marker_offset_m,
+            settings.gain, model.limits)
+        self._stall = StallWatch(StallSettings(settings.stall_timeout_s,
+                                               settle_px=settings.settle_px,
+                                               settle_mm=settings.settle_mm))
+
+    # ------------------------------------------------------------ operator side (any thread)
+
+    def submit(self, command: str, payload=None) -> None:
+        """Queue a command: "start", "stop", "set_reference" (features (N, 3) or None), or
+        "fault" (a reason: hold and enter FAULT). A Stop also raises a flag that the cycle in
+        flight checks before it sends a command, so that nothing moves after a Stop."""
+        if command not in COMMANDS:
+            raise ValueError(f"unknown command {command!r}")
+        # Queued first, flagged second; the loop clears the flag before it drains the queue:
+        # a Stop is then always either drained now or flagged for the cycle in flight.
+        self._commands.put((command, payload))
+        if command == "stop":
+            self._stop_flag.set()
+
+    # ------------------------------------------------------------ loop side
+
+    def _apply_commands(self) -> bool:
+        """Drain the queue; returns True if a Stop was among the commands."""
+        self._stop_flag.clear()
+        stop = False
+        fault = None
+        while True:
+            try:
+                command, payload = self._commands.get_nowait()
+            except queue.Empty:
+                break
+            if command == "stop":
+                stop = True
+            elif command == "fault":
+                fault = fault or str(payload)
+            elif command == "set_reference":
+                self._set_reference(payload)
+            elif command == "start":
+                if self.reference is None:
+                    self.message = "no reference to servo to: set a goal first"
+                else:
+                    self.mode, self.message = Mode.RUNNING, None
+                    self._last_command_s = None
+                    self._stall.reset()
+                    self._law.reset()
+                    # A marker's loss is timed from the start at the earliest: one not in the
+                    # first frame (a cable across it) holds, it does not fault at once.
+                    self._last_seen_s = np.maximum(self._last_seen_s, self.clock.now())
+                    self._missed_frames = 0     # ... and so are reads without a frame
+        if stop:
+            self.stops += 1
+        if fault is not None:
+            self._hold(Mode.FAULT, fault)
+            return False
+        return stop
+
+    def fault(self, reason: str) -> None:
+        """On the loop's thread: hold and enter FAULT with the reason (e.g. a listener failed)."""
+        self._hold(Mode.FAULT, reason)
+
+    def _set_reference(self, features) -> None:
+        if features is None:
+            self.reference = None
+            if self.mode is Mode.RUNNING:
+                self.mode, self.message = Mode.HOLDING, "reference cleared"
+            return
+        ref = np.asarray(features, float)
+        if ref.shape != (self.model.sections, 3) or not np.all(np.isfinite(ref)):
+            self.message = f"reference refused: needs finite ({self.model.sections}, 3) features"
+            return
+        self.reference = ref
+        self._stall.reset()
+        self._law.reset()
+
+    def _hold(self, mode: Mode, message: str) -> None:
+        self.mode, self.message = mode, message
+        try:
+            report = self.actuator.hold()
+            self._note_report(report)
+        except Exception as exc:  # noqa: BLE001 - report it: the robot's state is unknown
+            self.mode = Mode.FAULT
+            if UNKNOWN_STATE not in message:
+                self.message = (f"{message}; the hold failed too ({type(exc).__name__}: "
+                                f"{exc}): {UNKNOWN_STATE}")
+
+    def _note_report(self, report) -> None:
+        if report is not None and report.measured_m is not None:
+            self._measured = report.measured_m
+
+    def step(self) -> CycleRecord:
+        """Run one control cycle now. Never raises: whatever fails becomes FAULT."""
+        timings: dict[str, float] = {}
+        now = self.clock.now()
+        try:
+            if self._apply_commands():
+                self._hold(Mode.HOLDING, "stopped by the operator")
+            frame = self.camera.read(self.settings.frame_timeout_s or self.settings.period_s)
+            now = self.clock.now()   # after the read: the frame's age is what the law acts on
+            return self._cycle(frame, now, timings)
+        except Exception as exc:  # noqa: BLE001 - the robot must hold whatever went wrong
+            why = f"error in the control loop: {type(exc).__name__}: {exc}"
+            # A fault that persists (a dead bus) keeps the message of its first cycle.
+            self._hold(Mode.FAULT, self.message if self.mode is Mode.FAULT and self.message
+                       else why)
+            return self._record(now, None, np.zeros(self.model.sections, bool), False, timings)
+
+    def _cycle(self, frame: Frame | None, now: float, timings: dict) -> CycleRecord:
+        n = self.model.sections
+        self._frame_age_s = None
+        if frame is None:
+            self._missed_frames += 1
+            if self.mode is Mode.RUNNING:
+                # A driver that knows why its stream ended (unplugged, a replay at its end)
+                # says so in `ended`: no point waiting for more.
+                ended = getattr(self.camera, "ended", None)
+                limit = self.settings.missed_frames_limit
+                if ended or self._missed_frames >= limit:
+                    self._hold(Mode.FAULT, f"no camera frame: {ended}" if ended else
+                               "no camera frame: the camera stopped or is too slow"
+                               + (f" ({limit} reads in a row)" if limit > 1 else ""))
+                else:
+                    self._note_report(self.actuator.hold())
+                    self.message = (f"no camera frame ({self._missed_frames} of {limit} "
+                                    "allowed in a row): holding this cycle")
+            else:
+                self._poll()
+            return self._record(now, None, np.zeros(n, bool), False, timings)
+        self._missed_frames = 0
+        age = now - frame.timestamp_s
+        self._frame_age_s = age
+        repeated = self._last_frame_s is not None and frame.timestamp_s <= self._last_frame_s
+        if repeated or age > self.settings.max_frame_age_s \
+                or age < -self.settings.future_tolerance_s:
+            if age > self.settings.max_frame_age_s:
+                why = (f"stale camera frame ({age * 1e3:.0f} ms old, more than "
+                       f"{self.settings.max_frame_age_s * 1e3:.0f} ms)")
+            elif age < -self.settings.future_tolerance_s:
+                why = (f"camera frame stamped {-age * 1e3:.0f} ms in the future: the camera's "
+                       "clock is off")
+            else:
+                why = "the camera gave a frame it gave before: it may have frozen"
+            if self.mode is Mode.RUNNING:
+                self._hold(Mode.FAULT, why)
+            else:
+                self._poll()
+            return self._record(now, None, np.zeros(n, bool), False, timings)
+
+        self._last_frame_s = frame.timestamp_s
+        t0 = time.perf_counter()
+        found, report = self._tracker.observe(frame.color_bgr, frame.depth_raw,
+                                              frame.depth_scale_m, self.model.intrinsics,
+                                              self._pixel_shift, self._markers.wanted())
+        self._pixel_shift = None
+        self._full_frame_search = report.full_frame
+        obs, offsets = self._markers.per_section(self._gate(found, frame.timestamp_s))
+        t1 = time.perf_counter()
+        est = estimate_shape(obs.features, obs.visible, self.bend,
+                             intrinsics=self.model.intrinsics, base_T_cam=self.model.base_T_cam,
+                             tendon_radius_m=self.model.tendon_radius_m, marker_offset_m=offsets)
+        self.bend = est.bend
+        obs = self._markers.as_own(obs, est)
+        t2 = time.perf_counter()
+        timings["detect"] = (t1 - t0) * 1e3
+        timings["estimate"] = (t2 - t1) * 1e3
+        self._last_seen_s[obs.visible] = frame.timestamp_s
+
+        commanded = False
+        if self.mode is Mode.RUNNING:
+            lost = ~obs.visible
+            lost_for = frame.timestamp_s - self._last_seen_s
+            if np.any(lost & (lost_for > self.settings.marker_loss_timeout_s)):
+                ids = ", ".join(str(i) for i in np.flatnonzero(lost))
+                self._hold(Mode.FAULT, f"marker {ids} lost for more than "
+                                       f"{self.settings.marker_loss_timeout_s:g} s")
+            elif np.any(lost):
+                self._note_report(self.actuator.hold())
+                self.message = "marker " + ", ".join(
+                    str(i) + (f" rejected ({self._rejected[i]})" if self._rejected[i] else "")
+                    for i in np.flatnonzero(lost)) + " not seen: holding this cycle"
+            else:
+                commanded = self._servo(obs, est)
+                watched = self._law.watched(n)
+                if commanded and self._stall.update(frame.timestamp_s, obs.features[watched],
+                                                    self.reference[watched]):
+                    self._out_of_reach(obs, est, watched)
+        else:
+            self._poll()
+        timings["control"] = (time.perf_counter() - t2) * 1e3
+        return self._record(now, frame, obs.visible, commanded, timings, obs.features,
+                            est.lengths_m, obs.corners)
+
+    def _gate(self, obs, frame_time_s: float):
+        """Plausibility gates (core.observation_gates); counts what they reject. The jump gate
+        acts only while servoing, so that tracking starts from wherever the robot is."""
+        s, m = self.settings, self.model
+        previous, step = None, None
+        if self.mode is Mode.RUNNING:
+            lengths = lengths_from_bend(self.bend, m.tendon_radius_m)
+            if self._speed_bound is not None and np.array_equal(self._speed_bound[0], lengths):
+                speed = self._speed_bound[1]      # the servo step of last cycle had it
+            else:
+                speed = max_marker_speed_mps(lengths, m.tendon_radius_m, self._gate_offset,
+                                             m.max_tendon_speed_mps)
+            elapsed = np.clip(frame_time_s - self._accepted_time, 0.0, 10.0)
+            previous, step = self._accepted_points, speed * elapsed + s.jump_margin_m
+        gated, reasons = gate_observation(obs, m.intrinsics, depth_range_m=s.depth_range_m,
+                                          previous_points_m=previous, max_step_m=step)
+        for reason in reasons:
+            if reason is not None:
+                self.rejections[reason] += 1
+        self._rejected = tuple(reasons)
+        seen = gated.visible
+        if np.any(seen):
+            self._accepted_points[seen] = points_from_features(gated.features[seen],
+                                                               m.intrinsics)
+            self._accepted_time[seen] = frame_time_s
+        return gated
+
+    def _servo(self, obs, est) -> bool:
+        """One servo-law command; True if it was sent."""
+        now = self.clock.now()
+        period = self.settings.period_s
+        # The speed limit over the time since the last command, at most one period: a cycle
+        # that comes late does not make the tendons faster.
+        dt = period if self._last_command_s is None else \
+            min(period, max(0.0, now - self._last_command_s))
+        if dt <= 0:
+            self._poll()
+            return False
+        step = self._law.step(self._law_context, obs.features, self.reference, est.lengths_m,
+                              self.actuator.accepted(), dt)
+        if np.isfinite(step.sigma_max):   # the next cycle's jump gate needs it at this shape
+            self._speed_bound = (est.lengths_m.copy(), speed_bound_mps(
+                step.sigma_max, est.lengths_m.size, self.model.max_tendon_speed_mps))
+        if step.held:
+            self._note_report(self.actuator.hold())
+            self.message = "servo law inputs not finite: holding this cycle"
+            return False
+        if self._stop_flag.is_set():
+            return False          # a Stop came during this cycle: it is applied at the next
+        report = self.actuator.command(step.setpoint_m)
+        self._note_report(report)
+        if report.rejected:
+            self._hold(Mode.FAULT, f"actuator refused the command: {report.reason}")
+            return False
+        # Where the markers should be next frame: the model's image of the commanded motion
+        # (an extra marker moves about as its section's own).
+        self._pixel_shift = step.feature_velocity[self._layout.sections, :2] * dt
+        self._last_command_s = now
+        self.message = None
+        return True
+
+    def _out_of_reach(self, obs, est, watched) -> None:
+        """The error has stopped falling short of the reference: hold, saying which section
+        and what the motors and the image show there."""
+        m = self.model
+        accepted = self.actuator.accepted()
+        causes = [stall_cause(k, accepted, est.lengths_m, m.length_min_m, m.length_max_m)
+                  for k in range(m.sections)]
+        unsettled = np.zeros(m.sections, bool)
+        unsettled[watched] = self._stall.unsettled(obs.features[watched],
+                                                   self.reference[watched])
+        k = stuck_section(unsettled, causes)
+        why = "" if causes[k] is None else f"{causes[k]}, and "
+        self._hold(Mode.FAULT, f"section {k + 1} cannot reach its reference: {why}the error "
+                               f"has not fallen for {self.settings.stall_timeout_s:g} s")
+
+    def _poll(self) -> None:
+        self._note_report(self.actuator.poll())
+
+    def _record(self, now, frame, visible, commanded, timings, features=None, lengths=None,
+                corners=None):
+        n = self.model.sections
+        return CycleRecord(
+            time_s=now, frame_time_s=None if frame is None else frame.timestamp_s,
+            mode=self.mode, message=self.message,
+            features=np.full((n, 3), np.nan) if features is None else features,
+            visible=visible, reference=None if self.reference is None else self.reference.copy(),
+            estimated_lengths_m=(lengths_from_bend(self.bend, self.model.tendon_radius_m)
+                                 if lengths is None else lengths),
+            estimated_bend=self.bend.copy(), setpoint_m=self.actuator.accepted(),
+            commanded=commanded, timings_ms=timings,
+            color_bgr=None if frame is None else frame.color_bgr, marker_corners=corners,
+            measured_m=None if self._measured is None else self._measured.copy(),
+            frame_age_s=self._frame_age_s, stops=self.stops, rejected=self._rejected,
+            rejections=dict(self.rejections),
+            full_frame_search=None if frame is None else self._full_frame_search)

@@ -1,0 +1,176 @@
+"""The one device seam: camera, tendon actuator and gripper built from the configuration, for
+every entry point (the app, `experiment`, `task`, `calibrate`, `devices`).
+
+SDKs are imported only for the devices configured. open_devices connects them all (closing
+the ones already open when a later one fails) and checks that the camera reports the
+configured intrinsics; DeviceSet.close() closes them all, whatever fails.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.config import Config, ConfigError, build, read_toml
+from app.devices.deadline_camera import DeadlineCamera
+from app.devices.sim import SimDevices, make_sim_devices
+from core.camera_model import Intrinsics
+from core.robot_model import RobotModel
+from drivers.dynamixel.spool import SpoolCalibration
+from drivers.interfaces import Camera, DeviceError, Gripper, TendonActuator
+
+INTRINSICS_TOLERANCE_PX = 0.5
+
+
+@dataclass
+class TendonCalibrationFile:
+    """What `calibrate tendons` writes: tendon length at the recorded zero positions."""
+
+    length_at_zero_m: float
+    zero_ticks: list[list[int]]
+
+
+@dataclass
+class DeviceSet:
+    camera: Camera
+    actuator: TendonActuator
+    gripper: Gripper | None
+    sim: SimDevices | None = None     # the simulated world and renderer, when simulated
+
+    @property
+    def simulated(self) -> bool:
+        return self.sim is not None
+
+    def health(self) -> dict:
+        out = {}
+        for device in (self.camera, self.actuator, self.gripper):
+            if device is not None:
+                try:
+                    out.update(device.health())
+                except Exception as exc:  # noqa: BLE001 - health is for display only
+                    out[type(device).__name__] = f"health unavailable: {exc}"
+        return out
+
+    def close(self) -> list[str]:
+        """Close every device (gripper, actuator, camera); returns what failed, in words."""
+        failures = []
+        for device in (self.gripper, self.actuator, self.camera):
+            if device is None:
+                continue
+            try:
+                device.close()
+            except Exception as exc:  # noqa: BLE001 - the others must still close
+                failures.append(f"{type(device).__name__}: {exc}")
+        return failures
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def load_tendon_calibration(cfg: Config) -> SpoolCalibration:
+    act = cfg.devices.actuator
+    key = "devices.actuator.calibration"
+    try:
+        data = read_toml(act.calibration)
+    except ConfigError as exc:
+        raise ConfigError(f"{key}: {exc} (write it with `python -m app calibrate tendons`)") \
+            from exc
+    cal = build(TendonCalibrationFile, data, act.calibration)
+    n = cfg.robot.sections
+    ticks = np.array(cal.zero_ticks)
+    if ticks.shape != (n, 3):
+        raise ConfigError(f"{act.calibration}: zero_ticks needs {n} lists of 3 positions")
+    r = cfg.robot
+    if not r.length_min_m <= cal.length_at_zero_m <= r.length_max_m:
+        raise ConfigError(f"{act.calibration}: length_at_zero_m must be within the length stops "
+                          f"[{r.length_min_m}, {r.length_max_m}] m")
+    directions = np.ones((n, 3)) if act.directions is None else np.array(act.directions, float)
+    return SpoolCalibration(cal.length_at_zero_m, ticks.astype(np.int64), act.spool_radius_m,
+                            directions)
+
+
+def build_camera(cfg: Config, now) -> Camera:
+    cam = cfg.devices.camera
+    from drivers.realsense import RealSenseCamera
+
+    return RealSenseCamera(now, width=cfg.camera.width, height=cfg.camera.height, fps=cam.fps,
+                           serial=cam.serial,
+                           replay_path=cam.path if cam.type == "replay" else None,
+                           repeat=cam.repeat)
+
+
+def build_bus(cfg: Config):
+    from drivers.dynamixel.bus import DynamixelBus
+
+    act = cfg.devices.actuator
+    return DynamixelBus(act.port, act.baudrate)
+
+
+def build_actuator(cfg: Config, bus) -> TendonActuator:
+    from drivers.dynamixel.actuator import DynamixelTendonActuator, DynamixelTendonSettings
+
+    act, r = cfg.devices.actuator, cfg.robot
+    return DynamixelTendonActuator(bus, DynamixelTendonSettings(
+        ids=np.array(act.ids, int), calibration=load_tendon_calibration(cfg),
+        length_min_m=r.length_min_m, length_max_m=r.length_max_m,
+        max_speed_mps=cfg.controller.max_tendon_speed_mps, watchdog_s=act.watchdog_s,
+        error_poll_s=act.error_poll_s,
+        profile_velocity=act.profile_velocity or None))
+
+
+def build_gripper(cfg: Config, bus) -> Gripper:
+    from drivers.dynamixel.gripper import DynamixelGripper
+
+    g = cfg.devices.gripper
+    return DynamixelGripper(bus, g.id, g.open_position, g.closed_position)
+
+
+def check_intrinsics(configured: Intrinsics, reported: Intrinsics) -> None:
+    """The camera's own intrinsics must be the configured ones (within half a pixel)."""
+    for name in ("width", "height"):
+        if getattr(configured, name) != getattr(reported, name):
+            raise ConfigError(f"camera.{name}: the config says {getattr(configured, name)}, the "
+                              f"camera delivers {getattr(reported, name)}")
+    for name in ("fx", "fy", "cx", "cy"):
+        a, b = getattr(configured, name), getattr(reported, name)
+        if abs(a - b) > INTRINSICS_TOLERANCE_PX:
+            raise ConfigError(f"camera.{name}: the config says {a:g}, the camera reports {b:.3f} "
+                              "(set the camera's own value)")
+
+
+def open_devices(cfg: Config, model: RobotModel, now, *, start_lengths_m=None,
+                 objects=None, read_deadline: bool = False) -> tuple[DeviceSet, RobotModel]:
+    """Build and connect the configured devices. Returns them and the model with the camera's
+    own intrinsics. DeviceError when a device does not answer; ConfigError when it disagrees
+    with the configuration. read_deadline (for loops on the wall clock): the camera's reads
+    keep their deadline whatever its driver does (app.devices.deadline_camera)."""
+    d = cfg.devices
+    if d.simulated:
+        sim = make_sim_devices(cfg, model, now, start_lengths_m, objects)
+        gripper = None
+        if sim.plant.objects is not None:
+            from drivers.sim.gripper import SimGripper
+
+            gripper = SimGripper(sim.plant, now)
+        camera = DeadlineCamera(sim.camera) if read_deadline else sim.camera
+        return DeviceSet(camera, sim.actuator, gripper, sim), model
+    bus = build_bus(cfg)
+    devices = DeviceSet(build_camera(cfg, now), build_actuator(cfg, bus), None)
+    try:
+        devices.actuator.connect()
+        if d.gripper.type == "dynamixel":
+            devices.gripper = build_gripper(cfg, bus)
+            devices.gripper.connect()
+        devices.camera.connect()
+        check_intrinsics(model.intrinsics, devices.camera.intrinsics)
+    except (DeviceError, ConfigError):
+        devices.close()
+        raise
+    if read_deadline:
+        devices.camera = DeadlineCamera(devices.camera)
+    return devices, dataclasses.replace(model, intrinsics=devices.camera.intrinsics)

@@ -1,0 +1,72 @@
+"""Builds the simulated robot, camera and actuator from a configuration."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from app.config import Config, ConfigError
+from core.robot_model import RobotModel
+from core.rotations import make_transform, wxyz_to_matrix
+from drivers.sim.actuator import SimTendonActuator
+from drivers.sim.camera import CameraTiming, SimCamera
+from drivers.sim.pcc_plant import PccPlant, SimRobotParams
+from drivers.sim.plant import SimPlant
+from drivers.sim.render import RenderParams, SceneRenderer
+
+
+@dataclass
+class SimDevices:
+    plant: SimPlant
+    camera: SimCamera
+    actuator: SimTendonActuator
+    renderer: SceneRenderer
+
+
+def true_cam_T_base(cfg: Config) -> np.ndarray:
+    """Where the simulated camera really is: the configured pose (not a calibrated one) moved by
+    [sim] camera_position_error_m (camera frame) and camera_rotation_error_deg (x-y-z angles
+    applied on the left of the configured rotation)."""
+    s, c = cfg.sim, cfg.camera
+    err = Rotation.from_euler("xyz", s.camera_rotation_error_deg, degrees=True).as_matrix()
+    return make_transform(err @ wxyz_to_matrix(c.base_wxyz),
+                          np.asarray(c.base_position_m, float)
+                          + np.asarray(s.camera_position_error_m, float))
+
+
+def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
+                     start_lengths_m: np.ndarray | None = None, objects=None) -> SimDevices:
+    """objects: a drivers.sim.objects.TaskObjects to render and act on (tasks), or None."""
+    r, s = cfg.robot, cfg.sim
+    params = SimRobotParams(
+        sections=r.sections, model_tendon_radius_m=r.tendon_radius_m,
+        tendon_radius_error=s.tendon_radius_error,
+        actuator_time_constant_s=s.actuator_time_constant_s,
+        max_tendon_speed_mps=cfg.controller.max_tendon_speed_mps,
+        length_min_m=r.length_min_m, length_max_m=r.length_max_m, gravity_sag=s.gravity_sag,
+        motor_deadband_m=s.motor_deadband_m, tendon_backlash_m=s.tendon_backlash_m)
+    plant = (_cosserat_plant(params, s.cosserat, start_lengths_m, objects)
+             if s.plant == "cosserat" else PccPlant(params, start_lengths_m, objects))
+    renderer = SceneRenderer(model.intrinsics, true_cam_T_base(cfg), r.sections,
+                             RenderParams(
+        body_radius_m=r.body_radius_m, marker_size_m=r.marker_size_m,
+        marker_offset_m=tuple(r.marker_offset_m), extra_markers=model.extra_markers,
+        image_noise_std=s.image_noise_std,
+        depth_subpixel_std=s.depth_subpixel_std, depth_dropout=s.depth_dropout, seed=s.seed,
+        marker_occlusion_rate=s.marker_occlusion_rate,
+        **({} if objects is None else {"table_height_below_base_m": objects.params.table_z_m})))
+    timing = CameraTiming(s.camera_latency_s, s.camera_jitter_s, s.camera_drop_rate, s.seed)
+    return SimDevices(plant, SimCamera(plant, renderer, now, timing=timing),
+                      SimTendonActuator(plant, now), renderer)
+
+
+def _cosserat_plant(params, rod, start_lengths_m, objects):
+    try:
+        from drivers.sim.cosserat_plant import CosseratPlant  # PyElastica: only when configured
+    except ImportError as exc:
+        raise ConfigError(f"sim.plant: \"cosserat\" needs PyElastica ({exc}); install the "
+                          "cosserat extra: pip install -e '.[cosserat]'") from exc
+    return CosseratPlant(params, rod, start_lengths_m, objects)

@@ -1,0 +1,124 @@
+"""Headless servo experiments: `python -m app experiment SCENARIO.toml --out DIR`, on whatever
+devices the file names.
+
+In simulation the loop runs on a simulated clock through rendered images and real marker
+detection; ground truth is read only to report the truth figures, never handed to the estimator
+or the controller. On hardware (or a replay camera) it runs on the wall clock: the tendons first
+move to the start lengths under the speed limit, then the loop servoes; the truth figures are
+null. Ctrl-C holds the robot and writes what the run has.
+
+Writes DIR/metrics.json, DIR/log.csv (one row per control cycle) and DIR/plot.png
+(app.runs.results).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+from app.control.clock import SimClock, WallClock
+from app.config import Config, ConfigError
+from app.control.loop import ControlLoop, CycleRecord, LoopSettings, Mode
+from app.control.cycle_log import CycleLog
+from app.devices.factory import open_devices
+from core.robot_model import RobotModel
+from app.config.robot_model import model_from_config
+from app.config.reference_shape import reference_lengths
+from app.runs.results import ExperimentResult, summarize
+from app.control.start_pose import move_to
+from core.camera_model import transform_points
+
+
+def reference_features(cfg: Config, model: RobotModel, lengths=None) -> np.ndarray:
+    """Reference features of the configured reference shape, checked to be visible."""
+    lengths = reference_lengths(cfg, model) if lengths is None else lengths
+    feats = model.features_of_lengths(lengths)
+    points = model.feature_points_camera(lengths)
+    for k, (f, p) in enumerate(zip(feats, points, strict=True)):
+        if p[2] <= 0 or not model.intrinsics.contains(f[:2]):
+            raise ConfigError(f"reference: the marker of section {k + 1} would be outside the "
+                              f"camera image at ({f[0]:.0f}, {f[1]:.0f}) px")
+    return feats
+
+
+def start_lengths(cfg: Config, model: RobotModel) -> np.ndarray:
+    if cfg.run.start == "given":
+        return np.array(cfg.run.start_tendon_lengths_m, float)
+    return model.retracted_lengths()
+
+
+def run_experiment(cfg: Config, keep_images: bool = False,
+                   log_path: Path | None = None,
+                   ref_lengths: np.ndarray | None = None) -> ExperimentResult:
+    """Run one servo experiment on the configured devices and compute its metrics. log_path:
+    stream log.csv there as the cycles come (flushed every second). ref_lengths: the reference
+    as app.config.reference_shape.reference_lengths gave it, when the caller checked it already."""
+    model = model_from_config(cfg)
+    if ref_lengths is None:
+        ref_lengths = reference_lengths(cfg, model)
+    simulated = cfg.devices.simulated
+    clock = SimClock() if simulated else WallClock()
+    start = start_lengths(cfg, model)
+    devices, model = open_devices(cfg, model, clock.now,
+                                  start_lengths_m=start if simulated else None,
+                                  read_deadline=not simulated)
+    with devices:
+        ref_feats = reference_features(cfg, model, ref_lengths)
+        ref_tips = model.tips_camera(ref_lengths)
+        settings = LoopSettings.from_config(cfg)
+        if not simulated:
+            move_to(devices.actuator, start, cfg.controller.max_tendon_speed_mps, clock,
+                    settings.period_s)
+        loop = ControlLoop(model, devices.camera, devices.actuator, clock, settings)
+        loop.submit("set_reference", ref_feats)
+        loop.submit("start")
+        log = None if log_path is None else CycleLog(
+            log_path, model.sections, measured=devices.actuator.measured() is not None,
+            truth=simulated)
+
+        cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1
+        records: list[CycleRecord] = []
+        truth_err = []
+        read_ms = []
+        fault = None
+        wall0 = time.perf_counter()
+        t0 = clock.now()
+        last_image = None
+        try:
+            for k in range(cycles):
+                clock.sleep_until(t0 + k * settings.period_s)
+                tic = time.perf_counter()
+                rec = loop.step()
+                read_ms.append((time.perf_counter() - tic) * 1e3 - sum(rec.timings_ms.values()))
+                if simulated:
+                    true_tips = transform_points(model.cam_T_base,
+                                                 devices.sim.plant.true_tip_poses()[:, :3, 3])
+                    truth_err.append(np.linalg.norm(true_tips - ref_tips, axis=1) * 1e3)
+                if log is not None:
+                    log.add(rec, read_ms[-1], truth_err[-1] if simulated else None)
+                if rec.color_bgr is not None:
+                    last_image = rec.color_bgr
+                records.append(rec if keep_images else dataclasses.replace(rec, color_bgr=None))
+                if rec.mode is Mode.FAULT:
+                    if getattr(devices.camera, "ended", None) == "the recording ended":
+                        records.pop()   # the replay is over: the run ends, not in a fault
+                        break
+                    fault = rec.message
+                    break
+        except KeyboardInterrupt:
+            fault = "interrupted (Ctrl-C or SIGTERM): the robot holds"
+        finally:
+            if log is not None:
+                log.close()
+        wall = time.perf_counter() - wall0
+    if not records:
+        raise ConfigError("the run recorded no cycle (the camera gave no frame)")
+    n = len(records)
+    return summarize(records, ref_feats, truth_err_mm=np.array(truth_err[:n]) if simulated
+                     else None, read_ms=np.array(read_ms[:n]), wall_s=wall,
+                     last_image=last_image, fault=fault)
+
+

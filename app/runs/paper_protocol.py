@@ -1,0 +1,132 @@
+"""The paper's evaluation protocol in simulation: 6 random references for 2 sections and 6 for 3,
+each starting fully retracted, with the default mismatch and noise; prints the paper's Table 1
+(steady-state errors) and Table 2 (transient response) beside ours.
+
+`python -m app paper --out DIR [--profile ideal|realistic]` (`make bench-paper` runs both).
+Writes DIR/summary.json and one experiment folder per run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from app.config import ReferenceConfig, load_config, validate
+from app.runs.experiment import run_experiment
+from app.config.robot_model import model_from_config
+from app.runs.results import write_outputs
+from core.reference_sampler import ReferenceSpace, sample_reference
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "static" / "scenarios"
+# The shipped robots and cameras: "ideal" on the PCC plant, "realistic" on the Cosserat plant
+# with what a lab's hardware adds (static/scenarios/realistic_*.toml).
+PROFILES = {
+    "ideal": {2: "two_sections.toml", 3: "three_sections.toml"},
+    "realistic": {2: "realistic_two_sections.toml", 3: "realistic_three_sections.toml"},
+}
+
+# The paper's hardware figures (mean, std): Table 1 (px / mm) and Table 2 (s).
+PAPER_TABLE1 = {
+    2: {"task_px": (9.5, 4.7), "task_mm": (3.6, 1.2), "config_px": (10.2, 4.9),
+        "config_mm": (3.7, 1.2)},
+    3: {"task_px": (14.3, 6.9), "task_mm": (6.7, 4.5), "config_px": (16.8, 8.6),
+        "config_mm": (7.5, 5.5)},
+}
+PAPER_TABLE2 = {
+    "2 (stringent)": {"rise": (4.8, 1.9), "settle": (12.5, 1.1)},
+    "2 (relaxed)": {"rise": (1.9, 0.9), "settle": (5.1, 2.1)},
+    "3": {"rise": (2.75, 1.6), "settle": (8.2, 3.1)},
+}
+
+
+def reference_space(cfg) -> ReferenceSpace:
+    return ReferenceSpace(model_from_config(cfg))
+
+
+def protocol_configs(sections: int, trials: int, seed0: int = 0, profile: str = "ideal"):
+    """The scenario for each trial: the shipped robot/camera of that size, a random reference."""
+    base = load_config(SCENARIOS / PROFILES[profile][sections])
+    space = reference_space(base)
+    rng = np.random.default_rng(1000 * sections + seed0)
+    out = []
+    for i in range(trials):
+        lengths, _ = sample_reference(rng, space)
+        cfg = dataclasses.replace(
+            base, reference=ReferenceConfig(tendon_lengths_m=lengths.tolist()),
+            sim=dataclasses.replace(base.sim, seed=seed0 + i))
+        out.append(validate(cfg, need_reference=True))
+    return out
+
+
+def _mean_std(values) -> tuple[float, float]:
+    v = np.array([np.nan if x is None else x for x in values], float)
+    return float(np.nanmean(v)), float(np.nanstd(v))
+
+
+def _fmt(ms) -> str:
+    return f"{ms[0]:5.2f} +- {ms[1]:4.2f}"
+
+
+def main(out_dir: Path, trials: int = 6, profile: str = "ideal") -> int:
+    runs = {}
+    print(f"profile: {profile} ({', '.join(PROFILES[profile].values())})")
+    for sections in (2, 3):
+        metrics = []
+        for i, cfg in enumerate(protocol_configs(sections, trials, profile=profile)):
+            result = run_experiment(cfg)
+            write_outputs(cfg, result, out_dir / f"{sections}_sections_{i}",
+                          f"{sections} sections, reference {i}")
+            metrics.append(result.metrics)
+            m = result.metrics
+            print(f"  {sections} sections, reference {i}: converged={m['converged']} "
+                  f"task {m['steady_state']['task_px']:.2f} px / "
+                  f"{m['steady_state']['task_mm']:.2f} mm, settling (5 %) "
+                  f"{m['settling_time_s']['stringent']} s", flush=True)
+        runs[sections] = metrics
+
+    summary = {}
+    print("\nTable 1: steady-state error (px / mm), mean +- std over the references")
+    print(f"{'sections':>9} | {'task space (paper)':>30} | {'task space (ours)':>30} | "
+          f"{'config space (paper)':>30} | {'config space (ours)':>30}")
+    for sections, metrics in runs.items():
+        ours = {k: _mean_std([m["steady_state"][k] for m in metrics])
+                for k in ("task_px", "task_mm", "config_px", "config_mm")}
+        paper = PAPER_TABLE1[sections]
+        summary[f"{sections}_sections"] = {
+            "steady_state": ours,
+            "converged": sum(m["converged"] for m in metrics), "trials": len(metrics),
+            "rise_time_s": {c: _mean_std([m["rise_time_s"][c] for m in metrics])
+                            for c in ("stringent", "relaxed")},
+            "settling_time_s": {c: _mean_std([m["settling_time_s"][c] for m in metrics])
+                                for c in ("stringent", "relaxed")},
+            "truth_tip_error_mm": _mean_std([m["truth"]["tip_error_mm"] for m in metrics]),
+        }
+        print(f"{sections:>9} | {_fmt(paper['task_px'])} / {_fmt(paper['task_mm'])} | "
+              f"{_fmt(ours['task_px'])} / {_fmt(ours['task_mm'])} | "
+              f"{_fmt(paper['config_px'])} / {_fmt(paper['config_mm'])} | "
+              f"{_fmt(ours['config_px'])} / {_fmt(ours['config_mm'])}")
+
+    print("\nTable 2: transient response (s), mean +- std")
+    print(f"{'sections':>14} | {'rise (paper)':>14} | {'rise (ours)':>14} | "
+          f"{'settling (paper)':>16} | {'settling (ours)':>16}")
+    rows = {"2 (stringent)": (2, "stringent"), "2 (relaxed)": (2, "relaxed"),
+            "3": (3, "relaxed")}
+    for label, (sections, crit) in rows.items():
+        s = summary[f"{sections}_sections"]
+        p = PAPER_TABLE2[label]
+        print(f"{label:>14} | {_fmt(p['rise']):>14} | {_fmt(s['rise_time_s'][crit]):>14} | "
+              f"{_fmt(p['settle']):>16} | {_fmt(s['settling_time_s'][crit]):>16}")
+    s3 = summary["3_sections"]
+    print(f"{'3 (stringent)':>14} | {'-':>14} | {_fmt(s3['rise_time_s']['stringent']):>14} | "
+          f"{'-':>16} | {_fmt(s3['settling_time_s']['stringent']):>16}")
+    for sections in (2, 3):
+        s = summary[f"{sections}_sections"]
+        print(f"\n{sections} sections: {s['converged']}/{s['trials']} converged; "
+              f"true end-effector error {_fmt(s['truth_tip_error_mm'])} mm")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    ok = all(summary[f"{n}_sections"]["converged"] == trials for n in (2, 3))
+    return 0 if ok else 1

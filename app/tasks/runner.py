@@ -1,0 +1,176 @@
+"""Running a task in simulation: `python -m app task TASK.toml --trials N --out DIR`.
+
+Each waypoint's goal goes through the reference-shape solver (warm-started from the current
+estimate) and the one control loop servoes to it; app.tasks.sequencer switches to the next one
+when every section is within the waypoint's thresholds (the paper's automatic switching) and
+runs the gripper actions, exactly as in the app. A waypoint that times out ends the trial with
+that reason. Success is judged by the world (cups inside cups, rice in the pot, the drawer's
+opening), never by the sequence. The seeds vary the tendon-radius mismatch and the noise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from app.config import ConfigError
+from app.config.robot_model import model_from_config
+from app.control.clock import SimClock, WallClock
+from app.control.loop import ControlLoop, LoopSettings
+from app.devices.factory import open_devices
+from app.tasks.objects import build_task_objects, judge, measure
+from app.tasks.sequencer import Step, TaskSequencer, TaskState
+from app.tasks.task_file import Task, WaypointSpec
+from core.amorph import Goal, SolverOptions, solve
+from core.camera_model import transform_points
+from core.robot_model import RobotModel
+from core.tendons import bend_from_lengths, lengths_from_arc
+
+
+@dataclass
+class TrialResult:
+    seed: int
+    success: bool
+    reason: str | None
+    duration_s: float
+    waypoint_errors_px: list[float]
+    world: dict = dataclasses.field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def waypoint_reference(wp: WaypointSpec, model: RobotModel, warm_bend) -> np.ndarray:
+    """Reference features for a waypoint; ConfigError with the reason if it cannot be reached."""
+    if wp.arcs is not None or wp.tendon_lengths_m is not None:
+        return model.features_of_lengths(waypoint_lengths(wp, model))
+    rot = model.cam_R_base
+    tangent = (None if wp.tangent is None and wp.tangent_base is None else
+               tuple(wp.tangent) if wp.tangent is not None else tuple(rot @ wp.tangent_base))
+    if wp.goal_point_base_m is not None:
+        point = tuple(transform_points(model.cam_T_base, np.array(wp.goal_point_base_m)))
+        goal = Goal(point_camera_m=point, tangent_camera=tangent,
+                    tangent_weight=wp.tangent_weight)
+    elif wp.goal_point_m is not None:
+        goal = Goal(point_camera_m=tuple(wp.goal_point_m), tangent_camera=tangent,
+                    tangent_weight=wp.tangent_weight)
+    else:
+        goal = Goal(pixel=tuple(wp.goal_pixel), depth_m=wp.goal_depth_m, plane=wp.plane,
+                    tangent_camera=tangent, tangent_weight=wp.tangent_weight)
+    sol = solve(goal, model, SolverOptions(balance=wp.balance,
+                                                      warm_start_bend=warm_bend))
+    if not sol.reachable:
+        raise ConfigError(f"waypoint {wp.name!r}: {sol.reason}")
+    return sol.features
+
+
+def waypoint_lengths(wp: WaypointSpec, model: RobotModel) -> np.ndarray:
+    """Tendon lengths (N, 3) of a waypoint given as arcs or tendon lengths."""
+    if wp.arcs is not None:
+        a = np.array([[x.length_m, x.curvature_per_m, np.deg2rad(x.direction_deg)]
+                      for x in wp.arcs])
+        return lengths_from_arc(*a.T, model.tendon_radius_m)
+    return np.array(wp.tendon_lengths_m, float)
+
+
+def task_steps(task: Task) -> list[Step]:
+    """The sequencer's steps for a task's waypoints (references resolved when each starts)."""
+    return [Step(wp.name, None, wp.threshold_px, wp.threshold_mm, wp.timeout_s, wp.action,
+                 wp.wait_s, payload=wp) for wp in task.spec.waypoint]
+
+
+def run_trial(task: Task, seed: int) -> TrialResult:
+    """One trial on the task's devices. In simulation the seed varies the tendon-radius
+    mismatch and the noise, and the world judges success; on hardware the trial runs on the wall
+    clock and succeeds when the sequence finishes."""
+    base = task.config
+    simulated = base.devices.simulated
+    cfg = base
+    if simulated:
+        rng = np.random.default_rng(seed)
+        sim = dataclasses.replace(base.sim, seed=seed,
+                                  tendon_radius_error=base.sim.tendon_radius_error
+                                  * float(rng.uniform(0.5, 1.5)))
+        cfg = dataclasses.replace(base, sim=sim)
+    model = model_from_config(cfg)
+    clock = SimClock() if simulated else WallClock()
+    world = build_task_objects(task) if simulated else None
+    devices, model = open_devices(cfg, model, clock.now, objects=world,
+                                  read_deadline=not simulated)
+    with devices:
+        loop = ControlLoop(model, devices.camera, devices.actuator, clock,
+                           LoopSettings.from_config(cfg))
+        sequencer = TaskSequencer(
+            task_steps(task), loop, devices.gripper,
+            resolve=lambda step, bend: waypoint_reference(step.payload, model, bend))
+        period = loop.settings.period_s
+        t0 = clock.now()
+        loop.step()  # a first look, so that the first reference is warm-started from the image
+        sequencer.run()
+        k = 1
+        try:
+            while sequencer.state is TaskState.RUNNING:
+                clock.sleep_until(t0 + k * period)
+                k += 1
+                sequencer.on_cycle(loop.step(), clock.now(), loop.bend)
+        except KeyboardInterrupt:
+            sequencer.abort()
+            sequencer.message = "interrupted by the operator (Ctrl-C): the robot holds"
+        duration = clock.now() - t0
+    errors = list(sequencer.errors_px)
+    measured = measure(task, world) if world is not None else {}
+    if sequencer.state is not TaskState.DONE:
+        return TrialResult(seed, False, sequencer.message, duration, errors, measured)
+    if world is None:
+        return TrialResult(seed, True, None, duration, errors, measured)
+    success, reason = judge(task, world)
+    return TrialResult(seed, success, reason, duration, errors, measured)
+
+
+def check_waypoints(task: Task, model: RobotModel | None = None) -> None:
+    """Every waypoint's reference, resolved before anything moves: a goal the solver cannot
+    reach, a shape outside the length stops or a marker outside the image is a ConfigError
+    naming the waypoint. Goals are solved from the straight robot here; at run time they are
+    warm-started from the shape the robot has then."""
+    model = model_from_config(task.config) if model is None else model
+    bend = bend_from_lengths(model.retracted_lengths(), model.tendon_radius_m)
+    r = task.config.robot
+    for wp in task.spec.waypoint:
+        if wp.arcs is not None or wp.tendon_lengths_m is not None:
+            lengths = waypoint_lengths(wp, model)
+            if np.any(lengths < r.length_min_m - 1e-9) or np.any(lengths > r.length_max_m + 1e-9):
+                raise ConfigError(f"waypoint {wp.name!r}: a tendon length is outside the stops "
+                                  f"[{r.length_min_m}, {r.length_max_m}] m")
+            problems = model.shape_problems(lengths)
+            if problems:
+                raise ConfigError(f"waypoint {wp.name!r}: " + "; ".join(problems))
+        else:
+            waypoint_reference(wp, model, bend)   # raises ConfigError with the solver's reason
+
+
+def run_task(task: Task, trials: int, out_dir: Path, first_seed: int = 0,
+             progress=None) -> dict:
+    check_waypoints(task)
+    results = []
+    wall0 = time.perf_counter()
+    for i in range(trials):
+        r = run_trial(task, first_seed + i)
+        results.append(r)
+        if progress is not None:
+            progress(r)
+    successes = sum(r.success for r in results)
+    summary = {
+        "task": task.spec.name, "trials": trials, "successes": successes,
+        "success_rate": successes / trials if trials else 0.0,
+        "mean_trial_s": float(np.mean([r.duration_s for r in results])) if results else 0.0,
+        "wall_seconds": time.perf_counter() - wall0,
+        "trials_detail": [r.to_json() for r in results],
+    }
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "results.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary

@@ -1,0 +1,68 @@
+"""What the operator sees drawn on the camera image: detected markers with their ids, the
+estimated PCC arcs projected into the image, the feature trajectories of the current run, the
+reference features as green circles (as in the paper's figures), and the goal."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from app.runs.plot import REFERENCE_COLOR, SECTION_COLORS
+from core.camera_model import project, transform_points
+from core.pcc import backbone_points
+from core.robot_model import RobotModel
+
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
+
+
+def draw_overlay(image_bgr, model: RobotModel, *, corners=None, estimated_bend=None,
+                 trajectories=None, reference=None, goal_pixel=None, preview_bend=None,
+                 scale: float = 1.0):
+    """The overlaid image, resized by `scale` first (streaming a smaller image costs less on
+    both ends); every pixel coordinate is scaled to match."""
+    if scale != 1.0:
+        h, w = image_bgr.shape[:2]
+        img = cv2.resize(image_bgr, (round(w * scale), round(h * scale)),
+                         interpolation=cv2.INTER_AREA)
+    else:
+        img = image_bgr.copy()
+    if preview_bend is not None:
+        _polyline(img, model, preview_bend, (120, 220, 120), 1, scale)
+    if estimated_bend is not None:
+        _polyline(img, model, estimated_bend, (0, 215, 255), 2, scale)
+    if trajectories is not None and len(trajectories) > 1:
+        f = np.asarray(trajectories, float)
+        for k in range(f.shape[1]):
+            uv = f[:, k, :2] * scale
+            uv = uv[np.all(np.isfinite(uv), axis=1)]
+            if len(uv) > 1:
+                cv2.polylines(img, [np.round(uv).astype(np.int32)], False,
+                              SECTION_COLORS[k % len(SECTION_COLORS)], 2, cv2.LINE_AA)
+    if corners is not None:
+        for k, quad in enumerate(np.asarray(corners, float)):
+            if not np.all(np.isfinite(quad)):
+                continue
+            pts = np.round(quad * scale).astype(np.int32)
+            cv2.polylines(img, [pts], True, SECTION_COLORS[k % len(SECTION_COLORS)], 2,
+                          cv2.LINE_AA)
+            x, y = pts[:, 0].max() + 6, pts[:, 1].min() + 12
+            cv2.putText(img, f"id {k}", (int(x), int(y)), _FONT, 0.5, (255, 255, 255), 3,
+                        cv2.LINE_AA)
+            cv2.putText(img, f"id {k}", (int(x), int(y)), _FONT, 0.5, (30, 30, 30), 1,
+                        cv2.LINE_AA)
+    if reference is not None:
+        for u, v, _ in np.asarray(reference, float) * [scale, scale, 1.0]:
+            cv2.circle(img, (int(round(u)), int(round(v))), max(4, round(11 * scale)),
+                       REFERENCE_COLOR, 2, cv2.LINE_AA)
+    if goal_pixel is not None:
+        u, v = (int(round(c * scale)) for c in goal_pixel)
+        cv2.drawMarker(img, (u, v), (255, 60, 255), cv2.MARKER_CROSS, 22, 2, cv2.LINE_AA)
+    return img
+
+
+def _polyline(img, model: RobotModel, bend, color, thickness, scale):
+    pts = transform_points(model.cam_T_base, backbone_points(bend, 16))
+    ok = pts[:, 2] > 0.01
+    uv = project(pts[ok], model.intrinsics) * scale
+    if len(uv) > 1:
+        cv2.polylines(img, [np.round(uv).astype(np.int32)], False, color, thickness, cv2.LINE_AA)

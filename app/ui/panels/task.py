@@ -1,0 +1,189 @@
+"""The app's task panel: build a waypoint sequence from previewed references (each with a gripper
+action), reorder and delete, save and load, and run, pause, step or abort it. The sequencing is
+app.tasks.sequencer, the same state machine the headless task runner uses, fed from the control
+thread after every cycle.
+"""
+
+from __future__ import annotations
+
+import functools
+import threading
+
+import numpy as np
+
+from app.config import ConfigError
+from app.tasks.runner import check_waypoints, task_steps, waypoint_reference
+from app.tasks.sequencer import Step, TaskSequencer, TaskState
+from app.tasks.task_file import ACTIONS, load_task
+from app.ui.operator_guard import operator_only
+
+
+class TaskPanel:
+    def __init__(self, runtime, gui, task=None):
+        self.runtime = runtime   # app.ui.runtime.OperatorRuntime
+        self._lock = threading.Lock()
+        self.steps: list[Step] = task_steps(task) if task is not None else []
+        self.sequencer: TaskSequencer | None = None
+        with gui.add_folder("Task"):
+            self.list_md = gui.add_markdown("")
+            self.action = gui.add_dropdown("Action", list(ACTIONS), initial_value="none")
+            self.wait_s = gui.add_number("Wait (s)", 0.5, min=0.0, max=60.0, step=0.1)
+            self.add_button = gui.add_button("Add waypoint")
+            self.pick = gui.add_number("Waypoint #", 1, min=1, max=99, step=1)
+            self.up_button = gui.add_button("Move up")
+            self.delete_button = gui.add_button("Delete")
+            self.run_button = gui.add_button("Run task", color="green")
+            self.pause_button = gui.add_button("Pause")
+            self.step_button = gui.add_button("Step")
+            self.abort_button = gui.add_button("Abort", color="red")
+            self.file = gui.add_text("Task file", "runs/task.toml")
+            self.save_button = gui.add_button("Save")
+            self.load_button = gui.add_button("Load")
+            self.progress_md = gui.add_markdown("")
+        guard = functools.partial(operator_only, runtime)
+        self.add_button.on_click(guard(lambda _e: self.add_waypoint()))
+        self.up_button.on_click(guard(lambda _e: self.move_up(int(self.pick.value) - 1)))
+        self.delete_button.on_click(guard(lambda _e: self.delete(int(self.pick.value) - 1)))
+        self.run_button.on_click(guard(lambda _e: self.run()))
+        # Pause and Abort stop the robot: like Stop, everyone may press them.
+        self.pause_button.on_click(lambda _e: self._with_sequencer(lambda s: s.pause()))
+        self.step_button.on_click(guard(lambda _e: self.run(step_only=True)))
+        self.abort_button.on_click(lambda _e: self._with_sequencer(lambda s: s.abort()))
+        self.save_button.on_click(guard(lambda _e: self.save(self.file.value)))
+        self.load_button.on_click(guard(lambda _e: self.load(self.file.value)))
+        self.refresh()
+
+    # -------------------------------------------------------------- building the sequence
+
+    def add_waypoint(self) -> bool:
+        preview = self.runtime.preview
+        if preview is None:
+            self.progress_md.content = "Set a goal first: the waypoint is the previewed shape."
+            return False
+        c = self.runtime.cfg.controller
+        step = Step(f"waypoint {len(self.steps) + 1}", preview.solution.features.copy(),
+                    c.settle_threshold_px, c.settle_threshold_mm, 30.0, self.action.value,
+                    float(self.wait_s.value),
+                    payload={"lengths": preview.solution.tendon_lengths_m})
+        with self._lock:
+            self.steps.append(step)
+            self.sequencer = None
+        self.refresh()
+        return True
+
+    def move_up(self, i: int) -> None:
+        with self._lock:
+            if 0 < i < len(self.steps):
+                self.steps[i - 1], self.steps[i] = self.steps[i], self.steps[i - 1]
+                self.sequencer = None
+        self.refresh()
+
+    def delete(self, i: int) -> None:
+        with self._lock:
+            if 0 <= i < len(self.steps):
+                del self.steps[i]
+                self.sequencer = None
+        self.refresh()
+
+    def save(self, path: str) -> None:
+        """A task file whose waypoints are the exact shapes (tendon lengths) of the previews."""
+        lines = ['name = "built in the app"', ""]
+        for step in self.steps:
+            lengths = self._lengths_of(step)
+            if lengths is None:
+                self.progress_md.content = f"{step.name} has no shape to save"
+                return
+            rows = ", ".join("[" + ", ".join(repr(float(v)) for v in row) + "]" for row in lengths)
+            lines += ["[[waypoint]]", f'name = "{step.name}"', f"tendon_lengths_m = [{rows}]",
+                      f"threshold_px = {step.threshold_px}", f"threshold_mm = {step.threshold_mm}",
+                      f"timeout_s = {step.timeout_s}", f'action = "{step.action}"',
+                      f"wait_s = {step.wait_s}", ""]
+        try:
+            out = self.runtime.writable_path(path)
+        except ConfigError as exc:
+            self.progress_md.content = f"**Not saved:** {exc}"
+            return
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text("\n".join(lines))
+        self.progress_md.content = f"Saved {len(self.steps)} waypoints to `{out}`."
+
+    def load(self, path: str) -> None:
+        try:
+            task = load_task(path)
+            check_waypoints(task, self.runtime.model)
+        except ConfigError as exc:
+            self.progress_md.content = f"**Not loaded:** {exc}"
+            return
+        with self._lock:
+            self.steps = task_steps(task)
+            self.sequencer = None
+        self.refresh()
+
+    def _lengths_of(self, step: Step):
+        if isinstance(step.payload, dict):
+            return np.asarray(step.payload["lengths"])
+        wp = step.payload
+        if wp is not None and wp.tendon_lengths_m is not None:
+            return np.asarray(wp.tendon_lengths_m)
+        return None
+
+    # -------------------------------------------------------------- running
+
+    def run(self, step_only: bool = False) -> None:
+        with self._lock:
+            if not self.steps:
+                self.progress_md.content = "Add waypoints first."
+                return
+            if self.sequencer is None or self.sequencer.state in (TaskState.DONE,
+                                                                  TaskState.FAILED):
+                self.sequencer = TaskSequencer(self.steps, self.runtime.thread,
+                                               self.runtime.gripper, resolve=self._resolve)
+            seq = self.sequencer
+        self._in_loop(seq.step_once if step_only else seq.run)
+
+    def _resolve(self, step: Step, bend):
+        if isinstance(step.payload, dict) or step.payload is None:
+            return step.reference
+        return waypoint_reference(step.payload, self.runtime.model, bend)
+
+    def _in_loop(self, fn) -> None:
+        """The sequencer changes only on the control thread, which also runs its on_cycle:
+        the operator's actions reach it there, before the next cycle."""
+        self.runtime.thread.call_in_loop(fn)
+        self.refresh()
+
+    def _with_sequencer(self, fn) -> None:
+        with self._lock:
+            seq = self.sequencer
+        if seq is not None:
+            self._in_loop(lambda: fn(seq))
+
+    def stop(self) -> None:
+        """The operator's Stop: the task pauses too."""
+        self._with_sequencer(lambda s: s.pause("stopped by the operator"))
+
+    def on_cycle(self, record) -> None:
+        """On the control thread, after every cycle."""
+        seq = self.sequencer
+        if seq is not None:
+            seq.on_cycle(record, self.runtime.clock.now(), self.runtime.loop.bend)
+
+    # -------------------------------------------------------------- display
+
+    def refresh(self) -> None:
+        seq = self.sequencer
+        active = seq.index if seq is not None and seq.state is TaskState.RUNNING else None
+        rows = []
+        for i, s in enumerate(self.steps):
+            mark = "▶ " if i == active else ""
+            act = "" if s.action == "none" else f", then {s.action}"
+            rows.append(f"{mark}{i + 1}. {s.name}{act}")
+        self.list_md.content = "  \n".join(rows) if rows else "No waypoints yet."
+        if seq is None:
+            self.progress_md.content = self.progress_md.content or ""
+            return
+        done = min(seq.index, len(seq.steps))
+        text = f"**task {seq.state.value}**: {done} / {len(seq.steps)} waypoints done"
+        if seq.message:
+            text += f"  \n{seq.message}"
+        self.progress_md.content = text

@@ -1,0 +1,70 @@
+"""Recording from the app (the Record button, --record): one app.runs.recorder.RunRecorder at a
+time, fed every cycle by the control thread and every streamed image by the UI thread; in
+simulation each cycle carries the truth columns (the simulated plant's true tips against the
+run's reference), which only the record uses."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from app.config import Config
+from app.control.loop import CycleRecord
+from app.devices.sim import SimDevices
+from app.runs.recorder import RunRecorder
+from core.camera_model import transform_points
+from core.robot_model import RobotModel
+
+
+class RunRecording:
+    def __init__(self, cfg: Config, model: RobotModel, sim: SimDevices | None):
+        self.cfg = cfg
+        self.model = model
+        self._sim = sim
+        self._lock = threading.Lock()
+        self._recorder: RunRecorder | None = None
+        self.reference_tips: np.ndarray | None = None   # (N, 3) camera frame, of the run
+
+    @property
+    def folder(self) -> Path | None:
+        recorder = self._recorder
+        return None if recorder is None else recorder.folder
+
+    def start(self, folder: Path) -> Path:
+        """Record to folder (a new one beside it if it is not empty); returns where."""
+        if folder.exists() and any(folder.iterdir()):
+            folder = folder.with_name(f"{folder.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+        recorder = RunRecorder(folder, self.cfg, self.cfg.app.stream_fps, self.model.sections,
+                               measured=self._sim is None, truth=self._sim is not None)
+        with self._lock:
+            self._recorder = recorder
+        return folder
+
+    def stop(self) -> tuple[Path | None, dict | None]:
+        """Write the recording; (its folder, its metrics or None)."""
+        with self._lock:
+            recorder, self._recorder = self._recorder, None
+        if recorder is None:
+            return None, None
+        return recorder.folder, recorder.close()
+
+    def add_frame(self, image_bgr: np.ndarray) -> None:
+        recorder = self._recorder
+        if recorder is not None:
+            recorder.add_frame(image_bgr)
+
+    def on_cycle(self, record: CycleRecord) -> None:
+        """Runs on the control thread after every cycle: keep it short."""
+        recorder = self._recorder
+        if recorder is None:
+            return
+        truth = None
+        tips = self.reference_tips
+        if tips is not None and record.reference is not None and self._sim is not None:
+            true_tips = transform_points(self.model.cam_T_base,
+                                         self._sim.plant.true_tip_poses()[:, :3, 3])
+            truth = np.linalg.norm(true_tips - tips, axis=1) * 1e3
+        recorder.add_cycle(record, truth)

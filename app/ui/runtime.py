@@ -1,0 +1,204 @@
+"""What the operator app does, without a UI: the devices, the one control loop on its thread, and
+the jobs around it, each in its own module (app.ui.operator_lease: who operates;
+app.ui.previews: goal previews; app.ui.run_recording: recording; app.ui.display_history: the
+run's history for display; app.ui.simulation_controls; app.ui.files_folder: where the browser
+may write). The browser app (app.ui.operator_app) builds its panels over this; a test or another
+front end can drive it directly.
+
+Threads: the control thread owns the loop and the devices; operator actions come from viser's
+callback pool and reach the loop only through its queue (Stop wins) or call_in_loop; the state
+each job shares with them changes under that job's own lock.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from app.config import Config
+from app.config.robot_model import model_from_config
+from app.control.clock import WallClock
+from app.control.loop import ControlLoop, CycleRecord, LoopSettings, Mode
+from app.control.realtime import UI_THREAD_PRIORITY, threads_started_here_realtime
+from app.control.thread import ControlThread
+from app.devices.factory import open_devices
+from app.tasks.objects import build_task_objects
+from app.ui.display_history import DisplayHistory
+from app.ui.files_folder import writable_path
+from app.ui.operator_lease import OperatorLease
+from app.ui.previews import Preview, Previews
+from app.ui.run_recording import RunRecording
+from app.ui.simulation_controls import SimulationControls
+from core.amorph import Goal
+from drivers.sim.objects import TaskObjects, WorldParams
+from drivers.sim.render import RenderParams
+
+__all__ = ["HEALTH_PERIOD_S", "OperatorRuntime", "Preview"]
+HEALTH_PERIOD_S = 0.5
+
+
+class OperatorRuntime:
+    def __init__(self, cfg: Config, task=None):
+        """task: an app.tasks.task_file.Task whose world (objects on a table) to simulate."""
+        self.cfg = cfg
+        self.task = task
+        self.clock = WallClock()
+        if cfg.app.realtime_priority:
+            # OpenCV's worker pool runs at normal priority: a real-time thread that calls into it
+            # (the camera's render, marker detection) would wait on threads a busy PC starves.
+            # In the calling thread, OpenCV keeps the caller's priority.
+            cv2.setNumThreads(1)
+        world = None
+        if cfg.devices.simulated:
+            world = (build_task_objects(task) if task is not None else
+                     TaskObjects(WorldParams(table_z_m=RenderParams().table_height_below_base_m)))
+        # The drivers' own threads (a camera's capture thread, the SDK's) feed the control loop:
+        # they start real-time, at the UI threads' priority, so that a busy PC does not starve
+        # them (see app.control.realtime).
+        with threads_started_here_realtime(UI_THREAD_PRIORITY if cfg.app.realtime_priority
+                                           else 0):
+            # On the wall clock a camera read keeps its deadline even if the driver's does not.
+            self.devices, self.model = open_devices(cfg, model_from_config(cfg),
+                                                    self.clock.now, objects=world,
+                                                    read_deadline=True)
+        self.gripper = self.devices.gripper
+        self.loop = ControlLoop(self.model, self.devices.camera, self.devices.actuator,
+                                self.clock, LoopSettings.from_config(cfg))
+        self.thread = ControlThread(self.loop, realtime_priority=cfg.app.realtime_priority)
+        self.thread.add_listener(self._on_cycle)
+        self.lease = OperatorLease()
+        self.previews = Previews(self.model)
+        self.recorder = RunRecording(cfg, self.model, self.devices.sim)
+        self.display = DisplayHistory()
+        self.simulation = (SimulationControls(self.devices.sim, self.thread)
+                           if self.devices.sim is not None else None)
+        self._health: dict = {}
+        self._health_at = -np.inf
+
+    @property
+    def simulated(self) -> bool:
+        return self.devices.simulated
+
+    def start_thread(self) -> None:
+        self.thread.start()
+
+    def close(self) -> str | None:
+        """Hold the robot, end the thread, write the recording, close the devices. Returns why
+        the last hold failed, or None."""
+        failed = self.thread.shutdown()
+        if self.recording is not None:
+            self.stop_recording()
+        self.devices.close()
+        return failed
+
+    # ------------------------------------------------------------------ who operates
+
+    @property
+    def operator(self) -> int | None:
+        return self.lease.operator
+
+    def may_operate(self, client_id: int | None) -> bool:
+        return self.lease.may_operate(client_id)
+
+    def take_control(self, client_id: int) -> str | None:
+        """Make client_id the operator; why not, in words. Control passes only while the robot
+        is not moving."""
+        record = self.thread.latest().record
+        return self.lease.take(client_id, record is not None and record.mode is Mode.RUNNING)
+
+    def client_gone(self, client_id: int) -> bool:
+        """A client disconnected. If it operated, nobody does now and the robot holds at once
+        (out of band). True if it was the operator."""
+        if not self.lease.release(client_id):
+            return False
+        self.thread.stop_now()
+        return True
+
+    # ------------------------------------------------------------------ goal and run
+
+    @property
+    def preview(self) -> Preview | None:
+        return self.previews.current
+
+    def solve_preview(self, goal: Goal, goal_pixel=None, balance: str = "curvature") -> Preview:
+        """Solve a goal from the current estimate (app.ui.previews)."""
+        return self.previews.solve(goal, self.loop.bend.copy(), goal_pixel, balance)
+
+    def start(self) -> str | None:
+        """Servo to the preview; the reason in words when there is none."""
+        preview = self.previews.current
+        if preview is None:
+            return "Set a goal first: click the camera image."
+        self.display.clear()
+        self.recorder.reference_tips = preview.solution.tips_camera_m
+        self.thread.submit("set_reference", preview.solution.features)
+        self.thread.submit("start")
+        return None
+
+    def stop(self) -> str | None:
+        """Stop, out of band (app.control.thread.ControlThread.stop_now): why the immediate hold
+        failed, or None."""
+        return self.thread.stop_now()
+
+    def clear_goal(self) -> None:
+        self.previews.clear()
+        self.thread.submit("stop")
+        self.thread.submit("set_reference", None)
+
+    def writable_path(self, path: str | Path) -> Path:
+        """A path the browser asked to write (app.ui.files_folder)."""
+        return writable_path(self.cfg.app.files_folder, path)
+
+    # ------------------------------------------------------------------ recording
+
+    @property
+    def recording(self) -> Path | None:
+        return self.recorder.folder
+
+    def start_recording(self, folder: str | Path) -> Path:
+        """Record to folder inside the files folder (a new one beside it if it is not empty);
+        returns where."""
+        return self.recorder.start(self.writable_path(str(folder).strip() or "recording"))
+
+    def stop_recording(self) -> tuple[Path | None, dict | None]:
+        """Write the recording; (its folder, its metrics or None)."""
+        return self.recorder.stop()
+
+    def add_video_frame(self, image_bgr: np.ndarray) -> None:
+        self.recorder.add_frame(image_bgr)
+
+    def _on_cycle(self, record: CycleRecord) -> None:
+        """Runs on the control thread after every cycle: keep it short."""
+        self.recorder.on_cycle(record)
+
+    # ------------------------------------------------------------------ for display
+
+    def history(self, rec: CycleRecord) -> tuple[list, np.ndarray]:
+        """The run's feature trajectories and error series (app.ui.display_history)."""
+        return self.display.add(rec)
+
+    def device_health(self) -> dict:
+        """Device figures, read at most twice a second (a gripper's cost a bus transfer)."""
+        now = time.monotonic()
+        if now - self._health_at >= HEALTH_PERIOD_S:
+            self._health, self._health_at = self.devices.health(), now
+        return self._health
+
+    def world_objects(self):
+        """The simulated task's objects (for display), or None on hardware."""
+        return self.devices.sim.plant.objects if self.simulated else None
+
+    # ------------------------------------------------------------------ simulation
+
+    def reset_simulation(self) -> None:
+        self.simulation.reset()
+
+    def set_simulation(self, **changes) -> None:
+        """Change the simulated robot's parameters, on the control thread that owns it."""
+        self.simulation.set_robot(**changes)
+
+    def set_noise(self, **changes) -> None:
+        self.simulation.set_noise(**changes)

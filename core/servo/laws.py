@@ -1,0 +1,226 @@
+"""The servo laws the loop can run, `[controller] law = ...`, side by side. Each turns the same
+inputs (features, reference, the shape the image shows, the setpoint in force) into a tendon
+velocity that goes through the same speed and length limits (core.servo.limits.finish_step): every
+law's setpoints are finite, inside the stops and within the speed limit, and any non-finite
+input holds.
+
+- "paper": the paper's whole-shape 2-1/2-D law, v = -gain J_shape^+ J_img'^+ (f - f*).
+- "end_effector": the ViSP-style end-effector 2-1/2-D servo, the same law on the tip's
+  features only: v = -gain (J_img',N J_shape,N)^+ (f_N - f*_N), the redundancy resolved by the
+  minimum-norm velocity. The other sections go where they go.
+- "broyden": model-free. The map from tendon velocities to marker point velocities (camera
+  frame) is estimated online by Broyden's rank-one update from the motion the image shows after
+  each command, v = -gain J_est^+ (p - p*), p the markers' 3-D points from the features. Only
+  its first estimate comes from the model (at the start); the camera's calibration turns
+  features into points.
+- "integral": ours. The paper's law with integral action on the point error. The paper's law
+  integrates its velocity into the setpoint, so a constant offset (friction, backlash, a wrong
+  tendon radius) already leaves no steady-state error; a constant drift (a tendon creeping or
+  slipping on its spool, a slowly moving target) leaves drift / gain, which the integral
+  removes. Anti-windup: the integral grows only near the reference (every point within
+  integrate_within_m) while the command is at neither the speed limit nor a length stop, and
+  it is bounded. Far from the reference it is the paper's law, so the transient is the
+  paper's.
+
+Every law is an object with state (reset at every start and reference) and no I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from core.camera_model import Intrinsics, points_from_features
+from core.image_jacobian import image_jacobian_blocks, solve_blocks
+from core.servo.limits import (
+    Damping,
+    ServoStep,
+    TendonLimits,
+    dls_pinv_with_singular_values,
+    finish_step,
+    held_step,
+)
+from core.shape_jacobian import shape_jacobian
+
+LAWS = ("paper", "end_effector", "broyden", "integral")
+
+
+@dataclass(frozen=True)
+class LawContext:
+    """What every law is given: the camera, the model's robot, the gain and the limits."""
+
+    intrinsics: Intrinsics
+    cam_R_base: np.ndarray
+    tendon_radius_m: float
+    marker_offset_m: np.ndarray
+    gain: float
+    limits: TendonLimits
+    damping: Damping = field(default_factory=Damping)
+
+
+def _inputs(ctx: LawContext, features, reference, lengths_m, previous_m, dt_s: float):
+    """(f, f_ref, lengths, previous) as float arrays, or None when any is not usable (NaN,
+    inf, a non-finite gain, no time step): every law then holds."""
+    arrays = tuple(np.asarray(a, float) for a in (features, reference, lengths_m, previous_m))
+    usable = all(np.all(np.isfinite(a)) for a in arrays) and np.isfinite(ctx.gain) and dt_s > 0
+    if usable:
+        # log Z finite is not enough: the image Jacobian needs a depth Z = e^(log Z) that is
+        # itself finite and non-zero (a log Z of 1e6 made its blocks singular).
+        with np.errstate(over="ignore", under="ignore"):
+            depth = np.exp(arrays[0].reshape(-1, 3)[:, 2])
+        usable = bool(np.all(np.isfinite(depth) & (depth > 0)))
+    return arrays if usable else None
+
+
+class PaperLaw:
+    name = "paper"
+
+    def reset(self) -> None:
+        pass
+
+    def watched(self, sections: int) -> np.ndarray:
+        """(N,) bool: the sections whose features this law servoes (the loop's stall watch
+        looks at these only)."""
+        return np.ones(sections, bool)
+
+    def step(self, ctx: LawContext, features, reference, lengths_m, previous_m,
+             dt_s: float) -> ServoStep:
+        inputs = _inputs(ctx, features, reference, lengths_m, previous_m, dt_s)
+        if inputs is None:
+            return held_step(previous_m, ctx.limits)
+        f, f_ref, lengths, prev = inputs
+        blocks = image_jacobian_blocks(f, ctx.intrinsics, ctx.cam_R_base)
+        j_shape = shape_jacobian(lengths, ctx.tendon_radius_m, ctx.marker_offset_m)
+        j_pinv, singular = dls_pinv_with_singular_values(j_shape, ctx.damping)
+        error = solve_blocks(blocks, f - f_ref)
+        raw = self.shape_velocity(ctx, j_pinv, error, dt_s).reshape(prev.shape)
+        step = finish_step(raw, prev, dt_s, ctx.limits, blocks, j_shape, singular)
+        self.after(step, error, dt_s)
+        return step
+
+    def shape_velocity(self, ctx, j_pinv, error, dt_s) -> np.ndarray:
+        return -ctx.gain * (j_pinv @ error)
+
+    def after(self, step: ServoStep, error, dt_s: float) -> None:
+        pass
+
+
+class IntegralLaw(PaperLaw):
+    """The paper's law plus integral action, v = -gain J^+ (eps + ki I), dI/dt = eps."""
+
+    name = "integral"
+
+    def __init__(self, integral_gain_per_s: float = 0.4, max_integral_m_s: float = 0.01,
+                 integrate_within_m: float = 0.005):
+        self.ki = integral_gain_per_s
+        self.max_integral = max_integral_m_s
+        self.within = integrate_within_m
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = None
+        self._frozen = False
+
+    def shape_velocity(self, ctx, j_pinv, error, dt_s) -> np.ndarray:
+        if self.integral is None or self.integral.shape != error.shape:
+            self.integral = np.zeros_like(error)
+        near = np.max(np.linalg.norm(error.reshape(-1, 3), axis=1)) < self.within
+        if near and not self._frozen:   # anti-windup: near, and inside every limit
+            per_point = (self.integral + error * dt_s).reshape(-1, 3)
+            norms = np.linalg.norm(per_point, axis=1, keepdims=True)
+            per_point *= np.minimum(1.0, self.max_integral / np.maximum(norms, 1e-12))
+            self.integral = per_point.reshape(-1)
+        return -ctx.gain * (j_pinv @ (error + self.ki * self.integral))
+
+    def after(self, step: ServoStep, error, dt_s: float) -> None:
+        self._frozen = step.speed_scale < 1.0 or step.at_length_limit
+
+
+class EndEffectorLaw:
+    """The 2-1/2-D servo of the end effector alone (the classic visual servo)."""
+
+    name = "end_effector"
+
+    def reset(self) -> None:
+        pass
+
+    def watched(self, sections: int) -> np.ndarray:
+        return np.arange(sections) == sections - 1
+
+    def step(self, ctx: LawContext, features, reference, lengths_m, previous_m,
+             dt_s: float) -> ServoStep:
+        inputs = _inputs(ctx, features, reference, lengths_m, previous_m, dt_s)
+        if inputs is None:
+            return held_step(previous_m, ctx.limits)
+        f, f_ref, lengths, prev = inputs
+        blocks = image_jacobian_blocks(f, ctx.intrinsics, ctx.cam_R_base)
+        j_shape = shape_jacobian(lengths, ctx.tendon_radius_m, ctx.marker_offset_m)
+        singular = np.linalg.svd(j_shape, compute_uv=False)
+        j_tip = j_shape[-3:]                                   # (3, 3N): the tip's point
+        j_pinv, _ = dls_pinv_with_singular_values(j_tip, ctx.damping)
+        error = solve_blocks(blocks[-1:], (f - f_ref)[-1:])
+        raw = (-ctx.gain * (j_pinv @ error)).reshape(prev.shape)
+        return finish_step(raw, prev, dt_s, ctx.limits, blocks, j_shape, singular)
+
+
+class BroydenLaw:
+    """Model-free: J_est (3N, 3N) from tendon velocities to camera-frame point velocities,
+    corrected after every command by Broyden's update
+        J += alpha (dp - J dl) dl^T / (dl^T dl),
+    dl the change of the setpoint in force, dp the change of the points the image shows."""
+
+    name = "broyden"
+    MIN_STEP_M = 2e-4        # smaller motions are below the image's noise: no update
+    watched = PaperLaw.watched
+
+    def __init__(self, alpha: float = 0.1):
+        self.alpha = alpha
+        self.reset()
+
+    def reset(self) -> None:
+        self.jacobian = None
+        self._last = None          # (points (3N,), setpoint in force (3N,))
+
+    def step(self, ctx: LawContext, features, reference, lengths_m, previous_m,
+             dt_s: float) -> ServoStep:
+        inputs = _inputs(ctx, features, reference, lengths_m, previous_m, dt_s)
+        if inputs is None:
+            return held_step(previous_m, ctx.limits)
+        f, f_ref, lengths, prev = inputs
+        points = points_from_features(f, ctx.intrinsics).reshape(-1)
+        target = points_from_features(f_ref, ctx.intrinsics).reshape(-1)
+        # The jump gate and the window tracker need the model's marker speed bound: computed,
+        # but never used for the command.
+        j_model = shape_jacobian(lengths, ctx.tendon_radius_m, ctx.marker_offset_m)
+        singular = np.linalg.svd(j_model, compute_uv=False)
+        n = len(f)
+        rot = np.kron(np.eye(n), ctx.cam_R_base)               # base -> camera, per point
+        if self.jacobian is None:
+            self.jacobian = rot @ j_model                      # the only use of the model
+        elif self._last is not None:
+            dp = points - self._last[0]
+            dl = prev.reshape(-1) - self._last[1]
+            if np.linalg.norm(dl) > self.MIN_STEP_M:
+                self.jacobian = self.jacobian + self.alpha * np.outer(
+                    dp - self.jacobian @ dl, dl) / (dl @ dl)
+        if not np.all(np.isfinite(self.jacobian)):
+            self.reset()
+            return held_step(prev, ctx.limits)
+        j_pinv, _ = dls_pinv_with_singular_values(self.jacobian, ctx.damping)
+        raw = (-ctx.gain * (j_pinv @ (points - target))).reshape(prev.shape)
+        blocks = image_jacobian_blocks(f, ctx.intrinsics, ctx.cam_R_base)
+        # Its own prediction, in base-frame point velocities for finish_step's J_img'.
+        predict = rot.T @ self.jacobian
+        step = finish_step(raw, prev, dt_s, ctx.limits, blocks, predict, singular)
+        self._last = (points, prev.reshape(-1).copy())
+        return step
+
+
+def make_law(name: str):
+    """A fresh law by its `[controller] law` name."""
+    laws = {"paper": PaperLaw, "end_effector": EndEffectorLaw, "broyden": BroydenLaw,
+            "integral": IntegralLaw}
+    if name not in laws:
+        raise ValueError(f"unknown servo law {name!r}: one of {', '.join(LAWS)}")
+    return laws[name]()

@@ -1,0 +1,109 @@
+"""The simulated robot: the truth that only the simulation knows.
+
+It is deliberately not the controller's model: the true tendon radius differs from the model's
+(tendon_radius_error), each tendon follows its setpoint with a first-order lag (time constant
+tau) under the motor's speed limit and the section's length stops, and an optional gravity sag
+straightens bent sections in proportion to the load they carry.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.backbone import Backbone, pcc_backbone
+from core.pcc import chain_transforms
+from core.tendons import bend_from_lengths
+from drivers.sim.motors import motor_step, play
+
+
+@dataclass(frozen=True)
+class SimRobotParams:
+    sections: int = 2
+    model_tendon_radius_m: float = 0.02
+    tendon_radius_error: float = 0.10      # true radius = model radius * (1 + error)
+    actuator_time_constant_s: float = 0.3
+    max_tendon_speed_mps: float = 0.02     # the motors' own limit
+    length_min_m: float = 0.08
+    length_max_m: float = 0.20
+    gravity_sag: float = 0.0               # fraction of bending lost at the most loaded section
+    motor_deadband_m: float = 0.0          # friction: a motor stops this close to its setpoint
+    tendon_backlash_m: float = 0.0         # play between a motor and its tendon
+
+    @property
+    def true_tendon_radius_m(self) -> float:
+        return self.model_tendon_radius_m * (1.0 + self.tendon_radius_error)
+
+
+class PccPlant:
+    """True tendon lengths evolving in simulated time. One owner advances it; `lock` (held by
+    every method) lets an out-of-band hold from another thread act between two steps.
+
+    motor_m: where the motors are; lengths_m: the true tendon lengths, which differ from the
+    motors' by the backlash."""
+
+    _SUBSTEP_S = 0.005
+
+    def __init__(self, params: SimRobotParams, start_lengths_m: np.ndarray | None = None,
+                 objects=None):
+        self.params = params
+        self.objects = objects          # drivers.sim.objects.TaskObjects, or None
+        self.lock = threading.RLock()
+        self.time_s = 0.0
+        self._reset(start_lengths_m)
+
+    def reset(self, lengths_m: np.ndarray | None = None) -> None:
+        with self.lock:
+            self._reset(lengths_m)
+
+    def _reset(self, lengths_m) -> None:
+        p = self.params
+        start = (np.full((p.sections, 3), p.length_min_m) if lengths_m is None
+                 else np.array(lengths_m, float).reshape(p.sections, 3))
+        self.lengths_m = np.clip(start, p.length_min_m, p.length_max_m)
+        self.motor_m = self.lengths_m.copy()
+        self.setpoint_m = self.lengths_m.copy()
+
+    def set_setpoint(self, setpoint_m: np.ndarray) -> None:
+        with self.lock:
+            self.setpoint_m = np.array(setpoint_m, float)
+
+    def advance_to(self, time_s: float) -> None:
+        """Integrate the actuator dynamics up to time_s (no-op if it is in the past)."""
+        with self.lock:
+            self._advance_to(time_s)
+
+    def _advance_to(self, time_s: float) -> None:
+        p = self.params
+        start = self.time_s
+        while self.time_s < time_s - 1e-12:
+            h = min(self._SUBSTEP_S, time_s - self.time_s)
+            self.motor_m = motor_step(self.motor_m, self.setpoint_m, h,
+                                      p.actuator_time_constant_s, p.max_tendon_speed_mps,
+                                      p.length_min_m, p.length_max_m, p.motor_deadband_m)
+            self.lengths_m = np.clip(play(self.lengths_m, self.motor_m, p.tendon_backlash_m),
+                                     p.length_min_m, p.length_max_m)
+            self.time_s += h
+        if self.objects is not None and self.time_s > start:
+            self.objects.step(self.true_tip_poses()[-1], self.time_s - start)
+
+    def true_bend(self) -> np.ndarray:
+        """True bend coordinates (N, 3) of every section, sag included."""
+        p = self.params
+        with self.lock:
+            q = bend_from_lengths(self.lengths_m, p.true_tendon_radius_m)
+        if p.gravity_sag:
+            load = (p.sections - np.arange(p.sections)) / p.sections
+            q = q.copy()
+            q[:, 1:] *= (1.0 - p.gravity_sag * load)[:, None]
+        return q
+
+    def true_tip_poses(self) -> np.ndarray:
+        """base_T_tip (N, 4, 4) of the true shape."""
+        return chain_transforms(self.true_bend())
+
+    def backbone(self, spacing_m: float) -> Backbone:
+        """The true shape, sampled no coarser than spacing_m (for the renderer)."""
+        return pcc_backbone(self.true_bend(), spacing_m)

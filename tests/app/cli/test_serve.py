@@ -1,0 +1,114 @@
+"""`python -m app`: serves on 127.0.0.1, refuses a port in use and a bad config (status 2)."""
+
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_port_in_use_is_an_error():
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        proc = subprocess.run([sys.executable, "-m", "app", "--port", str(port)], cwd=ROOT,
+                              capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "not free" in proc.stderr
+
+
+def test_port_in_use_on_the_other_loopback_family_is_an_error():
+    with socket.socket(socket.AF_INET6) as taken:
+        taken.bind(("::1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        proc = subprocess.run([sys.executable, "-m", "app", "--port", str(port)], cwd=ROOT,
+                              capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "::1" in proc.stderr and "not free" in proc.stderr
+
+
+def test_bad_config_names_the_key(tmp_path):
+    bad = tmp_path / "robot.toml"
+    bad.write_text("[devices]\ncamera = \"realsense\"\n")
+    proc = subprocess.run([sys.executable, "-m", "app", "--config", str(bad)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "devices.camera" in proc.stderr
+    bad.write_text("[robot]\nsectoins = 2\n")
+    proc = subprocess.run([sys.executable, "-m", "app", "--config", str(bad)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "robot.sectoins" in proc.stderr
+
+
+def test_serves_on_localhost_and_quits_on_ctrl_c():
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port), "--config",
+                             str(ROOT / "static/robots/three_sections.toml")], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        end = time.monotonic() + 60
+        line = ""
+        while time.monotonic() < end and "shapeservo: open" not in line:
+            line = proc.stdout.readline()
+        assert f"http://127.0.0.1:{port}" in line
+        with socket.create_connection(("127.0.0.1", port), timeout=5):
+            pass
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+
+
+def test_sigterm_during_a_recorded_run_leaves_readable_files_and_the_robot_held(tmp_path):
+    import json
+
+    import cv2
+
+    from core.camera_model import Intrinsics
+    from tests.app.ui.browser import PAGE_MS, browser_page, screen_point_of_pixel
+
+    port = free_port()
+    config = tmp_path / "robot.toml"
+    config.write_text(f'[app]\nfiles_folder = "{tmp_path}"\n')
+    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port), "--config",
+                             str(config), "--record", "rec"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        lines = []
+        while not any(line.startswith("recording to") for line in lines):
+            line = proc.stdout.readline()
+            assert line, proc.stderr.read()
+            lines.append(line)
+        folder = Path(lines[-1].split("recording to", 1)[1].strip())
+        with browser_page(f"http://127.0.0.1:{port}", 1600, 900) as page:
+            page.get_by_text("markers seen: 2 / 2").first.wait_for(timeout=PAGE_MS)
+            page.get_by_role("button", name="Take control").click()
+            page.get_by_text("operator: client").first.wait_for(timeout=PAGE_MS)
+            time.sleep(1.0)
+            page.mouse.click(*screen_point_of_pixel(700, 430, Intrinsics(), 1600, 900))
+            page.get_by_text("Preview ready").wait_for(timeout=PAGE_MS)
+            page.get_by_role("button", name="Start").click()
+            page.get_by_text("mode: running").first.wait_for(timeout=PAGE_MS)
+            time.sleep(3.0)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert "the robot holds" in out
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert metrics["cycles"] > 20
+    rows = (folder / "log.csv").read_text().splitlines()
+    assert rows[0].startswith("time_s,mode") and len(rows) > 20
+    assert any(",running," in r for r in rows) and rows[-1].count(",") == rows[0].count(",")
+    video = cv2.VideoCapture(str(folder / "video.mp4"))
+    ok, frame = video.read()
+    assert ok and frame.shape[0] > 0 and int(video.get(cv2.CAP_PROP_FRAME_COUNT)) > 10

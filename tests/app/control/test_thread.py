@@ -1,0 +1,63 @@
+"""The background control thread on the wall clock: same loop, commands through the queue."""
+
+
+import numpy as np
+
+from app.config import load_config
+from app.config.robot_model import model_from_config
+from app.control.clock import WallClock
+from app.control.loop import ControlLoop, LoopSettings, Mode
+from app.control.thread import ControlThread
+from app.devices.sim import make_sim_devices
+from tests.app.waiting import wait_for
+
+
+def make_thread(rate_hz=20.0):
+    cfg = load_config(None)
+    model = model_from_config(cfg)
+    clock = WallClock()
+    dev = make_sim_devices(cfg, model, clock.now)
+    loop = ControlLoop(model, dev.camera, dev.actuator, clock, LoopSettings(rate_hz=rate_hz))
+    ref = model.features_of_lengths(np.array([[0.12, 0.16, 0.15], [0.16, 0.12, 0.14]]))
+    return ControlThread(loop), dev, ref
+
+
+def test_runs_servoes_and_stop_holds():
+    thread, dev, ref = make_thread()
+    seen = []
+    thread.add_listener(lambda rec: seen.append(rec.mode))
+    thread.start()
+    try:
+        assert wait_for(lambda: thread.latest().cycles >= 3)
+        assert thread.latest().record.mode is Mode.IDLE
+        thread.submit("set_reference", ref)
+        thread.submit("start")
+        assert wait_for(lambda: thread.latest().record.mode is Mode.RUNNING)
+        assert wait_for(lambda: thread.latest().record.commanded)
+        moving = dev.actuator.accepted().copy()
+        assert wait_for(lambda: not np.array_equal(dev.actuator.accepted(), moving))
+        thread.submit("stop")
+        assert wait_for(lambda: thread.latest().record.mode is Mode.HOLDING)
+        held = dev.actuator.accepted().copy()
+        n = thread.latest().cycles
+        assert wait_for(lambda: thread.latest().cycles >= n + 5)
+        np.testing.assert_array_equal(dev.actuator.accepted(), held)
+        assert thread.latest().achieved_rate_hz > 0
+        assert Mode.RUNNING in seen and Mode.HOLDING in seen
+    finally:
+        thread.shutdown()
+
+
+def test_a_failing_listener_does_not_stop_the_loop():
+    thread, _, _ = make_thread()
+
+    def broken(_rec):
+        raise RuntimeError("UI gone")
+
+    thread.add_listener(broken)
+    thread.start()
+    try:
+        assert wait_for(lambda: thread.latest().cycles >= 5)
+    finally:
+        thread.shutdown()
+    assert not thread._thread.is_alive()

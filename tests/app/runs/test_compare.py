@@ -1,0 +1,59 @@
+"""The comparison's table and figure from its runs (the runs themselves: `make bench-paper`,
+`python -m app compare`; here only what turns them into the table)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from app.runs.compare import references, rows_from_runs, summarize, table_markdown
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def metrics(px, converged=True, fault=None):
+    m = {"converged": converged, "steady_state": {"task_px": px, "task_mm": 1.0,
+                                                  "config_px": 2 * px, "config_mm": 2.0},
+         "settling_time_s": {"stringent": 7.0, "relaxed": 5.0},
+         "truth": {"tip_error_mm": 3.0, "shape_error_mm": 4.0}}
+    if fault:
+        m["fault"] = fault
+    return m
+
+
+def test_runs_become_a_table_and_faulted_runs_are_counted_not_averaged(tmp_path):
+    for i, (px, conv, fault) in enumerate([(1.0, True, None), (3.0, True, None),
+                                           (90.0, False, "marker 0 lost for more than 1 s")]):
+        folder = tmp_path / "runs" / "realistic_2_sections" / "paper" / f"ref_{i:02d}"
+        folder.mkdir(parents=True)
+        (folder / "metrics.json").write_text(json.dumps(metrics(px, conv, fault)))
+    rows = rows_from_runs(tmp_path)
+    assert {(r["profile"], r["sections"], r["law"]) for r in rows} == {("realistic", 2, "paper")}
+    e = summarize(rows)["realistic"]["2_sections"]["paper"]
+    assert e["runs"] == 3 and e["converged"] == 2 and e["faulted"] == 1
+    assert e["task_px"] == [2.0, 1.0] and e["faults"] == ["marker 0 lost for more than 1 s"]
+    table = table_markdown(summarize(rows))
+    assert "| realistic | 2 | paper | 2/3 | 1 | 2.00 ± 1.00 |" in table
+    assert "| paper (hardware) | 2 | paper | 6/6 | - | 9.5 ± 4.7 |" in table
+
+
+def test_the_references_are_the_same_for_every_law_and_the_tendons_hold_them():
+    from app.config import load_config
+    from app.config.robot_model import model_from_config
+    from app.runs.paper_protocol import PROFILES, SCENARIOS
+
+    a, b = references(2, 3), references(2, 3)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    model = model_from_config(load_config(SCENARIOS / PROFILES["realistic"][2]))
+    for lengths in a:
+        assert model.shape_problems(lengths) == []
+
+
+def test_bad_arguments_are_refused_with_status_2(tmp_path):
+    for args in (["--laws", "pid"], ["--profiles", "moon"], ["--from-runs"]):
+        proc = subprocess.run([sys.executable, "-m", "app", "compare", "--out",
+                               str(tmp_path / "none"), *args], cwd=ROOT, capture_output=True,
+                              text=True, timeout=60)
+        assert proc.returncode == 2, (args, proc.stderr)

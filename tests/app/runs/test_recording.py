@@ -1,0 +1,46 @@
+"""Recording a run in the app: the experiment runner's files plus a video of the overlaid image."""
+
+import json
+import time
+
+import cv2
+
+from app.config import load_config
+from app.control.loop import Mode
+from app.ui.operator_app import OperatorApp
+from tests.app.runs.test_experiment_e2e import METRIC_KEYS
+
+
+def test_record_a_run(tmp_path):
+    cfg = load_config(None)
+    cfg.app.files_folder = str(tmp_path)
+    app = OperatorApp(cfg, port=0)
+    try:
+        app.recording.folder.value = "run1"
+        assert app.preview_pixel((700.0, 430.0)).solution.reachable
+        app.toggle_recording()
+        app.start()
+        end = time.monotonic() + 40
+        while time.monotonic() < end:
+            rec = app.thread.latest().record
+            settled = "settled" in app.status.markdown.content
+            if rec is not None and rec.mode is Mode.RUNNING and settled:
+                break
+            time.sleep(0.1)
+        time.sleep(2.5)                      # two seconds of steady state for the metrics
+        metrics = app.toggle_recording()
+    finally:
+        app.close()
+    folder = tmp_path / "run1"
+    for name in ("config.json", "log.csv", "metrics.json", "plot.png", "video.mp4"):
+        assert (folder / name).stat().st_size > 0, name
+    saved = json.loads((folder / "metrics.json").read_text())
+    assert saved == json.loads(json.dumps(metrics))
+    assert METRIC_KEYS <= set(saved) and saved["converged"]
+    assert saved["truth"]["tip_error_mm"] < 3.0 and saved["steady_state"]["task_px"] < 3.0
+    rows = (folder / "log.csv").read_text().splitlines()
+    assert rows[0].startswith("time_s,mode") and len(rows) > 50
+    video = cv2.VideoCapture(str(folder / "video.mp4"))
+    frames = int(video.get(cv2.CAP_PROP_FRAME_COUNT))
+    ok, first = video.read()
+    assert ok and frames > 50 and first.shape[:2] == (360, 640)

@@ -1,0 +1,154 @@
+"""Tasks: the file format, and trials in simulation judged by the world."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.config import ConfigError
+from app.tasks.runner import run_task, run_trial
+from app.tasks.task_file import load_task, loads_task
+
+ROOT = Path(__file__).resolve().parents[2]
+TASKS = ROOT / "static" / "tasks"
+MINIMAL = """
+name = "t"
+[world]
+[[world.cup]]
+name = "a"
+position_m = [0.0, 0.0, 0.4]
+radius_top_m = 0.04
+radius_bottom_m = 0.03
+height_m = 0.07
+[[world.cup]]
+name = "b"
+position_m = [0.1, 0.0, 0.4]
+radius_top_m = 0.03
+radius_bottom_m = 0.02
+height_m = 0.05
+[success]
+kind = "stacked"
+stack = ["a", "b"]
+[[waypoint]]
+name = "w"
+goal_point_base_m = [0.0, 0.0, 0.3]
+"""
+
+
+@pytest.mark.parametrize("name", ["cup_stacking", "pouring", "drawer_pulling"])
+def test_shipped_tasks_load(name):
+    task = load_task(TASKS / f"{name}.toml")
+    assert task.spec.waypoint and task.spec.success.kind
+
+
+@pytest.mark.parametrize("change, key", [
+    (("kind = \"stacked\"", "kind = \"stacking\""), "success.kind"),
+    (("stack = [\"a\", \"b\"]", "stack = [\"a\", \"c\"]"), "success.stack"),
+    (("goal_point_base_m = [0.0, 0.0, 0.3]", "goal_pixel = [600.0, 400.0]"),
+     r"waypoint\[0\].goal_pixel"),
+    (("name = \"w\"", "name = \"w\"\naction = \"squeeze\""), r"waypoint\[0\].action"),
+    (("name = \"w\"", "name = \"w\"\ntimeot_s = 3.0"), r"waypoint\[0\].timeot_s"),
+    (("radius_top_m = 0.04", "radius_top_m = 0.02"), r"world.cup\[0\].radius_bottom_m"),
+    (("[world]", "[world]\ntable = 0.4"), "world.table"),
+])
+def test_invalid_task_files_name_the_key(change, key):
+    with pytest.raises(ConfigError, match=key):
+        loads_task(MINIMAL.replace(*change))
+
+
+@pytest.mark.parametrize("name", ["cup_stacking", "pouring", "drawer_pulling"])
+def test_one_trial_of_each_shipped_task_succeeds(name):
+    result = run_trial(load_task(TASKS / f"{name}.toml"), seed=3)
+    assert result.success, result.reason
+    assert len(result.waypoint_errors_px) == len(load_task(TASKS / f"{name}.toml").spec.waypoint)
+
+
+def test_an_unreachable_waypoint_fails_the_trial_with_its_reason():
+    task = loads_task(MINIMAL.replace("goal_point_base_m = [0.0, 0.0, 0.3]",
+                                      "goal_point_base_m = [0.0, 0.0, 0.9]"))
+    result = run_trial(task, seed=0)
+    assert not result.success and "reach" in result.reason
+
+
+def test_results_json_and_cli(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "app", "task", str(TASKS / "drawer_pulling.toml"),
+                           "--trials", "2", "--out", str(tmp_path)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert {"task", "trials", "successes", "success_rate", "mean_trial_s",
+            "trials_detail"} <= set(res)
+    assert res["task"] == "drawer pulling" and res["trials"] == 2
+    assert res["successes"] == sum(t["success"] for t in res["trials_detail"])
+    assert res["success_rate"] == res["successes"] / 2
+    for t in res["trials_detail"]:
+        assert {"seed", "success", "reason", "duration_s", "waypoint_errors_px"} <= set(t)
+    bad = tmp_path / "bad.toml"
+    bad.write_text(MINIMAL.replace("kind = \"stacked\"", "kind = \"juggled\""))
+    proc = subprocess.run([sys.executable, "-m", "app", "task", str(bad), "--out",
+                           str(tmp_path / "x")], cwd=ROOT, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2 and "success.kind" in proc.stderr
+
+
+def test_run_task_counts(tmp_path):
+    task = loads_task(MINIMAL)
+    summary = run_task(task, 1, tmp_path)
+    assert summary["trials"] == 1 and summary["successes"] == 0   # nothing was stacked
+    assert "b is not inside a" in summary["trials_detail"][0]["reason"]
+
+
+def test_panel_save_and_load_round_trip(tmp_path):
+    from app.config import load_config
+    from app.ui.operator_app import OperatorApp
+
+    cfg = load_config(None)
+    cfg.app.files_folder = str(tmp_path)
+    app = OperatorApp(cfg, port=0)
+    try:
+        for uv in [(700.0, 430.0), (600.0, 400.0)]:
+            assert app.preview_pixel(uv).solution.reachable
+            app.task_panel.action.value = "wait"
+            assert app.task_panel.add_waypoint()
+        app.task_panel.move_up(1)
+        path = tmp_path / "built.toml"
+        app.task_panel.save(str(path))
+        first = [s.reference.copy() for s in app.task_panel.steps]
+        app.task_panel.load(str(path))
+        loaded = app.task_panel.steps
+        assert [s.name for s in loaded] == ["waypoint 2", "waypoint 1"]
+        assert all(s.action == "wait" for s in loaded)
+        task = load_task(path)
+        from app.tasks.runner import waypoint_reference
+        for wp, ref in zip(task.spec.waypoint, first, strict=True):
+            np.testing.assert_allclose(waypoint_reference(wp, app.model, None), ref, atol=1e-6)
+        app.task_panel.delete(0)
+        assert [s.name for s in app.task_panel.steps] == ["waypoint 1"]
+        # The browser writes only inside [app] files_folder.
+        outside = tmp_path.parent / "elsewhere.toml"
+        for where in (str(outside), "../elsewhere.toml", "/etc/shapeservo.toml"):
+            app.task_panel.save(where)
+            assert "Not saved" in app.task_panel.progress_md.content
+        assert not outside.exists()
+    finally:
+        app.close()
+
+
+def test_an_unreachable_fourth_waypoint_is_refused_before_anything_moves(tmp_path):
+    from app.cli.main import main
+
+    text = (ROOT / "static/tasks/cup_stacking.toml").read_text()
+    text += ('\n[[waypoint]]\nname = "beyond reach"\ngoal_point_base_m = [0.0, 0.0, 0.9]\n')
+    path = tmp_path / "too_far.toml"
+    path.write_text(text)
+    import contextlib
+    import io
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert main(["task", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert "beyond reach" in err.getvalue()
+    assert not (tmp_path / "out").exists()            # no trial ran

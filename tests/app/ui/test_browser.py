@@ -1,0 +1,144 @@
+"""The operator app in a real browser (headless Chromium): click the camera image, see the preview,
+Start, see the error fall and "settled", Stop, see the robot hold. Screenshots go to
+test-artifacts/browser/."""
+
+import contextlib
+import time
+from pathlib import Path
+
+import numpy as np
+
+from app.config import load_config
+from app.control.loop import Mode
+from app.ui.operator_app import WORLD_T_BASE, OperatorApp
+from core.camera_model import transform_points
+from tests.app.ui.browser import PAGE_MS, browser_page, screen_point_of_pixel
+from tests.app.waiting import wait_for
+
+ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "browser"
+W, H = 1600, 900
+
+
+def wait_until_streaming(page, app, clients: int = 1) -> None:
+    """The panel is up, the client is connected and the camera image has streamed in."""
+    page.get_by_text("mode:").first.wait_for(timeout=PAGE_MS)
+    assert wait_for(lambda: len(app.server.get_clients()) == clients, 30)
+    assert wait_for(lambda: app.frames_streamed >= 10, 30)
+
+
+def take_control(page, app) -> None:
+    """Press Take control; wait until this page's client operates."""
+    before = app.runtime.operator
+    page.get_by_role("button", name="Take control").click()
+    assert wait_for(lambda: app.runtime.operator not in (None, before), 30)
+    page.get_by_text(f"operator: client {app.runtime.operator}").first.wait_for(timeout=PAGE_MS)
+
+
+@contextlib.contextmanager
+def app_in_browser():
+    """(app, page): the app on a free port, open in headless Chromium, its image streaming."""
+    app = OperatorApp(load_config(None), port=0)
+    try:
+        with browser_page(app.url, W, H) as page:
+            wait_until_streaming(page, app)
+            take_control(page, app)
+            yield app, page
+    finally:
+        app.close()
+
+
+def click_pixel(page, app, u: float, v: float) -> None:
+    """Click where pixel (u, v) of the camera image is on screen; wait for its preview."""
+    app.goal.preview_md.content = "waiting for a click"
+    page.get_by_text("waiting for a click").wait_for(timeout=PAGE_MS)
+    x, y = screen_point_of_pixel(u, v, app.model.intrinsics, W, H)
+    page.mouse.click(x, y)
+    page.get_by_text("Preview ready").wait_for(timeout=PAGE_MS)
+
+
+def test_click_preview_start_settle_stop():
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    with app_in_browser() as (app, page):
+        time.sleep(1.0)                    # let the browser draw what streamed
+        page.screenshot(path=str(ARTIFACTS / "01_loaded.png"))
+
+        click_pixel(page, app, 700, 430)
+        assert app.preview is not None and app.preview.solution.reachable
+        u, v = app.preview.goal_pixel
+        assert abs(u - 700) < 15 and abs(v - 430) < 15     # the click landed on that pixel
+        time.sleep(0.5)
+        page.screenshot(path=str(ARTIFACTS / "02_preview.png"))
+        assert app.thread.latest().record.mode is Mode.IDLE   # a preview moves nothing
+
+        # The ghost's tip and the goal marker now lie on that pixel, in front of the image:
+        # a click there still reaches the image (the scene's meshes do not catch clicks).
+        click_pixel(page, app, 700, 430)
+
+        page.get_by_role("button", name="Start").click()
+        assert wait_for(lambda: app.thread.latest().record.mode is Mode.RUNNING, 30)
+        page.get_by_text("settled").first.wait_for(timeout=PAGE_MS)
+        page.screenshot(path=str(ARTIFACTS / "03_settled.png"))
+        rec = app.thread.latest().record
+        err = np.linalg.norm(rec.features[:, :2] - rec.reference[:, :2], axis=1)
+        assert np.all(err < app.cfg.controller.settle_threshold_px)
+
+        page.get_by_role("button", name="Stop").click()
+        assert wait_for(lambda: app.thread.latest().record.mode is Mode.HOLDING, 30)
+        page.get_by_text("holding").first.wait_for(timeout=PAGE_MS)
+        held = app.devices.actuator.accepted().copy()
+        time.sleep(1.0)
+        np.testing.assert_array_equal(app.devices.actuator.accepted(), held)
+        page.screenshot(path=str(ARTIFACTS / "04_holding.png"))
+
+
+def test_click_outside_the_image_or_unreachable_moves_nothing():
+    app = OperatorApp(load_config(None), port=0)
+    try:
+        # Straight through the solver path, as a click would: a pixel at the top edge in plane
+        # mode lies above the base (unreachable); the reason is shown and nothing is queued.
+        p = app.preview_pixel((640.0, 2.0))
+        assert not p.solution.reachable and p.solution.reason
+        assert app.preview is None
+        assert "Goal refused" in app.goal.preview_md.content
+        app.start()
+        assert "Set a goal first" in app.goal.preview_md.content
+        time.sleep(0.5)
+        assert app.thread.latest().record.mode is Mode.IDLE
+    finally:
+        app.close()
+
+
+def test_build_a_two_waypoint_task_by_clicking_and_run_it():
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    with app_in_browser() as (app, page):
+        time.sleep(1.0)
+        for u, v in [(700, 430), (600, 400)]:
+            click_pixel(page, app, u, v)
+            page.get_by_role("button", name="Add waypoint").click()
+        assert wait_for(lambda: len(app.task_panel.steps) == 2, 30)
+        page.get_by_text("waypoint 2").first.wait_for(timeout=PAGE_MS)
+        page.get_by_role("button", name="Run task").click()
+        page.get_by_text("task running").first.wait_for(timeout=PAGE_MS)
+        page.screenshot(path=str(ARTIFACTS / "05_task_running.png"))
+        page.get_by_text("task finished").first.wait_for(timeout=90_000)
+        page.screenshot(path=str(ARTIFACTS / "06_task_finished.png"))
+        seq = app.task_panel.sequencer
+        assert seq.index == 2 and len(seq.errors_px) == 2
+        assert all(e < 2 * app.cfg.controller.settle_threshold_px * app.model.sections
+                   for e in seq.errors_px)
+
+
+def test_gizmo_appears_on_request_and_sets_a_3d_goal():
+    with app_in_browser() as (app, page):
+        assert not app.scene.goal_gizmo.visible          # out of the camera image until asked for
+        page.get_by_text("Drag a 3-D goal").click()
+        assert wait_for(lambda: app.scene.goal_gizmo.visible, 30)
+        # Where a drag would leave it: 0.2 m below the base, 0.1 m to the side (base frame).
+        base_goal = np.array([0.10, 0.0, 0.20])
+        app.scene.goal_gizmo.position = tuple(transform_points(WORLD_T_BASE, base_goal))
+        app.goal.on_gizmo(None)
+        page.get_by_text("Preview ready").wait_for(timeout=PAGE_MS)
+        # The solved shape's end effector is at the goal.
+        tip_cam = app.preview.solution.tips_camera_m[-1]
+        tip_base = transform_points(app.model.base_T_cam, tip_cam)
+        np.testing.assert_allclose(tip_base, base_goal, atol=1e-3)

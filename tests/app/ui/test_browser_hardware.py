@@ -1,0 +1,72 @@
+"""The operator app in a real browser on hardware drivers: a replay camera (looping) and the
+Dynamixel servos emulated on a pty. No simulation panel; the device health is shown; Start and
+Stop reach the servos."""
+
+import time
+
+from app.config import load_config
+from app.control.loop import Mode
+from app.control.realtime import threads_started_here_realtime
+from app.ui.operator_app import OperatorApp
+from tests.app.devices.hardware_setup import (
+    FLAT,
+    ZERO,
+    hardware_config,
+)
+from tests.app.ui.browser import PAGE_MS, browser_page
+from tests.app.ui.test_browser import (
+    ARTIFACTS,
+    H,
+    W,
+    click_pixel,
+    take_control,
+    wait_until_streaming,
+)
+from tests.app.waiting import wait_for
+from tests.drivers.dynamixel.dxl_emulator import DynamixelEmulator
+
+
+def goal_count(emu) -> int:
+    return sum(len(g) for g in emu.all_goals().values())
+
+
+def test_app_on_replay_and_emulated_servos(tmp_path, hardware_recording):
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    # The emulator stands for servos outside this PC: its thread (only it) starts real-time, so
+    # that a loaded machine does not make the "servos" slow to answer.
+    emu = DynamixelEmulator(FLAT, positions=dict.fromkeys(FLAT, ZERO))
+    with threads_started_here_realtime(1):
+        emu.__enter__()
+    try:
+        cfg = load_config(hardware_config(tmp_path, hardware_recording, emu.port, repeat=True))
+        app = OperatorApp(cfg, port=0)
+        try:
+            assert not app.devices.simulated
+            with browser_page(app.url, W, H) as page:
+                wait_until_streaming(page, app)
+                take_control(page, app)
+                page.get_by_text("bus errors").first.wait_for(timeout=PAGE_MS)
+                page.get_by_text("camera fps").first.wait_for(timeout=PAGE_MS)
+                assert page.get_by_text("Simulation", exact=True).count() == 0
+                assert page.get_by_text("Reset to retracted").count() == 0
+
+                click_pixel(page, app, 340, 190)
+                idle_goals = goal_count(emu)
+                page.get_by_role("button", name="Start").click()
+                assert wait_for(lambda: app.thread.latest().record.mode is Mode.RUNNING, 30)
+                assert wait_for(lambda: goal_count(emu) >= idle_goals + 5 * len(FLAT), 30)
+                page.get_by_text("tracking error").first.wait_for(timeout=PAGE_MS)
+                page.screenshot(path=str(ARTIFACTS / "hw_01_running.png"))
+
+                page.get_by_role("button", name="Stop").click()
+                assert wait_for(lambda: app.thread.latest().record.mode is Mode.HOLDING, 30)
+                time.sleep(0.3)            # the hold itself sets each goal once more
+                held = emu.all_goals()
+                time.sleep(1.0)
+                assert emu.all_goals() == held          # nothing moves after the hold
+                page.get_by_text("holding").first.wait_for(timeout=PAGE_MS)
+                page.screenshot(path=str(ARTIFACTS / "hw_02_holding.png"))
+        finally:
+            app.close()
+    finally:
+        emu.close()

@@ -1,0 +1,135 @@
+"""The servo laws side by side: every one keeps the limits whatever it is given; each does what
+it claims, checked against forward kinematics (the model the laws do not share code with)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from core.camera_model import Intrinsics, features_from_points, transform_points
+from core.pcc import feature_points
+from core.rotations import make_transform, wxyz_to_matrix
+from core.servo.laws import LAWS, BroydenLaw, IntegralLaw, LawContext, make_law
+from core.servo.limits import TendonLimits
+from core.tendons import bend_from_lengths, lengths_from_arc
+
+INTR = Intrinsics()
+CAM_T_BASE = make_transform(wxyz_to_matrix([0.7071068, -0.7071068, 0, 0]), [0, -0.25, 0.7])
+OFFSET = np.array([0.0, 0.035, 0.0])
+RADIUS = 0.02
+LIMITS = TendonLimits()
+CTX = LawContext(INTR, CAM_T_BASE[:3, :3], RADIUS, OFFSET, 0.5, LIMITS)
+
+
+def features_of(lengths):
+    pts = transform_points(CAM_T_BASE, feature_points(bend_from_lengths(lengths, RADIUS), OFFSET))
+    return features_from_points(pts, INTR)
+
+
+START = lengths_from_arc(np.array([0.14, 0.12]), np.array([3.0, 4.0]), np.array([0.3, 2.0]),
+                         RADIUS)
+GOAL = lengths_from_arc(np.array([0.13, 0.13]), np.array([4.0, 2.0]), np.array([0.6, 2.5]),
+                        RADIUS)
+
+finite = st.floats(-1e6, 1e6, allow_nan=False)
+anything = st.one_of(finite, st.just(np.nan), st.just(np.inf))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(LAWS), st.lists(anything, min_size=6, max_size=6),
+       st.lists(st.floats(0.07, 0.21), min_size=6, max_size=6), st.integers(1, 4))
+def test_every_law_keeps_every_limit_whatever_it_is_given(name, noise, prev, cycles):
+    law = make_law(name)
+    f = features_of(START) + np.array(noise).reshape(2, 3) * 1e-3
+    previous = np.array(prev).reshape(2, 3)
+    for _ in range(cycles):
+        out = law.step(CTX, f, features_of(GOAL), START, previous, 0.1)
+        assert np.all(np.isfinite(out.setpoint_m))
+        assert np.all(out.setpoint_m >= LIMITS.length_min_m)
+        assert np.all(out.setpoint_m <= LIMITS.length_max_m)
+        start = np.clip(previous, LIMITS.length_min_m, LIMITS.length_max_m)
+        assert np.all(np.abs(out.setpoint_m - start) <= LIMITS.max_speed_mps * 0.1 + 1e-12)
+        if not np.all(np.isfinite(f)):
+            assert out.held
+        previous = out.setpoint_m
+
+
+def simulate(law, cycles=150, plant_radius=RADIUS * 1.1, lag=0.0):
+    """A PCC plant with the wrong radius, seen by a perfect camera; returns the final
+    features' error per section (px)."""
+    true = START.copy()
+    setpoint = START.copy()
+    ref = features_of(GOAL)
+    for _ in range(cycles):
+        q = bend_from_lengths(true, plant_radius)
+        f = features_from_points(transform_points(CAM_T_BASE, feature_points(q, OFFSET)), INTR)
+        est = lengths_from_arc(*_arcs(q), RADIUS)
+        setpoint = law.step(CTX, f, ref, est, setpoint, 0.1).setpoint_m
+        true = true + (1 - lag) * (setpoint - true)
+    return np.linalg.norm(f[:, :2] - ref[:, :2], axis=1)
+
+
+def _arcs(q):
+    s = q[:, 0]
+    theta = np.hypot(q[:, 1], q[:, 2])
+    return s, theta / s, np.arctan2(q[:, 2], q[:, 1])
+
+
+@pytest.mark.parametrize("name", ["paper", "broyden", "integral"])
+def test_whole_shape_laws_bring_every_section_to_its_reference(name):
+    assert np.all(simulate(make_law(name)) < 0.5)
+
+
+def test_the_end_effector_law_brings_only_the_tip():
+    err = simulate(make_law("end_effector"))
+    assert err[-1] < 0.5 and err[0] > 5.0
+
+
+def test_broyden_learns_the_plant_map_from_the_motion_it_sees():
+    """A linear plant, points = p0 + A (l - l0), seen through the camera: the law's secant
+    updates (its own step) drive its estimate to A along the directions its inputs explore."""
+    rng = np.random.default_rng(0)
+    law = BroydenLaw(alpha=1.0)
+    a = np.eye(6) + 0.3 * rng.normal(size=(6, 6))
+    p0 = transform_points(CAM_T_BASE, feature_points(bend_from_lengths(START, RADIUS), OFFSET))
+    ref = features_of(GOAL)
+    lengths = START.copy()
+    for _ in range(200):
+        points = p0 + (a @ (lengths - START).ravel()).reshape(2, 3)
+        law.step(CTX, features_from_points(points, INTR), ref, START, lengths, 0.1)
+        lengths = lengths + rng.normal(size=(2, 3)) * 1e-3
+    np.testing.assert_allclose(law.jacobian, a, atol=1e-6)
+
+
+def test_integral_action_removes_the_error_a_drift_leaves():
+    """The paper's law integrates its velocity into the setpoint, so a constant offset (a
+    deadband, backlash, a wrong radius) leaves no error; a constant drift (a tendon creeping
+    on its spool, 0.1 mm/s) leaves drift / gain. The integral law removes that too."""
+
+    def run(law):
+        true, setpoint, ref = START.copy(), START.copy(), features_of(GOAL)
+        for _ in range(400):
+            q = bend_from_lengths(true, RADIUS)
+            f = features_from_points(transform_points(CAM_T_BASE, feature_points(q, OFFSET)),
+                                     INTR)
+            new = law.step(CTX, f, ref, true, setpoint, 0.1).setpoint_m
+            true = true + (new - setpoint) + np.array([[1e-5, 0, 0], [0, 0, 0]])
+            setpoint = new
+        return np.linalg.norm(f[:, :2] - ref[:, :2], axis=1).max()
+
+    paper, integral = run(make_law("paper")), run(make_law("integral"))
+    assert paper > 1.0 and integral < 0.1 * paper, (paper, integral)
+
+
+def test_the_integral_winds_up_neither_far_away_nor_at_a_limit():
+    law = IntegralLaw()
+    far = features_of(GOAL) + np.array([[40.0, 0, 0], [40.0, 0, 0]])
+    law.step(CTX, far, features_of(GOAL), GOAL, GOAL, 0.1)
+    assert not np.any(law.integral)                       # far: the paper's law
+    near = features_of(GOAL) + np.array([[2.0, 0, 0], [1.0, 0, 0]])
+    law.step(CTX, near, features_of(GOAL), GOAL, GOAL, 0.1)
+    assert np.any(law.integral)
+    law._frozen = True                                    # the last command hit a limit
+    before = law.integral.copy()
+    law.step(CTX, near, features_of(GOAL), GOAL, GOAL, 0.1)
+    np.testing.assert_array_equal(law.integral, before)

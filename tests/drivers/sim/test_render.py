@@ -1,0 +1,64 @@
+"""The simulated camera's renderer: redrawing only what changed gives the frame a full redraw
+gives, and the noise and holes are still everywhere."""
+
+import cv2
+import numpy as np
+
+from app.config import load_config
+from app.config.robot_model import model_from_config
+from core.tendons import bend_from_lengths
+from drivers.sim.depth_field import interpolate, linear_taps
+from drivers.sim.render import RenderParams, SceneRenderer
+
+NOISELESS = RenderParams(image_noise_std=0.0, depth_subpixel_std=0.0, depth_correlated_std=0.0,
+                         depth_dropout=0.0, depth_edge_holes=0.0)
+
+
+def renderer(params):
+    model = model_from_config(load_config(None))
+    return SceneRenderer(model.intrinsics, model.cam_T_base, 2, params)
+
+
+def bend(rows):
+    return bend_from_lengths(np.array(rows, float), 0.02)
+
+
+A = bend([[0.10, 0.10, 0.10], [0.10, 0.10, 0.10]])
+B = bend([[0.16, 0.12, 0.14], [0.10, 0.15, 0.12]])
+C = bend([[0.09, 0.13, 0.11], [0.14, 0.10, 0.12]])
+
+
+def test_a_frame_after_others_equals_the_same_frame_drawn_afresh():
+    moving = renderer(NOISELESS)
+    for q in (A, B, C, A):
+        moving.render(q)
+    color, depth = moving.render(B)
+    color0, depth0 = renderer(NOISELESS).render(B)
+    assert np.array_equal(color, color0) and np.array_equal(depth, depth0)
+
+
+def test_noise_and_holes_are_fresh_on_the_robot_and_present_everywhere():
+    noisy, clean = renderer(RenderParams()), renderer(NOISELESS)
+    c0, d0 = clean.render(B)
+    frames = [noisy.render(B) for _ in range(6)]
+    body = d0 < clean._background_depth * 1e3 - 5     # the robot, in front of the static scene
+    for color, depth in frames:
+        diff = color.astype(float) - c0
+        assert 1.5 < diff[~body].std() < 2.5 and 1.5 < diff[body].std() < 2.5
+        assert 0.005 < np.mean(depth == 0) < 0.1 and np.mean(depth[body] == 0) > 0.005
+    # On the robot every frame has its own noise.
+    robot = [d.astype(float)[body] for _, d in frames]
+    assert all(np.mean(robot[0] != r) > 0.3 for r in robot[1:])
+    # The frames are new arrays: keeping one does not see the next.
+    kept = frames[0][0].copy()
+    noisy.render(C)
+    assert np.array_equal(kept, frames[0][0])
+
+
+def test_the_depth_field_of_a_box_is_that_box_of_cv2_resize():
+    coarse = np.random.default_rng(1).normal(size=(6, 10)).astype(np.float32)
+    expected = cv2.resize(coarse, (1280, 720), interpolation=cv2.INTER_LINEAR)
+    rows, cols = linear_taps(720, 6), linear_taps(1280, 10)
+    for x0, y0, x1, y1 in ((0, 0, 1280, 720), (517, 33, 790, 401)):
+        got = interpolate(interpolate(coarse.T, rows, y0, y1).T, cols, x0, x1)
+        np.testing.assert_allclose(got, expected[y0:y1, x0:x1], atol=1e-5)
