@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,7 @@ from app.config import Config, ConfigError
 from app.config.robot_model import model_from_config
 from app.control.clock import SimClock, WallClock
 from app.control.start_pose import move_to
+from app.control.thread import ControlThread
 from app.devices.factory import open_devices
 from core.camera_calibration import calibrate_camera
 from core.perception import make_detector, observe
@@ -65,6 +67,57 @@ def calibration_poses(model: RobotModel) -> np.ndarray:
     return np.array(poses)
 
 
+@dataclass(frozen=True)
+class _Settings:
+    period_s: float
+
+
+class PoseObservation:
+    """What the scheduler paces at one calibration pose: settle_s of waiting (the actuator
+    polled every period, so that a bus watchdog stays fed), then one frame a period until
+    frames_per_pose frames were observed. `done` then; `error` if the camera gave no frame."""
+
+    def __init__(self, devices, model: RobotModel, clock, period_s: float, settle_s: float,
+                 frames_per_pose: int, detector):
+        self.devices, self.model, self.clock = devices, model, clock
+        self.actuator = devices.actuator
+        self.settings = _Settings(period_s)
+        self.first_read_s = clock.now() + settle_s + period_s
+        self.frames_per_pose = frames_per_pose
+        self.detector = detector
+        self.seen: list[np.ndarray] = []
+        self.done = False
+        self.error: BaseException | None = None
+
+    def submit(self, command: str, payload=None) -> None:
+        if command in ("stop", "fault"):
+            self.fault("stopped" if command == "stop" else str(payload))
+
+    def fault(self, reason: str) -> None:
+        if not self.done:
+            self.done, self.error = True, DeviceError(f"calibration: {reason}")
+
+    def step(self):
+        """One period; never raises (a device error ends the observation with it)."""
+        if self.done:
+            return None
+        try:
+            if self.clock.now() < self.first_read_s - 1e-9:
+                self.actuator.poll()
+                return None
+            frame = self.devices.camera.read(1.0)
+            if frame is None:
+                raise DeviceError("calibration: the camera gave no frame")
+            m = self.model
+            obs = observe(frame.color_bgr, frame.depth_raw, frame.depth_scale_m, m.sections,
+                          self.detector, m.intrinsics)
+            self.seen.append(np.where(obs.visible[:, None], obs.features, np.nan))
+            self.done = len(self.seen) >= self.frames_per_pose
+        except Exception as exc:  # noqa: BLE001 - handed to observe_poses' caller
+            self.done, self.error = True, exc
+        return None
+
+
 def observe_poses(cfg: Config, model: RobotModel, poses: np.ndarray, settle_s: float,
                   frames_per_pose: int = 5, progress=print):
     """Move through the poses and observe the markers. Returns (features (P, N, 3), visible
@@ -82,17 +135,12 @@ def observe_poses(cfg: Config, model: RobotModel, poses: np.ndarray, settle_s: f
     with devices:
         for p, lengths in enumerate(poses):
             move_to(devices.actuator, lengths, speed, clock, period)
-            clock.sleep_until(clock.now() + settle_s)
-            seen = []
-            for _ in range(frames_per_pose):
-                clock.sleep_until(clock.now() + period)
-                frame = devices.camera.read(1.0)
-                if frame is None:
-                    raise DeviceError("calibration: the camera gave no frame")
-                obs = observe(frame.color_bgr, frame.depth_raw, frame.depth_scale_m,
-                              model.sections, detector, model.intrinsics)
-                seen.append(np.where(obs.visible[:, None], obs.features, np.nan))
-            seen = np.array(seen)
+            pose = PoseObservation(devices, model, clock, period, settle_s, frames_per_pose,
+                                   detector)
+            ControlThread(pose).run(until=lambda _rec, pose=pose: pose.done)
+            if pose.error is not None:
+                raise pose.error
+            seen = np.array(pose.seen)
             ok = np.all(np.isfinite(seen), axis=2).sum(axis=0) >= (frames_per_pose + 1) // 2
             features[p] = np.nanmedian(np.where(ok[None, :, None], seen, 0.0), axis=0)
             visible[p] = ok

@@ -1,4 +1,5 @@
-"""Clocks for the control loop: simulated (experiments, tests) or wall (the app).
+"""Clocks for the control loop: simulated (headless runs on simulated devices, tests) or wall
+(devices, the app).
 
 The loop code is the same; only who keeps time differs."""
 
@@ -9,6 +10,8 @@ import time
 
 class SimClock:
     """Simulated time that advances only when the loop sleeps: runs as fast as the CPU allows."""
+
+    real_time = False      # time stands still during a cycle
 
     def __init__(self, start_s: float = 0.0):
         self._t = start_s
@@ -22,6 +25,8 @@ class SimClock:
 
 class WallClock:
     """Monotonic wall time in seconds since construction."""
+
+    real_time = True
 
     def __init__(self):
         self._t0 = time.monotonic()

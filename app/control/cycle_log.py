@@ -1,7 +1,8 @@
 """log.csv, one row per control cycle, written as the cycles come and synced to disk at least once
 a second: a run that is killed, even with kill -9, loses at most its last second.
 
-Columns: time_s, mode, commanded, detect_ms, estimate_ms, control_ms, read_ms, then per section
+Columns: time_s, mode, commanded, detect_ms, estimate_ms, control_ms, read_ms (the camera's
+read), sim_ms (the simulated world's step before the cycle; NaN on hardware), then per section
 k: u, v, z, visible, the reference's u, v, z (NaN without one), the pixel and depth errors, the
 estimated and commanded tendon lengths, the measured ones (meas_l*, where the actuator measures)
 and the true tip error (true_tip_err*, in simulation only)."""
@@ -18,10 +19,12 @@ import numpy as np
 from app.control.loop import CycleRecord
 
 FLUSH_PERIOD_S = 1.0
+nan = float("nan")
 
 
 def header(sections: int, measured: bool, truth: bool) -> list[str]:
-    cols = ["time_s", "mode", "commanded", "detect_ms", "estimate_ms", "control_ms", "read_ms"]
+    cols = ["time_s", "mode", "commanded", "detect_ms", "estimate_ms", "control_ms", "read_ms",
+            "sim_ms"]
     for k in range(1, sections + 1):
         cols += [f"u{k}_px", f"v{k}_px", f"z{k}_m", f"visible{k}", f"ref_u{k}_px",
                  f"ref_v{k}_px", f"ref_z{k}_m", f"err{k}_px", f"err{k}_mm"]
@@ -34,13 +37,16 @@ def header(sections: int, measured: bool, truth: bool) -> list[str]:
     return cols
 
 
-def row(rec: CycleRecord, read_ms: float, truth_err_mm, measured: bool, truth: bool) -> list:
+def row(rec: CycleRecord, read_ms: float | None, truth_err_mm, measured: bool,
+        truth: bool) -> list:
+    """read_ms None: the record's own (the scheduler's figure)."""
     n = rec.features.shape[0]
     ref = rec.reference if rec.reference is not None else np.full((n, 3), np.nan)
     out = [f"{rec.time_s:.3f}", rec.mode.value, int(rec.commanded)]
     out += [f"{rec.timings_ms.get(s, float('nan')):.3f}"
             for s in ("detect", "estimate", "control")]
-    out += [f"{read_ms:.3f}"]
+    read_ms = rec.read_ms if read_ms is None else read_ms
+    out += [f"{nan if v is None else v:.3f}" for v in (read_ms, rec.sim_ms)]
     f = rec.features
     for k in range(n):
         duv = np.hypot(*(f[k, :2] - ref[k, :2]))
@@ -73,7 +79,7 @@ class CycleLog:
         self._flushed = time.monotonic()
         self.rows = 0
 
-    def add(self, rec: CycleRecord, read_ms: float = float("nan"), truth_err_mm=None) -> None:
+    def add(self, rec: CycleRecord, read_ms: float | None = None, truth_err_mm=None) -> None:
         self._writer.writerow(row(rec, read_ms, truth_err_mm, self.measured, self.truth))
         self.rows += 1
         if time.monotonic() - self._flushed >= FLUSH_PERIOD_S:

@@ -78,3 +78,7 @@ class CycleRecord:
     rejected: tuple = ()                              # (N,) why each marker was rejected, or None
     rejections: dict = field(default_factory=dict)    # reason -> markers rejected so far
     full_frame_search: bool | None = None             # markers searched in the whole frame
+    # Set by the scheduler (app.control.thread): the step's wall time outside its stages (the
+    # camera's read), and the simulated world's step before the cycle (None on hardware).
+    read_ms: float | None = None
+    sim_ms: float | None = None

@@ -1,10 +1,23 @@
-"""The app's background control thread: the one ControlLoop, on the wall clock, at a fixed rate.
+"""The one scheduler: a control thread that paces a loop at a fixed rate, for the app, every
+headless run (`experiment`, `task`, `compare`, `paper`), calibration and the ramp to a start
+pose. They differ only in the clock, in who sends the commands and in how they wait.
+
+The clock decides how it paces. On the wall clock (devices, the app) a cycle that ends after the
+next one was due is an overrun and the next cycle starts at once, keeping the schedule; a loop
+more than a whole period behind re-anchors its schedule instead of bursting to catch up. On the
+simulated clock (headless runs on simulated devices) time stands still during a cycle and the
+thread runs as fast as the machine allows; a cycle whose wall time exceeds the period is counted
+as the overrun it would be on the wall clock.
+
+The simulated world (a plant, its camera) advances in the scheduler's clock step, before the
+cycle (`world_step`, from app.devices): the plant's physics and the camera's render are reported
+as the record's sim_ms, outside the cycle's stages, so that a cycle's figures (detect, estimate,
+control) mean the same on every plant and on hardware.
 
 The UI never touches the loop directly: it submits commands (queued, applied at the start of the
 next cycle, Stop wins) and reads `latest()`, an immutable snapshot of the last cycle, so that
-neither side blocks the other. A cycle that ends after the next one was due is counted as an
-overrun and the next cycle starts at once, keeping the schedule; a loop more than a whole period
-behind re-anchors its schedule instead of bursting to catch up.
+neither side blocks the other. A headless runner calls `run()`, which paces the same thread and
+waits for it.
 
 Nothing kills the thread: an exception in a listener or in a queued call becomes FAULT (the
 loop holds) with its reason. Stop is out of band: stop_now() queues the Stop, which also stops
@@ -15,21 +28,22 @@ three periods (a driver stuck in I/O), holds out of band, says so, and faults th
 
 from __future__ import annotations
 
+import dataclasses
 import queue
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from app.control.loop import ControlLoop, CycleRecord
 from app.control.realtime import request_realtime
 
 
 @dataclass(frozen=True)
 class LoopStatus:
-    record: CycleRecord | None
+    record: object | None                  # the last cycle's record (CycleRecord for a loop)
     achieved_rate_hz: float
     overruns: int
     cycles: int
@@ -37,17 +51,22 @@ class LoopStatus:
 
 
 class ControlThread:
-    def __init__(self, loop: ControlLoop, history: int = 600, realtime_priority: int = 0):
-        """realtime_priority: SCHED_FIFO priority asked for the control thread (0: normal
-        scheduling); `scheduling` says what it got once the thread runs."""
+    def __init__(self, loop, history: int = 600, realtime_priority: int = 0,
+                 world_step: Callable[[float], None] | None = None):
+        """loop: what is paced, an app.control.loop.ControlLoop or anything with its `clock`,
+        `settings.period_s`, `step()`, `submit(command)`, `fault(reason)` and `actuator`.
+        realtime_priority: SCHED_FIFO priority asked for the control thread (0: normal
+        scheduling); `scheduling` says what it got once the thread runs. world_step(t): advance
+        the simulated world to the clock's time t before each cycle (None on hardware)."""
         self.loop = loop
         self.realtime_priority = realtime_priority
+        self.world_step = world_step
         self.scheduling: str | None = None
         self._scheduled = threading.Event()
         self._thread: threading.Thread | None = None
         self._halt = threading.Event()
         self._lock = threading.Lock()
-        self._latest: CycleRecord | None = None
+        self._latest = None
         self._starts: deque[float] = deque(maxlen=history)
         self._overruns = 0
         self._cycles = 0
@@ -56,6 +75,19 @@ class ControlThread:
         self._cycle_started: float | None = None   # perf_counter at the start of a cycle
         self.stuck: str | None = None               # what the watchdog saw, while it lasts
         self._watchdog: threading.Thread | None = None
+        self._anchor_s: float | None = None         # the schedule: cycle k at anchor + k period
+        self._k = 0
+        self._limit: int | None = None              # run(): cycles left, and when to end
+        self._until: Callable | None = None
+        self._crashed: BaseException | None = None
+
+    @property
+    def clock(self):
+        return self.loop.clock
+
+    @property
+    def period_s(self) -> float:
+        return self.loop.settings.period_s
 
     def call_in_loop(self, fn) -> None:
         """Run fn() on the control thread before its next cycle (for what the loop owns, such
@@ -66,15 +98,44 @@ class ControlThread:
         """callback(record) runs on the control thread after every cycle: keep it short."""
         self._listeners.append(callback)
 
+    def remove_listener(self, callback) -> None:
+        self._listeners.remove(callback)
+
     def submit(self, command: str, payload=None) -> None:
         self.loop.submit(command, payload)
 
     def start(self) -> None:
+        """Run the thread in the background until shutdown()."""
         if self._thread is not None and self._thread.is_alive():
             return
         self._halt.clear()
+        self._scheduled.clear()
         self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
         self._thread.start()
+
+    def run(self, cycles: int | None = None, until: Callable | None = None) -> int:
+        """Pace the loop until `cycles` cycles have run or until(record) is true after a cycle
+        (its listeners have seen it), and wait for it; the next run() keeps the schedule.
+        Returns the cycles run. Ctrl-C (KeyboardInterrupt) while waiting holds the robot, ends
+        the thread and is raised again."""
+        if self._thread is not None and self._thread.is_alive():
+            raise RuntimeError("the control thread is already running")
+        self._limit, self._until, self._crashed = cycles, until, None
+        before = self._cycles
+        self.start()
+        try:
+            while self._thread.is_alive():
+                self._thread.join(0.1)
+        except KeyboardInterrupt:
+            self.shutdown()
+            raise
+        finally:
+            self._limit = self._until = None
+        if self._watchdog is not None:
+            self._watchdog.join()
+        if self._crashed is not None:
+            raise self._crashed
+        return self._cycles - before
 
     def stop_now(self) -> str | None:
         """The operator's Stop, out of band: queued (latched until Start) and the actuator held
@@ -100,8 +161,24 @@ class ControlThread:
             return f"{type(exc).__name__}: {exc}"
         return None
 
+    def latest(self) -> LoopStatus:
+        with self._lock:
+            starts = np.array(self._starts)
+            record, overruns, cycles = self._latest, self._overruns, self._cycles
+        periods = np.diff(starts) * 1e3 if len(starts) > 1 else np.zeros(0)
+        recent = periods[-30:]
+        rate = 1e3 / float(np.mean(recent)) if len(recent) else 0.0
+        return LoopStatus(record, rate, overruns, cycles, tuple(periods.tolist()))
+
+    def wait_scheduled(self, timeout_s: float = 2.0) -> str | None:
+        """What scheduling the running thread got (see app.control.realtime)."""
+        self._scheduled.wait(timeout_s)
+        return self.scheduling
+
+    # ------------------------------------------------------------------ the thread
+
     def _watch(self) -> None:
-        period = self.loop.settings.period_s
+        period = self.period_s
         limit = 3 * period
         held_for = None
         while not self._halt.wait(period / 2):
@@ -118,20 +195,6 @@ class ControlThread:
                 self.loop.submit("fault", why if failed is None else
                                  f"{why}; the hold failed too ({failed})")
 
-    def latest(self) -> LoopStatus:
-        with self._lock:
-            starts = np.array(self._starts)
-            record, overruns, cycles = self._latest, self._overruns, self._cycles
-        periods = np.diff(starts) * 1e3 if len(starts) > 1 else np.zeros(0)
-        recent = periods[-30:]
-        rate = 1e3 / float(np.mean(recent)) if len(recent) else 0.0
-        return LoopStatus(record, rate, overruns, cycles, tuple(periods.tolist()))
-
-    def wait_scheduled(self, timeout_s: float = 2.0) -> str | None:
-        """What scheduling the running thread got (see app.control.realtime)."""
-        self._scheduled.wait(timeout_s)
-        return self.scheduling
-
     def _run(self) -> None:
         self.scheduling = request_realtime(self.realtime_priority)
         # Started from here, the watchdog has the control thread's priority: a busy PC cannot
@@ -140,35 +203,64 @@ class ControlThread:
                                           daemon=True)
         self._watchdog.start()
         self._scheduled.set()
-        clock = self.loop.clock
-        period = self.loop.settings.period_s
-        next_t = clock.now()
-        while not self._halt.is_set():
-            clock.sleep_until(next_t)
-            start = time.perf_counter()
-            self._cycle_started = start
-            while not self._calls.empty():
-                try:
-                    self._calls.get_nowait()()
-                except Exception as exc:  # noqa: BLE001 - the loop holds, and says why
-                    self.loop.fault(f"operator action failed: {type(exc).__name__}: {exc}")
-            record = self.loop.step()
-            for callback in self._listeners:
-                try:
-                    callback(record)
-                except Exception as exc:  # noqa: BLE001 - a listener must never stop the loop
-                    self.loop.fault(f"a listener of the control loop failed: "
-                                    f"{type(exc).__name__}: {exc}")
-            self._cycle_started = None
-            self.stuck = None
-            with self._lock:
-                self._latest = record
-                self._starts.append(start)
-                self._cycles += 1
-            next_t += period
-            now = clock.now()
-            if now > next_t:
-                with self._lock:
-                    self._overruns += 1
-                if now > next_t + period:
-                    next_t = now
+        try:
+            while not self._halt.is_set() and self._limit != 0:
+                record = self._cycle()
+                if self._limit is not None:
+                    self._limit -= 1
+                if self._until is not None and self._until(record):
+                    break
+        except BaseException as exc:  # noqa: BLE001 - a runner's `until` failed: tell run()
+            self._crashed = exc
+        finally:
+            if self._limit is not None or self._until is not None:
+                self._halt.set()          # a run() ends here: so does its watchdog
+
+    def _cycle(self):
+        clock, period = self.clock, self.period_s
+        if self._anchor_s is None:
+            self._anchor_s, self._k = clock.now(), 0
+        clock.sleep_until(self._anchor_s + self._k * period)
+        sim_ms = None
+        if self.world_step is not None:
+            tic = time.perf_counter()
+            try:
+                self.world_step(clock.now())
+            except Exception as exc:  # noqa: BLE001 - the loop holds, and says why
+                self.loop.fault(f"the simulated world failed: {type(exc).__name__}: {exc}")
+            sim_ms = (time.perf_counter() - tic) * 1e3
+        start = time.perf_counter()
+        self._cycle_started = start
+        while not self._calls.empty():
+            try:
+                self._calls.get_nowait()()
+            except Exception as exc:  # noqa: BLE001 - the loop holds, and says why
+                self.loop.fault(f"operator action failed: {type(exc).__name__}: {exc}")
+        tic = time.perf_counter()
+        record = self.loop.step()
+        stepped_ms = (time.perf_counter() - tic) * 1e3
+        if hasattr(record, "timings_ms"):
+            # What the step took outside its stages: the camera's read.
+            record = dataclasses.replace(
+                record, read_ms=stepped_ms - sum(record.timings_ms.values()), sim_ms=sim_ms)
+        for callback in self._listeners:
+            try:
+                callback(record)
+            except Exception as exc:  # noqa: BLE001 - a listener must never stop the loop
+                self.loop.fault(f"a listener of the control loop failed: "
+                                f"{type(exc).__name__}: {exc}")
+        self._cycle_started = None
+        self.stuck = None
+        self._k += 1
+        next_t = self._anchor_s + self._k * period
+        now = clock.now()
+        overrun = (now > next_t if getattr(clock, "real_time", True)
+                   else time.perf_counter() - start > period)
+        with self._lock:
+            self._latest = record
+            self._starts.append(start)
+            self._cycles += 1
+            self._overruns += overrun
+        if now > next_t + period:
+            self._anchor_s, self._k = now, 0
+        return record

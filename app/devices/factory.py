@@ -43,6 +43,12 @@ class DeviceSet:
     def simulated(self) -> bool:
         return self.sim is not None
 
+    @property
+    def world_step(self):
+        """What the scheduler advances before each cycle (app.control.thread): the simulated
+        world, or None on hardware."""
+        return None if self.sim is None else self.sim.step_world
+
     def health(self) -> dict:
         out = {}
         for device in (self.camera, self.actuator, self.gripper):

@@ -25,6 +25,14 @@ class SimDevices:
     actuator: SimTendonActuator
     renderer: SceneRenderer
 
+    def step_world(self, t_s: float) -> None:
+        """The scheduler's clock step (app.control.thread): the camera takes the frame the
+        cycle will read (rendered at its capture time), and the plant advances to t_s under the
+        setpoint in force, so that neither the physics nor the render runs inside the cycle."""
+        self.camera.capture(t_s)
+        with self.plant.lock:
+            self.plant.advance_to(t_s)
+
 
 def true_cam_T_base(cfg: Config) -> np.ndarray:
     """Where the simulated camera really is: the configured pose (not a calibrated one) moved by

@@ -22,6 +22,7 @@ import numpy as np
 from app.control.clock import SimClock, WallClock
 from app.config import Config, ConfigError
 from app.control.loop import ControlLoop, CycleRecord, LoopSettings, Mode
+from app.control.thread import ControlThread
 from app.control.cycle_log import CycleLog
 from app.devices.factory import open_devices
 from core.robot_model import RobotModel
@@ -82,32 +83,31 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1
         records: list[CycleRecord] = []
         truth_err = []
-        read_ms = []
+        last_image = None
+
+        def on_cycle(rec: CycleRecord) -> None:
+            nonlocal last_image
+            if simulated:
+                true_tips = transform_points(model.cam_T_base,
+                                             devices.sim.plant.true_tip_poses()[:, :3, 3])
+                truth_err.append(np.linalg.norm(true_tips - ref_tips, axis=1) * 1e3)
+            if log is not None:
+                log.add(rec, rec.read_ms, truth_err[-1] if simulated else None)
+            if rec.color_bgr is not None:
+                last_image = rec.color_bgr
+            records.append(rec if keep_images else dataclasses.replace(rec, color_bgr=None))
+
+        thread = ControlThread(loop, world_step=devices.world_step)
+        thread.add_listener(on_cycle)
         fault = None
         wall0 = time.perf_counter()
-        t0 = clock.now()
-        last_image = None
         try:
-            for k in range(cycles):
-                clock.sleep_until(t0 + k * settings.period_s)
-                tic = time.perf_counter()
-                rec = loop.step()
-                read_ms.append((time.perf_counter() - tic) * 1e3 - sum(rec.timings_ms.values()))
-                if simulated:
-                    true_tips = transform_points(model.cam_T_base,
-                                                 devices.sim.plant.true_tip_poses()[:, :3, 3])
-                    truth_err.append(np.linalg.norm(true_tips - ref_tips, axis=1) * 1e3)
-                if log is not None:
-                    log.add(rec, read_ms[-1], truth_err[-1] if simulated else None)
-                if rec.color_bgr is not None:
-                    last_image = rec.color_bgr
-                records.append(rec if keep_images else dataclasses.replace(rec, color_bgr=None))
-                if rec.mode is Mode.FAULT:
-                    if getattr(devices.camera, "ended", None) == "the recording ended":
-                        records.pop()   # the replay is over: the run ends, not in a fault
-                        break
-                    fault = rec.message
-                    break
+            thread.run(cycles, until=lambda rec: rec.mode is Mode.FAULT)
+            if records and records[-1].mode is Mode.FAULT:
+                if getattr(devices.camera, "ended", None) == "the recording ended":
+                    records.pop()   # the replay is over: the run ends, not in a fault
+                else:
+                    fault = records[-1].message
         except KeyboardInterrupt:
             fault = "interrupted (Ctrl-C or SIGTERM): the robot holds"
         finally:
@@ -118,7 +118,6 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         raise ConfigError("the run recorded no cycle (the camera gave no frame)")
     n = len(records)
     return summarize(records, ref_feats, truth_err_mm=np.array(truth_err[:n]) if simulated
-                     else None, read_ms=np.array(read_ms[:n]), wall_s=wall,
-                     last_image=last_image, fault=fault)
+                     else None, wall_s=wall, last_image=last_image, fault=fault)
 
 

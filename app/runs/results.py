@@ -27,17 +27,20 @@ class ExperimentResult:
     features: np.ndarray       # (K, N, 3), forward-filled over lost frames
     reference: np.ndarray      # (N, 3)
     true_tip_error_mm: np.ndarray   # (K, N) true tip -> reference tip distances
-    read_ms: np.ndarray        # (K,) camera read time (the render, in simulation)
+    read_ms: np.ndarray        # (K,) camera read time (NaN where not measured)
+    sim_ms: np.ndarray         # (K,) the simulated world's step before each cycle (NaN: none)
     last_image: np.ndarray | None
     fault: str | None
 
 
 def summarize(records: list[CycleRecord], reference: np.ndarray, *, wall_s: float,
-              last_image=None, truth_err_mm=None, read_ms=None, fault=None) -> ExperimentResult:
+              last_image=None, truth_err_mm=None, fault=None) -> ExperimentResult:
     """The metrics.json figures of a run's cycle records against one reference (N, 3).
 
     truth_err_mm (K, N): true tip -> reference tip distances, known only in simulation (None on
-    hardware: metrics.json then has "truth": null)."""
+    hardware: metrics.json then has "truth": null). The camera's read and the simulated world's
+    step come from the records (the scheduler's figures); "sim_ms" is in metrics.json when the
+    world was simulated."""
     times = np.array([r.time_s for r in records])
     feats = _forward_fill(np.array([r.features for r in records]), reference)
     metrics = servo_metrics(times, feats, reference)
@@ -51,6 +54,11 @@ def summarize(records: list[CycleRecord], reference: np.ndarray, *, wall_s: floa
         metrics["truth"] = None
     cycle_ms = np.array([sum(r.timings_ms.get(s, 0.0) for s in ("detect", "estimate", "control"))
                          for r in records])
+    read_ms = np.array([np.nan if r.read_ms is None else r.read_ms for r in records])
+    sim_ms = np.array([np.nan if r.sim_ms is None else r.sim_ms for r in records])
+    if np.any(np.isfinite(sim_ms)):
+        metrics["sim_ms"] = {"p50": float(np.nanpercentile(sim_ms, 50)),
+                             "p99": float(np.nanpercentile(sim_ms, 99))}
     metrics.update({
         "cycle_ms": {"p50": float(np.percentile(cycle_ms, 50)),
                      "p99": float(np.percentile(cycle_ms, 99))},
@@ -67,7 +75,7 @@ def summarize(records: list[CycleRecord], reference: np.ndarray, *, wall_s: floa
     return ExperimentResult(
         metrics, records, times, feats, reference,
         np.full((n, reference.shape[0]), np.nan) if truth is None else truth,
-        np.full(n, np.nan) if read_ms is None else np.asarray(read_ms), last_image, fault)
+        read_ms, sim_ms, last_image, fault)
 
 
 def _forward_fill(features: np.ndarray, fallback: np.ndarray) -> np.ndarray:

@@ -22,6 +22,7 @@ from app.config import ConfigError
 from app.config.robot_model import model_from_config
 from app.control.clock import SimClock, WallClock
 from app.control.loop import ControlLoop, LoopSettings
+from app.control.thread import ControlThread
 from app.devices.factory import open_devices
 from app.tasks.objects import build_task_objects, judge, measure
 from app.tasks.sequencer import Step, TaskSequencer, TaskState
@@ -108,16 +109,15 @@ def run_trial(task: Task, seed: int) -> TrialResult:
         sequencer = TaskSequencer(
             task_steps(task), loop, devices.gripper,
             resolve=lambda step, bend: waypoint_reference(step.payload, model, bend))
-        period = loop.settings.period_s
+        thread = ControlThread(loop, world_step=devices.world_step)
         t0 = clock.now()
-        loop.step()  # a first look, so that the first reference is warm-started from the image
-        sequencer.run()
-        k = 1
         try:
-            while sequencer.state is TaskState.RUNNING:
-                clock.sleep_until(t0 + k * period)
-                k += 1
-                sequencer.on_cycle(loop.step(), clock.now(), loop.bend)
+            # A first look, so that the first reference is warm-started from the image.
+            thread.run(cycles=1)
+            sequencer.run()
+            thread.add_listener(lambda rec: sequencer.on_cycle(rec, clock.now(), loop.bend))
+            if sequencer.state is TaskState.RUNNING:
+                thread.run(until=lambda _rec: sequencer.state is not TaskState.RUNNING)
         except KeyboardInterrupt:
             sequencer.abort()
             sequencer.message = "interrupted by the operator (Ctrl-C): the robot holds"

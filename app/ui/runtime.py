@@ -67,7 +67,8 @@ class OperatorRuntime:
         self.gripper = self.devices.gripper
         self.loop = ControlLoop(self.model, self.devices.camera, self.devices.actuator,
                                 self.clock, LoopSettings.from_config(cfg))
-        self.thread = ControlThread(self.loop, realtime_priority=cfg.app.realtime_priority)
+        self.thread = ControlThread(self.loop, realtime_priority=cfg.app.realtime_priority,
+                                    world_step=self.devices.world_step)
         self.thread.add_listener(self._on_cycle)
         self.lease = OperatorLease()
         self.previews = Previews(self.model)

@@ -43,6 +43,7 @@ class SimCamera(DeviceLifecycle):
         self.timing = CameraTiming() if timing is None else timing
         self._rng = np.random.default_rng(self.timing.seed + 7)
         self.dropped = 0
+        self._taken: tuple | None = None    # (the frame capture() took, or None if dropped)
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -51,14 +52,30 @@ class SimCamera(DeviceLifecycle):
     def health(self) -> dict:
         return {"frames dropped": self.dropped} if self.timing.drop_rate else {}
 
+    def capture(self, t_s: float | None = None) -> None:
+        """Take the frame the next read() delivers, now (t_s: the clock's time; None: now):
+        the world advanced to its capture time, the scene rendered. A simulated clock's
+        scheduler calls this before the cycle, so that the render is not counted in it
+        (app.control.thread); a read() with no frame taken takes one itself."""
+        frame = self._take(self._now() if t_s is None else t_s)
+        with self._world.lock:
+            self._taken = (frame,)
+
     def read(self, timeout_s: float) -> Frame | None:
+        with self._world.lock:
+            taken, self._taken = self._taken, None
+        frame = taken[0] if taken is not None else self._take(self._now())
+        if frame is not None:
+            self._frames += 1
+        return frame
+
+    def _take(self, t: float) -> Frame | None:
         if self.stop_after_frames is not None and self._frames >= self.stop_after_frames:
             return None
         timing = self.timing
         if timing.drop_rate and self._rng.random() < timing.drop_rate:
             self.dropped += 1
             return None
-        t = self._now()
         delay = timing.latency_s + (self._rng.uniform(0.0, timing.jitter_s)
                                     if timing.jitter_s else 0.0)
         with self._world.lock:
@@ -66,6 +83,5 @@ class SimCamera(DeviceLifecycle):
             self._world.advance_to(captured)
             backbone = self._world.backbone(self._renderer.params.sphere_spacing_m)
             color, depth = self._renderer.render(backbone, self._world.objects)
-        self._frames += 1
         return Frame(captured, color, depth, self._renderer.params.depth_scale_m,
                      self._renderer.intr)

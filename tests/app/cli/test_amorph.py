@@ -9,7 +9,7 @@ import pytest
 from app.config import ConfigError, load_config, loads_config
 from app.runs.experiment import run_experiment
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 KEYS = {"reachable", "reason", "arcs", "tips_camera_m", "features", "residual_mm", "residual_px",
         "clearance_mm", "solve_ms"}
 

@@ -16,7 +16,7 @@ from app.runs.experiment import run_experiment
 from core.camera_calibration import pose_difference
 from tests.drivers.dynamixel.dxl_emulator import DynamixelEmulator
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 POSE_ERROR = """
 [sim]
 camera_position_error_m = [0.0087, -0.0087, 0.0087]

@@ -15,7 +15,7 @@ from core.camera_model import project
 from core.pcc import bend_from_arc
 from core.pup import pup_chain_transforms
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 # Section 2 bent 80 deg about the camera's side: its tip marker turns edge-on.
 EDGE_ON = """
 [reference]

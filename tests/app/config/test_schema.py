@@ -4,7 +4,7 @@ import pytest
 
 from app.config import ConfigError, load_config, loads_config
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 REF2 = """
 [reference]
 arcs = [{length_m = 0.15, curvature_per_m = 5.0, direction_deg = 30.0},

@@ -13,7 +13,7 @@ from app.config.robot_model import model_from_config
 from app.runs.experiment import run_experiment
 from core.perception import detect_markers, make_detector
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.mark.parametrize("scenario", ["two_sections.toml", "three_sections.toml"])

@@ -10,7 +10,7 @@ import numpy as np
 
 from app.runs.compare import references, rows_from_runs, summarize, table_markdown
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def metrics(px, converged=True, fault=None):

@@ -9,7 +9,7 @@ from app.config import ConfigError, load_config
 from app.runs.experiment import run_experiment
 from app.devices.sim import make_sim_devices
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 @pytest.mark.parametrize("scenario, truth_mm", [

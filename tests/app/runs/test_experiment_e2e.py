@@ -14,7 +14,7 @@ from app.config.robot_model import model_from_config
 from app.devices.sim import make_sim_devices
 from drivers.interfaces import Frame
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 METRIC_KEYS = {"converged", "steady_state", "rise_time_s", "settling_time_s", "overshoot_percent",
                "truth", "cycle_ms", "cycles", "markers_lost", "sim_seconds", "wall_seconds"}
 

@@ -13,7 +13,7 @@ from app.runs.experiment import run_experiment
 from app.runs.paper_protocol import reference_space
 from core.reference_sampler import sample_reference
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 KINDS = ["plain", "s_shape", "near_limit"]
 CASES = [(n, kind, i) for n in (2, 3) for kind in KINDS for i in range(9 if kind == "plain" else 8)]
 assert len(CASES) >= 50

@@ -61,7 +61,7 @@ def test_the_cli_refuses_a_plant_without_coupling(tmp_path):
     import sys
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[3]
     proc = subprocess.run([sys.executable, "-m", "app", "calibrate", "reach", "--out",
                            str(tmp_path / "reach.toml")], cwd=root, capture_output=True,
                           text=True, timeout=60)

@@ -12,7 +12,7 @@ from app.config import ConfigError
 from app.tasks.runner import run_task, run_trial
 from app.tasks.task_file import load_task, loads_task
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 TASKS = ROOT / "static" / "tasks"
 MINIMAL = """
 name = "t"

@@ -15,7 +15,7 @@ from core.camera_model import transform_points
 from tests.app.ui.browser import PAGE_MS, browser_page, screen_point_of_pixel
 from tests.app.waiting import wait_for
 
-ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts" / "browser"
+ARTIFACTS = Path(__file__).resolve().parents[3] / "test-artifacts" / "browser"
 W, H = 1600, 900
 
 
