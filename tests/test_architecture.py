@@ -75,6 +75,6 @@ def test_app_keeps_at_most_six_modules_at_its_top_and_no_module_is_long():
     top = [p.name for p in (ROOT / "app").glob("*.py")]
     assert len(top) <= 6, top
     long = [f"{p.relative_to(ROOT)}: {n} lines"
-            for pkg in ("app", "core", "drivers") for p in (ROOT / pkg).rglob("*.py")
+            for pkg in ("app", "core", "drivers", "tests") for p in (ROOT / pkg).rglob("*.py")
             if (n := len(p.read_text().splitlines())) > MAX_LINES]
     assert not long, long

@@ -81,6 +81,8 @@ def validate_devices(d: DevicesConfig, sections: int, rate_hz: float) -> None:
              f"must be one of {', '.join(ACTUATOR_TYPES)}")
     _require(grip.type in GRIPPER_TYPES, "devices.gripper.type",
              f"must be one of {', '.join(GRIPPER_TYPES)}")
+    _require(cam.type != "replay" or cam.path != "", "devices.camera.path",
+             'a replay camera needs the path of a recording (.db3)')
     # The simulated camera sees only the simulated robot, and the simulated robot is seen only
     # by it: a mix would servo one robot on images of another.
     _require((cam.type == "sim") == (act.type == "sim"), "devices.actuator.type",
@@ -96,8 +98,6 @@ def validate_devices(d: DevicesConfig, sections: int, rate_hz: float) -> None:
 
 
 def _validate_camera_device(cam: CameraDeviceConfig) -> None:
-    _require(cam.type != "replay" or cam.path != "", "devices.camera.path",
-             'a replay camera needs the path of a recording (.db3)')
     _require(0 < cam.fps <= 90, "devices.camera.fps", "must be in (0, 90]")
     _require(0 < cam.max_frame_age_s <= 2.0, "devices.camera.max_frame_age_s",
              "must be in (0, 2] s")

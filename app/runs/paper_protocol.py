@@ -20,7 +20,7 @@ from app.config.robot_model import model_from_config
 from app.runs.results import write_outputs
 from core.reference_sampler import ReferenceSpace, sample_reference
 
-SCENARIOS = Path(__file__).resolve().parent.parent / "static" / "scenarios"
+SCENARIOS = Path(__file__).resolve().parents[2] / "static" / "scenarios"
 # The shipped robots and cameras: "ideal" on the PCC plant, "realistic" on the Cosserat plant
 # with what a lab's hardware adds (static/scenarios/realistic_*.toml).
 PROFILES = {

@@ -63,7 +63,7 @@ def bench(sections: int, trials: int, seconds: float, bare: BareDetection) -> No
             if rec.full_frame_search:
                 full_searches += 1
                 full_cycles.append(total)
-        render.extend(result.read_ms[1:])
+        render.extend(result.sim_ms[1:])   # the scheduler's world step: plant and render
         cycles += len(result.records)
     unit = Units(bare.measure())
 
@@ -83,7 +83,7 @@ def bench(sections: int, trials: int, seconds: float, bare: BareDetection) -> No
     if full_cycles:
         print(f"  of which whole-frame searches: {full_searches} ({share:.1f} %), "
               f"cycle p50 {unit(np.median(full_cycles))}")
-    print(line("simulated camera render", render))
+    print(line("simulated world step (render + plant)", render))
     per_cycle = wall_s / cycles * 1e3
     p99 = np.percentile(cycle, 99) / unit.bare_ms
     print(f"  experiment: {per_cycle:.2f} ms a cycle = {per_cycle / unit.bare_ms:.2f} bd, "

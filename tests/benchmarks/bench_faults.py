@@ -27,13 +27,15 @@ from app.control.loop import Mode  # noqa: E402
 from app.devices.deadline_camera import DeadlineCamera  # noqa: E402
 from app.ui.runtime import OperatorRuntime  # noqa: E402
 from core.amorph import Goal  # noqa: E402
-from tests.app.control.test_faults import CountingActuator  # noqa: E402
+from tests.app.control.conftest import (  # noqa: E402
+    CountingActuator,
+    make_thread,
+)
 from tests.app.control.test_perception_gates import (  # noqa: E402
     shifted,
     with_depth,
     with_second_marker,
 )
-from tests.app.control.test_thread import make_thread  # noqa: E402
 
 RATE_HZ = 10.0
 PERIOD_S = 1.0 / RATE_HZ

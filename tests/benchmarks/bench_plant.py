@@ -53,12 +53,14 @@ def plant_ratio(n: int, seconds: float) -> tuple[float, float]:
     return seconds / wall, wall / periods * 1e3
 
 
-def experiment_ratio(scenario: str, plant: str, seconds: float) -> tuple[float, bool]:
+def experiment_ratio(scenario: str, plant: str, seconds: float) -> tuple[float, bool, dict]:
+    """(speed against real time, converged, the metrics' cycle_ms and sim_ms)."""
     cfg = load_config(ROOT / "static" / "scenarios" / scenario, need_reference=True)
     cfg.sim = dataclasses.replace(cfg.sim, plant=plant)
     cfg.run = dataclasses.replace(cfg.run, duration_s=seconds)
     m = run_experiment(cfg).metrics
-    return m["sim_seconds"] / m["wall_seconds"], bool(m["converged"])
+    return m["sim_seconds"] / m["wall_seconds"], bool(m["converged"]), \
+        {"cycle": m["cycle_ms"], "sim": m["sim_ms"]}
 
 
 def main() -> None:
@@ -74,11 +76,14 @@ def main() -> None:
               + ("" if n == 3 else ("  MET" if ratio >= 1 else "  NOT MET")))
     for n, scenario in ((2, "two_sections.toml"), (3, "three_sections.toml")):
         for plant in ("cosserat", "pcc"):
-            ratio, converged = experiment_ratio(scenario, plant, args.seconds)
+            ratio, converged, ms = experiment_ratio(scenario, plant, args.seconds)
             target = "  target >= 5x" + ("  MET" if ratio >= 5 else "  NOT MET") \
                 if plant == "pcc" else ""
             print(f"  {n} sections, experiment on the {plant} plant: {ratio:5.2f}x real time"
-                  f" (converged: {converged}){target}")
+                  f" (converged: {converged}){target}\n      cycle (detect + estimate + "
+                  f"control) p50 {ms['cycle']['p50']:.1f} ms p99 {ms['cycle']['p99']:.1f} ms; "
+                  f"the world's step (plant + render, outside the cycle) p50 "
+                  f"{ms['sim']['p50']:.1f} ms p99 {ms['sim']['p99']:.1f} ms")
 
 
 if __name__ == "__main__":

@@ -2,57 +2,14 @@
 queued calls and drivers, an out-of-band Stop while a camera read hangs, the watchdog, the task
 latch. Through the project's own interfaces, on the simulated devices."""
 
-import threading
 import time
 
 import numpy as np
 
 from app.control.loop import UNKNOWN_STATE, Mode
 from app.tasks.sequencer import Step, TaskSequencer, TaskState
-from tests.app.control.test_thread import make_thread
+from tests.app.control.conftest import CountingActuator, HangingCamera, make_thread
 from tests.app.waiting import wait_for
-
-
-class HangingCamera:
-    """Wraps a camera; read() blocks while `gate` is clear (a driver stuck in I/O)."""
-
-    def __init__(self, camera):
-        self.camera = camera
-        self.gate = threading.Event()
-        self.gate.set()
-
-    def __getattr__(self, name):
-        return getattr(self.camera, name)
-
-    def read(self, timeout_s):
-        self.gate.wait()
-        return self.camera.read(timeout_s)
-
-
-class CountingActuator:
-    """Wraps an actuator; counts commands and holds, and can be made to raise."""
-
-    def __init__(self, actuator):
-        self.actuator = actuator
-        self.commands = []
-        self.holds = []
-        self.raise_on_command = False
-        self.raise_on_hold = False
-
-    def __getattr__(self, name):
-        return getattr(self.actuator, name)
-
-    def command(self, setpoint):
-        if self.raise_on_command:
-            raise OSError("bus unplugged")
-        self.commands.append(time.monotonic())
-        return self.actuator.command(setpoint)
-
-    def hold(self):
-        self.holds.append(time.monotonic())
-        if self.raise_on_hold:
-            raise OSError("bus unplugged")
-        return self.actuator.hold()
 
 
 def running_thread(rate_hz=20.0):

@@ -2,29 +2,8 @@
 
 import numpy as np
 
-from app.config import load_config
-from app.config.robot_model import model_from_config
-from app.control.clock import SimClock
-from app.control.loop import ControlLoop, LoopSettings, Mode
-from app.devices.sim import make_sim_devices
-
-
-def make_loop(**settings):
-    cfg = load_config(None)
-    model = model_from_config(cfg)
-    clock = SimClock()
-    dev = make_sim_devices(cfg, model, clock.now)
-    loop = ControlLoop(model, dev.camera, dev.actuator, clock, LoopSettings(**settings))
-    ref = model.features_of_lengths(np.array([[0.12, 0.16, 0.15], [0.16, 0.12, 0.14]]))
-    return loop, clock, dev, ref
-
-
-def run(loop, clock, cycles, start=0):
-    recs = []
-    for k in range(start, start + cycles):
-        clock.sleep_until(k * loop.settings.period_s)
-        recs.append(loop.step())
-    return recs
+from app.control.loop import LoopSettings, Mode
+from tests.app.control.conftest import make_loop, run
 
 
 def test_start_needs_a_reference():

@@ -10,7 +10,7 @@ import pytest
 from app.control.loop import Mode
 from core.observation_gates import DEPTH_RANGE, DUPLICATE, JUMP
 from core.perception import make_detector
-from tests.app.control.test_loop import make_loop, run
+from tests.app.control.conftest import make_loop, run
 
 
 class Tampered:

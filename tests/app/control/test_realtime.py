@@ -12,7 +12,7 @@ from app.control.realtime import (
     threads_started_here_realtime,
 )
 from app.ui.operator_app import OperatorApp
-from tests.app.control.test_thread import make_thread
+from tests.app.control.conftest import make_thread
 from tests.app.waiting import wait_for
 
 linux_only = pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="Linux scheduling")

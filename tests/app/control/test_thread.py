@@ -3,23 +3,9 @@
 
 import numpy as np
 
-from app.config import load_config
-from app.config.robot_model import model_from_config
-from app.control.clock import WallClock
-from app.control.loop import ControlLoop, LoopSettings, Mode
-from app.control.thread import ControlThread
-from app.devices.sim import make_sim_devices
+from app.control.loop import Mode
+from tests.app.control.conftest import make_thread
 from tests.app.waiting import wait_for
-
-
-def make_thread(rate_hz=20.0):
-    cfg = load_config(None)
-    model = model_from_config(cfg)
-    clock = WallClock()
-    dev = make_sim_devices(cfg, model, clock.now)
-    loop = ControlLoop(model, dev.camera, dev.actuator, clock, LoopSettings(rate_hz=rate_hz))
-    ref = model.features_of_lengths(np.array([[0.12, 0.16, 0.15], [0.16, 0.12, 0.14]]))
-    return ControlThread(loop), dev, ref
 
 
 def test_runs_servoes_and_stop_holds():

@@ -40,7 +40,7 @@ def test_windowed_markers_equal_full_frame_on_every_frame(scenario):
 
 
 def test_full_frame_tracking_searches_the_whole_frame_every_cycle():
-    from tests.app.control.test_loop import make_loop, run
+    from tests.app.control.conftest import make_loop, run
 
     loop, clock, _, ref = make_loop(track_in_windows=False)
     loop.submit("set_reference", ref)

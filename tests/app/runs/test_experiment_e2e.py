@@ -13,10 +13,9 @@ from app.control.loop import ControlLoop, LoopSettings
 from app.config.robot_model import model_from_config
 from app.devices.sim import make_sim_devices
 from drivers.interfaces import Frame
+from tests.app.runs.conftest import METRIC_KEYS
 
 ROOT = Path(__file__).resolve().parents[3]
-METRIC_KEYS = {"converged", "steady_state", "rise_time_s", "settling_time_s", "overshoot_percent",
-               "truth", "cycle_ms", "cycles", "markers_lost", "sim_seconds", "wall_seconds"}
 
 
 def test_cli_experiment_writes_metrics_log_and_plot(tmp_path):

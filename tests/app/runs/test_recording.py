@@ -8,7 +8,7 @@ import cv2
 from app.config import load_config
 from app.control.loop import Mode
 from app.ui.operator_app import OperatorApp
-from tests.app.runs.test_experiment_e2e import METRIC_KEYS
+from tests.app.runs.conftest import METRIC_KEYS
 
 
 def test_record_a_run(tmp_path):

@@ -5,6 +5,9 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+from pathlib import Path
+
+from tests.app.waiting import wait_for
 
 # How long a page may take to show what the app already did: on this 2-core machine with no GPU
 # and two busy processes beside it, Chromium draws about one frame a second.
@@ -49,3 +52,33 @@ def screen_point_of_pixel(u: float, v: float, intr, width: int, height: int):
     fy_screen = height / 2 / (intr.height / 2 / intr.fy)
     return (width / 2 + (u - intr.cx) * fy_screen / intr.fy,
             height / 2 + (v - intr.cy) * fy_screen / intr.fy)
+
+
+def wait_until_streaming(page, app, clients: int = 1) -> None:
+    """The panel is up, the client is connected and the camera image has streamed in."""
+    page.get_by_text("mode:").first.wait_for(timeout=PAGE_MS)
+    assert wait_for(lambda: len(app.server.get_clients()) == clients, 30)
+    assert wait_for(lambda: app.frames_streamed >= 10, 30)
+
+
+W, H = 1600, 900          # the browser tests' window
+
+
+def take_control(page, app) -> None:
+    """Press Take control; wait until this page's client operates."""
+    before = app.runtime.operator
+    page.get_by_role("button", name="Take control").click()
+    assert wait_for(lambda: app.runtime.operator not in (None, before), 30)
+    page.get_by_text(f"operator: client {app.runtime.operator}").first.wait_for(timeout=PAGE_MS)
+
+
+def click_pixel(page, app, u: float, v: float) -> None:
+    """Click where pixel (u, v) of the camera image is on screen; wait for its preview."""
+    app.goal.preview_md.content = "waiting for a click"
+    page.get_by_text("waiting for a click").wait_for(timeout=PAGE_MS)
+    x, y = screen_point_of_pixel(u, v, app.model.intrinsics, W, H)
+    page.mouse.click(x, y)
+    page.get_by_text("Preview ready").wait_for(timeout=PAGE_MS)
+
+
+ARTIFACTS = Path(__file__).resolve().parents[3] / "test-artifacts" / "browser"

@@ -4,7 +4,6 @@ test-artifacts/browser/."""
 
 import contextlib
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -12,26 +11,17 @@ from app.config import load_config
 from app.control.loop import Mode
 from app.ui.operator_app import WORLD_T_BASE, OperatorApp
 from core.camera_model import transform_points
-from tests.app.ui.browser import PAGE_MS, browser_page, screen_point_of_pixel
+from tests.app.ui.browser import (
+    ARTIFACTS,
+    PAGE_MS,
+    H,
+    W,
+    browser_page,
+    click_pixel,
+    take_control,
+    wait_until_streaming,
+)
 from tests.app.waiting import wait_for
-
-ARTIFACTS = Path(__file__).resolve().parents[3] / "test-artifacts" / "browser"
-W, H = 1600, 900
-
-
-def wait_until_streaming(page, app, clients: int = 1) -> None:
-    """The panel is up, the client is connected and the camera image has streamed in."""
-    page.get_by_text("mode:").first.wait_for(timeout=PAGE_MS)
-    assert wait_for(lambda: len(app.server.get_clients()) == clients, 30)
-    assert wait_for(lambda: app.frames_streamed >= 10, 30)
-
-
-def take_control(page, app) -> None:
-    """Press Take control; wait until this page's client operates."""
-    before = app.runtime.operator
-    page.get_by_role("button", name="Take control").click()
-    assert wait_for(lambda: app.runtime.operator not in (None, before), 30)
-    page.get_by_text(f"operator: client {app.runtime.operator}").first.wait_for(timeout=PAGE_MS)
 
 
 @contextlib.contextmanager
@@ -47,13 +37,6 @@ def app_in_browser():
         app.close()
 
 
-def click_pixel(page, app, u: float, v: float) -> None:
-    """Click where pixel (u, v) of the camera image is on screen; wait for its preview."""
-    app.goal.preview_md.content = "waiting for a click"
-    page.get_by_text("waiting for a click").wait_for(timeout=PAGE_MS)
-    x, y = screen_point_of_pixel(u, v, app.model.intrinsics, W, H)
-    page.mouse.click(x, y)
-    page.get_by_text("Preview ready").wait_for(timeout=PAGE_MS)
 
 
 def test_click_preview_start_settle_stop():

@@ -13,11 +13,12 @@ from tests.app.devices.hardware_setup import (
     ZERO,
     hardware_config,
 )
-from tests.app.ui.browser import PAGE_MS, browser_page
-from tests.app.ui.test_browser import (
+from tests.app.ui.browser import (
     ARTIFACTS,
+    PAGE_MS,
     H,
     W,
+    browser_page,
     click_pixel,
     take_control,
     wait_until_streaming,

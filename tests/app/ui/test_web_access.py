@@ -11,8 +11,15 @@ from websockets.exceptions import InvalidStatus
 from app.config import load_config
 from app.control.loop import Mode
 from app.ui.operator_app import OperatorApp
-from tests.app.ui.browser import PAGE_MS, browser_pages
-from tests.app.ui.test_browser import H, W, click_pixel, take_control, wait_until_streaming
+from tests.app.ui.browser import (
+    PAGE_MS,
+    H,
+    W,
+    browser_pages,
+    click_pixel,
+    take_control,
+    wait_until_streaming,
+)
 from tests.app.waiting import wait_for
 
 SUBPROTOCOL = ["viser-v1.1.1"]
