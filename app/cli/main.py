@@ -55,6 +55,8 @@ def _task(args) -> int:
     task = load_task(args.task)
     if args.trials < 1:
         raise ConfigError("--trials: must be at least 1")
+    if not 0 <= args.first_seed < 2**31 - args.trials:
+        raise ConfigError("--first-seed: must be in [0, 2^31) with its trials")
 
     def progress(r):
         status = "success" if r.success else f"failed: {r.reason}"

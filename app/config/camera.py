@@ -10,6 +10,7 @@ import numpy as np
 from app.config.errors import require as _require
 
 TRACKING_MODES = ("windows", "full_frame")
+MAX_WIDTH_PX, MAX_HEIGHT_PX = 3840, 2160     # 4K: beyond every RGB-D camera sold
 
 
 @dataclass
@@ -42,7 +43,13 @@ class CameraConfig:
 
 
 def validate_camera(c: CameraConfig) -> None:
-    _require(c.width > 0 and c.height > 0, "camera.width", "image size must be positive")
+    # Every frame is held several times over (the simulated camera keeps four noisy
+    # backgrounds): a size beyond any RGB-D camera's would exhaust the memory, not fail later.
+    _require(0 < c.width <= MAX_WIDTH_PX, "camera.width", f"must be in [1, {MAX_WIDTH_PX}] px")
+    _require(0 < c.height <= MAX_HEIGHT_PX, "camera.height",
+             f"must be in [1, {MAX_HEIGHT_PX}] px")
+    _require(0 <= c.cx <= c.width and 0 <= c.cy <= c.height, "camera.cx",
+             "the principal point (cx, cy) must lie inside the image")
     _require(c.fx > 0, "camera.fx", "must be > 0")
     _require(c.tracking in TRACKING_MODES, "camera.tracking",
              f"must be one of {', '.join(TRACKING_MODES)}")

@@ -29,7 +29,10 @@ def resolve_paths(cfg: Config, folder: Path) -> Config:
     cfg.devices.actuator.calibration = absolute(cfg.devices.actuator.calibration)
     if cfg.camera.calibration is not None:
         cfg.camera.calibration = absolute(cfg.camera.calibration)
-        apply_camera_calibration(cfg, cfg.camera.calibration)
+        try:
+            apply_camera_calibration(cfg, cfg.camera.calibration)
+        except ConfigError as exc:
+            raise ConfigError(f"camera.calibration: {exc}") from exc
     return cfg
 
 

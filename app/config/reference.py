@@ -77,6 +77,7 @@ def check_lengths(lengths, robot, key: str) -> np.ndarray:
              f"needs one entry per section ({r.sections}), got {len(lengths)}")
     arr = np.array(lengths, float)
     _require(arr.shape == (r.sections, 3), key, "each entry must be [l1, l2, l3]")
+    _require(bool(np.all(np.isfinite(arr))), key, "every length must be a finite number")
     tol = 1e-9
     bad = np.argwhere((arr < r.length_min_m - tol) | (arr > r.length_max_m + tol))
     if len(bad):

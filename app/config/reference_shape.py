@@ -19,7 +19,11 @@ def goal_and_options(ref: ReferenceConfig, model: RobotModel, warm_start_bend=No
         depth_m=ref.goal_depth_m, plane=ref.plane,
         tangent_camera=None if ref.tangent is None else tuple(ref.tangent),
         tangent_weight=ref.tangent_weight)
-    obstacles = () if ref.obstacles is None else load_obstacles(ref.obstacles, model.base_T_cam)
+    try:
+        obstacles = (() if ref.obstacles is None else
+                     load_obstacles(ref.obstacles, model.base_T_cam))
+    except ConfigError as exc:
+        raise ConfigError(f"reference.obstacles: {exc}") from exc
     opts = SolverOptions(balance=ref.balance, warm_start_bend=warm_start_bend,
                          max_bend_rad=float(np.deg2rad(ref.max_bend_deg)),
                          clearance_m=ref.clearance_m, obstacles=obstacles)

@@ -41,11 +41,12 @@ class SimConfig:
 
 def validate_sim(s: SimConfig, rate_hz: float) -> None:
     """rate_hz: the control rate (the camera's delays must fit in one period)."""
+    _require(0 <= s.seed < 2**31, "sim.seed", "must be in [0, 2^31)")
     _require(-0.5 < s.tendon_radius_error < 1.0, "sim.tendon_radius_error",
              "must be in (-0.5, 1.0)")
     _require(s.actuator_time_constant_s >= 0, "sim.actuator_time_constant_s", "must be >= 0")
-    _require(s.image_noise_std >= 0, "sim.image_noise_std", "must be >= 0")
-    _require(s.depth_subpixel_std >= 0, "sim.depth_subpixel_std", "must be >= 0")
+    _require(0 <= s.image_noise_std <= 50, "sim.image_noise_std", "must be in [0, 50] grey levels")
+    _require(0 <= s.depth_subpixel_std <= 2, "sim.depth_subpixel_std", "must be in [0, 2] px")
     _require(0 <= s.depth_dropout < 0.5, "sim.depth_dropout", "must be in [0, 0.5)")
     _require(0 <= s.gravity_sag < 1, "sim.gravity_sag", "must be in [0, 1)")
     _require(s.plant in PLANTS, "sim.plant", f"must be one of {', '.join(PLANTS)}")

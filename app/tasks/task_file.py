@@ -30,6 +30,7 @@ World coordinates are in the robot base frame (z down, along the robot's axis), 
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +44,7 @@ from app.config import (
     resolve_paths,
     validate,
 )
+from app.config.errors import require as _require
 from core.amorph import BALANCE_MODES
 
 ACTIONS = ("none", "close", "open", "wait")
@@ -133,7 +135,7 @@ def parse_task(data: dict, source: Path | None = None) -> Task:
         resolve_paths(cfg, source.parent)
     cfg = validate(cfg, need_reference=False)
     spec = build(TaskFile, task_part)
-    _check(spec)
+    _check(spec, cfg.robot.sections)
     return Task(spec, cfg, source)
 
 
@@ -149,12 +151,7 @@ def loads_task(text: str) -> Task:
         raise ConfigError(f"not valid TOML ({exc})") from exc
 
 
-def _require(cond: bool, key: str, message: str) -> None:
-    if not cond:
-        raise ConfigError(f"{key}: {message}")
-
-
-def _check(spec: TaskFile) -> None:
+def _check(spec: TaskFile, sections: int) -> None:
     w = spec.world
     names = [c.name for c in w.cup + w.measuring_cup + w.pot] + [d.name for d in w.drawer]
     _require(len(names) == len(set(names)), "world", "object names must be unique")
@@ -174,7 +171,7 @@ def _check(spec: TaskFile) -> None:
     s = spec.success
     if s is None:
         _require(len(spec.waypoint) > 0, "waypoint", "a task needs at least one [[waypoint]]")
-        _check_waypoints(spec)
+        _check_waypoints(spec, sections)
         return
     _require(s.kind in SUCCESS_KINDS, "success.kind", f"must be one of {', '.join(SUCCESS_KINDS)}")
     if s.kind == "stacked":
@@ -189,12 +186,13 @@ def _check(spec: TaskFile) -> None:
         _require(len(w.drawer) == 1, "world", "a drawer task needs one drawer")
     _require(0 < s.min_fraction <= 1, "success.min_fraction", "must be in (0, 1]")
     _require(len(spec.waypoint) > 0, "waypoint", "a task needs at least one [[waypoint]]")
-    _check_waypoints(spec)
+    _check_waypoints(spec, sections)
 
 
-def _check_waypoints(spec: TaskFile) -> None:
+def _check_waypoints(spec: TaskFile, sections: int) -> None:
     for i, wp in enumerate(spec.waypoint):
         key = f"waypoint[{i}]"
+        _check_waypoint_shapes(wp, key, sections)
         goals = [g for g in ("goal_point_base_m", "goal_point_m", "goal_pixel", "arcs",
                              "tendon_lengths_m") if getattr(wp, g) is not None]
         _require(len(goals) == 1, key, "needs exactly one goal: goal_point_base_m, goal_point_m, "
@@ -211,3 +209,33 @@ def _check_waypoints(spec: TaskFile) -> None:
                  "thresholds must be > 0")
         _require(0 < wp.timeout_s <= 600, f"{key}.timeout_s", "must be in (0, 600] s")
         _require(0 <= wp.wait_s <= 60, f"{key}.wait_s", "must be in [0, 60] s")
+
+
+def _check_waypoint_shapes(wp: WaypointSpec, key: str, sections: int) -> None:
+    """Every vector of the right length, every number finite: the solver and the model take
+    them as they are."""
+    for name, size in (("goal_point_base_m", 3), ("goal_point_m", 3), ("goal_pixel", 2),
+                       ("tangent_base", 3), ("tangent", 3)):
+        value = getattr(wp, name)
+        if value is not None:
+            _require(len(value) == size, f"{key}.{name}", f"must have {size} numbers")
+    for name in ("tangent_base", "tangent"):
+        value = getattr(wp, name)
+        if value is not None:
+            _require(math.hypot(*value) > 1e-9, f"{key}.{name}", "must be a non-zero direction")
+    if wp.goal_depth_m is not None:
+        _require(wp.goal_depth_m > 0, f"{key}.goal_depth_m", "must be > 0")
+    if wp.tangent_weight is not None:
+        _require(wp.tangent_weight >= 0, f"{key}.tangent_weight", "must be >= 0")
+    if wp.tendon_lengths_m is not None:
+        _require(len(wp.tendon_lengths_m) == sections
+                 and all(len(row) == 3 for row in wp.tendon_lengths_m),
+                 f"{key}.tendon_lengths_m", f"needs {sections} lists of 3 lengths (one per "
+                 "tendon of each section)")
+    if wp.arcs is not None:
+        _require(len(wp.arcs) == sections, f"{key}.arcs", f"needs one arc per section "
+                 f"({sections})")
+        for j, arc in enumerate(wp.arcs):
+            _require(arc.length_m > 0, f"{key}.arcs[{j}].length_m", "must be > 0")
+            _require(arc.curvature_per_m >= 0, f"{key}.arcs[{j}].curvature_per_m",
+                     "must be >= 0")
