@@ -78,6 +78,10 @@ class ActuatorReport:
     rejected: bool           # the request was unusable (shape, NaN/inf): previous setpoint kept
     reason: str | None = None
     measured_m: np.ndarray | None = None   # (N, 3) tendon lengths the device measured, if any
+    held: bool = False       # refused because a Stop latched the actuator (no write; no fault)
+
+
+STOPPED = "stopped: commands are refused until Start"
 
 
 @runtime_checkable
@@ -106,7 +110,19 @@ class TendonActuator(Protocol):
         ...
 
     def hold(self) -> ActuatorReport:
-        """Keep the tendons where they are now. Raises DeviceError when the device fails."""
+        """Keep the tendons where they are now (for this cycle: the next command moves them
+        again). Raises DeviceError when the device fails."""
+        ...
+
+    def stop(self, timeout_s: float | None = None) -> ActuatorReport:
+        """Hold and latch: every command() from now on is refused (ActuatorReport.held) until
+        resume(), so that no cycle's write can follow a Stop or a fault, whichever thread it
+        comes from. The latch takes effect at once, the hold once the device is free: after
+        timeout_s (None: no limit) of waiting for it, DeviceError. Thread-safe."""
+        ...
+
+    def resume(self) -> None:
+        """Accept commands again (the operator's Start)."""
         ...
 
     def health(self) -> dict: ...

@@ -126,6 +126,7 @@ class ControlLoop:
                 if self.reference is None:
                     self.message = "no reference to servo to: set a goal first"
                 else:
+                    self.actuator.resume()      # the Stop's latch (drivers.interfaces)
                     self.mode, self.message = Mode.RUNNING, None
                     self._last_command_s = None
                     self._stall.reset()
@@ -140,6 +141,13 @@ class ControlLoop:
             self._hold(Mode.FAULT, fault)
             return False
         return stop
+
+    @staticmethod
+    def _with_stop(message: str | None) -> str:
+        note = "then stopped by the operator"
+        if not message:
+            return "stopped by the operator"
+        return message if message.endswith(f"({note})") else f"{message} ({note})"
 
     def fault(self, reason: str) -> None:
         """On the loop's thread: hold and enter FAULT with the reason (e.g. a listener failed)."""
@@ -160,9 +168,10 @@ class ControlLoop:
         self._law.reset()
 
     def _hold(self, mode: Mode, message: str) -> None:
+        """Hold and latch (actuator.stop): no command passes until the operator's Start."""
         self.mode, self.message = mode, message
         try:
-            report = self.actuator.hold()
+            report = self.actuator.stop()
             self._note_report(report)
         except Exception as exc:  # noqa: BLE001 - report it: the robot's state is unknown
             self.mode = Mode.FAULT
@@ -180,7 +189,11 @@ class ControlLoop:
         now = self.clock.now()
         try:
             if self._apply_commands():
-                self._hold(Mode.HOLDING, "stopped by the operator")
+                if self.mode is Mode.FAULT:
+                    # The fault's reason stays on screen: it is why the robot stopped.
+                    self._hold(Mode.FAULT, self._with_stop(self.message))
+                else:
+                    self._hold(Mode.HOLDING, "stopped by the operator")
             frame = self.camera.read(self.settings.frame_timeout_s or self.settings.period_s)
             now = self.clock.now()   # after the read: the frame's age is what the law acts on
             return self._cycle(frame, now, timings)
@@ -327,6 +340,8 @@ class ControlLoop:
             return False          # a Stop came during this cycle: it is applied at the next
         report = self.actuator.command(step.setpoint_m)
         self._note_report(report)
+        if report.held:
+            return False          # a Stop latched the actuator during this cycle
         if report.rejected:
             self._hold(Mode.FAULT, f"actuator refused the command: {report.reason}")
             return False

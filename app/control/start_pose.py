@@ -75,12 +75,15 @@ class StartPoseRamp:
 
     def _ramp(self) -> None:
         if self.setpoint is None:
+            self.actuator.resume()       # the operator asked for this move, as a Start does
             report = self.actuator.poll()
             here = report.measured_m if report.measured_m is not None else report.accepted_m
             self.setpoint = np.asarray(here, float)
         delta = np.clip(self.target - self.setpoint, -self.step_m, self.step_m)
         self.setpoint = self.setpoint + delta
         report = self.actuator.command(self.setpoint)
+        if report.held:
+            raise DeviceError("moving to the start lengths: stopped")
         if report.rejected:
             raise DeviceError(f"moving to the start lengths: {report.reason}")
         if not np.any(delta):

@@ -141,8 +141,13 @@ class ControlThread:
         """The operator's Stop, out of band: queued (latched until Start) and the actuator held
         from this thread now. Returns why the immediate hold failed, or None."""
         self.loop.submit("stop")
+        return self._stop_actuator()
+
+    def _stop_actuator(self, timeout_s: float | None = None) -> str | None:
+        """Latch and hold the actuator (drivers.interfaces.TendonActuator.stop): why that
+        failed, or None."""
         try:
-            self.loop.actuator.hold()
+            self.loop.actuator.stop(timeout_s)
         except Exception as exc:  # noqa: BLE001 - the queued Stop still stands
             return f"{type(exc).__name__}: {exc}"
         return None
@@ -155,11 +160,7 @@ class ControlThread:
             self._thread.join(timeout_s)
         if self._watchdog is not None:
             self._watchdog.join(timeout_s)
-        try:
-            self.loop.actuator.hold()
-        except Exception as exc:  # noqa: BLE001 - report, the devices still close
-            return f"{type(exc).__name__}: {exc}"
-        return None
+        return self._stop_actuator(timeout_s)
 
     def latest(self) -> LoopStatus:
         with self._lock:
@@ -191,9 +192,13 @@ class ControlThread:
                 why = (f"the control loop has not finished a cycle for {late * 1e3:.0f} ms (a "
                        "driver stuck in I/O?): the robot holds")
                 self.stuck = why
-                failed = self.stop_now()
-                self.loop.submit("fault", why if failed is None else
-                                 f"{why}; the hold failed too ({failed})")
+                # The fault first: whatever the hold meets (a transfer that owns the bus), the
+                # loop faults at its next cycle; the hold waits for the device one period.
+                self.loop.submit("fault", why)
+                self.loop.submit("stop")
+                failed = self._stop_actuator(timeout_s=period)
+                if failed is not None:
+                    self.stuck = f"{why}; the hold failed too ({failed})"
 
     def _run(self) -> None:
         self.scheduling = request_realtime(self.realtime_priority)

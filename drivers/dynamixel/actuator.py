@@ -34,7 +34,7 @@ from drivers.dynamixel.bus import (
     describe_hardware_error,
 )
 from drivers.dynamixel.spool import SpoolCalibration
-from drivers.interfaces import ActuatorReport, DeviceError, DeviceLifecycle
+from drivers.interfaces import STOPPED, ActuatorReport, DeviceError, DeviceLifecycle
 
 RPM_PER_PROFILE_UNIT = 0.229
 
@@ -73,6 +73,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self._measured: np.ndarray | None = None
         self._last_poll_s = -np.inf
         self._connected = False
+        self._stopped = False           # a Stop latched: commands refused until resume()
         self.models: dict[int, int] = {}
 
     @property
@@ -201,6 +202,9 @@ class DynamixelTendonActuator(DeviceLifecycle):
         req = np.asarray(setpoint_m, float)
         with self._lock:
             self._require_connected()
+            if self._stopped:
+                return ActuatorReport(self.accepted(), False, False, STOPPED, self.measured(),
+                                      held=True)
             if req.shape != self._ids.shape or not np.all(np.isfinite(req)):
                 return ActuatorReport(self.accepted(), False, True,
                                       f"setpoint must be finite with shape {self._ids.shape}",
@@ -214,22 +218,42 @@ class DynamixelTendonActuator(DeviceLifecycle):
 
     def hold(self) -> ActuatorReport:
         """Every goal set to the present position (read despite a hardware alert: the other
-        servos must stop where they are). If the positions cannot be read, the goals go to the
-        last measured ones and the report says so; DeviceError if even that write fails."""
+        servos must stop where they are). If the positions cannot be read, the goals still go
+        to the last measured ones, and DeviceError says that the hold is not confirmed: where
+        the tendons are is then unknown."""
         with self._lock:
             self._require_connected()
             try:
                 present = self.settings.calibration.lengths(
                     self._read_present(tolerate_alert=True))
-                reason = "hold"
             except DeviceError as exc:
-                if self._measured is None:
-                    raise
-                present = self._measured
-                reason = f"hold at the last measured positions (present ones unread: {exc})"
+                if self._measured is not None:
+                    try:
+                        self._write_goals(self._measured)
+                    except DeviceError:
+                        pass
+                raise DeviceError(f"hold not confirmed: the present positions are unread "
+                                  f"({exc})") from exc
             self._measured = present
             accepted = self._write_goals(present)
-            return ActuatorReport(accepted.copy(), False, False, reason, self.measured())
+            return ActuatorReport(accepted.copy(), False, False, "hold", self.measured())
+
+    def stop(self, timeout_s: float | None = None) -> ActuatorReport:
+        """Hold and latch (drivers.interfaces.TendonActuator.stop). The latch is set before the
+        bus lock is taken, so a cycle's command still waiting for the lock is refused."""
+        self._stopped = True
+        if not self._lock.acquire(timeout=-1 if timeout_s is None else timeout_s):
+            raise DeviceError(f"tendon servos on {self.bus.port_name}: the bus is busy (a "
+                              f"transfer stuck for {timeout_s:g} s?): the hold is not "
+                              "confirmed")
+        try:
+            return self.hold()
+        finally:
+            self._lock.release()
+
+    def resume(self) -> None:
+        with self._lock:
+            self._stopped = False
 
     def poll(self) -> ActuatorReport:
         """Read back without commanding (keeps the watchdog fed while the loop is idle)."""

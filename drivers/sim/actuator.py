@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from drivers.interfaces import ActuatorReport, DeviceLifecycle
+from drivers.interfaces import STOPPED, ActuatorReport, DeviceError, DeviceLifecycle
 from drivers.sim.plant import SimPlant
 
 
@@ -17,6 +17,7 @@ class SimTendonActuator(DeviceLifecycle):
     def __init__(self, world: SimPlant, now: Callable[[], float]):
         self._world = world
         self._now = now
+        self._stopped = False
 
     @property
     def sections(self) -> int:
@@ -30,6 +31,8 @@ class SimTendonActuator(DeviceLifecycle):
                                   f"setpoint must be finite with shape ({p.sections}, 3)")
         clipped = np.clip(req, p.length_min_m, p.length_max_m)
         with self._world.lock:
+            if self._stopped:
+                return ActuatorReport(self.accepted(), False, False, STOPPED, held=True)
             self._world.advance_to(self._now())
             self._world.set_setpoint(clipped)
         was_clipped = bool(np.any(clipped != req))
@@ -52,6 +55,20 @@ class SimTendonActuator(DeviceLifecycle):
             self._world.advance_to(self._now())
             self._world.set_setpoint(self._world.motor_m.copy())
             return ActuatorReport(self.accepted(), False, False, "hold")
+
+    def stop(self, timeout_s: float | None = None) -> ActuatorReport:
+        self._stopped = True      # before the lock: a command waiting for it sees the latch
+        lock = self._world.lock
+        if not lock.acquire(timeout=-1 if timeout_s is None else timeout_s):
+            raise DeviceError("simulated actuator: busy, the hold was not applied")
+        try:
+            return self.hold()
+        finally:
+            lock.release()
+
+    def resume(self) -> None:
+        with self._world.lock:
+            self._stopped = False
 
     def close(self) -> None:
         self.hold()

@@ -74,11 +74,19 @@ class CountingActuator:
     def command(self, setpoint):
         if self.raise_on_command:
             raise OSError("bus unplugged")
-        self.commands.append(time.monotonic())
-        return self.actuator.command(setpoint)
+        report = self.actuator.command(setpoint)
+        if not report.held:                 # refused by a Stop's latch: nothing was written
+            self.commands.append(time.monotonic())
+        return report
 
     def hold(self):
         self.holds.append(time.monotonic())
         if self.raise_on_hold:
             raise OSError("bus unplugged")
         return self.actuator.hold()
+
+    def stop(self, timeout_s=None):
+        self.holds.append(time.monotonic())
+        if self.raise_on_hold:
+            raise OSError("bus unplugged")
+        return self.actuator.stop(timeout_s)

@@ -182,3 +182,33 @@ def test_a_marker_missing_when_the_run_starts_holds_before_it_faults():
     covered["on"] = True                      # gone for longer than the timeout: a fault
     recs = run(loop, clock, 12, start=4)
     assert recs[-1].mode is Mode.FAULT and "lost for more than 1 s" in recs[-1].message
+
+
+def test_a_stop_during_a_fault_keeps_the_fault_on_screen():
+    loop, clock, dev, ref = make_loop()
+    loop.submit("set_reference", ref)
+    loop.submit("start")
+    run(loop, clock, 3)
+    dev.camera.stop_after_frames = 0
+    fault = run(loop, clock, 3, start=3)[-1]
+    assert fault.mode is Mode.FAULT
+    loop.submit("stop")
+    rec = run(loop, clock, 1, start=6)[0]
+    assert rec.mode is Mode.FAULT
+    assert rec.message == f"{fault.message} (then stopped by the operator)"
+    loop.submit("stop")
+    assert run(loop, clock, 1, start=7)[0].message == rec.message    # said once
+
+
+def test_a_fault_latches_the_actuator_until_start():
+    loop, clock, dev, ref = make_loop()
+    loop.submit("set_reference", ref)
+    loop.submit("start")
+    run(loop, clock, 3)
+    loop.submit("fault", "injected")
+    run(loop, clock, 1, start=3)
+    assert dev.actuator.command(np.full((2, 3), 0.15)).held
+    dev.camera.stop_after_frames = None
+    loop.submit("start")
+    recs = run(loop, clock, 3, start=4)
+    assert recs[-1].mode is Mode.RUNNING and recs[-1].commanded

@@ -11,13 +11,12 @@ from hypothesis import strategies as st
 
 from drivers.dynamixel.actuator import (
     DynamixelTendonActuator,
-    DynamixelTendonSettings,
     profile_velocity_for,
 )
 from drivers.dynamixel.bus import DynamixelBus
 from drivers.dynamixel.gripper import DynamixelGripper
-from drivers.dynamixel.spool import SpoolCalibration
 from drivers.interfaces import DeviceError
+from tests.drivers.dynamixel.conftest import CAL, FLAT, IDS, ZERO, settings
 from tests.drivers.dynamixel.dxl_emulator import (
     ADDR_MODE,
     ADDR_PROFILE_VELOCITY,
@@ -28,32 +27,6 @@ from tests.drivers.dynamixel.dxl_emulator import (
     packet,
     unstuff,
 )
-
-IDS = [[1, 2, 3], [4, 5, 6]]
-FLAT = [i for row in IDS for i in row]
-ZERO = 2048
-CAL = SpoolCalibration(0.08, np.full((2, 3), ZERO), 0.01, np.array([[1, 1, 1], [1, -1, 1]]))
-
-
-def settings(**kw):
-    base = dict(ids=np.array(IDS), calibration=CAL, length_min_m=0.08, length_max_m=0.20,
-                max_speed_mps=0.02, watchdog_s=0.5, error_poll_s=0.05)
-    base.update(kw)
-    return DynamixelTendonSettings(**base)
-
-
-@pytest.fixture
-def emulator():
-    with DynamixelEmulator(FLAT + [7], positions={i: ZERO for i in FLAT + [7]}) as emu:
-        yield emu
-
-
-@pytest.fixture
-def actuator(emulator):
-    act = DynamixelTendonActuator(DynamixelBus(emulator.port, 57600), settings())
-    act.connect()
-    yield act
-    act.close()
 
 
 def expected_tick(length_m, direction):
@@ -173,8 +146,9 @@ def test_silent_bus_is_a_fault_within_one_retry(emulator, actuator):
         actuator.command(np.full((2, 3), 0.09))
     assert time.monotonic() - t0 < 0.5
     assert actuator.bus.errors >= 2                      # tried, and tried once more
-    report = actuator.hold()                             # goals to the last measured positions
-    assert "last measured" in report.reason
+    # The goals go to the last measured positions, but nothing confirms where the tendons are.
+    with pytest.raises(DeviceError, match="hold not confirmed"):
+        actuator.hold()
 
 
 def test_corrupt_reply_is_a_fault(emulator, actuator):

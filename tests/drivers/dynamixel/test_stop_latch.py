@@ -1,0 +1,85 @@
+"""A Stop cannot be overtaken: once the actuator's stop() has returned, no goal reaches a servo
+until resume(), whatever phase of a command the Stop came in. Through dynamixel-sdk against the
+emulated bus, whose log of goal writes is the judge."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from drivers.interfaces import DeviceError
+
+
+def test_a_stop_at_any_phase_of_the_commands_is_never_followed_by_a_goal_write(
+        actuator, emulator):
+    rng = np.random.default_rng(3)
+    halt = threading.Event()
+    sent = {"n": 0, "held": 0}
+
+    def commander():
+        # As the control loop does, as fast as the bus allows: each command moves every tendon.
+        k = 0
+        while not halt.is_set():
+            k += 1
+            target = np.full((2, 3), 0.10 + 0.01 * (k % 5))
+            report = actuator.command(target)
+            sent["held" if report.held else "n"] += 1
+
+    thread = threading.Thread(target=commander, daemon=True)
+    thread.start()
+    late_writes = 0
+    try:
+        for _ in range(200):
+            time.sleep(float(rng.uniform(0.0, 0.012)))      # a random phase of the transfers
+            actuator.stop()
+            # A read is answered after every packet before it: the hold's own goals are in.
+            actuator.poll()
+            after = {i: len(g) for i, g in emulator.all_goals().items()}
+            time.sleep(0.004)                                # the commander keeps trying
+            actuator.poll()
+            now = {i: len(g) for i, g in emulator.all_goals().items()}
+            late_writes += sum(now[i] - after[i] for i in after)
+            actuator.resume()
+    finally:
+        halt.set()
+        thread.join(2.0)
+    assert late_writes == 0
+    assert sent["held"] > 0 and sent["n"] > 200        # the commands did interleave the Stops
+
+
+def test_commands_are_refused_while_stopped_and_accepted_after_resume(actuator):
+    actuator.command(np.full((2, 3), 0.12))
+    held = actuator.stop().accepted_m
+    report = actuator.command(np.full((2, 3), 0.15))
+    assert report.held and not report.rejected
+    np.testing.assert_array_equal(actuator.accepted(), held)
+    actuator.resume()
+    assert not actuator.command(np.full((2, 3), 0.15)).held
+    np.testing.assert_allclose(actuator.accepted(), 0.15)
+
+
+def test_a_hold_whose_positions_cannot_be_read_is_not_confirmed(actuator, emulator):
+    actuator.command(np.full((2, 3), 0.12))
+    emulator.bus_silent = True
+    with pytest.raises(DeviceError, match="hold not confirmed"):
+        actuator.hold()
+
+
+def test_stop_waits_for_a_stuck_transfer_no_longer_than_asked(actuator):
+    release = threading.Event()
+
+    def stuck():
+        with actuator._lock:            # a transfer that owns the bus and does not return
+            release.wait(5)
+
+    thread = threading.Thread(target=stuck, daemon=True)
+    thread.start()
+    time.sleep(0.05)
+    t0 = time.monotonic()
+    with pytest.raises(DeviceError, match="busy"):
+        actuator.stop(timeout_s=0.1)
+    assert time.monotonic() - t0 < 0.5
+    release.set()
+    thread.join(2)
+    assert actuator.command(np.full((2, 3), 0.12)).held    # the latch took effect all the same
