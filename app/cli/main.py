@@ -132,6 +132,9 @@ def _serve(args) -> int:
 
         task = load_task(args.task)
         cfg = task.config if args.config is None else _load(args, args.config)
+        from app.tasks.runner import check_waypoints
+
+        check_waypoints(task)     # a waypoint out of reach is refused before anything starts
     else:
         cfg = _load(args, args.config)
     from app.ui.web_access import LOOPBACK_HOSTS

@@ -79,16 +79,21 @@ def waypoint_lengths(wp: WaypointSpec, model: RobotModel) -> np.ndarray:
     return np.array(wp.tendon_lengths_m, float)
 
 
-def task_steps(task: Task) -> list[Step]:
-    """The sequencer's steps for a task's waypoints (references resolved when each starts)."""
-    return [Step(wp.name, None, wp.threshold_px, wp.threshold_mm, wp.timeout_s, wp.action,
-                 wp.wait_s, payload=wp) for wp in task.spec.waypoint]
+def task_steps(task: Task, references: list[np.ndarray] | None = None) -> list[Step]:
+    """The sequencer's steps for a task's waypoints, with their references as check_waypoints
+    gave them (None: resolved when each starts)."""
+    refs = references if references is not None else [None] * len(task.spec.waypoint)
+    return [Step(wp.name, None if ref is None else np.array(ref), wp.threshold_px,
+                 wp.threshold_mm, wp.timeout_s, wp.action, wp.wait_s, payload=wp)
+            for wp, ref in zip(task.spec.waypoint, refs, strict=True)]
 
 
-def run_trial(task: Task, seed: int) -> TrialResult:
+def run_trial(task: Task, seed: int,
+              references: list[np.ndarray] | None = None) -> TrialResult:
     """One trial on the task's devices. In simulation the seed varies the tendon-radius
     mismatch and the noise, and the world judges success; on hardware the trial runs on the wall
-    clock and succeeds when the sequence finishes."""
+    clock and succeeds when the sequence finishes. references: check_waypoints' answers (None:
+    solved here)."""
     base = task.config
     simulated = base.devices.simulated
     cfg = base
@@ -104,10 +109,15 @@ def run_trial(task: Task, seed: int) -> TrialResult:
     devices, model = open_devices(cfg, model, clock.now, objects=world,
                                   read_deadline=not simulated)
     with devices:
+        if references is None:
+            try:
+                references = check_waypoints(task, model)
+            except ConfigError as exc:
+                return TrialResult(seed, False, str(exc), 0.0, [], {})
         loop = ControlLoop(model, devices.camera, devices.actuator, clock,
                            LoopSettings.from_config(cfg))
         sequencer = TaskSequencer(
-            task_steps(task), loop, devices.gripper,
+            task_steps(task, references), loop, devices.gripper,
             resolve=lambda step, bend: waypoint_reference(step.payload, model, bend))
         thread = ControlThread(loop, world_step=devices.world_step)
         t0 = clock.now()
@@ -132,14 +142,15 @@ def run_trial(task: Task, seed: int) -> TrialResult:
     return TrialResult(seed, success, reason, duration, errors, measured)
 
 
-def check_waypoints(task: Task, model: RobotModel | None = None) -> None:
-    """Every waypoint's reference, resolved before anything moves: a goal the solver cannot
-    reach, a shape outside the length stops or a marker outside the image is a ConfigError
-    naming the waypoint. Goals are solved from the straight robot here; at run time they are
-    warm-started from the shape the robot has then."""
+def check_waypoints(task: Task, model: RobotModel | None = None) -> list[np.ndarray]:
+    """Every waypoint's reference features (N, 3), resolved before anything moves: a goal the
+    solver cannot reach, a shape outside the length stops or a marker outside the image is a
+    ConfigError naming the waypoint. Goals are solved here, from the straight robot, once: the
+    sequencer servoes to these answers, so that nothing is solved on the control thread."""
     model = model_from_config(task.config) if model is None else model
     bend = bend_from_lengths(model.retracted_lengths(), model.tendon_radius_m)
     r = task.config.robot
+    references = []
     for wp in task.spec.waypoint:
         if wp.arcs is not None or wp.tendon_lengths_m is not None:
             lengths = waypoint_lengths(wp, model)
@@ -149,17 +160,17 @@ def check_waypoints(task: Task, model: RobotModel | None = None) -> None:
             problems = model.shape_problems(lengths)
             if problems:
                 raise ConfigError(f"waypoint {wp.name!r}: " + "; ".join(problems))
-        else:
-            waypoint_reference(wp, model, bend)   # raises ConfigError with the solver's reason
+        references.append(waypoint_reference(wp, model, bend))  # ConfigError: the reason
+    return references
 
 
 def run_task(task: Task, trials: int, out_dir: Path, first_seed: int = 0,
              progress=None) -> dict:
-    check_waypoints(task)
+    references = check_waypoints(task)
     results = []
     wall0 = time.perf_counter()
     for i in range(trials):
-        r = run_trial(task, first_seed + i)
+        r = run_trial(task, first_seed + i, references)
         results.append(r)
         if progress is not None:
             progress(r)

@@ -121,7 +121,7 @@ class TaskSequencer:
 
     def _begin(self, now_s: float, bend) -> None:
         step = self.steps[self.index]
-        if step.reference is None or self.resolve is not None and step.payload is not None:
+        if step.reference is None:
             try:
                 step.reference = self.resolve(step, bend)
             except ValueError as exc:

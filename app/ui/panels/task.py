@@ -22,7 +22,9 @@ class TaskPanel:
     def __init__(self, runtime, gui, task=None):
         self.runtime = runtime   # app.ui.runtime.OperatorRuntime
         self._lock = threading.Lock()
-        self.steps: list[Step] = task_steps(task) if task is not None else []
+        # Every goal is solved now, once (check_waypoints): the control thread only servoes.
+        self.steps: list[Step] = (task_steps(task, check_waypoints(task, runtime.model))
+                                  if task is not None else [])
         self.sequencer: TaskSequencer | None = None
         with gui.add_folder("Task"):
             self.list_md = gui.add_markdown("")
@@ -45,10 +47,11 @@ class TaskPanel:
         self.up_button.on_click(guard(lambda _e: self.move_up(int(self.pick.value) - 1)))
         self.delete_button.on_click(guard(lambda _e: self.delete(int(self.pick.value) - 1)))
         self.run_button.on_click(guard(lambda _e: self.run()))
-        # Pause and Abort stop the robot: like Stop, everyone may press them.
-        self.pause_button.on_click(lambda _e: self._with_sequencer(lambda s: s.pause()))
+        # Pause and Abort stop the robot: like Stop, everyone may press them, and they hold it
+        # out of band at once.
+        self.pause_button.on_click(lambda _e: self.pause())
         self.step_button.on_click(guard(lambda _e: self.run(step_only=True)))
-        self.abort_button.on_click(lambda _e: self._with_sequencer(lambda s: s.abort()))
+        self.abort_button.on_click(lambda _e: self.abort())
         self.save_button.on_click(guard(lambda _e: self.save(self.file.value)))
         self.load_button.on_click(guard(lambda _e: self.load(self.file.value)))
         self.refresh()
@@ -56,6 +59,8 @@ class TaskPanel:
     # -------------------------------------------------------------- building the sequence
 
     def add_waypoint(self) -> bool:
+        if self._refuse_edit():
+            return False
         preview = self.runtime.preview
         if preview is None:
             self.progress_md.content = "Set a goal first: the waypoint is the previewed shape."
@@ -72,6 +77,8 @@ class TaskPanel:
         return True
 
     def move_up(self, i: int) -> None:
+        if self._refuse_edit():
+            return
         with self._lock:
             if 0 < i < len(self.steps):
                 self.steps[i - 1], self.steps[i] = self.steps[i], self.steps[i - 1]
@@ -79,11 +86,25 @@ class TaskPanel:
         self.refresh()
 
     def delete(self, i: int) -> None:
+        if self._refuse_edit():
+            return
         with self._lock:
             if 0 <= i < len(self.steps):
                 del self.steps[i]
                 self.sequencer = None
         self.refresh()
+
+    def running(self) -> bool:
+        seq = self.sequencer
+        return seq is not None and seq.state is TaskState.RUNNING
+
+    def _refuse_edit(self) -> bool:
+        """The waypoints of a running task are not edited (its sequencer walks them)."""
+        if not self.running():
+            return False
+        self.progress_md.content = ("**The task is running:** pause or abort it before "
+                                    "changing its waypoints.")
+        return True
 
     def save(self, path: str) -> None:
         """A task file whose waypoints are the exact shapes (tendon lengths) of the previews."""
@@ -108,14 +129,16 @@ class TaskPanel:
         self.progress_md.content = f"Saved {len(self.steps)} waypoints to `{out}`."
 
     def load(self, path: str) -> None:
+        if self._refuse_edit():
+            return
         try:
             task = load_task(path)
-            check_waypoints(task, self.runtime.model)
+            references = check_waypoints(task, self.runtime.model)
         except ConfigError as exc:
             self.progress_md.content = f"**Not loaded:** {exc}"
             return
         with self._lock:
-            self.steps = task_steps(task)
+            self.steps = task_steps(task, references)
             self.sequencer = None
         self.refresh()
 
@@ -158,6 +181,16 @@ class TaskPanel:
         if seq is not None:
             self._in_loop(lambda: fn(seq))
 
+    def pause(self) -> None:
+        """Hold at once, out of band (as Stop does), and pause the sequence."""
+        self.runtime.thread.stop_now()
+        self._with_sequencer(lambda s: s.pause())
+
+    def abort(self) -> None:
+        """Hold at once, out of band, and end the sequence."""
+        self.runtime.thread.stop_now()
+        self._with_sequencer(lambda s: s.abort())
+
     def stop(self) -> None:
         """The operator's Stop: the task pauses too."""
         self._with_sequencer(lambda s: s.pause("stopped by the operator"))
@@ -172,6 +205,10 @@ class TaskPanel:
 
     def refresh(self) -> None:
         seq = self.sequencer
+        locked = self.running()
+        for button in (self.add_button, self.up_button, self.delete_button, self.load_button):
+            if button.disabled != locked:
+                button.disabled = locked
         active = seq.index if seq is not None and seq.state is TaskState.RUNNING else None
         rows = []
         for i, s in enumerate(self.steps):

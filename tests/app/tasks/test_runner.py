@@ -3,13 +3,14 @@
 import json
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from app.config import ConfigError
-from app.tasks.runner import run_task, run_trial
+from app.tasks.runner import check_waypoints, run_task, run_trial
 from app.tasks.task_file import load_task, loads_task
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -152,3 +153,23 @@ def test_an_unreachable_fourth_waypoint_is_refused_before_anything_moves(tmp_pat
         assert main(["task", str(path), "--out", str(tmp_path / "out")]) == 2
     assert "beyond reach" in err.getvalue()
     assert not (tmp_path / "out").exists()            # no trial ran
+
+
+def test_goals_are_solved_before_the_task_and_never_on_the_control_thread(monkeypatch):
+    import app.tasks.runner as runner
+
+    task = loads_task(MINIMAL.replace('name = "w"', 'name = "w"\ntimeout_s = 15.0'))
+    references = check_waypoints(task)
+    assert len(references) == len(task.spec.waypoint)
+    assert all(r.shape == (task.config.robot.sections, 3) for r in references)
+    solved_on = []
+    real = runner.waypoint_reference
+
+    def spy(*args, **kwargs):
+        solved_on.append(threading.current_thread().name)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "waypoint_reference", spy)
+    result = run_trial(task, seed=3, references=references)
+    assert result.waypoint_errors_px, result.reason     # it servoed to the waypoint
+    assert solved_on == []
