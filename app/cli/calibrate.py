@@ -200,6 +200,7 @@ def calibrate_tendons_command(cfg: Config, out: Path, length_m: float | None,
         raise ConfigError(f"--length-m: must be within the length stops [{r.length_min_m}, "
                           f"{r.length_max_m}] m")
     from drivers.dynamixel.bus import PRESENT_POSITION, DynamixelBus
+    from drivers.dynamixel.turns import save_turns, turns_path
 
     bus = DynamixelBus(act.port, act.baudrate)
     bus.open()
@@ -215,13 +216,15 @@ def calibrate_tendons_command(cfg: Config, out: Path, length_m: float | None,
         bus.close()
     ticks = [[present[i] for i in row] for row in act.ids]
     out.parent.mkdir(parents=True, exist_ok=True)
+    # The turns the actuator will trust from now on are the ones just calibrated.
+    save_turns(turns_path(out), {i: present[i] for row in act.ids for i in row})
     out.write_text(
         f"# Tendon calibration by `python -m app calibrate tendons`, "
         f"{time.strftime('%Y-%m-%d %H:%M')}:\n"
         f"# the robot straight with every tendon {length:g} m long.\n"
         f"length_at_zero_m = {length:.6f}\n"
         f"zero_ticks = {ticks}\n")
-    progress(f"zero positions: {ticks}; wrote {out}")
+    progress(f"zero positions: {ticks}; wrote {out} and {turns_path(out).name}")
     return 0
 
 

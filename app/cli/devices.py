@@ -13,7 +13,9 @@ from __future__ import annotations
 import json
 import sys
 
-from app.config import Config, load_config
+import numpy as np
+
+from app.config import Config, ConfigError, load_config
 from app.control.clock import WallClock
 from drivers.interfaces import DeviceError
 
@@ -66,6 +68,42 @@ def check_camera(cfg: Config, found: list[dict]) -> dict:
     return out
 
 
+class TendonLengths:
+    """Each tendon servo's length (mm) from its reading, with the turn its spool is on
+    (drivers.dynamixel.turns): resolved from the saved positions, or unknown."""
+
+    def __init__(self, cfg: Config):
+        from app.devices.factory import load_tendon_calibration
+        from drivers.dynamixel.turns import load_turns, turns_path
+
+        try:
+            self.calibration = load_tendon_calibration(cfg)
+            self.problem = None
+        except ConfigError as exc:
+            self.calibration, self.problem = None, str(exc)
+        self.saved = load_turns(turns_path(cfg.devices.actuator.calibration))
+
+    def of(self, servo: int, tendon: tuple[int, int], reading: int) -> dict:
+        from drivers.dynamixel.turns import MAX_DRIFT_TICKS, unwrap
+
+        if self.calibration is None:
+            return {"length_mm": None, "turn": f"unknown ({self.problem})"}
+        if self.saved is None or servo not in self.saved:
+            position, turn = reading, "not checked (no saved turn: taken as read)"
+        else:
+            found = unwrap(reading, self.saved[servo])
+            if found.drift_ticks > MAX_DRIFT_TICKS:
+                return {"length_mm": None,
+                        "turn": f"unknown ({found.drift_ticks} ticks from the saved turn: "
+                                "run `python -m app calibrate tendons`)"}
+            position = found.position
+            turn = "resolved" if found.turns_added == 0 else \
+                f"resolved ({found.turns_added:+d} turns lost to power)"
+        ticks = np.full(self.calibration.zero_ticks.shape, position)
+        length = self.calibration.lengths(ticks)[tendon]
+        return {"length_mm": round(float(length) * 1e3, 2), "turn": turn}
+
+
 def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
     """Every configured servo as a row; the first problem in words, or None."""
     act, grip = cfg.devices.actuator, cfg.devices.gripper
@@ -83,10 +121,12 @@ def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
         describe_hardware_error,
     )
 
-    bus = DynamixelBus(act.port, act.baudrate)
+    bus = DynamixelBus(act.port, act.baudrate, act.latency_timer_ms)
     bus.open()
     servos = [(i, f"section {k + 1}, tendon {j + 1}") for k, row in enumerate(act.ids)
               for j, i in enumerate(row)]
+    tendon_of = {i: (k, j) for k, row in enumerate(act.ids) for j, i in enumerate(row)}
+    lengths = TendonLengths(cfg)
     if grip.type == "dynamixel":
         servos.append((grip.id, "gripper"))
     rows, problem = [], None
@@ -107,6 +147,10 @@ def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
             row["firmware"] = bus.read(servo, FIRMWARE_VERSION, tolerate_alert=True)
             row["present_position"] = bus.read(servo, PRESENT_POSITION, signed=True,
                                                tolerate_alert=True)
+            if servo in tendon_of:
+                row.update(lengths.of(servo, tendon_of[servo], row["present_position"]))
+                if row.get("turn", "").startswith("unknown"):
+                    problem = problem or f"servo {servo} ({role}): its turn is {row['turn']}"
             status = bus.read(servo, HARDWARE_ERROR_STATUS, tolerate_alert=True)
             row["hardware_error"] = describe_hardware_error(status) if status else None
             if status:
@@ -164,7 +208,11 @@ def _print_text(cfg: Config, report: dict) -> None:
                 continue
             print(f"  id {row['id']:3d} ({row['role']}): {row['model']} (model "
                   f"{row['model_number']}), firmware {row['firmware']}, present position "
-                  f"{row['present_position']}, hardware error: {row['hardware_error'] or 'none'}"
+                  f"{row['present_position']}"
+                  + (f", tendon {row['length_mm']:.1f} mm" if row.get("length_mm") is not None
+                     else "")
+                  + (f", turn {row['turn']}" if "turn" in row else "")
+                  + f", hardware error: {row['hardware_error'] or 'none'}"
                   + (", torque off" if row.get("torque") == "off" else ""))
     else:
         print(f"configured actuator: {act.type}")

@@ -45,8 +45,14 @@ class ActuatorDeviceConfig:
     # the other way round. None: every servo +1.
     directions: list[list[int]] | None = None
     watchdog_s: float = 0.5         # the servos stop by themselves when the host is this silent
-    profile_velocity: int = 0       # X-series units of 0.229 rpm; 0: the servo's fastest
+    profile_velocity: int = 0       # X-series units of 0.229 rpm; 0: from the tendon speed limit
     error_poll_s: float = 0.25      # hardware error status read at least this often
+    # The USB adapter's latency timer (ms): None reads it from sysfs for a /dev/ttyUSB port,
+    # else takes the FTDI default of 16 ms (a pty, a URL).
+    latency_timer_ms: float | None = None
+    # Cycles in a row whose servo positions cannot be read before the loop faults (each such
+    # cycle is counted and shown; a hardware error bit faults at once).
+    missed_replies_limit: int = 3
 
 
 @dataclass
@@ -140,3 +146,8 @@ def _validate_actuator(act: ActuatorDeviceConfig, grip: GripperDeviceConfig, sec
              "must be in [0, 32767]")
     _require(0.02 <= act.error_poll_s <= 0.5, "devices.actuator.error_poll_s",
              "must be in [0.02, 0.5] s (at least twice a second)")
+    if act.latency_timer_ms is not None:
+        _require(0 <= act.latency_timer_ms <= 255, "devices.actuator.latency_timer_ms",
+                 "must be in [0, 255] ms (an FTDI's range)")
+    _require(1 <= act.missed_replies_limit <= 30, "devices.actuator.missed_replies_limit",
+             "must be between 1 and 30")

@@ -9,6 +9,7 @@ configured intrinsics; DeviceSet.close() closes them all, whatever fails.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -114,11 +115,12 @@ def build_bus(cfg: Config):
     from drivers.dynamixel.bus import DynamixelBus
 
     act = cfg.devices.actuator
-    return DynamixelBus(act.port, act.baudrate)
+    return DynamixelBus(act.port, act.baudrate, act.latency_timer_ms)
 
 
 def build_actuator(cfg: Config, bus) -> TendonActuator:
     from drivers.dynamixel.actuator import DynamixelTendonActuator, DynamixelTendonSettings
+    from drivers.dynamixel.turns import turns_path
 
     act, r = cfg.devices.actuator, cfg.robot
     return DynamixelTendonActuator(bus, DynamixelTendonSettings(
@@ -126,7 +128,9 @@ def build_actuator(cfg: Config, bus) -> TendonActuator:
         length_min_m=r.length_min_m, length_max_m=r.length_max_m,
         max_speed_mps=cfg.controller.max_tendon_speed_mps, watchdog_s=act.watchdog_s,
         error_poll_s=act.error_poll_s,
-        profile_velocity=act.profile_velocity or None))
+        profile_velocity=act.profile_velocity or None,
+        turns_path=turns_path(act.calibration),
+        missed_replies_limit=act.missed_replies_limit))
 
 
 def build_gripper(cfg: Config, bus) -> Gripper:
@@ -167,6 +171,9 @@ def open_devices(cfg: Config, model: RobotModel, now, *, start_lengths_m=None,
         return DeviceSet(camera, sim.actuator, gripper, sim), model
     bus = build_bus(cfg)
     devices = DeviceSet(build_camera(cfg, now), build_actuator(cfg, bus), None)
+    warning = bus.latency_warning()
+    if warning:
+        print(f"warning: {warning}", file=sys.stderr)
     try:
         devices.actuator.connect()
         if d.gripper.type == "dynamixel":

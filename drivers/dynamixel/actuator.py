@@ -1,20 +1,23 @@
 """Tendon actuator on Dynamixel X-series servos, one spool per tendon (Protocol 2.0).
 
-connect: ping every id (a missing one refuses to start, naming it), extended-position mode with
-torque off, the bus watchdog on (the servos stop by themselves when this program dies or
-hangs), the profile velocity at the tendon speed limit, goals at the present positions, then
-torque on. Each command is one sync write of every goal position and one sync read of the
-present positions (the measured lengths); the hardware error status and the watchdog are read
-every error_poll_s. Every failure raises DeviceError naming the servo: the loop holds and
-faults. Goals never leave the length stops. close() holds with torque on; `python -m app devices
---release` turns the torque off.
-"""
+connect: ping every id (a missing one refuses to start, naming it); extended-position mode,
+written only where a servo is not in it already (the write resets the turn count); each
+servo's reading taken to its turn (drivers.dynamixel.turns: the positions saved beside the
+tendons file, a servo whose turn is unknown refused, naming it); torque off, the profile
+velocity at the tendon speed limit, goals at the present positions, torque on; and only once
+every servo is configured, the bus watchdog armed (the servos stop by themselves when this
+program dies or hangs). Each command is one sync write of every goal position and one sync read
+of the present positions (the measured lengths); the hardware error status and the watchdog
+are read every error_poll_s; the multi-turn positions are saved every second. Every failure
+raises DeviceError naming the servo: the loop holds and faults. Goals never leave the length
+stops. close() holds with torque on; `python -m app devices --release` turns the torque off."""
 
 from __future__ import annotations
 
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -31,12 +34,22 @@ from drivers.dynamixel.bus import (
     WATCHDOG_UNIT_S,
     DynamixelBus,
     HardwareAlert,
+    NoReply,
     describe_hardware_error,
 )
+from drivers.dynamixel.position_watch import PositionWatch
 from drivers.dynamixel.spool import SpoolCalibration
+from drivers.dynamixel.turns import (
+    MAX_DRIFT_TICKS,
+    TICKS_PER_TURN,
+    load_turns,
+    save_turns,
+    unwrap,
+)
 from drivers.interfaces import STOPPED, ActuatorReport, DeviceError, DeviceLifecycle
 
 RPM_PER_PROFILE_UNIT = 0.229
+SAVE_TURNS_EVERY_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -49,6 +62,10 @@ class DynamixelTendonSettings:
     watchdog_s: float = 0.5
     error_poll_s: float = 0.25
     profile_velocity: int | None = None   # None: from max_speed_mps
+    turns_path: Path | None = None  # the saved multi-turn positions (None: not kept)
+    # Cycles in a row whose positions could not be read (no reply, or one that does not parse)
+    # before it is a fault; each such cycle keeps the last measured lengths and is counted.
+    missed_replies_limit: int = 3
 
 
 def profile_velocity_for(speed_mps: float, spool_radius_m: float) -> int:
@@ -75,6 +92,17 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self._connected = False
         self._stopped = False           # a Stop latched: commands refused until resume()
         self.models: dict[int, int] = {}
+        # Ticks each servo's own count is short by (whole turns lost to power or a mode write).
+        self._turn_ticks = np.zeros(self._ids.shape, np.int64)
+        self.turns: dict[int, str] = {}  # servo -> how its turn was known, for `devices`
+        self._saved_s = -np.inf
+        self.missed_replies = 0          # cycles whose read failed, for the status panel
+        self._missed_in_a_row = 0
+        velocity = (settings.profile_velocity if settings.profile_velocity is not None else
+                    profile_velocity_for(settings.max_speed_mps,
+                                         settings.calibration.spool_radius_m))
+        self._velocity = velocity
+        self._watch = PositionWatch(velocity * RPM_PER_PROFILE_UNIT)
 
     @property
     def sections(self) -> int:
@@ -102,6 +130,13 @@ class DynamixelTendonActuator(DeviceLifecycle):
                     raise DeviceError(f"{self._name(servo)} does not answer on "
                                       f"{self.bus.port_name}: check its id, power and cable "
                                       f"({exc})") from exc
+            for servo in self._flat:
+                # Writing the mode resets the turn count: only where it must change.
+                if self.bus.read(servo, OPERATING_MODE) != EXTENDED_POSITION_MODE:
+                    self.bus.write(servo, TORQUE_ENABLE, 0)
+                    self.bus.write(servo, OPERATING_MODE, EXTENDED_POSITION_MODE)
+            self._resolve_turns()
+            self._watch.reset()
             present = self._read_present()
             lengths = s.calibration.lengths(present)
             tol = 2 * s.calibration.tolerance_m() + 1e-6
@@ -113,20 +148,60 @@ class DynamixelTendonActuator(DeviceLifecycle):
                     f"{self._name(int(self._ids[k, j]))} is at a tendon length of "
                     f"{lengths[k, j]:.4f} m, outside the stops [{s.length_min_m}, "
                     f"{s.length_max_m}] m: check the tendon calibration (calibrate tendons)")
-            velocity = (s.profile_velocity if s.profile_velocity is not None else
-                        profile_velocity_for(s.max_speed_mps, s.calibration.spool_radius_m))
-            watchdog = max(1, int(round(s.watchdog_s / WATCHDOG_UNIT_S)))
-            for servo, tick in zip(self._flat, present.ravel(), strict=True):
+            velocity = self._velocity
+            own = present - self._turn_ticks        # in each servo's own count
+            for servo, tick in zip(self._flat, own.ravel(), strict=True):
                 self.bus.write(servo, TORQUE_ENABLE, 0)
-                self.bus.write(servo, OPERATING_MODE, EXTENDED_POSITION_MODE)
                 self.bus.write(servo, BUS_WATCHDOG, 0)          # clears an expired watchdog
                 self.bus.write(servo, PROFILE_VELOCITY, velocity)
                 self.bus.write(servo, GOAL_POSITION, int(tick))
-                self.bus.write(servo, BUS_WATCHDOG, watchdog)
                 self.bus.write(servo, TORQUE_ENABLE, 1)
+            # Armed only now: while the last servos were being set up, the first would have
+            # heard nothing for longer than the watchdog.
+            watchdog = max(1, int(round(s.watchdog_s / WATCHDOG_UNIT_S)))
+            for servo in self._flat:
+                self.bus.write(servo, BUS_WATCHDOG, watchdog)
             self._accepted = np.clip(lengths, s.length_min_m, s.length_max_m)
             self._measured = lengths
             self._connected = True
+            self._save_turns(present, force=True)
+
+    def _resolve_turns(self) -> None:
+        """Take each servo's reading to the turn nearest its saved multi-turn position; refuse a
+        servo whose turn is unknown. Without a saved file the readings are taken as they are
+        (said in `turns`), and the file is written from them."""
+        s = self.settings
+        saved = None if s.turns_path is None else load_turns(s.turns_path)
+        readings = self._read_own()
+        self._turn_ticks[:] = 0
+        self.turns = {}
+        for (k, j), reading in np.ndenumerate(readings):
+            servo = int(self._ids[k, j])
+            if saved is None or servo not in saved:
+                self.turns[servo] = "as read (no saved turn)"
+                continue
+            found = unwrap(int(reading), saved[servo])
+            if found.drift_ticks > MAX_DRIFT_TICKS:
+                raise DeviceError(
+                    f"{self._name(servo)}: its spool's turn is unknown (it reads {reading}, "
+                    f"{found.drift_ticks} ticks from the nearest turn of its saved position "
+                    f"{saved[servo]}: moved by hand while unpowered?); put the robot straight "
+                    "and run `python -m app calibrate tendons`")
+            self._turn_ticks[k, j] = found.turns_added * TICKS_PER_TURN
+            self.turns[servo] = ("resolved" if found.turns_added == 0 else
+                                 f"resolved ({found.turns_added:+d} turns lost to power)")
+
+    def _save_turns(self, present: np.ndarray, force: bool = False) -> None:
+        path = self.settings.turns_path
+        now = self._monotonic()
+        if path is None or not force and now - self._saved_s < SAVE_TURNS_EVERY_S:
+            return
+        self._saved_s = now
+        try:
+            save_turns(path, {int(i): int(v) for i, v in zip(self._flat, present.ravel(),
+                                                             strict=True)})
+        except OSError as exc:
+            raise DeviceError(f"the spools' turns cannot be saved to {path}: {exc}") from exc
 
     def close(self) -> None:
         """Hold where the tendons are, torque on; the watchdog stops the servos from then on."""
@@ -136,6 +211,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
                 return
             try:
                 self.hold()
+                self._save_turns(self._read_present(), force=True)
             except DeviceError:
                 pass   # the bus is gone: the servos' watchdog stops them
             finally:
@@ -155,15 +231,20 @@ class DynamixelTendonActuator(DeviceLifecycle):
         if not self._connected:
             raise DeviceError(f"tendon servos on {self.bus.port_name}: not connected")
 
-    def _read_present(self, tolerate_alert: bool = False) -> np.ndarray:
+    def _read_own(self, tolerate_alert: bool = False) -> np.ndarray:
+        """Present positions (N, 3) as the servos count them."""
         values = self.bus.sync_read(PRESENT_POSITION, self._flat, signed=True,
                                     tolerate_alert=tolerate_alert)
         return np.array([values[i] for i in self._flat], np.int64).reshape(self._ids.shape)
 
+    def _read_present(self, tolerate_alert: bool = False) -> np.ndarray:
+        """Present multi-turn positions (N, 3): the servos' counts with their lost turns."""
+        return self._read_own(tolerate_alert) + self._turn_ticks
+
     def _write_goals(self, lengths_m: np.ndarray) -> np.ndarray:
         s = self.settings
         safe = np.clip(lengths_m, s.length_min_m, s.length_max_m)
-        ticks = s.calibration.ticks(safe)
+        ticks = s.calibration.ticks(safe) - self._turn_ticks    # in each servo's own count
         self.bus.sync_write(GOAL_POSITION, dict(zip(self._flat, ticks.ravel().tolist(),
                                                     strict=True)))
         self._accepted = safe
@@ -179,12 +260,31 @@ class DynamixelTendonActuator(DeviceLifecycle):
         return DeviceError(f"{self._name(alert.servo)}: hardware error: {what}")
 
     def _measure(self) -> None:
-        """Present positions every call; error status and watchdog when due."""
+        """Present positions every call; error status and watchdog when due. A cycle whose
+        read gets no usable reply keeps the last measured lengths and is counted; the limit in
+        a row is a fault, as are a hardware error and a position that moved faster than the
+        servo can (a garbled reply, or a servo that lost its turn count to a power cut)."""
         try:
-            self._measured = self.settings.calibration.lengths(self._read_present())
+            self._measure_once()
+        except NoReply as exc:
+            self.missed_replies += 1
+            self._missed_in_a_row += 1
+            limit = self.settings.missed_replies_limit
+            if self._missed_in_a_row >= limit:
+                raise DeviceError(f"{exc} ({self._missed_in_a_row} cycles in a row, the limit "
+                                  f"is {limit})") from exc
+            return
+        self._missed_in_a_row = 0
+
+    def _measure_once(self) -> None:
+        try:
+            present = self._read_present()
         except HardwareAlert as alert:
             raise self._hardware_error(alert) from alert
         now = self._monotonic()
+        self._check_motion(present, now)
+        self._measured = self.settings.calibration.lengths(present)
+        self._save_turns(present)
         if now - self._last_poll_s >= self.settings.error_poll_s:
             self._last_poll_s = now
             errors = self.bus.sync_read(HARDWARE_ERROR_STATUS, self._flat)
@@ -197,6 +297,15 @@ class DynamixelTendonActuator(DeviceLifecycle):
                     raise DeviceError(f"{self._name(servo)}: bus watchdog expired (the host "
                                       f"was silent for more than {self.settings.watchdog_s:g} "
                                       "s): the servo stopped")
+
+    def _check_motion(self, present: np.ndarray, now: float) -> None:
+        found = self._watch.check(present, now)
+        if found is not None:
+            (k, j), jump, dt = found
+            raise DeviceError(
+                f"{self._name(int(self._ids[k, j]))}: its position jumped {jump} ticks in "
+                f"{dt * 1e3:.0f} ms, more than it can turn: a garbled reply, or a power cut that "
+                "lost its turn count (reconnect: the saved turns restore it)")
 
     def command(self, setpoint_m: np.ndarray) -> ActuatorReport:
         req = np.asarray(setpoint_m, float)
@@ -224,8 +333,8 @@ class DynamixelTendonActuator(DeviceLifecycle):
         with self._lock:
             self._require_connected()
             try:
-                present = self.settings.calibration.lengths(
-                    self._read_present(tolerate_alert=True))
+                ticks = self._read_present(tolerate_alert=True)
+                present = self.settings.calibration.lengths(ticks)
             except DeviceError as exc:
                 if self._measured is not None:
                     try:
@@ -236,6 +345,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
                                   f"({exc})") from exc
             self._measured = present
             accepted = self._write_goals(present)
+            self._save_turns(ticks)
             return ActuatorReport(accepted.copy(), False, False, "hold", self.measured())
 
     def stop(self, timeout_s: float | None = None) -> ActuatorReport:
@@ -274,7 +384,8 @@ class DynamixelTendonActuator(DeviceLifecycle):
 
     def health(self) -> dict:
         with self._lock:
-            out = {"bus": self.bus.port_name, "bus errors": self.bus.errors}
+            out = {"bus": self.bus.port_name, "bus errors": self.bus.errors,
+                   "replies missed": self.missed_replies}
             if self._measured is not None and self._accepted is not None:
                 out["tracking error (mm)"] = float(
                     np.max(np.abs(self._measured - self._accepted)) * 1e3)

@@ -38,10 +38,30 @@ STATUS_ERRORS = {1: "result fail", 2: "instruction error", 3: "CRC error", 4: "d
                  5: "data length error", 6: "data limit error", 7: "access error"}
 ALERT_BIT = 0x80
 READ_POLL_S = 0.001
-# A USB-serial adapter (the U2D2 is an FTDI) delivers bytes after its latency timer: 16 ms by
-# default, 1 ms once set (see the README). The sync read's reply timeout is the reply's
-# transfer time plus this, not the SDK's (11 + size) ms per servo (90 ms for six servos).
-USB_LATENCY_S = 0.020
+# A USB-serial adapter (the U2D2 is an FTDI) hands received bytes to the host when its latency
+# timer expires: 16 ms as it ships, 1 ms once set (see the README). Where it cannot be read
+# (a pty, a pyserial URL) the shipped value is assumed.
+FTDI_DEFAULT_LATENCY_MS = 16.0
+DEFAULT_RETURN_DELAY_US = 500        # Return Delay Time (address 9) at its default, 250 x 2 us
+TIMEOUT_MARGIN_S = 0.002             # the host's own scheduling, on top of the bus's times
+
+
+def read_latency_timer_ms(port: str) -> float | None:
+    """The latency timer of a USB-serial port (/dev/ttyUSBn, or a /dev/serial/by-id link to
+    one) from sysfs, in ms; None where there is none to read."""
+    import os
+
+    name = os.path.basename(os.path.realpath(port))
+    try:
+        with open(f"/sys/bus/usb-serial/devices/{name}/latency_timer") as fh:
+            return float(fh.read().strip())
+    except (OSError, ValueError):
+        return None
+
+
+class NoReply(DeviceError):
+    """A servo did not answer in time, or its answer did not parse: what a noisy bus does now
+    and then (the caller may try again, or hold and count it)."""
 
 
 class HardwareAlert(DeviceError):
@@ -79,9 +99,17 @@ def to_bytes(value: int, size: int) -> list[int]:
 class DynamixelBus:
     """One serial port with X-series servos on it. `port` is a device path or a pyserial URL."""
 
-    def __init__(self, port: str, baudrate: int):
+    def __init__(self, port: str, baudrate: int, latency_timer_ms: float | None = None,
+                 return_delay_us: float = DEFAULT_RETURN_DELAY_US):
+        """latency_timer_ms: the USB adapter's (None: read from sysfs, else the FTDI default
+        of 16 ms); return_delay_us: every servo's Return Delay Time."""
         self.port_name = port
         self.baudrate = baudrate
+        read = read_latency_timer_ms(port)
+        self.latency_timer_ms = (latency_timer_ms if latency_timer_ms is not None else
+                                 read if read is not None else FTDI_DEFAULT_LATENCY_MS)
+        self.latency_timer_known = latency_timer_ms is not None or read is not None
+        self.return_delay_s = return_delay_us * 1e-6
         self.lock = threading.RLock()
         self.errors = 0            # failed transfers, retried or not, for the status panel
         self._sdk = import_sdk()
@@ -150,11 +178,37 @@ class DynamixelBus:
                 sdk.COMM_TX_ERROR: "the packet is malformed"}.get(
             result, self._packets.getTxRxResult(result))
 
+    def latency_warning(self) -> str | None:
+        """What to tell the operator at start when the adapter's latency timer costs time."""
+        if self.latency_timer_ms < 16.0:
+            return None
+        import os
+
+        name = os.path.basename(os.path.realpath(self.port_name))
+        how = (f"echo 1 | sudo tee /sys/bus/usb-serial/devices/{name}/latency_timer"
+               if self.latency_timer_known else
+               "set it to 1 ms, and say so with [devices.actuator] latency_timer_ms = 1")
+        state = "is" if self.latency_timer_known else "is taken to be (it cannot be read)"
+        return (f"the servo bus {self.port_name}: the USB adapter's latency timer {state} "
+                f"{self.latency_timer_ms:g} ms, which every reply waits for: {how}")
+
+    def wire_s(self, nbytes: int) -> float:
+        return nbytes * 10.0 / self.baudrate
+
+    def reply_timeout_s(self, request_bytes: int, reply_bytes: list[int]) -> float:
+        """How long a request's replies may take: the request on the wire, each servo's return
+        delay and reply in turn (half duplex), the adapter's latency timer, and a margin."""
+        wire = self.wire_s(request_bytes + sum(reply_bytes))
+        return (wire + len(reply_bytes) * self.return_delay_s
+                + self.latency_timer_ms / 1e3) * 1.1 + TIMEOUT_MARGIN_S
+
     def _check(self, servo: int, result: int, error: int, what: str,
                tolerate_alert: bool = False) -> None:
         sdk = self._sdk
         if result != sdk.COMM_SUCCESS:
-            raise DeviceError(f"servo {servo}: {what}: {self._comm_text(result)}")
+            kind = NoReply if result in (sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT) \
+                else DeviceError
+            raise kind(f"servo {servo}: {what}: {self._comm_text(result)}")
         if error & ALERT_BIT and not tolerate_alert:
             raise HardwareAlert(servo, f"servo {servo}: hardware error alert ({what})")
         if error & 0x7F:
@@ -245,16 +299,17 @@ class DynamixelBus:
         if result != sdk.COMM_SUCCESS:
             raise DeviceError(f"servos {', '.join(map(str, servos))}: sync read of address "
                               f"{address}: {self._comm_text(result)}")
-        reply_bytes = len(servos) * (11 + size)
-        port.setPacketTimeoutMillis(1e3 * (reply_bytes * 10 / self.baudrate + USB_LATENCY_S))
+        request = 14 + len(servos)
+        port.setPacketTimeoutMillis(1e3 * self.reply_timeout_s(request,
+                                                               [11 + size] * len(servos)))
         values = {}
         for servo in servos:
             data, result, error = ph.readRx(port, servo, size)
             self._check(servo, result, error, f"sync read of address {address}",
                         tolerate_alert)
             if len(data) != size:
-                raise DeviceError(f"servo {servo}: reply to the sync read of address {address} "
-                                  "does not parse")
+                raise NoReply(f"servo {servo}: reply to the sync read of address {address} "
+                              "does not parse")
             value = int.from_bytes(bytes(data), "little")
             values[servo] = to_signed(value, size) if signed else value
         return values

@@ -11,11 +11,28 @@ servos. Each servo moves its present position toward its goal at its profile vel
 the torque is on. Faults to inject: a hardware error (alert bit in every status, torque off), a
 servo or the whole bus that stops answering, corrupt replies. Every goal position a servo takes
 is logged with its time, for the tests' checks of limits and speed.
+
+As unkind as the hardware (the ROBOTIS e-Manual, XM430-W350), each part switchable per test,
+the default a realistic bench (Bench: 1 Mbps, Return Delay Time 500 us, a 1 ms latency timer):
+- wire time: 10 bits a byte at the bench's baud rate, both ways, one transfer at a time on the
+  half-duplex bus; each servo answers after its Return Delay Time (address 9, 2 us units) and
+  the servos of a sync read answer in turn;
+- the USB adapter's latency timer: received bytes reach the host on its boundary (an FTDI's
+  default is 16 ms, 1 ms once set);
+- power: power_cycle(ids) resets RAM (torque off, goal = present, watchdog 0, hardware error
+  cleared) and Present Position to the single-turn angle (0-4095, the absolute angle kept); a
+  change of the operating mode resets the turn count likewise. The horn's true multi-turn angle
+  is kept apart, and a goal that would drive it (torque on) beyond `horn_limits`, the physical
+  stops, is recorded in `violations`;
+- a noisy line: garbled reply bytes and lost replies at settable rates (a seeded generator).
 """
 
 from __future__ import annotations
 
+import heapq
+import math
 import os
+import random
 import select
 import threading
 import time
@@ -27,10 +44,32 @@ PING, READ, WRITE, REBOOT, STATUS, SYNC_READ, SYNC_WRITE = 0x01, 0x02, 0x03, 0x0
 BROADCAST = 0xFE
 ERR_CRC, ERR_DATA_RANGE, ERR_ACCESS, ERR_INSTRUCTION = 3, 4, 7, 2
 ALERT = 0x80
-ADDR_MODEL, ADDR_FIRMWARE, ADDR_ID, ADDR_MODE = 0, 6, 7, 11
+ADDR_MODEL, ADDR_FIRMWARE, ADDR_ID, ADDR_RETURN_DELAY, ADDR_MODE = 0, 6, 7, 9, 11
 ADDR_TORQUE, ADDR_HW_ERROR, ADDR_WATCHDOG = 64, 70, 98
 ADDR_PROFILE_VELOCITY, ADDR_GOAL, ADDR_PRESENT = 112, 116, 132
 READ_ONLY = set(range(0, 7)) | {ADDR_HW_ERROR} | set(range(126, 147))
+TICKS_PER_TURN = 4096
+RAM_START = 64                     # addresses from here are RAM: lost at power-off
+
+
+@dataclass
+class Bench:
+    """The physical bus: what the wire and the adapter add to every transfer."""
+
+    baudrate: int = 1_000_000
+    latency_timer_ms: float = 1.0       # the adapter's; an FTDI ships with 16
+    return_delay_us: int = 500          # every servo's Return Delay Time at power-on
+    garble_rate: float = 0.0            # per reply byte: one bit flipped
+    loss_rate: float = 0.0              # per reply: never sent
+    seed: int = 0
+
+    def wire_s(self, nbytes: int) -> float:
+        return nbytes * 10.0 / self.baudrate
+
+    def delivered_at(self, t_s: float) -> float:
+        """When bytes complete at t_s reach the host: the next latency-timer boundary."""
+        tick = self.latency_timer_ms / 1e3
+        return math.ceil(t_s / tick) * tick if tick > 0 else t_s
 
 
 def crc16(data: bytes) -> int:
@@ -81,7 +120,11 @@ class EmulatedServo:
     table: bytearray = field(default_factory=lambda: bytearray(256))
     goals: list = field(default_factory=list)     # (time_s, goal tick) each time the goal changes
     silent: bool = False
-    _fpos: float = 0.0
+    horn_limits: tuple | None = None    # (min, max) true horn ticks: the physical stops
+    violations: list = field(default_factory=list)   # (time_s, goal, horn target) beyond them
+    return_delay_us: int = 500
+    _fpos: float = 0.0                  # the horn's true multi-turn angle (ticks)
+    _turns_off: int = 0                 # true horn - present position: whole turns lost
     _last_rx_s: float = 0.0
 
     def __post_init__(self):
@@ -89,11 +132,32 @@ class EmulatedServo:
         t[ADDR_MODEL:ADDR_MODEL + 2] = self.model_number.to_bytes(2, "little")
         t[ADDR_FIRMWARE] = self.firmware
         t[ADDR_ID] = self.servo_id
+        t[ADDR_RETURN_DELAY] = min(254, self.return_delay_us // 2)
         t[ADDR_MODE] = 3
         self._fpos = float(self.position)
         self.set(ADDR_PRESENT, 4, self.position)
         self.set(ADDR_GOAL, 4, self.position)
         self._last_rx_s = time.monotonic()
+
+    @property
+    def horn(self) -> float:
+        """The horn's true multi-turn angle in ticks, whatever the servo counts."""
+        return self._fpos
+
+    def _present(self) -> int:
+        return int(round(self._fpos)) - self._turns_off
+
+    def _lose_turns(self) -> None:
+        """Present Position falls back to the single-turn angle; the horn stays where it is."""
+        horn = int(round(self._fpos))
+        self._turns_off = horn - horn % TICKS_PER_TURN
+        self.set(ADDR_PRESENT, 4, self._present())
+
+    def power_cycle(self) -> None:
+        """Power off and on: RAM to its defaults, the turn count lost."""
+        self.table[RAM_START:] = bytes(len(self.table) - RAM_START)
+        self._lose_turns()
+        self.set(ADDR_GOAL, 4, self._present())
 
     def get(self, address: int, size: int, signed: bool = False) -> int:
         return int.from_bytes(self.table[address:address + size], "little", signed=signed)
@@ -122,26 +186,43 @@ class EmulatedServo:
         if ADDR_WATCHDOG in span and data[ADDR_WATCHDOG - address] not in range(0, 128):
             return ERR_DATA_RANGE
         before = self.get(ADDR_GOAL, 4, signed=True)
+        mode_before = self.table[ADDR_MODE]
         self.table[address:address + len(data)] = data
+        if ADDR_MODE in span and self.table[ADDR_MODE] != mode_before:
+            self._lose_turns()           # the e-Manual: a mode change resets the turn count
         goal = self.get(ADDR_GOAL, 4, signed=True)
         if ADDR_GOAL in span and goal != before or ADDR_GOAL in span and not self.goals:
             self.goals.append((now_s, goal))
+        if ADDR_GOAL in span or ADDR_TORQUE in span:
+            self._check_stops(now_s)
         return 0
+
+    def _check_stops(self, now_s: float) -> None:
+        """A goal the horn would be driven to (torque on) beyond the physical stops is
+        recorded. With the torque off a goal drives nothing: a servo that has just come back
+        from a power cut takes the next goal harmlessly, until its torque is enabled."""
+        if self.horn_limits is None or not self.table[ADDR_TORQUE]:
+            return
+        goal = self.get(ADDR_GOAL, 4, signed=True)
+        target = goal + self._turns_off
+        if not self.horn_limits[0] <= target <= self.horn_limits[1]:
+            self.violations.append((now_s, goal, target))
 
     def advance(self, dt_s: float, now_s: float) -> None:
         watchdog = self.get(ADDR_WATCHDOG, 1)
         if 0 < watchdog < 0xFF and now_s - self._last_rx_s > watchdog * 0.02:
             self.set(ADDR_WATCHDOG, 1, 0xFF)          # expired: the servo stops where it is
-            self.set(ADDR_GOAL, 4, int(round(self._fpos)))
+            self.set(ADDR_GOAL, 4, self._present())
         if not self.table[ADDR_TORQUE]:
             return
-        goal = self.get(ADDR_GOAL, 4, signed=True)
+        target = self.get(ADDR_GOAL, 4, signed=True) + self._turns_off
         v = self.get(ADDR_PROFILE_VELOCITY, 4)
         rpm = 0.229 * v if v else 46.0
         step = rpm / 60.0 * 4096 * dt_s
-        delta = goal - self._fpos
-        self._fpos = goal if abs(delta) <= step else self._fpos + step * (1 if delta > 0 else -1)
-        self.set(ADDR_PRESENT, 4, int(round(self._fpos)))
+        delta = target - self._fpos
+        self._fpos = (target if abs(delta) <= step
+                      else self._fpos + step * (1 if delta > 0 else -1))
+        self.set(ADDR_PRESENT, 4, self._present())
 
     def inject_hardware_error(self, bits: int = 0x20) -> None:
         """Overload by default: the servo drops its torque and flags every status."""
@@ -152,14 +233,31 @@ class EmulatedServo:
 class DynamixelEmulator:
     """Servos on the slave side of a pty; `port` is the device path to give the driver."""
 
-    def __init__(self, ids, positions=None, model_number: int = 1020):
+    def __init__(self, ids, positions=None, model_number: int = 1020,
+                 bench: Bench | None = None, horn_limits: dict | None = None,
+                 operating_mode: int = 3):
+        """positions: {id: present position}; horn_limits: {id: (min, max) true horn ticks},
+        the physical stops a goal must not pass (recorded in `violations`); operating_mode:
+        what EEPROM holds (3, position, as the servos ship; 4, extended position, as a bench
+        that has run keeps it)."""
         positions = positions or {}
-        self.servos = {i: EmulatedServo(i, model_number, position=positions.get(i, 0))
+        self.bench = Bench() if bench is None else bench
+        self.servos = {i: EmulatedServo(i, model_number, position=positions.get(i, 0),
+                                        return_delay_us=self.bench.return_delay_us,
+                                        horn_limits=(horn_limits or {}).get(i))
                        for i in ids}
+        for s in self.servos.values():
+            s.table[ADDR_MODE] = operating_mode
         self.bus_silent = False
         self.corrupt_replies = False
         self.packets = 0
         self.crc_errors = 0
+        self.garbled = 0               # replies the noisy line garbled, and lost
+        self.lost = 0
+        self._rng = random.Random(self.bench.seed)
+        self._outbox: list = []        # (delivery time, order, bytes): replies on their way
+        self._order = 0
+        self._bus_free_s = 0.0         # the half-duplex bus carries the last reply until then
         self._lock = threading.Lock()
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
@@ -195,6 +293,23 @@ class DynamixelEmulator:
         with self._lock:
             return {i: list(s.goals) for i, s in self.servos.items()}
 
+    def horn(self, servo_id: int) -> float:
+        """The horn's true multi-turn angle (ticks), whatever the servo reports."""
+        with self._lock:
+            return self.servos[servo_id].horn
+
+    @property
+    def violations(self) -> dict[int, list]:
+        """Goals that would have taken a horn beyond its physical stops, per servo."""
+        with self._lock:
+            return {i: list(s.violations) for i, s in self.servos.items() if s.violations}
+
+    def power_cycle(self, ids=None) -> None:
+        """Cut the servos' power and restore it (all of them by default)."""
+        with self._lock:
+            for i in self.servos if ids is None else ids:
+                self.servos[i].power_cycle()
+
     def now(self) -> float:
         return time.monotonic()
 
@@ -204,7 +319,11 @@ class DynamixelEmulator:
         buf = bytearray()
         last = time.monotonic()
         while not self._halt.is_set():
-            ready, _, _ = select.select([self._master], [], [], 0.002)
+            wait = 0.002
+            if self._outbox:
+                wait = min(wait, max(0.0, self._outbox[0][0] - time.monotonic()))
+            ready, _, _ = select.select([self._master], [], [], wait)
+            self._deliver(time.monotonic())
             now = time.monotonic()
             with self._lock:
                 for s in self.servos.values():
@@ -240,20 +359,48 @@ class DynamixelEmulator:
         servo = raw[4]
         ok = crc16(raw[:-2]) == int.from_bytes(raw[-2:], "little")
         body = unstuff(raw[7:-2])
-        return servo, body[0], body[1:], ok
+        return servo, body[0], body[1:], ok, len(raw)
+
+    def _deliver(self, now: float) -> None:
+        while self._outbox and self._outbox[0][0] <= now:
+            _, _, data = heapq.heappop(self._outbox)
+            try:
+                os.write(self._master, data)
+            except OSError:
+                pass
 
     def _reply(self, servo: EmulatedServo, error: int, params: bytes = b"") -> None:
+        """Queue a status packet: on the wire after the request and the replies before it,
+        the servo's return delay and its own bytes; with the host at the adapter's next
+        latency boundary."""
         if self.bus_silent or servo.silent:
             return
         data = packet(servo.servo_id, STATUS, bytes([error | servo.error_byte]) + params)
         if self.corrupt_replies:
             data = data[:-1] + bytes([data[-1] ^ 0xFF])
-        os.write(self._master, data)
+        bench = self.bench
+        start = self._bus_free_s + servo.table[ADDR_RETURN_DELAY] * 2e-6
+        self._bus_free_s = start + bench.wire_s(len(data))
+        if bench.loss_rate and self._rng.random() < bench.loss_rate:
+            self.lost += 1
+            return
+        if bench.garble_rate:
+            raw = bytearray(data)
+            for k in range(len(raw)):
+                if self._rng.random() < bench.garble_rate:
+                    raw[k] ^= 1 << self._rng.randrange(8)
+                    self.garbled += 1
+            data = bytes(raw)
+        self._order += 1
+        heapq.heappush(self._outbox, (bench.delivered_at(self._bus_free_s), self._order, data))
 
-    def _handle(self, servo_id: int, instruction: int, params: bytes, crc_ok: bool) -> None:
+    def _handle(self, servo_id: int, instruction: int, params: bytes, crc_ok: bool,
+                size: int = 0) -> None:
         self.packets += 1
         now = time.monotonic()
         with self._lock:
+            # The request itself took its wire time; the replies follow it on the bus.
+            self._bus_free_s = max(self._bus_free_s, now) + self.bench.wire_s(size)
             if self.bus_silent:
                 return
             targets = (list(self.servos.values()) if servo_id == BROADCAST
@@ -297,8 +444,7 @@ class DynamixelEmulator:
                 address = int.from_bytes(params[0:2], "little")
                 self._reply(s, s.write(address, params[2:], now))
             elif instruction == REBOOT:
-                s.table[ADDR_HW_ERROR] = 0
-                s.table[ADDR_TORQUE] = 0
+                s.power_cycle()        # a reboot restarts the firmware: RAM and turns lost
                 self._reply(s, 0)
             else:
                 self._reply(s, ERR_INSTRUCTION)

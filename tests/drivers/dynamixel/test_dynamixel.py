@@ -116,7 +116,7 @@ def test_missing_servo_refuses_to_start_naming_it():
 def test_servo_outside_the_stops_refuses_to_start():
     positions = dict.fromkeys(FLAT, ZERO)
     positions[2] = ZERO - 10000            # tendon 2 would be 0.25 m long
-    with DynamixelEmulator(FLAT, positions=positions) as emu:
+    with DynamixelEmulator(FLAT, positions=positions, operating_mode=4) as emu:
         act = DynamixelTendonActuator(DynamixelBus(emu.port, 57600), settings())
         with pytest.raises(DeviceError, match=r"servo 2 .* outside the stops"):
             act.connect()
@@ -139,20 +139,24 @@ def test_hardware_error_is_a_fault_naming_the_servo_and_hold_stops_the_others(em
         assert s.goals[-1][1] == pytest.approx(emulator.present(i), abs=120)
 
 
-def test_silent_bus_is_a_fault_within_one_retry(emulator, actuator):
+def test_silent_bus_is_a_fault_after_the_missed_replies_limit(emulator, actuator):
     emulator.bus_silent = True
     t0 = time.monotonic()
-    with pytest.raises(DeviceError, match="no reply"):
+    for _ in range(2):                                   # counted cycles: not yet a fault
         actuator.command(np.full((2, 3), 0.09))
-    assert time.monotonic() - t0 < 0.5
-    assert actuator.bus.errors >= 2                      # tried, and tried once more
+    with pytest.raises(DeviceError, match="no reply.*3 cycles in a row"):
+        actuator.command(np.full((2, 3), 0.09))
+    assert time.monotonic() - t0 < 1.5                   # three cycles, each within its retry
+    assert actuator.bus.errors >= 6                      # each tried, and tried once more
     # The goals go to the last measured positions, but nothing confirms where the tendons are.
     with pytest.raises(DeviceError, match="hold not confirmed"):
         actuator.hold()
 
 
-def test_corrupt_reply_is_a_fault(emulator, actuator):
+def test_corrupt_replies_are_a_fault_after_the_missed_replies_limit(emulator, actuator):
     emulator.corrupt_replies = True
+    actuator.poll()
+    actuator.poll()
     with pytest.raises(DeviceError, match="does not parse"):
         actuator.poll()
 

@@ -1,0 +1,72 @@
+"""Turns that survive power: which whole turn each spool is on.
+
+An X-series servo in extended-position mode counts turns only while powered: at power-on, and
+whenever its operating mode changes, Present Position falls back to the angle within one turn
+(0-4095; the e-Manual, XM430-W350). A 10-12.5 mm spool winds 63-79 mm of tendon a turn, and a
+tendon travels 120 mm, so a lost turn puts the length stops 63 mm from the physical ones.
+
+The driver therefore writes every servo's multi-turn position to a file beside the tendons
+calibration (at connect, every second while it runs, and at a clean exit; atomically), and at
+connect takes each reading to the turn nearest the saved position. A reading that lies more
+than MAX_DRIFT_TICKS from every turn of its saved position (the horn was turned by hand while
+unpowered, or the file is not this robot's) leaves the turn unknown: that servo is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+TICKS_PER_TURN = 4096
+# A quarter turn: 16-20 mm of tendon, far more than a held servo drifts unpowered, and far
+# from the half turn at which the nearest turn becomes a guess.
+MAX_DRIFT_TICKS = 1024
+
+
+@dataclass(frozen=True)
+class Unwrapped:
+    position: int               # the multi-turn position the horn is at (ticks)
+    turns_added: int            # whole turns the servo's own count is short by
+    drift_ticks: int            # from the saved position
+
+
+def turns_path(calibration_path: str | Path) -> Path:
+    """Where the turns of a tendons calibration file are kept: beside it."""
+    p = Path(calibration_path)
+    return p.with_name(p.stem + ".turns.json")
+
+
+def unwrap(reading: int, saved: int) -> Unwrapped:
+    """The turn of `reading` (what the servo reports) nearest the saved multi-turn position."""
+    turns = round((saved - reading) / TICKS_PER_TURN)
+    position = reading + turns * TICKS_PER_TURN
+    return Unwrapped(position, turns, abs(position - saved))
+
+
+def load_turns(path: Path) -> dict[int, int] | None:
+    """{servo id: multi-turn position} as last saved, or None if there is no file; a file that
+    does not parse is None too (the turns are then unknown, as without one)."""
+    try:
+        data = json.loads(path.read_text())
+        return {int(k): int(v) for k, v in data["positions"].items()}
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+
+
+def save_turns(path: Path, positions: dict[int, int]) -> None:
+    """Write atomically (a temporary file renamed over the old one, synced), so that a power
+    cut of the PC leaves the old file or the new one, never half of one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    text = json.dumps({"written": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                       "positions": {str(k): int(v) for k, v in sorted(positions.items())}})
+    with tmp.open("w") as fh:
+        fh.write(text + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)

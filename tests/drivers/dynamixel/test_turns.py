@@ -1,0 +1,151 @@
+"""Turns that survive power, a bus that tolerates what buses do, a watchdog armed last: the
+Dynamixel actuator through dynamixel-sdk against an emulator that loses its turn count at
+power-off and on a mode write, as the e-Manual says the servos do."""
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from drivers.dynamixel.actuator import DynamixelTendonActuator
+from drivers.dynamixel.bus import DynamixelBus
+from drivers.dynamixel.spool import SpoolCalibration
+from drivers.dynamixel.turns import load_turns, unwrap
+from drivers.interfaces import DeviceError
+from tests.drivers.dynamixel.conftest import FLAT, IDS, settings
+from tests.drivers.dynamixel.dxl_emulator import Bench, DynamixelEmulator
+
+# Spools whose zero (80 mm, the shortest) lies two turns up: the robot's whole travel spans
+# two more turns, as on a real bench.
+ZERO = 2 * 4096 + 300
+CAL = SpoolCalibration(0.08, np.full((2, 3), ZERO), 0.01, np.ones((2, 3)))
+TICKS_PER_M = 4096 / (2 * np.pi * 0.01)
+
+
+def horn_stops():
+    """The physical stops in true horn ticks: the length stops, 2 mm beyond."""
+    lo, hi = ZERO + (0.08 - 0.202) * TICKS_PER_M, ZERO + (0.08 - 0.078) * TICKS_PER_M
+    return {i: (lo, hi) for i in FLAT}
+
+
+def bench_at(length_m, **kw):
+    tick = int(round(ZERO + (0.08 - length_m) * TICKS_PER_M))
+    return DynamixelEmulator(FLAT, positions=dict.fromkeys(FLAT, tick), operating_mode=4,
+                             horn_limits=horn_stops(), **kw)
+
+
+def actuator(emu, tmp_path, baud=1_000_000, **kw):
+    return DynamixelTendonActuator(DynamixelBus(emu.port, baud, latency_timer_ms=1.0),
+                                   settings(calibration=CAL, turns_path=tmp_path / "t.json",
+                                            **kw))
+
+
+def true_lengths(emu):
+    return np.array([[0.08 - (emu.horn(i) - ZERO) / TICKS_PER_M for i in row] for row in IDS])
+
+
+@given(st.integers(-10**6, 10**6), st.integers(-1000, 1000), st.integers(-5, 5))
+def test_unwrap_finds_the_turn_a_reading_lost(saved, drift, turns):
+    reading = saved + drift - turns * 4096
+    found = unwrap(reading, saved)
+    assert found.position == saved + drift and found.turns_added == turns
+    assert found.drift_ticks == abs(drift)
+
+
+def test_after_a_power_cut_the_lengths_are_the_true_ones_and_no_goal_passes_a_stop(tmp_path):
+    with bench_at(0.10) as emu:
+        act = actuator(emu, tmp_path)
+        act.connect()
+        act.command(np.full((2, 3), 0.11))
+        for _ in range(40):
+            act.poll()
+        act.close()
+        assert load_turns(tmp_path / "t.json")          # saved at exit
+        before = emu.present(1)
+        emu.power_cycle()
+        assert emu.present(1) == before - 4096           # the servo lost a turn
+        act = actuator(emu, tmp_path)
+        act.connect()
+        np.testing.assert_allclose(act.measured(), true_lengths(emu), atol=1e-3)
+        assert all(v.startswith("resolved") for v in act.turns.values())
+        for target in (0.08, 0.2, 0.08):                 # the stops, both ways
+            for _ in range(60):
+                act.command(np.full((2, 3), target))
+        np.testing.assert_allclose(act.measured(), true_lengths(emu), atol=1e-3)
+        act.close()
+        assert emu.violations == {}
+
+
+def test_a_spool_turned_while_unpowered_is_refused_by_name(tmp_path):
+    with bench_at(0.15) as emu:
+        act = actuator(emu, tmp_path)
+        act.connect()
+        act.close()
+        emu.servo(5)._fpos += 2048                       # half a turn by hand, unpowered
+        emu.power_cycle()
+        with pytest.raises(DeviceError, match=r"servo 5 \(section 2, tendon 2\).*turn is "
+                                              r"unknown.*calibrate tendons"):
+            actuator(emu, tmp_path).connect()
+
+
+def test_connect_keeps_the_turn_count_of_servos_already_in_extended_mode(tmp_path):
+    with bench_at(0.12) as emu:
+        before = emu.present(1)
+        act = actuator(emu, tmp_path)
+        act.connect()
+        assert emu.present(1) == before                  # no operating-mode write
+        np.testing.assert_allclose(act.measured(), 0.12, atol=1e-3)
+        act.close()
+
+
+def test_a_power_cut_while_running_is_a_fault_naming_the_servo(tmp_path):
+    with bench_at(0.10) as emu:
+        act = actuator(emu, tmp_path)
+        act.connect()
+        act.command(np.full((2, 3), 0.10))
+        emu.power_cycle([3])
+        with pytest.raises(DeviceError, match=r"servo 3 .*jumped"):
+            act.command(np.full((2, 3), 0.10))
+        assert emu.violations == {}
+        act.close()
+
+
+def test_missed_replies_are_counted_and_three_in_a_row_fault_naming_the_servo(tmp_path):
+    with bench_at(0.15) as emu:
+        act = actuator(emu, tmp_path)
+        act.connect()
+        emu.servo(4).silent = True
+        for _ in range(2):
+            act.command(np.full((2, 3), 0.15))          # held: counted, not a fault
+        assert act.missed_replies == 2 and act.health()["replies missed"] == 2
+        with pytest.raises(DeviceError, match=r"servo 4.*3 cycles in a row"):
+            act.command(np.full((2, 3), 0.15))
+        emu.servo(4).silent = False
+        act.close()
+
+
+def test_on_a_slow_bench_connect_arms_the_watchdog_last(tmp_path):
+    """57600 baud and a 16 ms latency timer: about 110 ms a servo to set up. A watchdog armed
+    per servo would expire on the first while the last is set up."""
+    slow = Bench(baudrate=57600, latency_timer_ms=16.0)
+    with bench_at(0.15, bench=slow) as emu:
+        act = DynamixelTendonActuator(DynamixelBus(emu.port, 57600, latency_timer_ms=16.0),
+                                      settings(calibration=CAL, turns_path=tmp_path / "t.json",
+                                               watchdog_s=0.3))
+        act.connect()
+        for _ in range(3):
+            act.command(np.full((2, 3), 0.15))             # no "bus watchdog expired"
+        act.close()
+
+
+def test_the_reply_timeout_counts_the_wire_the_return_delays_and_the_latency_timer(emulator):
+    unknown = DynamixelBus(emulator.port, 57600)
+    assert unknown.latency_timer_ms == 16.0 and not unknown.latency_timer_known
+    assert "latency_timer_ms" in unknown.latency_warning()
+    bus = DynamixelBus(emulator.port, 57600, latency_timer_ms=16.0)
+    # Six servos' positions at 57600 baud: 20 bytes out, 6 x 15 back, 6 x 0.5 ms, 16 ms.
+    expected = ((20 + 90) * 10 / 57600 + 6 * 500e-6 + 0.016) * 1.1 + 0.002
+    assert bus.reply_timeout_s(20, [15] * 6) == pytest.approx(expected)
+    assert expected > 0.0356                         # the old budget: reply bytes + 20 ms
+    fast = DynamixelBus(emulator.port, 1_000_000, latency_timer_ms=1.0)
+    assert fast.latency_warning() is None and fast.reply_timeout_s(20, [15] * 6) < 0.01
