@@ -87,7 +87,7 @@ class TendonLengths:
         from drivers.dynamixel.turns import MAX_DRIFT_TICKS, unwrap
 
         if self.calibration is None:
-            return {"length_mm": None, "turn": f"unknown ({self.problem})"}
+            return {"length_mm": None, "turn": f"not known: no tendon calibration ({self.problem})"}
         if self.saved is None or servo not in self.saved:
             position, turn = reading, "not checked (no saved turn: taken as read)"
         else:
@@ -149,7 +149,7 @@ def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
                                                tolerate_alert=True)
             if servo in tendon_of:
                 row.update(lengths.of(servo, tendon_of[servo], row["present_position"]))
-                if row.get("turn", "").startswith("unknown"):
+                if "from the saved turn" in row.get("turn", ""):   # the actuator refuses it
                     problem = problem or f"servo {servo} ({role}): its turn is {row['turn']}"
             status = bus.read(servo, HARDWARE_ERROR_STATUS, tolerate_alert=True)
             row["hardware_error"] = describe_hardware_error(status) if status else None

@@ -68,3 +68,31 @@ def test_invalid_config_exits_2(tmp_path, capsys):
     path.write_text('[devices.actuator]\ntype = "stepper"\n')
     assert main(["devices", "--config", str(path)]) == 2
     assert "devices.actuator.type" in capsys.readouterr().err
+
+
+def test_after_a_power_cut_devices_shows_every_tendon_length_from_the_saved_turns(tmp_path,
+                                                                                 capsys):
+    import numpy as np
+
+    from drivers.dynamixel.turns import save_turns
+
+    zero = 2 * 4096 + 300                          # the spools' zero: two turns up
+    (tmp_path / "tendons.toml").write_text(
+        f"length_at_zero_m = 0.08\nzero_ticks = [[{zero}, {zero}, {zero}], "
+        f"[{zero}, {zero}, {zero}]]\n")
+    at_100_mm = int(round(zero - 0.02 / 0.01 * 4096 / (2 * np.pi)))
+    save_turns(tmp_path / "tendons.turns.json", dict.fromkeys(FLAT, at_100_mm))
+    with DynamixelEmulator(FLAT, positions=dict.fromkeys(FLAT, at_100_mm),
+                           operating_mode=4) as emu:
+        emu.power_cycle()                          # every servo now reads within one turn
+        main(["devices", "--config", str(config(tmp_path, emu.port, gripper=False)),
+              "--json"])
+        report = json.loads(capsys.readouterr().out)
+        assert all(abs(r["length_mm"] - 100.0) < 1.0 for r in report["servos"])
+        assert all(r["turn"].startswith("resolved (+") for r in report["servos"])
+        emu.servo(2)._fpos += 2048                 # turned by hand, unpowered
+        emu.power_cycle([2])
+        status = main(["devices", "--config", str(config(tmp_path, emu.port, gripper=False)),
+                       "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert status == 1 and any("servo 2" in p and "turn" in p for p in report["problems"])
