@@ -78,6 +78,7 @@ class OperatorRuntime:
                            if self.devices.sim is not None else None)
         self._health: dict = {}
         self._health_at = -np.inf
+        self._start_asked_at: int | None = None
 
     @property
     def simulated(self) -> bool:
@@ -107,8 +108,12 @@ class OperatorRuntime:
     def take_control(self, client_id: int) -> str | None:
         """Make client_id the operator; why not, in words. Control passes only while the robot
         is not moving."""
-        record = self.thread.latest().record
-        return self.lease.take(client_id, record is not None and record.mode is Mode.RUNNING)
+        status = self.thread.latest()
+        record = status.record
+        # A Start still in the loop's queue is a robot about to move.
+        starting = self._start_asked_at is not None and status.cycles <= self._start_asked_at
+        moving = starting or record is not None and record.mode is Mode.RUNNING
+        return self.lease.take(client_id, moving)
 
     def client_gone(self, client_id: int) -> bool:
         """A client disconnected. If it operated, nobody does now and the robot holds at once
@@ -135,6 +140,8 @@ class OperatorRuntime:
             return "Set a goal first: click the camera image."
         self.display.clear()
         self.recorder.reference_tips = preview.solution.tips_camera_m
+        # Cycles finished when the Start was asked: the next one applies it.
+        self._start_asked_at = self.thread.latest().cycles
         self.thread.submit("set_reference", preview.solution.features)
         self.thread.submit("start")
         return None

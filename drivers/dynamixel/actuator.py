@@ -39,13 +39,7 @@ from drivers.dynamixel.bus import (
 )
 from drivers.dynamixel.position_watch import PositionWatch
 from drivers.dynamixel.spool import SpoolCalibration
-from drivers.dynamixel.turns import (
-    MAX_DRIFT_TICKS,
-    TICKS_PER_TURN,
-    load_turns,
-    save_turns,
-    unwrap,
-)
+from drivers.dynamixel.turns import load_turns, resolve_turns, save_turns
 from drivers.interfaces import STOPPED, ActuatorReport, DeviceError, DeviceLifecycle
 
 RPM_PER_PROFILE_UNIT = 0.229
@@ -97,6 +91,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self.turns: dict[int, str] = {}  # servo -> how its turn was known, for `devices`
         self._saved_s = -np.inf
         self.missed_replies = 0          # cycles whose read failed, for the status panel
+        self.tripped: list[tuple] = []   # (when, servos) whose watchdog a Start cleared
         self._missed_in_a_row = 0
         velocity = (settings.profile_velocity if settings.profile_velocity is not None else
                     profile_velocity_for(settings.max_speed_mps,
@@ -167,29 +162,11 @@ class DynamixelTendonActuator(DeviceLifecycle):
             self._save_turns(present, force=True)
 
     def _resolve_turns(self) -> None:
-        """Take each servo's reading to the turn nearest its saved multi-turn position; refuse a
-        servo whose turn is unknown. Without a saved file the readings are taken as they are
-        (said in `turns`), and the file is written from them."""
+        """Each servo's reading taken to its turn (drivers.dynamixel.turns.resolve_turns)."""
         s = self.settings
         saved = None if s.turns_path is None else load_turns(s.turns_path)
-        readings = self._read_own()
-        self._turn_ticks[:] = 0
-        self.turns = {}
-        for (k, j), reading in np.ndenumerate(readings):
-            servo = int(self._ids[k, j])
-            if saved is None or servo not in saved:
-                self.turns[servo] = "as read (no saved turn)"
-                continue
-            found = unwrap(int(reading), saved[servo])
-            if found.drift_ticks > MAX_DRIFT_TICKS:
-                raise DeviceError(
-                    f"{self._name(servo)}: its spool's turn is unknown (it reads {reading}, "
-                    f"{found.drift_ticks} ticks from the nearest turn of its saved position "
-                    f"{saved[servo]}: moved by hand while unpowered?); put the robot straight "
-                    "and run `python -m app calibrate tendons`")
-            self._turn_ticks[k, j] = found.turns_added * TICKS_PER_TURN
-            self.turns[servo] = ("resolved" if found.turns_added == 0 else
-                                 f"resolved ({found.turns_added:+d} turns lost to power)")
+        self._turn_ticks[:], self.turns = resolve_turns(self._read_own(), self._ids, saved,
+                                                        self._name)
 
     def _save_turns(self, present: np.ndarray, force: bool = False) -> None:
         path = self.settings.turns_path
@@ -292,11 +269,15 @@ class DynamixelTendonActuator(DeviceLifecycle):
                 if status:
                     raise DeviceError(f"{self._name(servo)}: hardware error: "
                                       f"{describe_hardware_error(status)}")
-            for servo, value in self.bus.sync_read(BUS_WATCHDOG, self._flat).items():
-                if value == WATCHDOG_EXPIRED:
-                    raise DeviceError(f"{self._name(servo)}: bus watchdog expired (the host "
-                                      f"was silent for more than {self.settings.watchdog_s:g} "
-                                      "s): the servo stopped")
+            expired = [servo for servo, value in
+                       self.bus.sync_read(BUS_WATCHDOG, self._flat).items()
+                       if value == WATCHDOG_EXPIRED]
+            if expired:
+                names = ", ".join(self._name(servo) for servo in expired)
+                raise DeviceError(f"{names}: bus watchdog expired at "
+                                  f"{time.strftime('%H:%M:%S')} (the host was silent for more "
+                                  f"than {self.settings.watchdog_s:g} s): the servos stopped; "
+                                  "Start clears it")
 
     def _check_motion(self, present: np.ndarray, now: float) -> None:
         found = self._watch.check(present, now)
@@ -362,8 +343,26 @@ class DynamixelTendonActuator(DeviceLifecycle):
             self._lock.release()
 
     def resume(self) -> None:
+        """Accept commands again (the operator's Start); a tripped bus watchdog is cleared
+        first: written 0, the goals set to the present positions, armed again."""
         with self._lock:
+            if self._connected:
+                self._clear_tripped_watchdogs()
             self._stopped = False
+
+    def _clear_tripped_watchdogs(self) -> None:
+        tripped = [servo for servo, value in self.bus.sync_read(BUS_WATCHDOG, self._flat).items()
+                   if value == WATCHDOG_EXPIRED]
+        if not tripped:
+            return
+        for servo in tripped:
+            self.bus.write(servo, BUS_WATCHDOG, 0)       # goal writes are refused until then
+        self.tripped.append((time.strftime("%H:%M:%S"), tripped))
+        self._watch.reset()
+        self.hold()                                      # the goals where the horns stopped
+        watchdog = max(1, int(round(self.settings.watchdog_s / WATCHDOG_UNIT_S)))
+        for servo in tripped:
+            self.bus.write(servo, BUS_WATCHDOG, watchdog)
 
     def poll(self) -> ActuatorReport:
         """Read back without commanding (keeps the watchdog fed while the loop is idle)."""

@@ -20,6 +20,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from drivers.interfaces import DeviceError
+
 TICKS_PER_TURN = 4096
 # A quarter turn: 16-20 mm of tendon, far more than a held servo drifts unpowered, and far
 # from the half turn at which the nearest turn becomes a guess.
@@ -70,3 +74,29 @@ def save_turns(path: Path, positions: dict[int, int]) -> None:
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
+
+
+def resolve_turns(readings: np.ndarray, ids: np.ndarray, saved: dict[int, int] | None,
+                  name_of) -> tuple[np.ndarray, dict[int, str]]:
+    """(the ticks each servo's own count is short by (N, 3), how each turn was known) for the
+    servos' readings (N, 3) and the saved positions. Without a saved position a reading is taken
+    as it is (and said so); a servo whose reading lies more than MAX_DRIFT_TICKS from every turn
+    of its saved position is refused: DeviceError naming it (name_of(servo)), with the fix."""
+    turn_ticks = np.zeros(np.shape(readings), np.int64)
+    how: dict[int, str] = {}
+    for (k, j), reading in np.ndenumerate(readings):
+        servo = int(ids[k, j])
+        if saved is None or servo not in saved:
+            how[servo] = "as read (no saved turn)"
+            continue
+        found = unwrap(int(reading), saved[servo])
+        if found.drift_ticks > MAX_DRIFT_TICKS:
+            raise DeviceError(
+                f"{name_of(servo)}: its spool's turn is unknown (it reads {reading}, "
+                f"{found.drift_ticks} ticks from the nearest turn of its saved position "
+                f"{saved[servo]}: moved by hand while unpowered?); put the robot straight and "
+                "run `python -m app calibrate tendons`")
+        turn_ticks[k, j] = found.turns_added * TICKS_PER_TURN
+        how[servo] = ("resolved" if found.turns_added == 0 else
+                      f"resolved ({found.turns_added:+d} turns lost to power)")
+    return turn_ticks, how

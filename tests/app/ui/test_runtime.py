@@ -48,3 +48,15 @@ def test_an_older_solve_that_finishes_last_does_not_replace_the_newer_preview():
         assert rt.preview is newer
     finally:
         rt.close()
+
+
+def test_control_does_not_pass_while_a_start_waits_in_the_queue():
+    rt = OperatorRuntime(load_config(None))
+    try:
+        assert rt.take_control(1) is None
+        assert rt.solve_preview(Goal(pixel=(700.0, 430.0), plane=True)).solution.reachable
+        assert rt.start() is None                  # the thread is not running: still queued
+        assert "moving" in rt.take_control(2)
+        assert rt.operator == 1
+    finally:
+        rt.close()

@@ -170,6 +170,22 @@ def test_watchdog_expiry_is_reported_and_cleared_by_a_reconnect(emulator, actuat
     actuator.poll()
 
 
+def test_a_tripped_watchdog_is_named_and_the_next_start_clears_it(emulator, actuator):
+    actuator.command(np.full((2, 3), 0.10))
+    time.sleep(0.8)                                      # a freeze of the whole program
+    with pytest.raises(DeviceError, match=r"servo 1 \(section 1, tendon 1\).*servo 6 .*"
+                                          r"watchdog expired.*Start clears it"):
+        actuator.poll()
+    actuator.stop()                                      # the loop's fault holds and latches
+    actuator.resume()                                    # ... and the operator's Start
+    assert actuator.tripped and actuator.tripped[-1][1] == FLAT
+    stopped_at = actuator.measured().copy()
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:                        # commands and moves again
+        actuator.command(np.full((2, 3), 0.12))
+    assert np.all(actuator.measured() > stopped_at + 0.005)
+
+
 def test_close_holds_with_torque_on_and_release_turns_it_off(emulator, actuator):
     actuator.command(np.full((2, 3), 0.09))
     actuator.close()
