@@ -34,20 +34,29 @@ def import_sdk():
 
 class ClockMapping:
     """Device timestamps (s) -> the loop's clock (s). offset = arrival - capture, minimised over
-    the frames seen: network-free delivery makes the smallest one the closest to the truth. A
-    device clock that jumps back (a replay starting over, a camera reset) starts a new mapping."""
+    the frames of the last window_s: the smallest delivery delay is the closest to the truth,
+    and a window (rather than every frame ever) lets the offset follow a device clock that runs
+    slower or faster than the host's (a crystal's 100 ppm is 6 ms a minute). A device clock
+    that jumps back (a replay starting over, a camera reset) starts a new mapping."""
 
-    def __init__(self):
+    def __init__(self, window_s: float = 2.0):
+        self.window_s = window_s
         self.offset_s: float | None = None
         self._last_device_s: float | None = None
+        self._recent: deque[tuple[float, float]] = deque()    # (arrival, offset)
 
     def to_loop(self, device_s: float, arrival_loop_s: float) -> float:
         if self._last_device_s is not None and device_s < self._last_device_s:
-            self.offset_s = None
+            self._recent.clear()
         self._last_device_s = device_s
         offset = arrival_loop_s - device_s
-        if self.offset_s is None or offset < self.offset_s:
-            self.offset_s = offset
+        # A monotonic deque: the window's minimum is at its left end.
+        while self._recent and self._recent[-1][1] >= offset:
+            self._recent.pop()
+        self._recent.append((arrival_loop_s, offset))
+        while self._recent[0][0] < arrival_loop_s - self.window_s:
+            self._recent.popleft()
+        self.offset_s = self._recent[0][1]
         return device_s + self.offset_s
 
 
@@ -154,7 +163,8 @@ class RealSenseCamera(DeviceLifecycle):
                     self._end("the recording ended")
                     return
                 continue
-            arrival = self._now()
+            # Both clocks read together, before the alignment: its time is not the frame's age.
+            arrival, arrival_wall = self._now(), time.time()
             try:
                 frames = self._align.process(frames)
                 color = frames.get_color_frame()
@@ -169,7 +179,7 @@ class RealSenseCamera(DeviceLifecycle):
             except RuntimeError:
                 continue
             if global_time and not self.replay_path:
-                stamp = arrival - (time.time() - device_s)
+                stamp = arrival - (arrival_wall - device_s)
             else:
                 stamp = self._mapping.to_loop(device_s, arrival)
             frame = Frame(stamp, color_bgr, depth_raw, self.depth_scale_m, self._intrinsics)

@@ -85,6 +85,25 @@ def test_clock_mapping_takes_the_smallest_delay():
     assert m.to_loop(100.2, 5.260) == pytest.approx(5.210)   # a late arrival keeps its age
 
 
+def test_clock_mapping_follows_a_device_clock_slower_than_the_host():
+    """A device clock 300 ppm slow, frames delivered 20-45 ms after capture: over ten minutes the
+    mapped capture times stay within the delivery jitter of the truth (a minimum over every
+    frame ever would fall 180 ms behind, and every frame would look stale)."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    m = ClockMapping()
+    worst = 0.0
+    for k in range(18000):                                   # 30 fps, 10 minutes
+        true_capture = k / 30.0
+        device_s = 50.0 + true_capture * (1 - 300e-6)
+        arrival = true_capture + 0.020 + rng.uniform(0.0, 0.025)
+        mapped = m.to_loop(device_s, arrival)
+        if k > 300:
+            worst = max(worst, abs(mapped - (true_capture + 0.020)))
+    assert worst < 0.005
+
+
 def test_clock_mapping_starts_over_when_the_device_clock_jumps_back():
     m = ClockMapping()
     m.to_loop(100.0, 5.0)
