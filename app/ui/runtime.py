@@ -189,9 +189,13 @@ class OperatorRuntime:
         return self.display.add(rec)
 
     def device_health(self) -> dict:
-        """Device figures, read at most twice a second (a gripper's cost a bus transfer)."""
+        """Device figures, at most twice a second. A gripper's are read from the bus on the
+        control thread, between cycles (its refresh()), never from the UI's."""
         now = time.monotonic()
         if now - self._health_at >= HEALTH_PERIOD_S:
+            refresh = getattr(self.gripper, "refresh", None)
+            if refresh is not None:
+                self.thread.call_in_loop(refresh)
             self._health, self._health_at = self.devices.health(), now
         return self._health
 

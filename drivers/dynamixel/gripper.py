@@ -29,6 +29,7 @@ class DynamixelGripper(DeviceLifecycle):
         self.closed_position = closed_position
         self._closed = False
         self._connected = False
+        self._status: dict = {}                # what refresh() read last
 
     def connect(self) -> None:
         if self._connected:
@@ -60,17 +61,27 @@ class DynamixelGripper(DeviceLifecycle):
         self._closed = bool(closed)
         return GripperReport(self._closed, "gripper closing" if closed else "gripper opening")
 
-    def health(self) -> dict:
+    def refresh(self) -> None:
+        """Read the jaws' position and error status for health(): bus transfers, so call it
+        from the thread that owns the bus between cycles (the control thread), never from the
+        UI's (each transfer holds the bus lock that the tendon commands wait for)."""
         if not self._connected:
-            return {"gripper": "not connected"}
+            return
         try:
             status = self.bus.read(self.servo, HARDWARE_ERROR_STATUS, tolerate_alert=True)
             present = self.bus.read(self.servo, PRESENT_POSITION, signed=True,
                                     tolerate_alert=True)
         except DeviceError as exc:
-            return {"gripper": "closed" if self._closed else "open", "gripper error": str(exc)}
-        return {"gripper": "closed" if self._closed else "open", "gripper position": present,
-                "gripper error": describe_hardware_error(status) if status else "none"}
+            self._status = {"gripper error": str(exc)}
+            return
+        self._status = {"gripper position": present,
+                        "gripper error": describe_hardware_error(status) if status else "none"}
+
+    def health(self) -> dict:
+        """What the last refresh() read: no bus I/O here."""
+        if not self._connected:
+            return {"gripper": "not connected"}
+        return {"gripper": "closed" if self._closed else "open", **self._status}
 
     def close(self) -> None:
         # The jaws keep their torque (a held object stays held); the bus belongs to the

@@ -203,9 +203,13 @@ def test_gripper_on_the_same_bus_does_not_block(emulator, actuator):
     assert time.monotonic() - t0 < 0.2 and report.closed and gripper.closed
     assert emulator.servo(7).goals[-1][1] == 1024
     time.sleep(0.5)
+    gripper.refresh()                                # the control thread's, between cycles
+    packets = emulator.packets
     health = gripper.health()
+    assert emulator.packets == packets               # health itself does no bus I/O
     assert health["gripper"] == "closed" and abs(health["gripper position"] - 1024) < 50
     emulator.servo(7).inject_hardware_error(0x04)
+    gripper.refresh()
     assert "overheating" in gripper.health()["gripper error"]
 
 
