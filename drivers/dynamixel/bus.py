@@ -43,7 +43,7 @@ READ_POLL_S = 0.001
 # (a pty, a pyserial URL) the shipped value is assumed.
 FTDI_DEFAULT_LATENCY_MS = 16.0
 DEFAULT_RETURN_DELAY_US = 500        # Return Delay Time (address 9) at its default, 250 x 2 us
-TIMEOUT_MARGIN_S = 0.002             # the host's own scheduling, on top of the bus's times
+TIMEOUT_MARGIN_S = 0.010             # USB frames and the host's scheduling, on top of the bus
 
 
 def read_latency_timer_ms(port: str) -> float | None:
@@ -164,6 +164,14 @@ class DynamixelBus:
 
     # ------------------------------------------------------------------ transfers
 
+    def _flush(self) -> None:
+        """Drop what a reply that came after its timeout left in the input buffer: read
+        with the next request's, it would pass for that request's answer."""
+        try:
+            self._port.ser.reset_input_buffer()
+        except (AttributeError, OSError):
+            pass
+
     def _require_open(self):
         if self._port is None:
             raise DeviceError(f"the servo bus {self.port_name} is not open")
@@ -220,6 +228,7 @@ class DynamixelBus:
         with self.lock:
             last = None
             for _attempt in range(2):
+                self._flush()
                 value, result, error = transfer()
                 if result == self._sdk.COMM_SUCCESS:
                     self._check(servo, result, error, what, tolerate_alert)
@@ -295,6 +304,7 @@ class DynamixelBus:
 
     def _sync_read_once(self, sdk, port, ph, address, size, servos, signed,
                         tolerate_alert) -> dict[int, int]:
+        self._flush()
         result = ph.syncReadTx(port, address, size, list(servos), len(servos), False)
         if result != sdk.COMM_SUCCESS:
             raise DeviceError(f"servos {', '.join(map(str, servos))}: sync read of address "

@@ -144,8 +144,8 @@ def test_the_reply_timeout_counts_the_wire_the_return_delays_and_the_latency_tim
     assert "latency_timer_ms" in unknown.latency_warning()
     bus = DynamixelBus(emulator.port, 57600, latency_timer_ms=16.0)
     # Six servos' positions at 57600 baud: 20 bytes out, 6 x 15 back, 6 x 0.5 ms, 16 ms.
-    expected = ((20 + 90) * 10 / 57600 + 6 * 500e-6 + 0.016) * 1.1 + 0.002
+    expected = ((20 + 90) * 10 / 57600 + 6 * 500e-6 + 0.016) * 1.1 + 0.010
     assert bus.reply_timeout_s(20, [15] * 6) == pytest.approx(expected)
     assert expected > 0.0356                         # the old budget: reply bytes + 20 ms
     fast = DynamixelBus(emulator.port, 1_000_000, latency_timer_ms=1.0)
-    assert fast.latency_warning() is None and fast.reply_timeout_s(20, [15] * 6) < 0.01
+    assert fast.latency_warning() is None and fast.reply_timeout_s(20, [15] * 6) < 0.02
