@@ -59,6 +59,10 @@ def read_latency_timer_ms(port: str) -> float | None:
         return None
 
 
+# Status packet layout (Protocol 2.0, after the SDK removed the byte stuffing).
+_PKT_ID, _PKT_LENGTH_L, _PKT_LENGTH_H, _PKT_ERROR, _PKT_PARAMETER0 = 4, 5, 6, 8, 8
+
+
 class NoReply(DeviceError):
     """A servo did not answer in time, or its answer did not parse: what a noisy bus does now
     and then (the caller may try again, or hold and count it)."""
@@ -164,6 +168,23 @@ class DynamixelBus:
 
     # ------------------------------------------------------------------ transfers
 
+    def _read_reply(self, port, ph, servo: int, size: int):
+        """(data, result, error) of servo's status packet carrying `size` bytes: the SDK's
+        readRx, which also takes a status of another length, as a reply that came after its
+        request's timeout has; that one is refused here (COMM_RX_CORRUPT), never read as this
+        request's data."""
+        sdk = self._sdk
+        while True:
+            rx, result = ph.rxPacket(port, False)
+            if result != sdk.COMM_SUCCESS or rx[_PKT_ID] == servo:
+                break
+        if result != sdk.COMM_SUCCESS:
+            return [], result, 0
+        length = rx[_PKT_LENGTH_L] | rx[_PKT_LENGTH_H] << 8     # unstuffed: error, data, CRC
+        if length != size + 4:
+            return [], sdk.COMM_RX_CORRUPT, 0
+        return list(rx[_PKT_PARAMETER0 + 1:_PKT_PARAMETER0 + 1 + size]), result, rx[_PKT_ERROR]
+
     def _flush(self) -> None:
         """Drop what a reply that came after its timeout left in the input buffer: read
         with the next request's, it would pass for that request's answer."""
@@ -247,8 +268,13 @@ class DynamixelBus:
              tolerate_alert: bool = False) -> int:
         port, ph = self._require_open()
         address, size = field
-        data = self._retry(servo, f"read of address {address}",
-                           lambda: ph.readTxRx(port, servo, address, size), tolerate_alert)
+        def transfer():
+            result = ph.readTx(port, servo, address, size)
+            if result != self._sdk.COMM_SUCCESS:
+                return [], result, 0
+            return self._read_reply(port, ph, servo, size)
+
+        data = self._retry(servo, f"read of address {address}", transfer, tolerate_alert)
         if data is None or len(data) != size:
             raise DeviceError(f"servo {servo}: reply to the read of address {address} does not "
                               "parse")
@@ -314,7 +340,7 @@ class DynamixelBus:
                                                                [11 + size] * len(servos)))
         values = {}
         for servo in servos:
-            data, result, error = ph.readRx(port, servo, size)
+            data, result, error = self._read_reply(port, ph, servo, size)
             self._check(servo, result, error, f"sync read of address {address}",
                         tolerate_alert)
             if len(data) != size:

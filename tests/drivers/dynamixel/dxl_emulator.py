@@ -150,6 +150,7 @@ class DynamixelEmulator:
         self.corrupt_replies = False
         self.packets = 0
         self.crc_errors = 0
+        self.stale: bytes | None = None   # parameters of a late reply sent before the next
         self.garbled = 0               # replies the noisy line garbled, and lost
         self.lost = 0
         self._rng = random.Random(self.bench.seed)
@@ -274,6 +275,9 @@ class DynamixelEmulator:
         if self.bus_silent or servo.silent:
             return
         data = packet(servo.servo_id, STATUS, bytes([error | servo.error_byte]) + params)
+        if self.stale is not None:
+            # A reply to an earlier request, late: it reaches the host first.
+            data, self.stale = packet(servo.servo_id, STATUS, bytes([0]) + self.stale) + data, None
         if self.corrupt_replies:
             data = data[:-1] + bytes([data[-1] ^ 0xFF])
         bench = self.bench

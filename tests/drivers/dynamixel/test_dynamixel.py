@@ -225,3 +225,13 @@ def test_missing_port_is_a_clear_error():
     act = DynamixelTendonActuator(DynamixelBus("/dev/does-not-exist", 57600), settings())
     with pytest.raises(DeviceError, match="cannot open the servo bus /dev/does-not-exist"):
         act.connect()
+
+
+def test_a_late_reply_to_another_request_is_not_read_as_this_ones(emulator, actuator):
+    """A status that came after its request's timeout (here a 4-byte position) and reaches the
+    host just before the answer to a 1-byte read must not pass for that answer."""
+    from drivers.dynamixel.bus import HARDWARE_ERROR_STATUS
+
+    emulator.stale = (4 + 2048).to_bytes(4, "little")      # its first byte would read as 4
+    assert actuator.bus.read(1, HARDWARE_ERROR_STATUS) == 0  # refused, retried, read right
+    assert actuator.bus.errors >= 1
