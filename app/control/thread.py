@@ -23,7 +23,9 @@ Nothing kills the thread: an exception in a listener or in a queued call becomes
 loop holds) with its reason. Stop is out of band: stop_now() queues the Stop, which also stops
 the cycle in flight from commanding, and calls the actuator's hold from the caller's thread at
 once (the drivers' hold is thread-safe). A watchdog notices a cycle that has not finished for
-three periods (a driver stuck in I/O), holds out of band, says so, and faults the loop.
+three periods (a driver stuck in I/O), holds out of band, says so, and faults the loop; on a
+simulated clock, whose time stands still while a cycle runs, one stuck for 10 s of wall time
+(a hang, not a slow host).
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ import numpy as np
 
 from app.control.realtime import request_realtime
 
+SIMULATED_STUCK_S = 10.0
+
 
 @dataclass(frozen=True)
 class LoopStatus:
@@ -52,15 +56,19 @@ class LoopStatus:
 
 class ControlThread:
     def __init__(self, loop, history: int = 600, realtime_priority: int = 0,
-                 world_step: Callable[[float], None] | None = None):
+                 world_step: Callable[[float], None] | None = None,
+                 stuck_wall_s_simulated: float = SIMULATED_STUCK_S):
         """loop: what is paced, an app.control.loop.ControlLoop or anything with its `clock`,
         `settings.period_s`, `step()`, `submit(command)`, `fault(reason)` and `actuator`.
         realtime_priority: SCHED_FIFO priority asked for the control thread (0: normal
         scheduling); `scheduling` says what it got once the thread runs. world_step(t): advance
-        the simulated world to the clock's time t before each cycle (None on hardware)."""
+        the simulated world to the clock's time t before each cycle (None on hardware).
+        stuck_wall_s_simulated: on a simulated clock, the wall time after which a cycle counts
+        as stuck (on the wall clock: three periods)."""
         self.loop = loop
         self.realtime_priority = realtime_priority
         self.world_step = world_step
+        self.stuck_wall_s_simulated = stuck_wall_s_simulated
         self.scheduling: str | None = None
         self._scheduled = threading.Event()
         self._thread: threading.Thread | None = None
@@ -180,7 +188,10 @@ class ControlThread:
 
     def _watch(self) -> None:
         period = self.period_s
-        limit = 3 * period
+        # On a simulated clock no time passes while a cycle runs, so a slow host endangers
+        # nothing: only a cycle stuck for seconds (a hang) is a fault there.
+        limit = (3 * period if getattr(self.clock, "real_time", True)
+                 else max(3 * period, self.stuck_wall_s_simulated))
         held_for = None
         while not self._halt.wait(period / 2):
             started = self._cycle_started

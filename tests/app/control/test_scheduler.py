@@ -13,9 +13,10 @@ from app.control.thread import ControlThread
 from tests.app.control.conftest import make_loop
 
 
-def sim_thread(**settings):
+def sim_thread(stuck_s=10.0, **settings):
     loop, clock, dev, ref = make_loop(**settings)
-    return ControlThread(loop, world_step=dev.step_world), loop, clock, dev, ref
+    thread = ControlThread(loop, world_step=dev.step_world, stuck_wall_s_simulated=stuck_s)
+    return thread, loop, clock, dev, ref
 
 
 def test_runs_the_cycles_asked_for_and_a_second_run_keeps_the_schedule():
@@ -77,8 +78,30 @@ def test_a_cycle_slower_than_the_period_is_an_overrun_on_the_simulated_clock_too
     assert thread.latest().overruns == 3
 
 
+def test_a_slow_host_does_not_fault_a_run_on_the_simulated_clock():
+    """Time stands still while the cycle runs: 0.4 s of wall time in one cycle endangers no
+    simulated robot, and is no fault (on a real-time clock, three periods would be)."""
+    thread, loop, _, dev, ref = sim_thread(rate_hz=20.0)
+    real_read = dev.camera.read
+    slow = {"at": 5}
+
+    def read(timeout_s):
+        slow["at"] -= 1
+        if slow["at"] == 0:
+            time.sleep(0.4)
+        return real_read(timeout_s)
+
+    loop.camera.read = read
+    loop.submit("set_reference", ref)
+    loop.submit("start")
+    records = []
+    thread.add_listener(records.append)
+    thread.run(cycles=12)
+    assert all(r.mode is Mode.RUNNING for r in records)
+
+
 def test_the_watchdog_holds_and_faults_a_headless_run_whose_cycle_is_stuck():
-    thread, loop, clock, dev, ref = sim_thread(rate_hz=20.0)   # 150 ms: three periods
+    thread, loop, clock, dev, ref = sim_thread(stuck_s=0.15, rate_hz=20.0)
     real_read = dev.camera.read
     stuck = {"at": 5}
 
