@@ -39,7 +39,7 @@ from drivers.dynamixel.bus import (
 )
 from drivers.dynamixel.position_watch import PositionWatch
 from drivers.dynamixel.spool import SpoolCalibration
-from drivers.dynamixel.turns import load_turns, resolve_turns, save_turns
+from drivers.dynamixel.turns import TurnsWriter, load_turns, resolve_turns
 from drivers.interfaces import STOPPED, ActuatorReport, DeviceError, DeviceLifecycle
 
 RPM_PER_PROFILE_UNIT = 0.229
@@ -90,6 +90,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self._turn_ticks = np.zeros(self._ids.shape, np.int64)
         self.turns: dict[int, str] = {}  # servo -> how its turn was known, for `devices`
         self._saved_s = -np.inf
+        self._writer = None if settings.turns_path is None else TurnsWriter(settings.turns_path)
         self.missed_replies = 0          # cycles whose read failed, for the status panel
         self.tripped: list[tuple] = []   # (when, servos) whose watchdog a Start cleared
         self._missed_in_a_row = 0
@@ -169,16 +170,19 @@ class DynamixelTendonActuator(DeviceLifecycle):
                                                         self._name)
 
     def _save_turns(self, present: np.ndarray, force: bool = False) -> None:
-        path = self.settings.turns_path
+        """Hand the multi-turn positions to the writer (at most once a second), or write them
+        at once (force: at connect and close, outside the loop)."""
+        if self._writer is None:
+            return
         now = self._monotonic()
-        if path is None or not force and now - self._saved_s < SAVE_TURNS_EVERY_S:
+        if not force and now - self._saved_s < SAVE_TURNS_EVERY_S:
             return
         self._saved_s = now
-        try:
-            save_turns(path, {int(i): int(v) for i, v in zip(self._flat, present.ravel(),
-                                                             strict=True)})
-        except OSError as exc:
-            raise DeviceError(f"the spools' turns cannot be saved to {path}: {exc}") from exc
+        positions = {int(i): int(v) for i, v in zip(self._flat, present.ravel(), strict=True)}
+        if force:
+            self._writer.write_now(positions)
+        else:
+            self._writer.submit(positions)
 
     def close(self) -> None:
         """Hold where the tendons are, torque on; the watchdog stops the servos from then on."""
@@ -193,6 +197,8 @@ class DynamixelTendonActuator(DeviceLifecycle):
                 pass   # the bus is gone: the servos' watchdog stops them
             finally:
                 self._connected = False
+                if self._writer is not None:
+                    self._writer.close()
                 self.bus.close()
 
     def release(self) -> None:
@@ -385,6 +391,8 @@ class DynamixelTendonActuator(DeviceLifecycle):
         with self._lock:
             out = {"bus": self.bus.port_name, "bus errors": self.bus.errors,
                    "replies missed": self.missed_replies}
+            if self._writer is not None and self._writer.error:
+                out["turns file"] = self._writer.error
             if self._measured is not None and self._accepted is not None:
                 out["tracking error (mm)"] = float(
                     np.max(np.abs(self._measured - self._accepted)) * 1e3)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,3 +101,58 @@ def resolve_turns(readings: np.ndarray, ids: np.ndarray, saved: dict[int, int] |
         how[servo] = ("resolved" if found.turns_added == 0 else
                       f"resolved ({found.turns_added:+d} turns lost to power)")
     return turn_ticks, how
+
+
+class TurnsWriter:
+    """Writes the turns file on a thread of its own, so that the control thread hands the
+    positions over and never waits for the disk (an fsync can take hundreds of ms while a
+    browser writes its cache). write_now() writes at once, from the caller's thread (connect
+    and close, outside the loop)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.error: str | None = None
+        self._cond = threading.Condition()
+        self._pending: dict[int, int] | None = None
+        self._halt = False
+        self._thread: threading.Thread | None = None
+
+    def submit(self, positions: dict[int, int]) -> None:
+        with self._cond:
+            self._pending = dict(positions)
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, name="turns-writer",
+                                                daemon=True)
+                self._thread.start()
+            self._cond.notify()
+
+    def write_now(self, positions: dict[int, int]) -> None:
+        """DeviceError when the file cannot be written."""
+        with self._cond:
+            self._pending = None
+        try:
+            save_turns(self.path, positions)
+        except OSError as exc:
+            raise DeviceError(f"the spools' turns cannot be saved to {self.path}: {exc}") \
+                from exc
+        self.error = None
+
+    def close(self) -> None:
+        with self._cond:
+            self._halt = True
+            self._cond.notify()
+        if self._thread is not None:
+            self._thread.join(2.0)
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                self._cond.wait_for(lambda: self._pending is not None or self._halt)
+                if self._pending is None:
+                    return
+                positions, self._pending = self._pending, None
+            try:
+                save_turns(self.path, positions)
+                self.error = None
+            except OSError as exc:
+                self.error = f"the spools' turns cannot be saved to {self.path}: {exc}"

@@ -24,7 +24,7 @@ from tests.app.ui.browser import (
     wait_until_streaming,
 )
 from tests.app.waiting import wait_for
-from tests.drivers.dynamixel.dxl_emulator import DynamixelEmulator
+from tests.drivers.dynamixel.dxl_emulator import Bench, DynamixelEmulator
 
 
 def goal_count(emu) -> int:
@@ -35,7 +35,10 @@ def test_app_on_replay_and_emulated_servos(tmp_path, hardware_recording):
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     # The emulator stands for servos outside this PC: its thread (only it) starts real-time, so
     # that a loaded machine does not make the "servos" slow to answer.
-    emu = DynamixelEmulator(FLAT, positions=dict.fromkeys(FLAT, ZERO))
+    # A bench without return delays or latency timer: this test is of the app on hardware
+    # devices, not of bus timing, and the emulator shares the GIL with the app and the browser.
+    emu = DynamixelEmulator(FLAT, positions=dict.fromkeys(FLAT, ZERO),
+                            bench=Bench(return_delay_us=0, latency_timer_ms=0.0))
     with threads_started_here_realtime(1):
         emu.__enter__()
     try:
@@ -60,12 +63,18 @@ def test_app_on_replay_and_emulated_servos(tmp_path, hardware_recording):
                 page.screenshot(path=str(ARTIFACTS / "hw_01_running.png"))
 
                 page.get_by_role("button", name="Stop").click()
-                assert wait_for(lambda: app.thread.latest().record.mode is Mode.HOLDING, 30)
+                # The replayed images do not follow the servos, so the loop may have faulted
+                # first (the stall watch): the fault's reason then stays, with the Stop noted.
+                assert wait_for(lambda: app.thread.latest().record.mode is Mode.HOLDING or (
+                    app.thread.latest().record.mode is Mode.FAULT and "(then stopped by the "
+                    "operator)" in app.thread.latest().record.message), 30), \
+                    app.thread.latest().record.message
                 time.sleep(0.3)            # the hold itself sets each goal once more
                 held = emu.all_goals()
                 time.sleep(1.0)
                 assert emu.all_goals() == held          # nothing moves after the hold
-                page.get_by_text("holding").first.wait_for(timeout=PAGE_MS)
+                page.get_by_text("holding" if app.thread.latest().record.mode is Mode.HOLDING
+                                 else "fault").first.wait_for(timeout=PAGE_MS)
                 page.screenshot(path=str(ARTIFACTS / "hw_02_holding.png"))
         finally:
             app.close()

@@ -293,8 +293,15 @@ class DynamixelEmulator:
                     raw[k] ^= 1 << self._rng.randrange(8)
                     self.garbled += 1
             data = bytes(raw)
+        due = bench.delivered_at(self._bus_free_s)
+        if due <= time.monotonic():
+            # Already due: written now, not at the next turn of the loop, so that the emulator's
+            # own scheduling (a thread sharing the GIL with the app) adds as little as it can.
+            self._deliver(time.monotonic())
+            os.write(self._master, data)
+            return
         self._order += 1
-        heapq.heappush(self._outbox, (bench.delivered_at(self._bus_free_s), self._order, data))
+        heapq.heappush(self._outbox, (due, self._order, data))
 
     def _handle(self, servo_id: int, instruction: int, params: bytes, crc_ok: bool,
                 size: int = 0) -> None:
