@@ -84,7 +84,7 @@ class TendonLengths:
         self.saved = load_turns(turns_path(cfg.devices.actuator.calibration))
 
     def of(self, servo: int, tendon: tuple[int, int], reading: int) -> dict:
-        from drivers.dynamixel.turns import MAX_DRIFT_TICKS, unwrap
+        from drivers.dynamixel.turns import unwrap
 
         if self.calibration is None:
             return {"length_mm": None, "turn": f"not known: no tendon calibration ({self.problem})"}
@@ -92,13 +92,11 @@ class TendonLengths:
             position, turn = reading, "not checked (no saved turn: taken as read)"
         else:
             found = unwrap(reading, self.saved[servo])
-            if found.drift_ticks > MAX_DRIFT_TICKS:
+            if not found.known:
                 return {"length_mm": None,
                         "turn": f"unknown ({found.drift_ticks} ticks from the saved turn: "
                                 "run `python -m app calibrate tendons`)"}
-            position = found.position
-            turn = "resolved" if found.turns_added == 0 else \
-                f"resolved ({found.turns_added:+d} turns lost to power)"
+            position, turn = found.position, found.describe()
         ticks = np.full(self.calibration.zero_ticks.shape, position)
         length = self.calibration.lengths(ticks)[tendon]
         return {"length_mm": round(float(length) * 1e3, 2), "turn": turn}

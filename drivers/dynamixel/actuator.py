@@ -94,11 +94,10 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self.missed_replies = 0          # cycles whose read failed, for the status panel
         self.tripped: list[tuple] = []   # (when, servos) whose watchdog a Start cleared
         self._missed_in_a_row = 0
-        velocity = (settings.profile_velocity if settings.profile_velocity is not None else
-                    profile_velocity_for(settings.max_speed_mps,
-                                         settings.calibration.spool_radius_m))
-        self._velocity = velocity
-        self._watch = PositionWatch(velocity * RPM_PER_PROFILE_UNIT)
+        self._velocity = (settings.profile_velocity if settings.profile_velocity is not None
+                          else profile_velocity_for(settings.max_speed_mps,
+                                                    settings.calibration.spool_radius_m))
+        self._watch = PositionWatch(self._velocity * RPM_PER_PROFILE_UNIT)
 
     @property
     def sections(self) -> int:
@@ -144,12 +143,11 @@ class DynamixelTendonActuator(DeviceLifecycle):
                     f"{self._name(int(self._ids[k, j]))} is at a tendon length of "
                     f"{lengths[k, j]:.4f} m, outside the stops [{s.length_min_m}, "
                     f"{s.length_max_m}] m: check the tendon calibration (calibrate tendons)")
-            velocity = self._velocity
             own = present - self._turn_ticks        # in each servo's own count
             for servo, tick in zip(self._flat, own.ravel(), strict=True):
                 self.bus.write(servo, TORQUE_ENABLE, 0)
                 self.bus.write(servo, BUS_WATCHDOG, 0)          # clears an expired watchdog
-                self.bus.write(servo, PROFILE_VELOCITY, velocity)
+                self.bus.write(servo, PROFILE_VELOCITY, self._velocity)
                 self.bus.write(servo, GOAL_POSITION, int(tick))
                 self.bus.write(servo, TORQUE_ENABLE, 1)
             # Armed only now: while the last servos were being set up, the first would have

@@ -37,6 +37,15 @@ class Unwrapped:
     turns_added: int            # whole turns the servo's own count is short by
     drift_ticks: int            # from the saved position
 
+    @property
+    def known(self) -> bool:
+        """The turn is taken as known: the reading lies near a turn of the saved position."""
+        return self.drift_ticks <= MAX_DRIFT_TICKS
+
+    def describe(self) -> str:
+        return ("resolved" if self.turns_added == 0 else
+                f"resolved ({self.turns_added:+d} turns lost to power)")
+
 
 def turns_path(calibration_path: str | Path) -> Path:
     """Where the turns of a tendons calibration file are kept: beside it."""
@@ -91,15 +100,14 @@ def resolve_turns(readings: np.ndarray, ids: np.ndarray, saved: dict[int, int] |
             how[servo] = "as read (no saved turn)"
             continue
         found = unwrap(int(reading), saved[servo])
-        if found.drift_ticks > MAX_DRIFT_TICKS:
+        if not found.known:
             raise DeviceError(
                 f"{name_of(servo)}: its spool's turn is unknown (it reads {reading}, "
                 f"{found.drift_ticks} ticks from the nearest turn of its saved position "
                 f"{saved[servo]}: moved by hand while unpowered?); put the robot straight and "
                 "run `python -m app calibrate tendons`")
         turn_ticks[k, j] = found.turns_added * TICKS_PER_TURN
-        how[servo] = ("resolved" if found.turns_added == 0 else
-                      f"resolved ({found.turns_added:+d} turns lost to power)")
+        how[servo] = found.describe()
     return turn_ticks, how
 
 
