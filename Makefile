@@ -33,8 +33,9 @@ libusb:
 	    echo "pyrealsense2 needs libusb-1.0: sudo apt-get install libusb-1.0-0"; exit 1; \
 	  fi; }
 
+# The timed tests in the foreground, the sim_clock ones beside them at a low priority (tests/suite.py).
 test: $(STAMP) lint chromium libusb
-	$(PY) -m pytest -q
+	$(PY) -m tests.suite
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -19,18 +19,18 @@ from pathlib import Path
 
 import numpy as np
 
-from app.control.clock import SimClock, WallClock
 from app.config import Config, ConfigError
-from app.control.loop import ControlLoop, CycleRecord, LoopSettings, Mode
-from app.control.thread import ControlThread
-from app.control.cycle_log import CycleLog
-from app.devices.factory import open_devices
-from core.robot_model import RobotModel
-from app.config.robot_model import model_from_config
 from app.config.reference_shape import reference_lengths
-from app.runs.results import ExperimentResult, summarize
+from app.config.robot_model import model_from_config
+from app.control.clock import SimClock, WallClock
+from app.control.cycle_log import CycleLog
+from app.control.loop import ControlLoop, CycleRecord, LoopSettings, Mode
 from app.control.start_pose import move_to
+from app.control.thread import ControlThread
+from app.devices.factory import open_devices
+from app.runs.results import ExperimentResult, summarize
 from core.camera_model import transform_points
+from core.robot_model import RobotModel
 
 
 def reference_features(cfg: Config, model: RobotModel, lengths=None) -> np.ndarray:

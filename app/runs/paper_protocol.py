@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from app.config import ReferenceConfig, load_config, validate
-from app.runs.experiment import run_experiment
 from app.config.robot_model import model_from_config
+from app.runs.experiment import run_experiment
 from app.runs.results import write_outputs
 from core.reference_sampler import ReferenceSpace, sample_reference
 

@@ -21,8 +21,8 @@ import cv2
 import numpy as np
 
 from app.config import Config, to_dict
-from app.control.loop import CycleRecord
 from app.control.cycle_log import FLUSH_PERIOD_S, CycleLog
+from app.control.loop import CycleRecord
 from app.runs.results import summarize, write_outputs
 
 

@@ -13,8 +13,8 @@ import cv2
 import numpy as np
 
 from app.config import Config, to_dict
-from app.control.loop import CycleRecord
 from app.control.cycle_log import CycleLog
+from app.control.loop import CycleRecord
 from app.runs.plot import experiment_figure
 from core.metrics import error_norms, servo_metrics
 

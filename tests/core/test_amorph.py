@@ -15,6 +15,10 @@ from core.robot_model import RobotModel
 from core.rotations import invert_transform, make_transform, wxyz_to_matrix
 from core.tendons import lengths_from_arc
 
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
+
 INTR = Intrinsics()
 CAM_T_BASE = make_transform(wxyz_to_matrix([0.7071068, -0.7071068, 0, 0]), [0, -0.25, 0.7])
 CAM3_T_BASE = make_transform(wxyz_to_matrix([0.7071068, -0.7071068, 0, 0]), [0, -0.3, 0.95])

@@ -1,11 +1,16 @@
 """Backbones: what every plant hands the renderer."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from core.backbone import Backbone, pcc_backbone
 from core.pcc import chain_transforms, frames_along_backbone
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 bends = st.lists(st.tuples(st.floats(0.08, 0.2), st.floats(-1.5, 1.5), st.floats(-1.5, 1.5)),
                  min_size=1, max_size=3).map(np.array)

@@ -1,10 +1,15 @@
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from core.camera_model import Intrinsics, features_from_points, points_from_features
 from core.image_jacobian import image_jacobian, solve_blocks
 from core.rotations import wxyz_to_matrix
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 INTR = Intrinsics()
 points = st.lists(st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.floats(0.3, 1.5)),

@@ -10,6 +10,10 @@ from core.perception import make_detector, observe
 from core.tendons import bend_from_lengths
 from drivers.sim.render import RenderParams, SceneRenderer
 
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
+
 CORNER_TOLERANCE_PX = 0.1
 
 

@@ -1,8 +1,13 @@
 """Several markers per tip: the layout, and which one a section is read from."""
 
 import numpy as np
+import pytest
 
 from core.markers import MarkerLayout
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 LAYOUT = MarkerLayout.of(2, (0.0, 0.035, 0.0), [(1, (0.0, 0.012, 0.022), (0.0, 0.5, 0.866)),
                                                  (0, (0.035, 0.0, 0.0), (1.0, 0.0, 0.0))])

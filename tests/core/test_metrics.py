@@ -1,6 +1,11 @@
 import numpy as np
+import pytest
 
 from core.metrics import error_norms, rise_time, servo_metrics, settling_time
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 
 def test_first_order_decay_times():

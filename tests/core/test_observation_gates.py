@@ -1,12 +1,17 @@
 """The marker speed bound against finite differences of the forward kinematics."""
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from core.observation_gates import max_marker_speed_mps
 from core.pcc import feature_points
 from core.tendons import bend_from_lengths
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 RADIUS = 0.02
 OFFSET = np.array([0.0, 0.035, 0.0])

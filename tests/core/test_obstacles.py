@@ -2,11 +2,16 @@
 meshes (an independent computation), and their gradients against finite differences."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from core import obstacles as ob
 from core.rotations import make_transform, rotvec_to_matrix
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 coords = st.floats(-0.2, 0.2)
 point_lists = st.lists(st.tuples(coords, coords, coords), min_size=1, max_size=12)

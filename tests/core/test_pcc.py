@@ -4,6 +4,7 @@ closed form."""
 from decimal import Decimal, localcontext
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -23,6 +24,10 @@ from core.pcc import (
 )
 from core.pup import pup_chain_transforms, pup_section_transform
 from tests.conftest import arcs_strategy
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 
 def design_md_tip(s, kappa, phi):

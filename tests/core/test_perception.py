@@ -1,8 +1,13 @@
 import cv2
 import numpy as np
+import pytest
 
 from core.camera_model import Intrinsics
 from core.perception import depth_at_marker, diagonal_intersection, make_detector, observe
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 
 def test_diagonal_intersection_is_projective_centre():

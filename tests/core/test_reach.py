@@ -17,6 +17,10 @@ from core.robot_model import RobotModel
 from core.rotations import make_transform, wxyz_to_matrix
 from core.tendons import TENDON_ANGLES_RAD, bend_from_lengths, lengths_from_arc
 
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
+
 EA, EI, D, L0 = 10.0, 0.005, 0.02, 0.2
 K = D**2 * EA / (2 * EI)            # 0.4
 REACH = Reach(L0, K)

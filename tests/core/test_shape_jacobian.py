@@ -1,6 +1,7 @@
 """The analytical shape Jacobian against central finite differences of the forward kinematics."""
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -8,6 +9,10 @@ from core.pcc import feature_points
 from core.shape_jacobian import shape_jacobian
 from core.tendons import bend_from_lengths, lengths_from_arc
 from tests.conftest import RADIUS, arcs_strategy
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 OFFSETS = st.sampled_from([(0.0, 0.0, 0.0), (0.0, 0.027, 0.0), (0.01, -0.02, 0.005)])
 

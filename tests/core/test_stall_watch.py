@@ -1,8 +1,13 @@
 """Noticing a reference the robot cannot reach."""
 
 import numpy as np
+import pytest
 
 from core.stall_watch import StallSettings, StallWatch, stall_cause, stuck_section
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 REF = np.array([[600.0, 300.0, np.log(0.7)], [620.0, 420.0, np.log(0.72)]])
 

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -8,6 +9,10 @@ from core.rotations import invert_transform, make_transform, wxyz_to_matrix
 from core.state_estimation import bend_from_tip_point, estimate_shape
 from core.tendons import lengths_from_bend
 from tests.conftest import RADIUS, arcs_strategy
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 INTR = Intrinsics()
 CAM_T_BASE = make_transform(wxyz_to_matrix([0.7071068, -0.7071068, 0, 0]), [0, -0.25, 0.7])

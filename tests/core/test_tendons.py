@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 from hypothesis import given
 
 from core.pcc import bend_from_arc
@@ -9,6 +10,10 @@ from core.tendons import (
     lengths_from_bend,
 )
 from tests.conftest import RADIUS, arcs_strategy
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 
 @given(arcs_strategy(3, max_theta=2.0))

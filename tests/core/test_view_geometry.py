@@ -1,10 +1,15 @@
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from core.camera_model import Intrinsics, deproject
 from core.rotations import make_transform, wxyz_to_matrix
 from core.view_geometry import image_plane, ray_to_pixel, tube_mesh
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 INTR = Intrinsics(cx=630.0, cy=370.0)
 quats = st.tuples(*[st.floats(-1, 1)] * 4).filter(lambda q: np.linalg.norm(q) > 0.1)

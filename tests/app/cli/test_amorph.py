@@ -9,6 +9,10 @@ import pytest
 from app.config import ConfigError, load_config, loads_config
 from app.runs.experiment import run_experiment
 
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
+
 ROOT = Path(__file__).resolve().parents[3]
 KEYS = {"reachable", "reason", "arcs", "tips_camera_m", "features", "residual_mm", "residual_px",
         "clearance_mm", "solve_ms"}

@@ -72,7 +72,7 @@ def test_sigterm_during_a_recorded_run_leaves_readable_files_and_the_robot_held(
     import cv2
 
     from core.camera_model import Intrinsics
-    from tests.app.ui.browser import PAGE_MS, browser_page, screen_point_of_pixel
+    from tests.app.ui.browser import PAGE_MS, H, W, browser_page, screen_point_of_pixel
 
     port = free_port()
     config = tmp_path / "robot.toml"
@@ -87,12 +87,12 @@ def test_sigterm_during_a_recorded_run_leaves_readable_files_and_the_robot_held(
             assert line, proc.stderr.read()
             lines.append(line)
         folder = Path(lines[-1].split("recording to", 1)[1].strip())
-        with browser_page(f"http://127.0.0.1:{port}", 1600, 900) as page:
+        with browser_page(f"http://127.0.0.1:{port}", W, H) as page:
             page.get_by_text("markers seen: 2 / 2").first.wait_for(timeout=PAGE_MS)
             page.get_by_role("button", name="Take control").click()
             page.get_by_text("operator: client").first.wait_for(timeout=PAGE_MS)
             time.sleep(1.0)
-            page.mouse.click(*screen_point_of_pixel(700, 430, Intrinsics(), 1600, 900))
+            page.mouse.click(*screen_point_of_pixel(700, 430, Intrinsics(), W, H))
             page.get_by_text("Preview ready").wait_for(timeout=PAGE_MS)
             page.get_by_role("button", name="Start").click()
             page.get_by_text("mode: running").first.wait_for(timeout=PAGE_MS)

@@ -10,6 +10,7 @@ import typing
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -19,6 +20,10 @@ from app.config.robot_model import model_from_config
 from app.runs.experiment import run_experiment
 from app.tasks.runner import check_waypoints
 from app.tasks.task_file import TaskFile, parse_task
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 ROOT = Path(__file__).resolve().parents[3]
 SCENARIO = tomllib.loads((ROOT / "static/scenarios/two_sections.toml").read_text())

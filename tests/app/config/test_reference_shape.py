@@ -15,6 +15,10 @@ from core.camera_model import project
 from core.pcc import bend_from_arc
 from core.pup import pup_chain_transforms
 
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
+
 ROOT = Path(__file__).resolve().parents[3]
 # Section 2 bent 80 deg about the camera's side: its tip marker turns edge-on.
 EDGE_ON = """

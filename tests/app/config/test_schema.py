@@ -4,6 +4,10 @@ import pytest
 
 from app.config import ConfigError, load_config, loads_config
 
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
+
 ROOT = Path(__file__).resolve().parents[3]
 REF2 = """
 [reference]

@@ -1,9 +1,14 @@
 """Safety of the one control loop: Stop wins, stale or missing frames, lost markers, exceptions."""
 
 import numpy as np
+import pytest
 
 from app.control.loop import LoopSettings, Mode
 from tests.app.control.conftest import make_loop, run
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 
 def test_start_needs_a_reference():

@@ -12,6 +12,10 @@ from core.observation_gates import DEPTH_RANGE, DUPLICATE, JUMP
 from core.perception import make_detector
 from tests.app.control.conftest import make_loop, run
 
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
+
 
 class Tampered:
     """The simulated camera, with one frame changed by `tamper(frame) -> frame`."""

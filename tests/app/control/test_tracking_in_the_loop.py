@@ -13,6 +13,10 @@ from app.config.robot_model import model_from_config
 from app.runs.experiment import run_experiment
 from core.perception import detect_markers, make_detector
 
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
+
 ROOT = Path(__file__).resolve().parents[3]
 
 

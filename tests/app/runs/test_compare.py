@@ -7,8 +7,13 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from app.runs.compare import references, rows_from_runs, summarize, table_markdown
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 ROOT = Path(__file__).resolve().parents[3]
 

@@ -6,8 +6,12 @@ from pathlib import Path
 import pytest
 
 from app.config import ConfigError, load_config
-from app.runs.experiment import run_experiment
 from app.devices.sim import make_sim_devices
+from app.runs.experiment import run_experiment
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -63,9 +67,9 @@ def test_a_reference_out_of_reach_ends_in_a_hold_that_names_the_section():
     import numpy as np
 
     from app.config import ReferenceConfig
-    from app.control.loop import Mode
-    from app.config.robot_model import model_from_config
     from app.config.reference_shape import reference_lengths
+    from app.config.robot_model import model_from_config
+    from app.control.loop import Mode
     from core.tendons import lengths_from_arc
 
     cfg = load_config(ROOT / "static" / "scenarios" / "two_sections.toml", need_reference=True)

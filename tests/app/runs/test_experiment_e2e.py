@@ -6,14 +6,19 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-from app.control.clock import SimClock
 from app.config import load_config, loads_config
-from app.control.loop import ControlLoop, LoopSettings
 from app.config.robot_model import model_from_config
+from app.control.clock import SimClock
+from app.control.loop import ControlLoop, LoopSettings
 from app.devices.sim import make_sim_devices
 from drivers.interfaces import Frame
 from tests.app.runs.conftest import METRIC_KEYS
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 ROOT = Path(__file__).resolve().parents[3]
 

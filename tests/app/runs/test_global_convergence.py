@@ -13,6 +13,10 @@ from app.runs.experiment import run_experiment
 from app.runs.paper_protocol import reference_space
 from core.reference_sampler import sample_reference
 
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
+
 ROOT = Path(__file__).resolve().parents[3]
 KINDS = ["plain", "s_shape", "near_limit"]
 CASES = [(n, kind, i) for n in (2, 3) for kind in KINDS for i in range(9 if kind == "plain" else 8)]

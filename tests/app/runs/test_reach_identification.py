@@ -16,6 +16,10 @@ pytest.importorskip("elastica")
 
 from app.runs.reach_identification import identify_reach  # noqa: E402
 
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
+
 
 def cosserat_config(gravity=0.0):
     cfg = load_config(None)

@@ -2,6 +2,7 @@
 stop and abort."""
 
 import numpy as np
+import pytest
 
 from app.config import load_config
 from app.config.robot_model import model_from_config
@@ -9,6 +10,10 @@ from app.control.clock import SimClock
 from app.control.loop import ControlLoop, LoopSettings
 from app.devices.sim import make_sim_devices
 from app.tasks.sequencer import Step, TaskSequencer, TaskState
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 
 def setup(steps_lengths, timeout_s=20.0):

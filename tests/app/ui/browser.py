@@ -13,13 +13,19 @@ from tests.app.waiting import wait_for
 # and two busy processes beside it, Chromium draws about one frame a second.
 PAGE_MS = 60_000
 
+# The browser tests' window. Chromium draws WebGL in software here (SwiftShader, in its GPU
+# process), and every input event waits for a frame: at 1600 x 900 a click took 7-28 s on this
+# 2-core machine, at 1000 x 562 (0.39 of the pixels; the panel still leaves the robot in view)
+# 3-7 s.
+W, H = 1000, 562
+
 CHROMIUM = os.environ.get("SHAPESERVO_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 
 
 @contextlib.contextmanager
-def browser_pages(url: str, count: int, width: int = 1600, height: int = 900):
+def browser_pages(url: str, count: int, width: int = W, height: int = H):
     """count pages of url in one headless Chromium, each its own browsing context (so each is
     a client of its own to the app)."""
     from playwright.sync_api import sync_playwright
@@ -32,7 +38,11 @@ def browser_pages(url: str, count: int, width: int = 1600, height: int = 900):
         try:
             pages = []
             for _ in range(count):
-                page = browser.new_context(viewport={"width": width, "height": height}).new_page()
+                context = browser.new_context(viewport={"width": width, "height": height})
+                # Every action, not only the waits: the first click on a page still loading its
+                # scene took 22 s, once over 30 s (playwright's default) beside the other tests.
+                context.set_default_timeout(PAGE_MS)
+                page = context.new_page()
                 page.goto(url)
                 pages.append(page)
             yield pages
@@ -41,7 +51,7 @@ def browser_pages(url: str, count: int, width: int = 1600, height: int = 900):
 
 
 @contextlib.contextmanager
-def browser_page(url: str, width: int = 1600, height: int = 900):
+def browser_page(url: str, width: int = W, height: int = H):
     with browser_pages(url, 1, width, height) as (page,):
         yield page
 
@@ -61,7 +71,6 @@ def wait_until_streaming(page, app, clients: int = 1) -> None:
     assert wait_for(lambda: app.frames_streamed >= 10, 30)
 
 
-W, H = 1600, 900          # the browser tests' window
 
 
 def take_control(page, app) -> None:

@@ -13,6 +13,10 @@ from core.servo.laws import LAWS, BroydenLaw, IntegralLaw, LawContext, make_law
 from core.servo.limits import TendonLimits
 from core.tendons import bend_from_lengths, lengths_from_arc
 
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
+
 INTR = Intrinsics()
 CAM_T_BASE = make_transform(wxyz_to_matrix([0.7071068, -0.7071068, 0, 0]), [0, -0.25, 0.7])
 OFFSET = np.array([0.0, 0.035, 0.0])

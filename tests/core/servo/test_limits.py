@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -10,6 +11,10 @@ from core.servo.limits import Damping, ServoStep, TendonLimits, dls_pinv, limit_
 from core.shape_jacobian import shape_jacobian
 from core.tendons import bend_from_lengths, lengths_from_arc
 from tests.conftest import RADIUS, arcs_strategy
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 INTR = Intrinsics()
 CAM_T_BASE = make_transform(wxyz_to_matrix([0.7071068, -0.7071068, 0, 0]), [0, -0.25, 0.7])

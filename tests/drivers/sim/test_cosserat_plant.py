@@ -15,6 +15,10 @@ from drivers.sim.cosserat_params import CosseratParams  # noqa: E402
 from drivers.sim.cosserat_plant import CosseratPlant  # noqa: E402
 from drivers.sim.pcc_plant import SimRobotParams  # noqa: E402
 
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
+
 IDEAL = SimRobotParams(sections=2, tendon_radius_error=0.0, actuator_time_constant_s=0.1)
 NO_GRAVITY = CosseratParams(gravity_mps2=0.0)
 

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from app.config import load_config
 from app.config.robot_model import model_from_config
@@ -7,6 +8,10 @@ from app.devices.sim import make_sim_devices
 from core.perception import make_detector, observe
 from drivers.interfaces import Camera, TendonActuator
 from drivers.sim.pcc_plant import PccPlant, SimRobotParams
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 
 def test_sim_devices_implement_the_interfaces():

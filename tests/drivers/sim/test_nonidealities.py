@@ -4,6 +4,7 @@ and dropped frames, markers partly occluded."""
 import dataclasses
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -14,6 +15,10 @@ from app.devices.sim import make_sim_devices
 from core.perception import make_detector, observe
 from drivers.sim.motors import motor_step, play
 from drivers.sim.pcc_plant import PccPlant, SimRobotParams
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 moves = st.lists(st.floats(0.08, 0.2), min_size=1, max_size=30)
 

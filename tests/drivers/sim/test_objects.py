@@ -1,8 +1,13 @@
 """The object world's rules: grasp, carry, release into a cup or onto the table, drawer, pour."""
 
 import numpy as np
+import pytest
 
 from drivers.sim.objects import Cup, Drawer, TaskObjects, WorldParams
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 
 def ee_pose_at(gripper_point, axis=(0.0, 0.0, 1.0), length=0.03):

@@ -3,12 +3,17 @@ gives, and the noise and holes are still everywhere."""
 
 import cv2
 import numpy as np
+import pytest
 
 from app.config import load_config
 from app.config.robot_model import model_from_config
 from core.tendons import bend_from_lengths
 from drivers.sim.depth_field import interpolate, linear_taps
 from drivers.sim.render import RenderParams, SceneRenderer
+
+# Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
+# priority (tests/suite.py).
+pytestmark = pytest.mark.sim_clock
 
 NOISELESS = RenderParams(image_noise_std=0.0, depth_subpixel_std=0.0, depth_correlated_std=0.0,
                          depth_dropout=0.0, depth_edge_holes=0.0)
