@@ -78,3 +78,19 @@ def test_app_keeps_at_most_six_modules_at_its_top_and_no_module_is_long():
             for pkg in ("app", "core", "drivers", "tests") for p in (ROOT / pkg).rglob("*.py")
             if (n := len(p.read_text().splitlines())) > MAX_LINES]
     assert not long, long
+
+
+def test_no_source_file_is_ignored_by_git():
+    """A clean clone must hold every module: a .gitignore pattern once hid app/runs/__init__.py
+    and tests/app/runs/conftest.py (and so from ruff), and CI failed on a clone without them."""
+    import shutil
+    import subprocess
+
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    sources = [str(p.relative_to(ROOT)) for d in ("app", "core", "drivers", "tests", "static")
+               for p in (ROOT / d).rglob("*")
+               if p.suffix in (".py", ".toml", ".md") and "__pycache__" not in p.parts]
+    ignored = subprocess.run(["git", "check-ignore", "--no-index", *sources], cwd=ROOT,
+                             capture_output=True, text=True).stdout.split()
+    assert ignored == [], f"ignored by git, so missing from a clone: {ignored}"
