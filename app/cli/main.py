@@ -14,6 +14,10 @@ from app.config import ConfigError, load_config, to_dict
 from drivers.interfaces import DeviceError
 
 
+def _seconds(t: float | None) -> str:
+    return "not reached" if t is None else f"{t:.2f} s"
+
+
 def _experiment(args) -> int:
     from app.config.reference_shape import reference_lengths
     from app.config.robot_model import model_from_config
@@ -33,7 +37,7 @@ def _experiment(args) -> int:
              f"truth tip {m['truth']['tip_error_mm']:.2f} mm, ")
     print(f"{Path(args.scenario).name}: converged={m['converged']} "
           f"task {ss['task_px']:.2f} px / {ss['task_mm']:.2f} mm, "
-          f"settling {m['settling_time_s']['stringent']} s, {truth}"
+          f"settling {_seconds(m['settling_time_s']['stringent'])}, {truth}"
           f"{m['sim_seconds'] / max(m['wall_seconds'], 1e-9):.1f}x real time")
     print(f"wrote {out / 'metrics.json'}, {out / 'log.csv'}, {out / 'plot.png'}")
     if result.fault:
@@ -146,6 +150,8 @@ def _serve(args) -> int:
     failed = None
     try:   # from here on, whatever happens (Ctrl-C included), the app closes and the robot holds
         what = ("simulated robot and camera" if cfg.devices.simulated else
+                "the digital twin: simulated robot and camera, Dynamixel driver on an emulated "
+                "bench" if cfg.devices.is_twin else
                 f"camera {cfg.devices.camera.type}, actuator {cfg.devices.actuator.type}")
         print(f"shapeservo: open {app.url} in a browser ({what}); Ctrl-C quits", flush=True)
         print(f"control thread at {cfg.controller.rate_hz:g} Hz: {app.thread.wait_scheduled()}",

@@ -63,6 +63,26 @@ class GripperDeviceConfig:
     closed_position: int = 1024
 
 
+TWIN_PORT = "twin"
+
+
+@dataclass
+class TwinDeviceConfig:
+    """The digital twin's bench ([devices.actuator] type = "dynamixel", port = "twin"): emulated
+    servos on a pty whose horns drive the simulated robot. The baud rate is the actuator's."""
+
+    latency_timer_ms: float = 1.0   # the emulated USB adapter's (an FTDI ships with 16)
+    return_delay_us: int = 500      # every servo's Return Delay Time (the e-Manual's default)
+    garble_rate: float = 0.0        # per reply byte: one bit flipped
+    loss_rate: float = 0.0          # per reply: never sent
+    seed: int = 0                   # the noisy line's
+    power_cut_at_s: float | None = None   # the servos lose power this long after the start...
+    power_cut_for_s: float = 1.0          # ...for this long, and come back with turns lost
+    # Where the bench keeps its horns between runs (relative to the file; "" : beside the
+    # tendons calibration, as <calibration>.twin.json).
+    state: str = ""
+
+
 @dataclass
 class DevicesConfig:
     """Which drivers the app and the runners use: the simulated twins or real hardware."""
@@ -70,9 +90,21 @@ class DevicesConfig:
     camera: CameraDeviceConfig = field(default_factory=CameraDeviceConfig)
     actuator: ActuatorDeviceConfig = field(default_factory=ActuatorDeviceConfig)
     gripper: GripperDeviceConfig = field(default_factory=GripperDeviceConfig)
+    twin: TwinDeviceConfig = field(default_factory=TwinDeviceConfig)
 
     @property
     def simulated(self) -> bool:
+        """Every device simulated: a headless run may go on the simulated clock."""
+        return self.camera.type == "sim" and self.actuator.type == "sim"
+
+    @property
+    def is_twin(self) -> bool:
+        """The real Dynamixel driver on the digital twin's emulated bench (the wall clock)."""
+        return self.actuator.type == "dynamixel" and self.actuator.port == TWIN_PORT
+
+    @property
+    def sim_world(self) -> bool:
+        """A simulated robot is rendered for the camera: fully simulated, or the twin."""
         return self.camera.type == "sim"
 
 
@@ -90,16 +122,20 @@ def validate_devices(d: DevicesConfig, sections: int, rate_hz: float) -> None:
     _require(cam.type != "replay" or cam.path != "", "devices.camera.path",
              'a replay camera needs the path of a recording (.db3)')
     # The simulated camera sees only the simulated robot, and the simulated robot is seen only
-    # by it: a mix would servo one robot on images of another.
-    _require((cam.type == "sim") == (act.type == "sim"), "devices.actuator.type",
-             'a simulated camera goes with the simulated actuator ("sim" for both), and a real '
-             "camera with a real actuator")
+    # by it: a mix would servo one robot on images of another. The twin's horns drive the
+    # simulated robot, so a simulated camera sees what the twin's servos do.
+    twin = act.type == "dynamixel" and act.port == TWIN_PORT
+    _require((cam.type == "sim") == (act.type == "sim" or twin), "devices.actuator.type",
+             'a simulated camera goes with the simulated actuator ("sim" for both) or the '
+             'digital twin (type = "dynamixel", port = "twin"), and a real camera with a real '
+             "actuator")
     _require(grip.type != "sim" or act.type == "sim", "devices.gripper.type",
              '"sim" needs the simulated robot (devices.actuator.type = "sim")')
     _require(grip.type != "dynamixel" or act.type == "dynamixel", "devices.gripper.type",
              '"dynamixel" sits on the tendon bus: devices.actuator.type must be "dynamixel"')
     _validate_camera_device(cam)
     _validate_actuator(act, grip, sections, rate_hz)
+    _validate_twin(d.twin)
     _require(0 <= grip.id <= 252, "devices.gripper.id", "servo ids are 0 to 252")
 
 
@@ -151,3 +187,19 @@ def _validate_actuator(act: ActuatorDeviceConfig, grip: GripperDeviceConfig, sec
                  "must be in [0, 255] ms (an FTDI's range)")
     _require(1 <= act.missed_replies_limit <= 30, "devices.actuator.missed_replies_limit",
              "must be between 1 and 30")
+
+
+def _validate_twin(t: TwinDeviceConfig) -> None:
+    _require(0 <= t.latency_timer_ms <= 255, "devices.twin.latency_timer_ms",
+             "must be in [0, 255] ms (an FTDI's range)")
+    _require(0 <= t.return_delay_us <= 508, "devices.twin.return_delay_us",
+             "must be in [0, 508] us (the servos count it in units of 2 us)")
+    _require(0 <= t.garble_rate <= 0.01, "devices.twin.garble_rate",
+             "must be in [0, 0.01] (per reply byte)")
+    _require(0 <= t.loss_rate <= 0.5, "devices.twin.loss_rate", "must be in [0, 0.5] (per reply)")
+    _require(0 <= t.seed < 2**31, "devices.twin.seed", "must be in [0, 2^31)")
+    if t.power_cut_at_s is not None:
+        _require(0 <= t.power_cut_at_s <= 86400, "devices.twin.power_cut_at_s",
+                 "must be in [0, 86400] s after the start")
+    _require(0 < t.power_cut_for_s <= 600, "devices.twin.power_cut_for_s",
+             "must be in (0, 600] s")

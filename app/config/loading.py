@@ -27,6 +27,8 @@ def resolve_paths(cfg: Config, folder: Path) -> Config:
     if cfg.devices.camera.path:
         cfg.devices.camera.path = absolute(cfg.devices.camera.path)
     cfg.devices.actuator.calibration = absolute(cfg.devices.actuator.calibration)
+    if cfg.devices.twin.state:
+        cfg.devices.twin.state = absolute(cfg.devices.twin.state)
     if cfg.camera.calibration is not None:
         cfg.camera.calibration = absolute(cfg.camera.calibration)
         try:

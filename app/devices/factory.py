@@ -17,6 +17,7 @@ import numpy as np
 from app.config import Config, ConfigError, build, read_toml
 from app.devices.deadline_camera import DeadlineCamera
 from app.devices.sim import SimDevices, make_sim_devices
+from app.devices.twin import TwinWorld, make_twin
 from core.camera_model import Intrinsics
 from core.robot_model import RobotModel
 from drivers.dynamixel.spool import SpoolCalibration
@@ -39,15 +40,20 @@ class DeviceSet:
     actuator: TendonActuator
     gripper: Gripper | None
     sim: SimDevices | None = None     # the simulated world and renderer, when simulated
+    twin: TwinWorld | None = None     # the digital twin's bench, which drives `sim`
 
     @property
     def simulated(self) -> bool:
+        """A simulated world is rendered (fully simulated, or the twin)."""
         return self.sim is not None
 
     @property
     def world_step(self):
         """What the scheduler advances before each cycle (app.control.thread): the simulated
-        world, or None on hardware."""
+        world (on the twin: after its motors are set to the bench's horns), or None on
+        hardware."""
+        if self.twin is not None:
+            return self.twin.step_world
         return None if self.sim is None else self.sim.step_world
 
     def health(self) -> dict:
@@ -70,6 +76,11 @@ class DeviceSet:
                 device.close()
             except Exception as exc:  # noqa: BLE001 - the others must still close
                 failures.append(f"{type(device).__name__}: {exc}")
+        if self.twin is not None:
+            try:
+                self.twin.close()     # after the actuator's last hold: the bench keeps it
+            except Exception as exc:  # noqa: BLE001 - reported like a device's
+                failures.append(f"twin bench: {exc}")
         return failures
 
     def __enter__(self):
@@ -111,11 +122,17 @@ def build_camera(cfg: Config, now) -> Camera:
                            repeat=cam.repeat)
 
 
-def build_bus(cfg: Config):
+def build_bus(cfg: Config, twin: TwinWorld | None = None):
+    """On the twin the bus opens the bench's pty, whose latency timer is the bench's (as a
+    ttyUSB's is read from sysfs) unless [devices.actuator] latency_timer_ms says otherwise."""
     from drivers.dynamixel.bus import DynamixelBus
 
     act = cfg.devices.actuator
-    return DynamixelBus(act.port, act.baudrate, act.latency_timer_ms)
+    if twin is None:
+        return DynamixelBus(act.port, act.baudrate, act.latency_timer_ms)
+    latency = (cfg.devices.twin.latency_timer_ms if act.latency_timer_ms is None
+               else act.latency_timer_ms)
+    return DynamixelBus(twin.bench.port, act.baudrate, latency)
 
 
 def build_actuator(cfg: Config, bus) -> TendonActuator:
@@ -169,8 +186,17 @@ def open_devices(cfg: Config, model: RobotModel, now, *, start_lengths_m=None,
             gripper = SimGripper(sim.plant, now)
         camera = DeadlineCamera(sim.camera) if read_deadline else sim.camera
         return DeviceSet(camera, sim.actuator, gripper, sim), model
-    bus = build_bus(cfg)
-    devices = DeviceSet(build_camera(cfg, now), build_actuator(cfg, bus), None)
+    twin = (make_twin(cfg, model, now, load_tendon_calibration(cfg), start_lengths_m, objects)
+            if d.is_twin else None)
+    try:
+        bus = build_bus(cfg, twin)
+        camera = build_camera(cfg, now) if twin is None else twin.sim.camera
+        devices = DeviceSet(camera, build_actuator(cfg, bus), None,
+                            None if twin is None else twin.sim, twin)
+    except BaseException:
+        if twin is not None:
+            twin.close()
+        raise
     warning = bus.latency_warning()
     if warning:
         print(f"warning: {warning}", file=sys.stderr)

@@ -45,17 +45,27 @@ def true_cam_T_base(cfg: Config) -> np.ndarray:
                           + np.asarray(s.camera_position_error_m, float))
 
 
+# Servo-driven (the twin): the plant's motors are the emulated servos, set where their horns
+# are before every step, so they have no lag, no speed limit and no deadband of their own.
+SERVO_DRIVEN_MOTOR_SPEED_MPS = 10.0
+
+
 def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
-                     start_lengths_m: np.ndarray | None = None, objects=None) -> SimDevices:
-    """objects: a drivers.sim.objects.TaskObjects to render and act on (tasks), or None."""
+                     start_lengths_m: np.ndarray | None = None, objects=None,
+                     servo_driven: bool = False) -> SimDevices:
+    """objects: a drivers.sim.objects.TaskObjects to render and act on (tasks), or None;
+    servo_driven: the plant's motors follow servos outside it (app.devices.twin), not the
+    simulated motor model."""
     r, s = cfg.robot, cfg.sim
     params = SimRobotParams(
         sections=r.sections, model_tendon_radius_m=r.tendon_radius_m,
         tendon_radius_error=s.tendon_radius_error,
-        actuator_time_constant_s=s.actuator_time_constant_s,
-        max_tendon_speed_mps=cfg.controller.max_tendon_speed_mps,
+        actuator_time_constant_s=0.0 if servo_driven else s.actuator_time_constant_s,
+        max_tendon_speed_mps=(SERVO_DRIVEN_MOTOR_SPEED_MPS if servo_driven
+                              else cfg.controller.max_tendon_speed_mps),
         length_min_m=r.length_min_m, length_max_m=r.length_max_m, gravity_sag=s.gravity_sag,
-        motor_deadband_m=s.motor_deadband_m, tendon_backlash_m=s.tendon_backlash_m)
+        motor_deadband_m=0.0 if servo_driven else s.motor_deadband_m,
+        tendon_backlash_m=s.tendon_backlash_m)
     plant = (_cosserat_plant(params, s.cosserat, start_lengths_m, objects)
              if s.plant == "cosserat" else PccPlant(params, start_lengths_m, objects))
     renderer = SceneRenderer(model.intrinsics, true_cam_T_base(cfg), r.sections,

@@ -76,9 +76,12 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         loop = ControlLoop(model, devices.camera, devices.actuator, clock, settings)
         loop.submit("set_reference", ref_feats)
         loop.submit("start")
+        # The truth (for the log and the metrics only) wherever a simulated robot exists: fully
+        # simulated, or the twin's.
+        truth = devices.sim is not None
         log = None if log_path is None else CycleLog(
             log_path, model.sections, measured=devices.actuator.measured() is not None,
-            truth=simulated)
+            truth=truth)
 
         cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1
         records: list[CycleRecord] = []
@@ -87,12 +90,12 @@ def run_experiment(cfg: Config, keep_images: bool = False,
 
         def on_cycle(rec: CycleRecord) -> None:
             nonlocal last_image
-            if simulated:
+            if truth:
                 true_tips = transform_points(model.cam_T_base,
                                              devices.sim.plant.true_tip_poses()[:, :3, 3])
                 truth_err.append(np.linalg.norm(true_tips - ref_tips, axis=1) * 1e3)
             if log is not None:
-                log.add(rec, rec.read_ms, truth_err[-1] if simulated else None)
+                log.add(rec, rec.read_ms, truth_err[-1] if truth else None)
             if rec.color_bgr is not None:
                 last_image = rec.color_bgr
             records.append(rec if keep_images else dataclasses.replace(rec, color_bgr=None))
@@ -114,10 +117,14 @@ def run_experiment(cfg: Config, keep_images: bool = False,
             if log is not None:
                 log.close()
         wall = time.perf_counter() - wall0
+        # What the devices counted (bus errors, replies missed, frames dropped), for the record.
+        device_health = devices.health()
     if not records:
         raise ConfigError("the run recorded no cycle (the camera gave no frame)")
     n = len(records)
-    return summarize(records, ref_feats, truth_err_mm=np.array(truth_err[:n]) if simulated
-                     else None, wall_s=wall, last_image=last_image, fault=fault)
+    result = summarize(records, ref_feats, truth_err_mm=np.array(truth_err[:n]) if truth_err
+                       else None, wall_s=wall, last_image=last_image, fault=fault)
+    result.metrics["devices"] = device_health
+    return result
 
 

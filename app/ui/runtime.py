@@ -52,7 +52,7 @@ class OperatorRuntime:
             # In the calling thread, OpenCV keeps the caller's priority.
             cv2.setNumThreads(1)
         world = None
-        if cfg.devices.simulated:
+        if cfg.devices.sim_world:
             world = (build_task_objects(task) if task is not None else
                      TaskObjects(WorldParams(table_z_m=RenderParams().table_height_below_base_m)))
         # The drivers' own threads (a camera's capture thread, the SDK's) feed the control loop:
@@ -74,15 +74,18 @@ class OperatorRuntime:
         self.previews = Previews(self.model)
         self.recorder = RunRecording(cfg, self.model, self.devices.sim)
         self.display = DisplayHistory()
+        # The twin's plant follows its bench's servos: its robot and motors are not the
+        # simulation's to change.
         self.simulation = (SimulationControls(self.devices.sim, self.thread)
-                           if self.devices.sim is not None else None)
+                           if self.simulated else None)
         self._health: dict = {}
         self._health_at = -np.inf
         self._start_asked_at: int | None = None
 
     @property
     def simulated(self) -> bool:
-        return self.devices.simulated
+        """Every device simulated (on the twin the actuator is the real driver)."""
+        return self.devices.simulated and self.devices.twin is None
 
     def start_thread(self) -> None:
         self.thread.start()
@@ -201,7 +204,7 @@ class OperatorRuntime:
 
     def world_objects(self):
         """The simulated task's objects (for display), or None on hardware."""
-        return self.devices.sim.plant.objects if self.simulated else None
+        return self.devices.sim.plant.objects if self.devices.sim is not None else None
 
     # ------------------------------------------------------------------ simulation
 

@@ -113,8 +113,8 @@ def dynamixel_faults() -> list[dict]:
     from app.devices.sim import make_sim_devices
     from drivers.dynamixel.actuator import DynamixelTendonActuator, DynamixelTendonSettings
     from drivers.dynamixel.bus import DynamixelBus
+    from drivers.dynamixel.emulator import DynamixelEmulator
     from drivers.dynamixel.spool import SpoolCalibration
-    from tests.drivers.dynamixel.dxl_emulator import DynamixelEmulator
 
     ids = [[1, 2, 3], [4, 5, 6]]
     flat = [i for row in ids for i in row]

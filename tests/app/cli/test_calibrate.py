@@ -14,7 +14,7 @@ from app.config.robot_model import model_from_config
 from app.devices.sim import true_cam_T_base
 from app.runs.experiment import run_experiment
 from core.camera_calibration import pose_difference
-from tests.drivers.dynamixel.dxl_emulator import DynamixelEmulator
+from drivers.dynamixel.emulator import DynamixelEmulator
 
 ROOT = Path(__file__).resolve().parents[3]
 POSE_ERROR = """

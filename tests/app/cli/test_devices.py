@@ -3,7 +3,7 @@
 import json
 
 from app.cli.main import main
-from tests.drivers.dynamixel.dxl_emulator import ADDR_TORQUE, DynamixelEmulator
+from drivers.dynamixel.emulator import ADDR_TORQUE, DynamixelEmulator
 
 FLAT = [1, 2, 3, 4, 5, 6]
 

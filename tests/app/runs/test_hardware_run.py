@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from app.cli.main import main
+from drivers.dynamixel.emulator import DynamixelEmulator
 from tests.app.devices.hardware_setup import (
     FLAT,
     TICKS_PER_M,
     ZERO,
     hardware_config,
 )
-from tests.drivers.dynamixel.dxl_emulator import DynamixelEmulator
 
 REFERENCE = """
 [reference]

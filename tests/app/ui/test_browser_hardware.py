@@ -8,6 +8,7 @@ from app.config import load_config
 from app.control.loop import Mode
 from app.control.realtime import threads_started_here_realtime
 from app.ui.operator_app import OperatorApp
+from drivers.dynamixel.emulator import Bench, DynamixelEmulator
 from tests.app.devices.hardware_setup import (
     FLAT,
     ZERO,
@@ -24,7 +25,6 @@ from tests.app.ui.browser import (
     wait_until_streaming,
 )
 from tests.app.waiting import wait_for
-from tests.drivers.dynamixel.dxl_emulator import Bench, DynamixelEmulator
 
 
 def goal_count(emu) -> int:

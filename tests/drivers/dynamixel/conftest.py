@@ -6,8 +6,8 @@ import pytest
 
 from drivers.dynamixel.actuator import DynamixelTendonActuator, DynamixelTendonSettings
 from drivers.dynamixel.bus import DynamixelBus
+from drivers.dynamixel.emulator import DynamixelEmulator
 from drivers.dynamixel.spool import SpoolCalibration
-from tests.drivers.dynamixel.dxl_emulator import DynamixelEmulator
 
 IDS = [[1, 2, 3], [4, 5, 6]]
 

@@ -1,5 +1,5 @@
 """The Dynamixel tendon actuator and gripper through dynamixel-sdk and pyserial, against the
-Protocol 2.0 emulator on a pty (tests/drivers/dynamixel/dxl_emulator.py)."""
+Protocol 2.0 emulator on a pty (drivers/dynamixel/emulator)."""
 
 import os
 import time
@@ -14,10 +14,7 @@ from drivers.dynamixel.actuator import (
     profile_velocity_for,
 )
 from drivers.dynamixel.bus import DynamixelBus
-from drivers.dynamixel.gripper import DynamixelGripper
-from drivers.interfaces import DeviceError
-from tests.drivers.dynamixel.conftest import CAL, FLAT, IDS, ZERO, settings
-from tests.drivers.dynamixel.dxl_emulator import (
+from drivers.dynamixel.emulator import (
     ADDR_MODE,
     ADDR_PROFILE_VELOCITY,
     ADDR_TORQUE,
@@ -27,6 +24,9 @@ from tests.drivers.dynamixel.dxl_emulator import (
     packet,
     unstuff,
 )
+from drivers.dynamixel.gripper import DynamixelGripper
+from drivers.interfaces import DeviceError
+from tests.drivers.dynamixel.conftest import CAL, FLAT, IDS, ZERO, settings
 
 
 def expected_tick(length_m, direction):

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from tests.drivers.dynamixel.dxl_emulator import (
+from drivers.dynamixel.emulator import (
     ADDR_GOAL,
     ADDR_MODE,
     ADDR_PRESENT,

@@ -9,11 +9,11 @@ from hypothesis import strategies as st
 
 from drivers.dynamixel.actuator import DynamixelTendonActuator
 from drivers.dynamixel.bus import DynamixelBus
+from drivers.dynamixel.emulator import Bench, DynamixelEmulator
 from drivers.dynamixel.spool import SpoolCalibration
 from drivers.dynamixel.turns import load_turns, unwrap
 from drivers.interfaces import DeviceError
 from tests.drivers.dynamixel.conftest import FLAT, IDS, settings
-from tests.drivers.dynamixel.dxl_emulator import Bench, DynamixelEmulator
 
 # Spools whose zero (80 mm, the shortest) lies two turns up: the robot's whole travel spans
 # two more turns, as on a real bench.

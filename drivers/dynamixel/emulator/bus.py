@@ -30,32 +30,22 @@ the default a realistic bench (Bench: 1 Mbps, Return Delay Time 500 us, a 1 ms l
 from __future__ import annotations
 
 import heapq
-import math
 import os
 import random
 import select
 import threading
 import time
 import tty
-from dataclasses import dataclass
 
-from tests.drivers.dynamixel.dxl_servo import (  # noqa: F401 - the emulator's names
-    ADDR_FIRMWARE,
-    ADDR_GOAL,
-    ADDR_HW_ERROR,
-    ADDR_ID,
+from drivers.dynamixel.emulator.bench import Bench
+from drivers.dynamixel.emulator.protocol import crc16, packet, unstuff
+from drivers.dynamixel.emulator.servo import (
     ADDR_MODE,
-    ADDR_MODEL,
     ADDR_PRESENT,
-    ADDR_PROFILE_VELOCITY,
     ADDR_RETURN_DELAY,
     ADDR_TORQUE,
-    ADDR_WATCHDOG,
-    ALERT,
     BROADCAST,
-    ERR_ACCESS,
     ERR_CRC,
-    ERR_DATA_RANGE,
     ERR_INSTRUCTION,
     HEADER,
     PING,
@@ -67,65 +57,6 @@ from tests.drivers.dynamixel.dxl_servo import (  # noqa: F401 - the emulator's n
     WRITE,
     EmulatedServo,
 )
-
-
-@dataclass
-class Bench:
-    """The physical bus: what the wire and the adapter add to every transfer."""
-
-    baudrate: int = 1_000_000
-    latency_timer_ms: float = 1.0       # the adapter's; an FTDI ships with 16
-    return_delay_us: int = 500          # every servo's Return Delay Time at power-on
-    garble_rate: float = 0.0            # per reply byte: one bit flipped
-    loss_rate: float = 0.0              # per reply: never sent
-    seed: int = 0
-
-    def wire_s(self, nbytes: int) -> float:
-        return nbytes * 10.0 / self.baudrate
-
-    def delivered_at(self, t_s: float) -> float:
-        """When bytes complete at t_s reach the host: the next latency-timer boundary."""
-        tick = self.latency_timer_ms / 1e3
-        return math.ceil(t_s / tick) * tick if tick > 0 else t_s
-
-
-def crc16(data: bytes) -> int:
-    """CRC-16/BUYPASS (poly 0x8005), computed bit by bit (the SDK uses a table)."""
-    crc = 0
-    for byte in data:
-        crc ^= byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x8005) if crc & 0x8000 else crc << 1
-            crc &= 0xFFFF
-    return crc
-
-
-def stuff(body: bytes) -> bytes:
-    out = bytearray()
-    for b in body:
-        out.append(b)
-        if len(out) >= 3 and out[-3:] == b"\xff\xff\xfd":
-            out.append(0xFD)
-    return bytes(out)
-
-
-def unstuff(body: bytes) -> bytes:
-    out = bytearray()
-    i = 0
-    while i < len(body):
-        out.append(body[i])
-        if len(out) >= 3 and out[-3:] == b"\xff\xff\xfd" and i + 1 < len(body) \
-                and body[i + 1] == 0xFD:
-            i += 1
-        i += 1
-    return bytes(out)
-
-
-def packet(servo: int, instruction: int, params: bytes) -> bytes:
-    body = stuff(bytes([instruction]) + params)
-    head = HEADER + bytes([servo]) + (len(body) + 2).to_bytes(2, "little")
-    raw = head + body
-    return raw + crc16(raw).to_bytes(2, "little")
 
 
 class DynamixelEmulator:
@@ -208,6 +139,21 @@ class DynamixelEmulator:
         with self._lock:
             for i in self.servos if ids is None else ids:
                 self.servos[i].power_cycle()
+
+    def cut_power(self, ids=None) -> None:
+        """The servos lose power and stay without it: silent, torque off (the horns stop where
+        they are) until restore_power."""
+        with self._lock:
+            for i in self.servos if ids is None else ids:
+                self.servos[i].silent = True
+                self.servos[i].table[ADDR_TORQUE] = 0
+
+    def restore_power(self, ids=None) -> None:
+        """Power back after cut_power: RAM reset, turn count lost, the servos answer again."""
+        with self._lock:
+            for i in self.servos if ids is None else ids:
+                self.servos[i].power_cycle()
+                self.servos[i].silent = False
 
     def now(self) -> float:
         return time.monotonic()

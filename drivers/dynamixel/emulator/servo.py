@@ -1,6 +1,6 @@
 """One emulated X-series servo (the e-Manual, XM430-W350): its control table, its motion at the
 profile velocity, its watchdog, its power and turn count, and the horn's true angle against the
-physical stops. tests/drivers/dynamixel/dxl_emulator.py puts servos on the bus."""
+physical stops. drivers/dynamixel/emulator puts servos on the bus."""
 
 from __future__ import annotations
 

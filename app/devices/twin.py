@@ -1,0 +1,70 @@
+"""The digital twin's world: the emulated bench (drivers.dynamixel.twin) whose servos the real
+Dynamixel driver commands, and the simulated robot and camera that follow the servos' horns.
+
+[devices.actuator] type = "dynamixel", port = "twin" with a simulated camera builds it
+(app.devices.factory). The emulator runs in this process on a thread of its own (standing for
+the servos' own processors); before every cycle the scheduler's world step sets the plant's
+motors where the horns are and renders the frame the cycle will read, on the wall clock.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from app.config import Config
+from app.devices.sim import SimDevices, make_sim_devices
+from core.robot_model import RobotModel
+from drivers.dynamixel.emulator import Bench
+from drivers.dynamixel.spool import SpoolCalibration
+from drivers.dynamixel.twin import DynamixelTwin, PowerCut
+
+
+@dataclass
+class TwinWorld:
+    bench: DynamixelTwin
+    sim: SimDevices
+
+    def step_world(self, t_s: float) -> None:
+        """The scheduler's clock step: the plant's motors to the horns, then the frame at t_s."""
+        with self.sim.plant.lock:
+            self.sim.plant.set_setpoint(self.bench.lengths_m())
+        self.sim.step_world(t_s)
+
+    def close(self) -> None:
+        self.bench.close()
+
+
+def twin_state_path(cfg: Config) -> Path:
+    t = cfg.devices.twin
+    if t.state:
+        return Path(t.state)
+    cal = Path(cfg.devices.actuator.calibration)
+    return cal.with_name(cal.stem + ".twin.json")
+
+
+def make_twin(cfg: Config, model: RobotModel, now: Callable[[], float], spools: SpoolCalibration,
+              start_lengths_m: np.ndarray | None = None, objects=None) -> TwinWorld:
+    """Start the bench and the world that follows it. spools: how the twin's horns really wind
+    their tendons (the tendons calibration: the twin's bench is calibrated). The horns start
+    where the bench left them (its state file), else at start_lengths_m (None: the
+    calibration's straight robot)."""
+    d, r = cfg.devices, cfg.robot
+    t = d.twin
+    ids = np.array(d.actuator.ids, int)
+    start = (np.full(ids.shape, spools.length_at_zero_m) if start_lengths_m is None
+             else np.asarray(start_lengths_m, float))
+    bench = DynamixelTwin(
+        ids, spools, r.length_min_m, r.length_max_m,
+        Bench(baudrate=d.actuator.baudrate, latency_timer_ms=t.latency_timer_ms,
+              return_delay_us=t.return_delay_us, garble_rate=t.garble_rate,
+              loss_rate=t.loss_rate, seed=t.seed),
+        start, state_path=twin_state_path(cfg),
+        extra_ids=(d.gripper.id,) if d.gripper.type == "dynamixel" else (),
+        power_cut=(None if t.power_cut_at_s is None
+                   else PowerCut(t.power_cut_at_s, t.power_cut_for_s)))
+    sim = make_sim_devices(cfg, model, now, bench.lengths_m(), objects, servo_driven=True)
+    return TwinWorld(bench.start(), sim)

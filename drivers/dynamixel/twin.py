@@ -1,0 +1,138 @@
+"""The digital twin's bench: emulated X-series servos (drivers.dynamixel.emulator) on a pty, whose
+horns wind the tendons of a simulated robot. The real drivers talk to it through the real SDK, as
+they would to a U2D2; the simulated plant reads where the horns are (`lengths_m`) and the
+simulated camera renders it, so the loop closes through the whole hardware path.
+
+The bench keeps what a real one keeps between two runs of the program: where each horn is. Its
+state (every horn's true multi-turn angle) is written at close, atomically, and read at the next
+start; the servos then come up as after a power-on, each reporting the angle within one turn, so
+every start exercises the driver's turn handling. A power cut can be scheduled: at `at_s` after
+the start the servos go silent with their torque off for `for_s`, then come back with their RAM
+reset and their turn count lost.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drivers.dynamixel.emulator import Bench, DynamixelEmulator
+from drivers.dynamixel.spool import SpoolCalibration
+from drivers.interfaces import DeviceError
+
+
+@dataclass(frozen=True)
+class PowerCut:
+    at_s: float          # after the twin starts
+    for_s: float = 1.0   # how long the servos stay unpowered
+
+
+class DynamixelTwin:
+    """The bench. ids (N, 3) are the tendon servos; spools, the truth of how each horn winds its
+    tendon (the twin's own, which the driver's calibration may or may not match); the horns'
+    physical stops lie at the length stops [length_min_m, length_max_m]; extra_ids are servos
+    on the same bus that wind no tendon (a gripper)."""
+
+    def __init__(self, ids: np.ndarray, spools: SpoolCalibration, length_min_m: float,
+                 length_max_m: float, bench: Bench, start_lengths_m: np.ndarray,
+                 state_path: Path | None = None, extra_ids: tuple[int, ...] = (),
+                 power_cut: PowerCut | None = None):
+        self.ids = np.asarray(ids, int)
+        self.spools = spools
+        self.state_path = None if state_path is None else Path(state_path)
+        self.power_cut = power_cut
+        ends = spools.ticks(np.stack([np.full(self.ids.shape, length_min_m),
+                                      np.full(self.ids.shape, length_max_m)]))
+        stops = {int(i): (int(min(a, b)), int(max(a, b))) for i, a, b in
+                 zip(self.ids.ravel(), ends[0].ravel(), ends[1].ravel(), strict=True)}
+        horns = self._saved_horns()
+        if horns is None:
+            start = spools.ticks(np.clip(start_lengths_m, length_min_m, length_max_m))
+            horns = {int(i): int(t) for i, t in zip(self.ids.ravel(), start.ravel(), strict=True)}
+        self.emulator = DynamixelEmulator(
+            [*map(int, self.ids.ravel()), *extra_ids], positions=horns, bench=bench,
+            horn_limits=stops, operating_mode=4)
+        # The program starts: to the servos, as after a power-on (turn count lost).
+        self.emulator.power_cycle()
+        self._cut_timer: threading.Timer | None = None
+        self._closed = False
+
+    @property
+    def port(self) -> str:
+        """The device path to give the driver."""
+        return self.emulator.port
+
+    def start(self) -> DynamixelTwin:
+        self.emulator.__enter__()
+        if self.power_cut is not None:
+            self._cut_timer = threading.Timer(self.power_cut.at_s, self.cut_power,
+                                              (self.power_cut.for_s,))
+            self._cut_timer.daemon = True
+            self._cut_timer.start()
+        return self
+
+    def horn_ticks(self) -> np.ndarray:
+        """(N, 3) every tendon servo's true horn angle (ticks, multi-turn)."""
+        return np.array([[self.emulator.horn(int(i)) for i in row] for row in self.ids])
+
+    def lengths_m(self) -> np.ndarray:
+        """(N, 3) the tendon lengths the horns hold now (m)."""
+        return self.spools.lengths(self.horn_ticks())
+
+    def cut_power(self, for_s: float) -> None:
+        """The servos lose power for for_s, then come back with their turn count lost."""
+        self.emulator.cut_power()
+        restore = threading.Timer(for_s, self._power_back)
+        restore.daemon = True
+        restore.start()
+
+    def _power_back(self) -> None:
+        if not self._closed:
+            self.emulator.restore_power()
+
+    def _saved_horns(self) -> dict[int, int] | None:
+        if self.state_path is None or not self.state_path.exists():
+            return None
+        try:
+            data = json.loads(self.state_path.read_text())
+            horns = {int(k): int(round(v)) for k, v in data["horn_ticks"].items()}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise DeviceError(f"twin state {self.state_path}: unreadable ({exc}); delete it "
+                              "to start the twin's horns at the calibration's zero") from exc
+        missing = sorted(set(map(int, self.ids.ravel())) - set(horns))
+        if missing:
+            raise DeviceError(f"twin state {self.state_path}: no horn angle for servo(s) "
+                              f"{missing}; delete it to start the twin afresh")
+        return horns
+
+    def save(self) -> None:
+        """Write every horn's true angle (atomically: a crash leaves the old file or the new)."""
+        if self.state_path is None:
+            return
+        horns = {str(int(i)): float(self.emulator.horn(int(i))) for i in self.ids.ravel()}
+        # The bench's own record of this run's goals beyond the physical stops (the horn's true
+        # angle, torque on): what a torn tendon would have been.
+        violations = {str(i): [[t, goal, target] for t, goal, target in v]
+                      for i, v in self.emulator.violations.items()}
+        tmp = self.state_path.with_name(self.state_path.name + ".tmp")
+        with open(tmp, "w") as f:
+            json.dump({"horn_ticks": horns, "violations_last_run": violations}, f, indent=1)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.state_path)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        if self._cut_timer is not None:
+            self._cut_timer.cancel()
+        try:
+            self.save()
+        finally:
+            self.emulator.close()

@@ -1,0 +1,99 @@
+"""The digital twin: the real Dynamixel driver through the real SDK on the emulated bench, whose
+horns drive the simulated robot that the simulated camera renders. The loop closes on the wall
+clock through rendered images, marker detection and the bus."""
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.config import ConfigError, load_config, loads_config
+from app.config.robot_model import model_from_config
+from app.control.clock import WallClock
+from app.control.start_pose import move_to
+from app.devices.factory import open_devices
+from app.runs.experiment import run_experiment
+
+ROOT = Path(__file__).resolve().parents[3]
+TWIN = ROOT / "static/robots/twin_two_sections.toml"
+
+
+def twin_config(tmp_path, duration_s: float = 20.0, **bench):
+    """The shipped twin, its calibration (and so its bench's state and the driver's turns) in
+    tmp_path; bench: [devices.twin] and [devices.actuator] keys to change."""
+    shutil.copy(TWIN.parent / "twin_tendons.toml", tmp_path / "twin_tendons.toml")
+    cfg = load_config(TWIN, need_reference=True)
+    act = dataclasses.replace(cfg.devices.actuator,
+                              calibration=str(tmp_path / "twin_tendons.toml"),
+                              **{k: bench.pop(k) for k in ("baudrate",) if k in bench})
+    twin = dataclasses.replace(cfg.devices.twin, **bench)
+    return dataclasses.replace(
+        cfg, devices=dataclasses.replace(cfg.devices, actuator=act, twin=twin),
+        run=dataclasses.replace(cfg.run, duration_s=duration_s))
+
+
+def run_on_twin(cfg, tmp_path):
+    """run_experiment; and the bench's own record (the state it keeps between runs)."""
+    result = run_experiment(cfg)
+    return result, json.loads((tmp_path / "twin_tendons.twin.json").read_text())
+
+
+def assert_converged_without_fault(result, bench):
+    m = result.metrics
+    assert m["converged"] and result.fault is None, (m, result.fault)
+    assert m["steady_state"]["config_px"] < 5.0
+    assert m["truth"]["tip_error_mm"] < 10.0          # the twin's robot is where the camera says
+    assert bench["violations_last_run"] == {}         # no goal beyond the physical stops
+
+
+def test_the_default_reference_converges_on_a_realistic_bench(tmp_path):
+    result, bench = run_on_twin(twin_config(tmp_path), tmp_path)
+    assert_converged_without_fault(result, bench)
+    bus = result.metrics["devices"]
+    print(f"realistic bench: {bus}, cycle p99 {result.metrics['cycle_ms']['p99']:.1f} ms")
+    assert bus["replies missed"] == 0
+    # The driver kept its turns beside the calibration, as the bench its horns.
+    assert (tmp_path / "twin_tendons.turns.json").exists()
+
+
+def test_the_default_reference_converges_on_a_slow_bench(tmp_path):
+    # 57600 baud and an FTDI's default 16 ms latency timer: the bus timeouts follow.
+    result, bench = run_on_twin(twin_config(tmp_path, baudrate=57600, latency_timer_ms=16.0),
+                                tmp_path)
+    assert_converged_without_fault(result, bench)
+    print(f"slow bench: {result.metrics['devices']}")
+
+
+def test_a_second_start_finds_every_tendon_where_the_first_left_it(tmp_path):
+    cfg = twin_config(tmp_path)
+    model = model_from_config(cfg)
+    target = np.array([[0.10, 0.16, 0.13], [0.18, 0.09, 0.12]])
+    clock = WallClock()
+    devices, _ = open_devices(cfg, model, clock.now)
+    with devices:
+        move_to(devices.actuator, target, cfg.controller.max_tendon_speed_mps, clock,
+                1.0 / cfg.controller.rate_hz)
+        truth_first = devices.twin.bench.lengths_m()
+    # The next run: the servos come up as after a power-on (single-turn readings); the driver
+    # takes each to the turn its saved position says.
+    devices, _ = open_devices(cfg, model, WallClock().now)
+    with devices:
+        truth = devices.twin.bench.lengths_m()
+        np.testing.assert_allclose(truth, truth_first, atol=1e-4)
+        np.testing.assert_allclose(devices.actuator.accepted(), truth, atol=1e-3)
+
+
+def test_a_sim_camera_goes_only_with_the_sim_actuator_or_the_twin():
+    with pytest.raises(ConfigError, match="devices.actuator.type"):
+        loads_config('[devices.camera]\ntype = "sim"\n[devices.actuator]\ntype = "dynamixel"\n'
+                     'port = "/dev/ttyUSB0"\n')
+    with pytest.raises(ConfigError, match="devices.actuator.type"):
+        loads_config('[devices.camera]\ntype = "realsense"\n[devices.actuator]\n'
+                     'type = "dynamixel"\nport = "twin"\n')
+    with pytest.raises(ConfigError, match="devices.twin.loss_rate"):
+        loads_config('[devices.twin]\nloss_rate = 2\n')
+    cfg = loads_config('[devices.actuator]\ntype = "dynamixel"\nport = "twin"\n')
+    assert cfg.devices.is_twin and cfg.devices.sim_world and not cfg.devices.simulated
