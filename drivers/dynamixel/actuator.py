@@ -8,64 +8,52 @@ velocity at the tendon speed limit, goals at the present positions, torque on; a
 every servo is configured, the bus watchdog armed (the servos stop by themselves when this
 program dies or hangs). Each command is one sync write of every goal position and one sync read
 of the present positions (the measured lengths); the hardware error status and the watchdog
-are read every error_poll_s; the multi-turn positions are saved every second. Every failure
-raises DeviceError naming the servo: the loop holds and faults. Goals never leave the length
+are read every error_poll_s (a watchdog that reads 0 is a servo that restarted: torque off, turn
+count lost; a fault, and Start sets it up again); the multi-turn positions are saved twice a
+second, and only while no reading has contradicted physics. Every failure raises DeviceError
+naming the servo: the loop holds and faults. Goals never leave the length
 stops. close() holds with torque on; `python -m app devices --release` turns the torque off."""
 
 from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from drivers.dynamixel.bus import (
     BUS_WATCHDOG,
-    EXTENDED_POSITION_MODE,
     GOAL_POSITION,
     HARDWARE_ERROR_STATUS,
-    OPERATING_MODE,
     PRESENT_POSITION,
-    PROFILE_VELOCITY,
     TORQUE_ENABLE,
     WATCHDOG_EXPIRED,
-    WATCHDOG_UNIT_S,
     DynamixelBus,
     HardwareAlert,
     NoReply,
     describe_hardware_error,
 )
 from drivers.dynamixel.position_watch import PositionWatch
-from drivers.dynamixel.spool import SpoolCalibration
+from drivers.dynamixel.servo_setup import (
+    WATCHDOG_AFTER_RESTART,
+    arm_watchdogs,
+    check_within_stops,
+    ensure_extended_position_mode,
+    hold_where_they_are,
+    restarted_error,
+)
+from drivers.dynamixel.tendon_settings import (  # noqa: F401 - part of this module's API
+    RPM_PER_PROFILE_UNIT,
+    DynamixelTendonSettings,
+    profile_velocity_for,
+)
 from drivers.dynamixel.turns import TurnsWriter, load_turns, resolve_turns
 from drivers.interfaces import STOPPED, ActuatorReport, DeviceError, DeviceLifecycle
 
-RPM_PER_PROFILE_UNIT = 0.229
-SAVE_TURNS_EVERY_S = 1.0
-
-
-@dataclass(frozen=True)
-class DynamixelTendonSettings:
-    ids: np.ndarray                 # (N, 3) servo ids, tendons at 90 / 210 / 330 deg
-    calibration: SpoolCalibration
-    length_min_m: float
-    length_max_m: float
-    max_speed_mps: float            # the tendon speed limit: the servos' profile velocity
-    watchdog_s: float = 0.5
-    error_poll_s: float = 0.25
-    profile_velocity: int | None = None   # None: from max_speed_mps
-    turns_path: Path | None = None  # the saved multi-turn positions (None: not kept)
-    # Cycles in a row whose positions could not be read (no reply, or one that does not parse)
-    # before it is a fault; each such cycle keeps the last measured lengths and is counted.
-    missed_replies_limit: int = 3
-
-
-def profile_velocity_for(speed_mps: float, spool_radius_m: float) -> int:
-    """X-series profile velocity (0.229 rpm units, at least 1) for a tendon speed."""
-    rpm = speed_mps / (2 * np.pi * spool_radius_m) * 60.0
-    return max(1, int(np.floor(rpm / RPM_PER_PROFILE_UNIT)))
+# At the tendon speed limit (20 mm/s on a 10 mm spool) a horn turns 650 ticks in 0.5 s: the
+# saved position stays within the quarter turn (turns.MAX_DRIFT_TICKS) that a power cut at any
+# moment can be unwrapped from.
+SAVE_TURNS_EVERY_S = 0.5
 
 
 class DynamixelTendonActuator(DeviceLifecycle):
@@ -90,9 +78,13 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self._turn_ticks = np.zeros(self._ids.shape, np.int64)
         self.turns: dict[int, str] = {}  # servo -> how its turn was known, for `devices`
         self._saved_s = -np.inf
+        # The multi-turn positions are believed (and saved) only from a setup until a reading
+        # that contradicts physics or a servo that restarted: never write a wrong turn down.
+        self._turns_trusted = False
         self._writer = None if settings.turns_path is None else TurnsWriter(settings.turns_path)
         self.missed_replies = 0          # cycles whose read failed, for the status panel
         self.tripped: list[tuple] = []   # (when, servos) whose watchdog a Start cleared
+        self.restarted: list[tuple] = []  # (when, servos) a Start set up again after a restart
         self._missed_in_a_row = 0
         self._velocity = (settings.profile_velocity if settings.profile_velocity is not None
                           else profile_velocity_for(settings.max_speed_mps,
@@ -110,7 +102,6 @@ class DynamixelTendonActuator(DeviceLifecycle):
     # ------------------------------------------------------------------ lifecycle
 
     def connect(self) -> None:
-        s = self.settings
         with self._lock:
             if self._connected:
                 return
@@ -125,40 +116,28 @@ class DynamixelTendonActuator(DeviceLifecycle):
                     raise DeviceError(f"{self._name(servo)} does not answer on "
                                       f"{self.bus.port_name}: check its id, power and cable "
                                       f"({exc})") from exc
-            for servo in self._flat:
-                # Writing the mode resets the turn count: only where it must change.
-                if self.bus.read(servo, OPERATING_MODE) != EXTENDED_POSITION_MODE:
-                    self.bus.write(servo, TORQUE_ENABLE, 0)
-                    self.bus.write(servo, OPERATING_MODE, EXTENDED_POSITION_MODE)
-            self._resolve_turns()
-            self._watch.reset()
-            present = self._read_present()
-            lengths = s.calibration.lengths(present)
-            tol = 2 * s.calibration.tolerance_m() + 1e-6
-            outside = np.argwhere((lengths < s.length_min_m - tol)
-                                  | (lengths > s.length_max_m + tol))
-            if len(outside):
-                k, j = outside[0]
-                raise DeviceError(
-                    f"{self._name(int(self._ids[k, j]))} is at a tendon length of "
-                    f"{lengths[k, j]:.4f} m, outside the stops [{s.length_min_m}, "
-                    f"{s.length_max_m}] m: check the tendon calibration (calibrate tendons)")
-            own = present - self._turn_ticks        # in each servo's own count
-            for servo, tick in zip(self._flat, own.ravel(), strict=True):
-                self.bus.write(servo, TORQUE_ENABLE, 0)
-                self.bus.write(servo, BUS_WATCHDOG, 0)          # clears an expired watchdog
-                self.bus.write(servo, PROFILE_VELOCITY, self._velocity)
-                self.bus.write(servo, GOAL_POSITION, int(tick))
-                self.bus.write(servo, TORQUE_ENABLE, 1)
-            # Armed only now: while the last servos were being set up, the first would have
-            # heard nothing for longer than the watchdog.
-            watchdog = max(1, int(round(s.watchdog_s / WATCHDOG_UNIT_S)))
-            for servo in self._flat:
-                self.bus.write(servo, BUS_WATCHDOG, watchdog)
-            self._accepted = np.clip(lengths, s.length_min_m, s.length_max_m)
-            self._measured = lengths
+            self._set_up()
             self._connected = True
-            self._save_turns(present, force=True)
+
+    def _set_up(self) -> None:
+        """Mode, turns, the stops checked, every servo holding where it is, the watchdogs armed
+        (drivers.dynamixel.servo_setup); at connect, and at Start after a servo restarted."""
+        s = self.settings
+        ensure_extended_position_mode(self.bus, self._flat)
+        self._resolve_turns()
+        self._watch.reset()
+        present = self._read_present()
+        lengths = s.calibration.lengths(present)
+        check_within_stops(lengths, self._ids, s.length_min_m, s.length_max_m,
+                           2 * s.calibration.tolerance_m() + 1e-6, self._name)
+        own = present - self._turn_ticks        # in each servo's own count
+        hold_where_they_are(self.bus, dict(zip(self._flat, own.ravel().tolist(), strict=True)),
+                            self._velocity)
+        arm_watchdogs(self.bus, self._flat, s.watchdog_s)
+        self._accepted = np.clip(lengths, s.length_min_m, s.length_max_m)
+        self._measured = lengths
+        self._turns_trusted = True
+        self._save_turns(present, force=True)
 
     def _resolve_turns(self) -> None:
         """Each servo's reading taken to its turn (drivers.dynamixel.turns.resolve_turns)."""
@@ -170,7 +149,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
     def _save_turns(self, present: np.ndarray, force: bool = False) -> None:
         """Hand the multi-turn positions to the writer (at most once a second), or write them
         at once (force: at connect and close, outside the loop)."""
-        if self._writer is None:
+        if self._writer is None or not self._turns_trusted:
             return
         now = self._monotonic()
         if not force and now - self._saved_s < SAVE_TURNS_EVERY_S:
@@ -273,9 +252,13 @@ class DynamixelTendonActuator(DeviceLifecycle):
                 if status:
                     raise DeviceError(f"{self._name(servo)}: hardware error: "
                                       f"{describe_hardware_error(status)}")
-            expired = [servo for servo, value in
-                       self.bus.sync_read(BUS_WATCHDOG, self._flat).items()
-                       if value == WATCHDOG_EXPIRED]
+            watchdogs = self.bus.sync_read(BUS_WATCHDOG, self._flat)
+            restarted = [servo for servo, value in watchdogs.items()
+                         if value == WATCHDOG_AFTER_RESTART]
+            if restarted:
+                self._turns_trusted = False
+                raise restarted_error(", ".join(self._name(servo) for servo in restarted))
+            expired = [servo for servo, value in watchdogs.items() if value == WATCHDOG_EXPIRED]
             if expired:
                 names = ", ".join(self._name(servo) for servo in expired)
                 raise DeviceError(f"{names}: bus watchdog expired at "
@@ -287,6 +270,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
         found = self._watch.check(present, now)
         if found is not None:
             (k, j), jump, dt = found
+            self._turns_trusted = False
             raise DeviceError(
                 f"{self._name(int(self._ids[k, j]))}: its position jumped {jump} ticks in "
                 f"{dt * 1e3:.0f} ms, more than it can turn: a garbled reply, or a power cut that "
@@ -319,6 +303,8 @@ class DynamixelTendonActuator(DeviceLifecycle):
             self._require_connected()
             try:
                 ticks = self._read_present(tolerate_alert=True)
+                # A reading that jumped is not held to: a garbled one would move the horn.
+                self._check_motion(ticks, self._monotonic())
                 present = self.settings.calibration.lengths(ticks)
             except DeviceError as exc:
                 if self._measured is not None:
@@ -347,10 +333,19 @@ class DynamixelTendonActuator(DeviceLifecycle):
             self._lock.release()
 
     def resume(self) -> None:
-        """Accept commands again (the operator's Start); a tripped bus watchdog is cleared
-        first: written 0, the goals set to the present positions, armed again."""
+        """Accept commands again (the operator's Start). First, servos that restarted (or a
+        reading that contradicted physics) are set up again as at connect, their turns from
+        the saved positions (a turn that cannot be known is refused, naming the servo); a
+        tripped bus watchdog is cleared: written 0, the goals set to the present positions,
+        armed again."""
         with self._lock:
             if self._connected:
+                restarted = [servo for servo, value in
+                             self.bus.sync_read(BUS_WATCHDOG, self._flat).items()
+                             if value == WATCHDOG_AFTER_RESTART]
+                if restarted or not self._turns_trusted:
+                    self.restarted.append((time.strftime("%H:%M:%S"), restarted))
+                    self._set_up()
                 self._clear_tripped_watchdogs()
             self._stopped = False
 
@@ -364,9 +359,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self.tripped.append((time.strftime("%H:%M:%S"), tripped))
         self._watch.reset()
         self.hold()                                      # the goals where the horns stopped
-        watchdog = max(1, int(round(self.settings.watchdog_s / WATCHDOG_UNIT_S)))
-        for servo in tripped:
-            self.bus.write(servo, BUS_WATCHDOG, watchdog)
+        arm_watchdogs(self.bus, tripped, self.settings.watchdog_s)
 
     def poll(self) -> ActuatorReport:
         """Read back without commanding (keeps the watchdog fed while the loop is idle)."""

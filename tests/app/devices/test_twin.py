@@ -5,6 +5,7 @@ clock through rendered images, marker detection and the bus."""
 import dataclasses
 import json
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ from app.control.clock import WallClock
 from app.control.start_pose import move_to
 from app.devices.factory import open_devices
 from app.runs.experiment import run_experiment
+from drivers.interfaces import DeviceError
 
 ROOT = Path(__file__).resolve().parents[3]
 TWIN = ROOT / "static/robots/twin_two_sections.toml"
@@ -97,3 +99,53 @@ def test_a_sim_camera_goes_only_with_the_sim_actuator_or_the_twin():
         loads_config('[devices.twin]\nloss_rate = 2\n')
     cfg = loads_config('[devices.actuator]\ntype = "dynamixel"\nport = "twin"\n')
     assert cfg.devices.is_twin and cfg.devices.sim_world and not cfg.devices.simulated
+
+
+@pytest.mark.parametrize("CUT_S", [1.0, 0.05])   # the loop sees it; a brown-out between reads
+def test_a_power_cut_mid_run_faults_and_the_next_start_knows_every_tendon_or_refuses(tmp_path,
+                                                                                    CUT_S):
+    cfg = twin_config(tmp_path, duration_s=12.0, power_cut_at_s=9.0, power_cut_for_s=CUT_S)
+    result, bench = run_on_twin(cfg, tmp_path)
+    print(f"power cut: {result.fault}")
+    assert result.fault is not None and "servo" in result.fault
+    assert bench["violations_last_run"] == {}
+    # Power is back: the servos report single turns. Each tendon is known within 1 mm, or the
+    # start is refused naming the servos.
+    cfg = dataclasses.replace(cfg, devices=dataclasses.replace(
+        cfg.devices, twin=dataclasses.replace(cfg.devices.twin, power_cut_at_s=None)))
+    try:
+        devices, _ = open_devices(cfg, model_from_config(cfg), WallClock().now)
+    except DeviceError as exc:
+        print(f"refused: {exc}")
+        assert "servo" in str(exc) and "calibrate tendons" in str(exc)
+        return
+    with devices:
+        truth = devices.twin.bench.lengths_m()
+        assert np.abs(devices.actuator.accepted() - truth).max() < 1e-3
+    assert json.loads((tmp_path / "twin_tendons.twin.json").read_text())[
+        "violations_last_run"] == {}
+
+
+def test_after_a_brown_out_start_sets_the_servos_up_again_from_the_saved_turns(tmp_path):
+    cfg = twin_config(tmp_path)
+    clock = WallClock()
+    devices, _ = open_devices(cfg, model_from_config(cfg), clock.now)
+    with devices:
+        act, bench = devices.actuator, devices.twin.bench
+        # 0.10 m is 2608 ticks from the straight robot's 2048: past the servos' first turn.
+        move_to(act, np.full((2, 3), 0.10), cfg.controller.max_tendon_speed_mps, clock,
+                1.0 / cfg.controller.rate_hz)
+        assert np.all(bench.horn_ticks() > 4096)
+        bench.emulator.cut_power()
+        bench.emulator.restore_power()          # back within a cycle: torque off, turns lost
+        with pytest.raises(DeviceError, match="restarted|jumped"):
+            for _ in range(20):
+                act.poll()
+                time.sleep(0.05)
+        act.resume()                            # the operator's Start
+        assert act.restarted
+        np.testing.assert_allclose(act.accepted(), bench.lengths_m(), atol=1e-3)
+        for _ in range(10):                     # the bus kept alive: the watchdog is armed
+            act.command(np.full((2, 3), 0.12))
+            time.sleep(0.05)
+        assert bench.emulator.violations == {}

@@ -1,0 +1,35 @@
+"""What the Dynamixel tendon actuator is given (drivers.dynamixel.actuator): the servos, their
+spools, the stops, the speed limit and the watchdog."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drivers.dynamixel.spool import SpoolCalibration
+
+RPM_PER_PROFILE_UNIT = 0.229
+
+
+@dataclass(frozen=True)
+class DynamixelTendonSettings:
+    ids: np.ndarray                 # (N, 3) servo ids, tendons at 90 / 210 / 330 deg
+    calibration: SpoolCalibration
+    length_min_m: float
+    length_max_m: float
+    max_speed_mps: float            # the tendon speed limit: the servos' profile velocity
+    watchdog_s: float = 0.5
+    error_poll_s: float = 0.25
+    profile_velocity: int | None = None   # None: from max_speed_mps
+    turns_path: Path | None = None  # the saved multi-turn positions (None: not kept)
+    # Cycles in a row whose positions could not be read (no reply, or one that does not parse)
+    # before it is a fault; each such cycle keeps the last measured lengths and is counted.
+    missed_replies_limit: int = 3
+
+
+def profile_velocity_for(speed_mps: float, spool_radius_m: float) -> int:
+    """X-series profile velocity (0.229 rpm units, at least 1) for a tendon speed."""
+    rpm = speed_mps / (2 * np.pi * spool_radius_m) * 60.0
+    return max(1, int(np.floor(rpm / RPM_PER_PROFILE_UNIT)))
