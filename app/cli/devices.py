@@ -119,8 +119,24 @@ def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
         describe_hardware_error,
     )
 
-    bus = DynamixelBus(act.port, act.baudrate, act.latency_timer_ms)
-    bus.open()
+    twin = None
+    if cfg.devices.is_twin:
+        # The twin's bench, where its horns were left (its state file), as after a power-on.
+        from app.config.robot_model import model_from_config
+        from app.devices.factory import build_bus, load_tendon_calibration
+        from app.devices.twin import make_twin
+
+        twin = make_twin(cfg, model_from_config(cfg), WallClock().now,
+                         load_tendon_calibration(cfg))
+        bus = build_bus(cfg, twin)
+    else:
+        bus = DynamixelBus(act.port, act.baudrate, act.latency_timer_ms)
+    try:
+        bus.open()
+    except BaseException:
+        if twin is not None:
+            twin.close()
+        raise
     servos = [(i, f"section {k + 1}, tendon {j + 1}") for k, row in enumerate(act.ids)
               for j, i in enumerate(row)]
     tendon_of = {i: (k, j) for k, row in enumerate(act.ids) for j, i in enumerate(row)}
@@ -160,6 +176,8 @@ def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
             rows.append(row)
     finally:
         bus.close()
+        if twin is not None:
+            twin.close()
     return rows, problem
 
 

@@ -4,6 +4,7 @@ clock through rendered images, marker detection and the bus."""
 
 import dataclasses
 import json
+import re
 import shutil
 import time
 from pathlib import Path
@@ -11,11 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.cli.main import main
 from app.config import ConfigError, load_config, loads_config
 from app.config.robot_model import model_from_config
 from app.control.clock import WallClock
 from app.control.start_pose import move_to
-from app.devices.factory import open_devices
+from app.devices.factory import load_tendon_calibration, open_devices
 from app.runs.experiment import run_experiment
 from drivers.interfaces import DeviceError
 
@@ -23,18 +25,20 @@ ROOT = Path(__file__).resolve().parents[3]
 TWIN = ROOT / "static/robots/twin_two_sections.toml"
 
 
-def twin_config(tmp_path, duration_s: float = 20.0, **bench):
-    """The shipped twin, its calibration (and so its bench's state and the driver's turns) in
-    tmp_path; bench: [devices.twin] and [devices.actuator] keys to change."""
+def twin_config(tmp_path, duration_s: float = 14.0, **keys):
+    """The shipped twin as tmp_path/twin.toml, its calibration (and so the bench's state and
+    the driver's turns) beside it; keys: [devices.twin] keys (and the actuator's baudrate) to
+    set."""
     shutil.copy(TWIN.parent / "twin_tendons.toml", tmp_path / "twin_tendons.toml")
-    cfg = load_config(TWIN, need_reference=True)
-    act = dataclasses.replace(cfg.devices.actuator,
-                              calibration=str(tmp_path / "twin_tendons.toml"),
-                              **{k: bench.pop(k) for k in ("baudrate",) if k in bench})
-    twin = dataclasses.replace(cfg.devices.twin, **bench)
-    return dataclasses.replace(
-        cfg, devices=dataclasses.replace(cfg.devices, actuator=act, twin=twin),
-        run=dataclasses.replace(cfg.run, duration_s=duration_s))
+    text = TWIN.read_text()
+    for key, value in keys.items():
+        line = f"{key} = {json.dumps(value)}"
+        text, found = re.subn(rf"^{key} = .*$", line, text, count=1, flags=re.M)
+        if not found:
+            text = text.replace("[devices.twin]", f"[devices.twin]\n{line}", 1)
+    text += f"\n[run]\nduration_s = {duration_s}\n"
+    (tmp_path / "twin.toml").write_text(text)
+    return load_config(tmp_path / "twin.toml", need_reference=True)
 
 
 def run_on_twin(cfg, tmp_path):
@@ -102,8 +106,8 @@ def test_a_sim_camera_goes_only_with_the_sim_actuator_or_the_twin():
 
 
 @pytest.mark.parametrize("CUT_S", [1.0, 0.05])   # the loop sees it; a brown-out between reads
-def test_a_power_cut_mid_run_faults_and_the_next_start_knows_every_tendon_or_refuses(tmp_path,
-                                                                                    CUT_S):
+def test_a_power_cut_mid_run_faults_and_the_next_start_knows_every_tendon_or_refuses(
+        tmp_path, capsys, CUT_S):
     cfg = twin_config(tmp_path, duration_s=12.0, power_cut_at_s=9.0, power_cut_for_s=CUT_S)
     result, bench = run_on_twin(cfg, tmp_path)
     print(f"power cut: {result.fault}")
@@ -113,6 +117,18 @@ def test_a_power_cut_mid_run_faults_and_the_next_start_knows_every_tendon_or_ref
     # start is refused naming the servos.
     cfg = dataclasses.replace(cfg, devices=dataclasses.replace(
         cfg.devices, twin=dataclasses.replace(cfg.devices.twin, power_cut_at_s=None)))
+    # `devices` (its own process on a lab PC; here in this one) reads the same as connect.
+    capsys.readouterr()
+    assert main(["devices", "--config", str(tmp_path / "twin.toml"), "--json"]) in (0, 1)
+    report = json.loads(capsys.readouterr().out)
+    horns = json.loads((tmp_path / "twin_tendons.twin.json").read_text())["horn_ticks"]
+    ids = np.array(cfg.devices.actuator.ids)
+    true_mm = load_tendon_calibration(cfg).lengths(
+        np.vectorize(lambda i: horns[str(i)])(ids)) * 1e3
+    for row in report["servos"]:
+        k, j = np.argwhere(ids == row["id"])[0]
+        assert (abs(row["length_mm"] - true_mm[k, j]) < 1.0
+                or any(f"servo {row['id']}" in p for p in report["problems"])), row
     try:
         devices, _ = open_devices(cfg, model_from_config(cfg), WallClock().now)
     except DeviceError as exc:
