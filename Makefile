@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench bench-paper bench-faults chromium libusb clean
+.PHONY: run test lint bench bench-paper bench-faults bench-twin chromium libusb clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -50,6 +50,9 @@ bench: $(STAMP)
 
 bench-faults: $(STAMP)
 	$(PY) tests/benchmarks/bench_faults.py
+
+bench-twin: $(STAMP)
+	$(PY) tests/benchmarks/bench_twin.py
 
 bench-paper: $(STAMP)
 	$(PY) -m app paper --out runs/paper

@@ -137,7 +137,8 @@ def observe_poses(cfg: Config, model: RobotModel, poses: np.ndarray, settle_s: f
             move_to(devices.actuator, lengths, speed, clock, period)
             pose = PoseObservation(devices, model, clock, period, settle_s, frames_per_pose,
                                    detector)
-            ControlThread(pose).run(until=lambda _rec, pose=pose: pose.done)
+            ControlThread(pose, world_step=devices.world_step).run(
+                until=lambda _rec, pose=pose: pose.done)
             if pose.error is not None:
                 raise pose.error
             seen = np.array(pose.seen)
@@ -202,9 +203,19 @@ def calibrate_tendons_command(cfg: Config, out: Path, length_m: float | None,
     from drivers.dynamixel.bus import PRESENT_POSITION, DynamixelBus
     from drivers.dynamixel.turns import save_turns, turns_path
 
-    bus = DynamixelBus(act.port, act.baudrate)
-    bus.open()
+    twin = None
+    if cfg.devices.is_twin:
+        # The twin's bench where it was left: calibrating it is what a lab does to its robot.
+        from app.config.robot_model import model_from_config
+        from app.devices.factory import build_bus
+        from app.devices.twin import make_twin
+
+        twin = make_twin(cfg, model_from_config(cfg), WallClock().now)
+        bus = build_bus(cfg, twin)
+    else:
+        bus = DynamixelBus(act.port, act.baudrate)
     try:
+        bus.open()
         ids = [i for row in act.ids for i in row]
         for servo in ids:
             try:
@@ -214,6 +225,8 @@ def calibrate_tendons_command(cfg: Config, out: Path, length_m: float | None,
         present = bus.sync_read(PRESENT_POSITION, ids, signed=True)
     finally:
         bus.close()
+        if twin is not None:
+            twin.close()
     ticks = [[present[i] for i in row] for row in act.ids]
     out.parent.mkdir(parents=True, exist_ok=True)
     # The turns the actuator will trust from now on are the ones just calibrated.

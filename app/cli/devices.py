@@ -123,11 +123,10 @@ def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
     if cfg.devices.is_twin:
         # The twin's bench, where its horns were left (its state file), as after a power-on.
         from app.config.robot_model import model_from_config
-        from app.devices.factory import build_bus, load_tendon_calibration
+        from app.devices.factory import build_bus
         from app.devices.twin import make_twin
 
-        twin = make_twin(cfg, model_from_config(cfg), WallClock().now,
-                         load_tendon_calibration(cfg))
+        twin = make_twin(cfg, model_from_config(cfg), WallClock().now)
         bus = build_bus(cfg, twin)
     else:
         bus = DynamixelBus(act.port, act.baudrate, act.latency_timer_ms)

@@ -14,24 +14,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.config import Config, ConfigError, build, read_toml
+from app.config import Config, ConfigError
 from app.devices.deadline_camera import DeadlineCamera
 from app.devices.sim import SimDevices, make_sim_devices
+from app.devices.tendon_calibration import (  # noqa: F401 - the seam names it
+    TendonCalibrationFile,
+    load_tendon_calibration,
+)
 from app.devices.twin import TwinWorld, make_twin
 from core.camera_model import Intrinsics
 from core.robot_model import RobotModel
-from drivers.dynamixel.spool import SpoolCalibration
 from drivers.interfaces import Camera, DeviceError, Gripper, TendonActuator
 
 INTRINSICS_TOLERANCE_PX = 0.5
-
-
-@dataclass
-class TendonCalibrationFile:
-    """What `calibrate tendons` writes: tendon length at the recorded zero positions."""
-
-    length_at_zero_m: float
-    zero_ticks: list[list[int]]
 
 
 @dataclass
@@ -88,28 +83,6 @@ class DeviceSet:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def load_tendon_calibration(cfg: Config) -> SpoolCalibration:
-    act = cfg.devices.actuator
-    key = "devices.actuator.calibration"
-    try:
-        data = read_toml(act.calibration)
-    except ConfigError as exc:
-        raise ConfigError(f"{key}: {exc} (write it with `python -m app calibrate tendons`)") \
-            from exc
-    cal = build(TendonCalibrationFile, data, act.calibration)
-    n = cfg.robot.sections
-    ticks = np.array(cal.zero_ticks)
-    if ticks.shape != (n, 3):
-        raise ConfigError(f"{act.calibration}: zero_ticks needs {n} lists of 3 positions")
-    r = cfg.robot
-    if not r.length_min_m <= cal.length_at_zero_m <= r.length_max_m:
-        raise ConfigError(f"{act.calibration}: length_at_zero_m must be within the length stops "
-                          f"[{r.length_min_m}, {r.length_max_m}] m")
-    directions = np.ones((n, 3)) if act.directions is None else np.array(act.directions, float)
-    return SpoolCalibration(cal.length_at_zero_m, ticks.astype(np.int64), act.spool_radius_m,
-                            directions)
 
 
 def build_camera(cfg: Config, now) -> Camera:
@@ -186,8 +159,7 @@ def open_devices(cfg: Config, model: RobotModel, now, *, start_lengths_m=None,
             gripper = SimGripper(sim.plant, now)
         camera = DeadlineCamera(sim.camera) if read_deadline else sim.camera
         return DeviceSet(camera, sim.actuator, gripper, sim), model
-    twin = (make_twin(cfg, model, now, load_tendon_calibration(cfg), start_lengths_m, objects)
-            if d.is_twin else None)
+    twin = make_twin(cfg, model, now, start_lengths_m, objects) if d.is_twin else None
     try:
         bus = build_bus(cfg, twin)
         camera = build_camera(cfg, now) if twin is None else twin.sim.camera
@@ -197,7 +169,8 @@ def open_devices(cfg: Config, model: RobotModel, now, *, start_lengths_m=None,
         if twin is not None:
             twin.close()
         raise
-    warning = bus.latency_warning()
+    # On the twin the latency timer is the bench's, set on purpose ([devices.twin]).
+    warning = bus.latency_warning() if twin is None else None
     if warning:
         print(f"warning: {warning}", file=sys.stderr)
     try:

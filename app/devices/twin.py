@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from app.config import Config
+from app.config import Config, ConfigError
 from app.devices.sim import SimDevices, make_sim_devices
+from app.devices.tendon_calibration import load_tendon_calibration
 from core.robot_model import RobotModel
 from drivers.dynamixel.emulator import Bench
 from drivers.dynamixel.spool import SpoolCalibration
@@ -46,13 +47,28 @@ def twin_state_path(cfg: Config) -> Path:
     return cal.with_name(cal.stem + ".twin.json")
 
 
-def make_twin(cfg: Config, model: RobotModel, now: Callable[[], float], spools: SpoolCalibration,
-              start_lengths_m: np.ndarray | None = None, objects=None) -> TwinWorld:
-    """Start the bench and the world that follows it. spools: how the twin's horns really wind
-    their tendons (the tendons calibration: the twin's bench is calibrated). The horns start
-    where the bench left them (its state file), else at start_lengths_m (None: the
-    calibration's straight robot)."""
+def new_bench_spools(cfg: Config) -> SpoolCalibration:
+    """How a new bench's spools wind its tendons: as the tendons calibration says (the bench
+    arrives calibrated), or, with none yet, every servo at 2048 with the robot straight halfway
+    between the stops (a first `calibrate tendons --length-m` there matches it)."""
     d, r = cfg.devices, cfg.robot
+    try:
+        return load_tendon_calibration(cfg)
+    except ConfigError:
+        shape = (r.sections, 3)
+        directions = (np.ones(shape) if d.actuator.directions is None
+                      else np.array(d.actuator.directions, float))
+        return SpoolCalibration((r.length_min_m + r.length_max_m) / 2,
+                                np.full(shape, 2048, np.int64), d.actuator.spool_radius_m,
+                                directions)
+
+
+def make_twin(cfg: Config, model: RobotModel, now: Callable[[], float],
+              start_lengths_m: np.ndarray | None = None, objects=None) -> TwinWorld:
+    """Start the bench and the world that follows it. The horns start where the bench left
+    them (its state file), else at start_lengths_m (None: the new bench's straight robot)."""
+    d, r = cfg.devices, cfg.robot
+    spools = new_bench_spools(cfg)
     t = d.twin
     ids = np.array(d.actuator.ids, int)
     start = (np.full(ids.shape, spools.length_at_zero_m) if start_lengths_m is None

@@ -3,12 +3,12 @@ horns wind the tendons of a simulated robot. The real drivers talk to it through
 they would to a U2D2; the simulated plant reads where the horns are (`lengths_m`) and the
 simulated camera renders it, so the loop closes through the whole hardware path.
 
-The bench keeps what a real one keeps between two runs of the program: where each horn is. Its
-state (every horn's true multi-turn angle) is written at close, atomically, and read at the next
-start; the servos then come up as after a power-on, each reporting the angle within one turn, so
-every start exercises the driver's turn handling. A power cut can be scheduled: at `at_s` after
-the start the servos go silent with their torque off for `for_s`, then come back with their RAM
-reset and their turn count lost.
+The bench keeps what a real one keeps between two runs of the program: where each horn is, and
+how its spools wind the tendons. Its state (every horn's true multi-turn angle, the spools) is
+written at close, atomically, and read at the next start; the servos then come up as after a
+power-on, each reporting the angle within one turn, so every start exercises the driver's turn
+handling. A power cut can be scheduled: at `at_s` after the start the servos go silent with
+their torque off for `for_s`, then come back with their RAM reset and their turn count lost.
 """
 
 from __future__ import annotations
@@ -33,24 +33,29 @@ class PowerCut:
 
 
 class DynamixelTwin:
-    """The bench. ids (N, 3) are the tendon servos; spools, the truth of how each horn winds its
-    tendon (the twin's own, which the driver's calibration may or may not match); the horns'
-    physical stops lie at the length stops [length_min_m, length_max_m]; extra_ids are servos
-    on the same bus that wind no tendon (a gripper)."""
+    """The bench. ids (N, 3) are the tendon servos; spools, how each horn winds its tendon on a
+    new bench (the truth, kept in the state from then on: the driver's calibration may come to
+    differ from it, as a lab's does from its robot); the horns' physical stops lie at the
+    length stops [length_min_m, length_max_m]; extra_ids are servos on the same bus that wind no
+    tendon (a gripper)."""
 
     def __init__(self, ids: np.ndarray, spools: SpoolCalibration, length_min_m: float,
                  length_max_m: float, bench: Bench, start_lengths_m: np.ndarray,
                  state_path: Path | None = None, extra_ids: tuple[int, ...] = (),
                  power_cut: PowerCut | None = None):
         self.ids = np.asarray(ids, int)
-        self.spools = spools
         self.state_path = None if state_path is None else Path(state_path)
         self.power_cut = power_cut
+        state = self._load_state()
+        self.spools = spools if state is None or "spools" not in state else SpoolCalibration(
+            state["spools"]["length_at_zero_m"], np.array(state["spools"]["zero_ticks"]),
+            state["spools"]["spool_radius_m"], np.array(state["spools"]["directions"], float))
+        spools = self.spools
         ends = spools.ticks(np.stack([np.full(self.ids.shape, length_min_m),
                                       np.full(self.ids.shape, length_max_m)]))
         stops = {int(i): (int(min(a, b)), int(max(a, b))) for i, a, b in
                  zip(self.ids.ravel(), ends[0].ravel(), ends[1].ravel(), strict=True)}
-        horns = self._saved_horns()
+        horns = None if state is None else self._horns_of(state)
         if horns is None:
             start = spools.ticks(np.clip(start_lengths_m, length_min_m, length_max_m))
             horns = {int(i): int(t) for i, t in zip(self.ids.ravel(), start.ravel(), strict=True)}
@@ -95,19 +100,28 @@ class DynamixelTwin:
         if not self._closed:
             self.emulator.restore_power()
 
-    def _saved_horns(self) -> dict[int, int] | None:
+    def _load_state(self) -> dict | None:
         if self.state_path is None or not self.state_path.exists():
             return None
         try:
-            data = json.loads(self.state_path.read_text())
-            horns = {int(k): int(round(v)) for k, v in data["horn_ticks"].items()}
-        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            state = json.loads(self.state_path.read_text())
+            if "spools" in state:
+                np.array(state["spools"]["zero_ticks"], float).reshape(self.ids.shape)
+            return state
+        except (OSError, ValueError, KeyError, TypeError) as exc:
             raise DeviceError(f"twin state {self.state_path}: unreadable ({exc}); delete it "
-                              "to start the twin's horns at the calibration's zero") from exc
+                              "to start a new bench") from exc
+
+    def _horns_of(self, state: dict) -> dict[int, int]:
+        try:
+            horns = {int(k): int(round(v)) for k, v in state["horn_ticks"].items()}
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise DeviceError(f"twin state {self.state_path}: unreadable ({exc}); delete it "
+                              "to start a new bench") from exc
         missing = sorted(set(map(int, self.ids.ravel())) - set(horns))
         if missing:
             raise DeviceError(f"twin state {self.state_path}: no horn angle for servo(s) "
-                              f"{missing}; delete it to start the twin afresh")
+                              f"{missing}; delete it to start a new bench")
         return horns
 
     def save(self) -> None:
@@ -121,7 +135,13 @@ class DynamixelTwin:
                       for i, v in self.emulator.violations.items()}
         tmp = self.state_path.with_name(self.state_path.name + ".tmp")
         with open(tmp, "w") as f:
-            json.dump({"horn_ticks": horns, "violations_last_run": violations}, f, indent=1)
+            sp = self.spools
+            json.dump({"horn_ticks": horns,
+                       "spools": {"length_at_zero_m": float(sp.length_at_zero_m),
+                                  "zero_ticks": np.asarray(sp.zero_ticks).tolist(),
+                                  "spool_radius_m": float(sp.spool_radius_m),
+                                  "directions": np.asarray(sp.directions).tolist()},
+                       "violations_last_run": violations}, f, indent=1)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, self.state_path)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from app.cli.main import main
-from app.config import ConfigError, load_config, loads_config
+from app.config import ConfigError, load_config, loads_config, read_toml
 from app.config.robot_model import model_from_config
 from app.control.clock import WallClock
 from app.control.start_pose import move_to
@@ -71,6 +71,16 @@ def test_the_default_reference_converges_on_a_slow_bench(tmp_path):
                                 tmp_path)
     assert_converged_without_fault(result, bench)
     print(f"slow bench: {result.metrics['devices']}")
+
+
+def test_a_noisy_bench_converges_with_the_bus_errors_counted(tmp_path):
+    # 2.5 times the line (1 garbled byte in 5,000, 1 lost reply in 500) to see errors
+    # in a short run; `make bench-twin` runs the for 60 s.
+    result, bench = run_on_twin(twin_config(tmp_path, garble_rate=1 / 2000, loss_rate=1 / 200),
+                                tmp_path)
+    assert_converged_without_fault(result, bench)
+    print(f"noisy bench: {result.metrics['devices']}")
+    assert result.metrics["devices"]["bus errors"] > 0
 
 
 def test_a_second_start_finds_every_tendon_where_the_first_left_it(tmp_path):
@@ -165,3 +175,22 @@ def test_after_a_brown_out_start_sets_the_servos_up_again_from_the_saved_turns(t
             act.command(np.full((2, 3), 0.12))
             time.sleep(0.05)
         assert bench.emulator.violations == {}
+
+
+def test_calibrate_camera_and_tendons_complete_on_the_twin_with_its_watchdog_on(tmp_path):
+    from app.cli.calibrate import calibrate_camera_command, calibrate_tendons_command
+
+    cfg = twin_config(tmp_path)
+    assert cfg.devices.actuator.watchdog_s < 0.8       # each settle outlasts the watchdog
+    assert calibrate_camera_command(cfg, tmp_path / "cam.toml", settle_s=0.8,
+                                    progress=lambda _m: None) == 0
+    found = read_toml(tmp_path / "cam.toml")["camera"]
+    np.testing.assert_allclose(found["base_position_m"], cfg.camera.base_position_m, atol=2e-3)
+    # The tendons, with the robot straight at 0.14 m as the bench's spools have it: the
+    # calibration the twin arrived with is found again.
+    bench = json.loads((tmp_path / "twin_tendons.twin.json").read_text())
+    bench["horn_ticks"] = dict.fromkeys(bench["horn_ticks"], 2048.0)
+    (tmp_path / "twin_tendons.twin.json").write_text(json.dumps(bench))
+    out = tmp_path / "recalibrated.toml"
+    assert calibrate_tendons_command(cfg, out, 0.14, progress=lambda _m: None) == 0
+    assert "zero_ticks = [[2048, 2048, 2048], [2048, 2048, 2048]]" in out.read_text()
