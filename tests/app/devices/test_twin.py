@@ -6,6 +6,9 @@ import dataclasses
 import json
 import re
 import shutil
+import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -55,7 +58,20 @@ def assert_converged_without_fault(result, bench):
     assert bench["violations_last_run"] == {}         # no goal beyond the physical stops
 
 
-def test_the_default_reference_converges_on_a_realistic_bench(tmp_path):
+def test_a_freeze_trips_the_watchdog_and_the_next_run_converges_on_a_realistic_bench(tmp_path):
+    """A 1.5 s freeze of the whole program (SIGSTOP, SIGCONT) mid-run: the servos' watchdog
+    trips, the run faults naming it; the next experiment runs normally."""
+    twin_config(tmp_path)
+    run = subprocess.Popen([sys.executable, "-m", "app", "experiment", str(tmp_path / "twin.toml"),
+                            "--out", str(tmp_path / "frozen")], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(9.0)                      # started, ramped to the start pose, servoing
+    run.send_signal(signal.SIGSTOP)
+    time.sleep(1.5)
+    run.send_signal(signal.SIGCONT)
+    out, _ = run.communicate(timeout=120)
+    assert run.returncode == 1, out
+    assert "bus watchdog expired" in out and "servo 1 (section 1, tendon 1)" in out, out
     result, bench = run_on_twin(twin_config(tmp_path), tmp_path)
     assert_converged_without_fault(result, bench)
     bus = result.metrics["devices"]
