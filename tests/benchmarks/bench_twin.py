@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
-import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -22,27 +20,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from app.config import load_config  # noqa: E402
 from app.runs.experiment import run_experiment  # noqa: E402
+from tests.app.devices.twin_setup import twin_config  # noqa: E402
 
-TWIN = ROOT / "static/robots/twin_two_sections.toml"
 BENCHES = {
     "realistic": ({}, 30.0),
     "slow": ({"baudrate": 57600, "latency_timer_ms": 16.0}, 30.0),
     "noisy": ({"garble_rate": 1 / 5000, "loss_rate": 1 / 500}, 60.0),
 }
-
-
-def config(folder: Path, keys: dict, duration_s: float):
-    shutil.copy(TWIN.parent / "twin_tendons.toml", folder / "twin_tendons.toml")
-    text = TWIN.read_text()
-    for key, value in keys.items():
-        line = f"{key} = {json.dumps(value)}"
-        text, found = re.subn(rf"^{key} = .*$", line, text, count=1, flags=re.M)
-        if not found:
-            text = text.replace("[devices.twin]", f"[devices.twin]\n{line}", 1)
-    (folder / "twin.toml").write_text(text + f"\n[run]\nduration_s = {duration_s}\n")
-    return load_config(folder / "twin.toml", need_reference=True)
 
 
 def main() -> int:
@@ -56,7 +41,7 @@ def main() -> int:
         keys, duration_s = BENCHES[name]
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp)
-            result = run_experiment(config(folder, keys, duration_s))
+            result = run_experiment(twin_config(folder, duration_s, **keys))
             state = json.loads((folder / "twin_tendons.twin.json").read_text())
         m, d = result.metrics, result.metrics["devices"]
         violations = sum(len(v) for v in state["violations_last_run"].values())

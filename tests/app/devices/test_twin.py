@@ -4,8 +4,6 @@ clock through rendered images, marker detection and the bus."""
 
 import dataclasses
 import json
-import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -16,32 +14,16 @@ import numpy as np
 import pytest
 
 from app.cli.main import main
-from app.config import ConfigError, load_config, loads_config, read_toml
+from app.config import ConfigError, loads_config, read_toml
 from app.config.robot_model import model_from_config
 from app.control.clock import WallClock
 from app.control.start_pose import move_to
 from app.devices.factory import load_tendon_calibration, open_devices
 from app.runs.experiment import run_experiment
 from drivers.interfaces import DeviceError
+from tests.app.devices.twin_setup import twin_config
 
 ROOT = Path(__file__).resolve().parents[3]
-TWIN = ROOT / "static/robots/twin_two_sections.toml"
-
-
-def twin_config(tmp_path, duration_s: float = 14.0, **keys):
-    """The shipped twin as tmp_path/twin.toml, its calibration (and so the bench's state and
-    the driver's turns) beside it; keys: [devices.twin] keys (and the actuator's baudrate) to
-    set."""
-    shutil.copy(TWIN.parent / "twin_tendons.toml", tmp_path / "twin_tendons.toml")
-    text = TWIN.read_text()
-    for key, value in keys.items():
-        line = f"{key} = {json.dumps(value)}"
-        text, found = re.subn(rf"^{key} = .*$", line, text, count=1, flags=re.M)
-        if not found:
-            text = text.replace("[devices.twin]", f"[devices.twin]\n{line}", 1)
-    text += f"\n[run]\nduration_s = {duration_s}\n"
-    (tmp_path / "twin.toml").write_text(text)
-    return load_config(tmp_path / "twin.toml", need_reference=True)
 
 
 def run_on_twin(cfg, tmp_path):
