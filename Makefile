@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench bench-paper bench-faults bench-twin chromium libusb clean
+.PHONY: run test lint bench bench-paper bench-faults bench-twin soak-twin chromium libusb clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -53,6 +53,9 @@ bench-faults: $(STAMP)
 
 bench-twin: $(STAMP)
 	$(PY) tests/benchmarks/bench_twin.py
+
+soak-twin: $(STAMP) chromium
+	$(PY) tests/benchmarks/soak_twin_app.py --minutes 10
 
 bench-paper: $(STAMP)
 	$(PY) -m app paper --out runs/paper

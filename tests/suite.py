@@ -14,6 +14,7 @@ Plain `pytest` still runs everything, in one process.
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -27,7 +28,11 @@ BACKGROUND_NICE = 15
 def main(argv: list[str]) -> int:
     start = time.monotonic()
     pytest = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *argv]
-    tmp = Path(tempfile.mkdtemp(prefix="shapeservo-suite-"))
+    # One folder, emptied at each start (pytest empties a --basetemp itself): the last run's
+    # tmp_path folders stay for a look, and runs do not pile up.
+    tmp = Path(tempfile.gettempdir()) / "shapeservo-suite"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
     with open(tmp / "sim_clock.log", "w+") as log:
         background = subprocess.Popen(
             [*pytest, "-m", "sim_clock", f"--basetemp={tmp / 'sim_clock'}"], cwd=ROOT,

@@ -173,6 +173,9 @@ class ControlLoop:
         try:
             report = self.actuator.stop()
             self._note_report(report)
+            if report is not None and report.reason and report.reason != "hold":
+                # What the hold found (a servo whose watchdog had tripped) joins the reason.
+                self.message = f"{message}; {report.reason.removeprefix('hold; ')}"
         except Exception as exc:  # noqa: BLE001 - report it: the robot's state is unknown
             self.mode = Mode.FAULT
             if UNKNOWN_STATE not in message:

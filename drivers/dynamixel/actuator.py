@@ -317,7 +317,17 @@ class DynamixelTendonActuator(DeviceLifecycle):
             self._measured = present
             accepted = self._write_goals(present)
             self._save_turns(ticks)
-            return ActuatorReport(accepted.copy(), False, False, "hold", self.measured())
+            # A sync write gets no reply: a servo whose watchdog expired ignored these goals
+            # (it had stopped by itself). Say so, or a fault found first would hide the trip.
+            try:
+                expired = [servo for servo, value in self.bus.sync_read(
+                    BUS_WATCHDOG, self._flat, tolerate_alert=True).items()
+                    if value == WATCHDOG_EXPIRED]
+            except DeviceError:       # the positions are confirmed; the next poll reads it
+                expired = []
+            names = ", ".join(self._name(servo) for servo in expired)
+            note = f"hold; {names}: watchdog expired, stopped by themselves" if names else "hold"
+            return ActuatorReport(accepted.copy(), False, False, note, self.measured())
 
     def stop(self, timeout_s: float | None = None) -> ActuatorReport:
         """Hold and latch (drivers.interfaces.TendonActuator.stop). The latch is set before the

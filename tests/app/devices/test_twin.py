@@ -53,7 +53,9 @@ def test_a_freeze_trips_the_watchdog_and_the_next_run_converges_on_a_realistic_b
     run.send_signal(signal.SIGCONT)
     out, _ = run.communicate(timeout=120)
     assert run.returncode == 1, out
-    assert "bus watchdog expired" in out and "servo 1 (section 1, tendon 1)" in out, out
+    # Named whichever the loop met first: the servos' own report, or the camera's stale frame
+    # (captured before the freeze) with the hold's finding.
+    assert "watchdog expired" in out and "servo 1 (section 1, tendon 1)" in out, out
     result, bench = run_on_twin(twin_config(tmp_path), tmp_path)
     assert_converged_without_fault(result, bench)
     bus = result.metrics["devices"]
@@ -116,7 +118,7 @@ def test_a_sim_camera_goes_only_with_the_sim_actuator_or_the_twin():
 @pytest.mark.parametrize("CUT_S", [1.0, 0.05])   # the loop sees it; a brown-out between reads
 def test_a_power_cut_mid_run_faults_and_the_next_start_knows_every_tendon_or_refuses(
         tmp_path, capsys, CUT_S):
-    cfg = twin_config(tmp_path, duration_s=12.0, power_cut_at_s=9.0, power_cut_for_s=CUT_S)
+    cfg = twin_config(tmp_path, duration_s=9.0, power_cut_at_s=7.0, power_cut_for_s=CUT_S)
     result, bench = run_on_twin(cfg, tmp_path)
     print(f"power cut: {result.fault}")
     assert result.fault is not None and "servo" in result.fault
@@ -179,8 +181,8 @@ def test_calibrate_camera_and_tendons_complete_on_the_twin_with_its_watchdog_on(
     from app.cli.calibrate import calibrate_camera_command, calibrate_tendons_command
 
     cfg = twin_config(tmp_path)
-    assert cfg.devices.actuator.watchdog_s < 0.8       # each settle outlasts the watchdog
-    assert calibrate_camera_command(cfg, tmp_path / "cam.toml", settle_s=0.8,
+    assert cfg.devices.actuator.watchdog_s < 0.6       # each settle outlasts the watchdog
+    assert calibrate_camera_command(cfg, tmp_path / "cam.toml", settle_s=0.6,
                                     progress=lambda _m: None) == 0
     found = read_toml(tmp_path / "cam.toml")["camera"]
     np.testing.assert_allclose(found["base_position_m"], cfg.camera.base_position_m, atol=2e-3)
@@ -192,3 +194,16 @@ def test_calibrate_camera_and_tendons_complete_on_the_twin_with_its_watchdog_on(
     out = tmp_path / "recalibrated.toml"
     assert calibrate_tendons_command(cfg, out, 0.14, progress=lambda _m: None) == 0
     assert "zero_ticks = [[2048, 2048, 2048], [2048, 2048, 2048]]" in out.read_text()
+
+
+def test_200_stops_at_random_phases_on_the_twin_leave_no_goal_written_after_the_hold(tmp_path):
+    from tests.drivers.dynamixel.test_stop_latch import stop_at_random_phases
+
+    cfg = twin_config(tmp_path)
+    devices, _ = open_devices(cfg, model_from_config(cfg), WallClock().now)
+    with devices:
+        late_writes, sent, held = stop_at_random_phases(devices.actuator,
+                                                        devices.twin.bench.emulator)
+    print(f"twin: 200 Stops, {sent} commands sent between them, {held} refused as held, "
+          f"{late_writes} goal writes after a hold")
+    assert late_writes == 0 and held > 0 and sent > 200

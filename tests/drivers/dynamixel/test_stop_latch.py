@@ -11,9 +11,11 @@ import pytest
 from drivers.interfaces import DeviceError
 
 
-def test_a_stop_at_any_phase_of_the_commands_is_never_followed_by_a_goal_write(
-        actuator, emulator):
-    rng = np.random.default_rng(3)
+def stop_at_random_phases(actuator, emulator, stops: int = 200, seed: int = 3):
+    """Stop while a commander thread commands as fast as the bus allows, `stops` times at
+    random phases of its transfers, and resume. Returns (goal writes the emulator took after a
+    stop had returned, the commands sent, the commands refused as held)."""
+    rng = np.random.default_rng(seed)
     halt = threading.Event()
     sent = {"n": 0, "held": 0}
 
@@ -22,7 +24,7 @@ def test_a_stop_at_any_phase_of_the_commands_is_never_followed_by_a_goal_write(
         k = 0
         while not halt.is_set():
             k += 1
-            target = np.full((2, 3), 0.10 + 0.01 * (k % 5))
+            target = np.full(actuator.accepted().shape, 0.10 + 0.01 * (k % 5))
             report = actuator.command(target)
             sent["held" if report.held else "n"] += 1
 
@@ -30,7 +32,7 @@ def test_a_stop_at_any_phase_of_the_commands_is_never_followed_by_a_goal_write(
     thread.start()
     late_writes = 0
     try:
-        for _ in range(200):
+        for _ in range(stops):
             time.sleep(float(rng.uniform(0.0, 0.012)))      # a random phase of the transfers
             actuator.stop()
             # A read is answered after every packet before it: the hold's own goals are in.
@@ -44,8 +46,14 @@ def test_a_stop_at_any_phase_of_the_commands_is_never_followed_by_a_goal_write(
     finally:
         halt.set()
         thread.join(2.0)
+    return late_writes, sent["n"], sent["held"]
+
+
+def test_a_stop_at_any_phase_of_the_commands_is_never_followed_by_a_goal_write(
+        actuator, emulator):
+    late_writes, sent, held = stop_at_random_phases(actuator, emulator)
     assert late_writes == 0
-    assert sent["held"] > 0 and sent["n"] > 200        # the commands did interleave the Stops
+    assert held > 0 and sent > 200        # the commands did interleave the Stops
 
 
 def test_commands_are_refused_while_stopped_and_accepted_after_resume(actuator):
