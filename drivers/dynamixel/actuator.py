@@ -78,8 +78,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self._turn_ticks = np.zeros(self._ids.shape, np.int64)
         self.turns: dict[int, str] = {}  # servo -> how its turn was known, for `devices`
         self._saved_s = -np.inf
-        # The multi-turn positions are believed (and saved) only from a setup until a reading
-        # that contradicts physics or a servo that restarted: never write a wrong turn down.
+        # Turns saved only from a setup until a jump or a restart: never write a wrong one down.
         self._turns_trusted = False
         self._writer = None if settings.turns_path is None else TurnsWriter(settings.turns_path)
         self.missed_replies = 0          # cycles whose read failed, for the status panel
@@ -253,6 +252,8 @@ class DynamixelTendonActuator(DeviceLifecycle):
                     raise DeviceError(f"{self._name(servo)}: hardware error: "
                                       f"{describe_hardware_error(status)}")
             watchdogs = self.bus.sync_read(BUS_WATCHDOG, self._flat)
+            if WATCHDOG_AFTER_RESTART in watchdogs.values():
+                watchdogs = self.bus.sync_read(BUS_WATCHDOG, self._flat)  # a second look
             restarted = [servo for servo, value in watchdogs.items()
                          if value == WATCHDOG_AFTER_RESTART]
             if restarted:
@@ -317,8 +318,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
             self._measured = present
             accepted = self._write_goals(present)
             self._save_turns(ticks)
-            # A sync write gets no reply: a servo whose watchdog expired ignored these goals
-            # (it had stopped by itself). Say so, or a fault found first would hide the trip.
+            # A sync write gets no reply: say which servos ignored it (their watchdog expired).
             try:
                 expired = [servo for servo, value in self.bus.sync_read(
                     BUS_WATCHDOG, self._flat, tolerate_alert=True).items()

@@ -10,8 +10,14 @@ never interleave packets.
 from __future__ import annotations
 
 import threading
+import time
 
 from drivers.interfaces import DeviceError
+
+# A failed transfer's late replies are waited out for this much quiet on the line (more than a
+# 16 ms latency timer), never longer than DRAIN_MAX_S in all.
+DRAIN_QUIET_S = 0.025
+DRAIN_MAX_S = 0.25
 
 # X-series control table (Protocol 2.0): address, size in bytes.
 MODEL_NUMBER = (0, 2)
@@ -193,6 +199,27 @@ class DynamixelBus:
         except (AttributeError, OSError):
             pass
 
+    def _drain(self) -> None:
+        """After a failed transfer, before its retry: wait until the line has been quiet for a
+        reply's time (DRAIN_QUIET_S), dropping what comes. A reply that came after its timeout
+        is still arriving, and flushed too early it would pass for the retry's answer, or the
+        next request's: the 1-byte replies of two reads (hardware error, watchdog) look alike."""
+        ser = getattr(self._port, "ser", None)
+        if ser is None:
+            return
+        start = last = time.monotonic()
+        try:
+            while time.monotonic() - start < DRAIN_MAX_S:
+                waiting = ser.in_waiting
+                if waiting:
+                    ser.read(waiting)
+                    last = time.monotonic()
+                elif time.monotonic() - last >= DRAIN_QUIET_S:
+                    return
+                time.sleep(0.001)
+        except (AttributeError, OSError):
+            pass
+
     def _require_open(self):
         if self._port is None:
             raise DeviceError(f"the servo bus {self.port_name} is not open")
@@ -256,6 +283,7 @@ class DynamixelBus:
                     return value
                 self.errors += 1
                 last = (result, error)
+                self._drain()
             self._check(servo, *last, what)
             return None
 
@@ -326,6 +354,7 @@ class DynamixelBus:
                     self.errors += 1
                     if attempt == 1:
                         raise
+                    self._drain()
             raise AssertionError("unreachable")
 
     def _sync_read_once(self, sdk, port, ph, address, size, servos, signed,

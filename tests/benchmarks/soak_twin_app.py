@@ -24,11 +24,14 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
+from playwright.sync_api import TimeoutError as PlaywrightTimeout  # noqa: E402
 
 from app.config import load_config  # noqa: E402
 from app.control.loop import Mode  # noqa: E402
 from app.ui.operator_app import OperatorApp  # noqa: E402
 from tests.app.ui.browser import (  # noqa: E402
+    H,
+    W,
     browser_pages,
     click_pixel,
     take_control,
@@ -37,7 +40,8 @@ from tests.app.ui.browser import (  # noqa: E402
 from tests.app.waiting import wait_for  # noqa: E402
 
 TWIN = ROOT / "static/robots/twin_two_sections.toml"
-GOALS_PX = [(700, 430), (620, 400), (760, 380), (680, 470), (600, 450), (740, 440)]
+# Pixels of the 1280 x 720 image left of the panel in the 1000 x 562 window (x < 760 is left of it).
+GOALS_PX = [(700, 430), (620, 400), (660, 360), (680, 470), (600, 450), (730, 440)]
 ARTIFACTS = ROOT / "test-artifacts" / "soak"
 
 
@@ -50,12 +54,13 @@ def main() -> int:
     shutil.copy(TWIN.parent / "twin_tendons.toml", folder / "twin_tendons.toml")
     shutil.copy(TWIN, folder / "twin.toml")
     app = OperatorApp(load_config(folder / "twin.toml"), port=0)
-    faults, rounds = [], 0
+    faults, rounds, no_preview = [], 0, 0
     rng = np.random.default_rng(0)
 
     def on_cycle(rec):
         if rec.mode is Mode.FAULT and (not faults or faults[-1] != rec.message):
             faults.append(rec.message)
+            print(f"  fault: {rec.message}", flush=True)
 
     app.thread.add_listener(on_cycle)
     try:
@@ -66,7 +71,13 @@ def main() -> int:
             while time.monotonic() < end:
                 rounds += 1
                 u, v = GOALS_PX[rounds % len(GOALS_PX)]
-                click_pixel(page, app, u, v)
+                try:
+                    click_pixel(page, app, u, v)
+                except PlaywrightTimeout:
+                    no_preview += 1
+                    print(f"round {rounds}: no preview for ({u}, {v}): "
+                          f"{app.goal.preview_md.content!r}", flush=True)
+                    continue
                 page.get_by_role("button", name="Start").click()
                 wait_for(lambda: app.thread.latest().record.mode is not Mode.IDLE, 30)
                 time.sleep(float(rng.uniform(2.0, 12.0)))
@@ -79,15 +90,19 @@ def main() -> int:
                 print(f"round {rounds}: goal ({u}, {v}), {mode.name.lower()} at Stop; "
                       f"{len(faults)} faults so far", flush=True)
                 if rounds % 5 == 0:            # a second tab comes and goes, read-only
-                    with browser_pages(app.url, 1) as (other,):
-                        other.get_by_text("mode:").first.wait_for(timeout=60_000)
+                    other = page.context.browser.new_context(
+                        viewport={"width": W, "height": H}).new_page()
+                    other.goto(app.url)
+                    other.get_by_text("mode:").first.wait_for(timeout=60_000)
+                    other.context.close()
             page.screenshot(path=str(ARTIFACTS / "last_round.png"))
         health = app.devices.health()
     finally:
         app.close()
     state = json.loads((folder / "twin_tendons.twin.json").read_text())
     violations = sum(len(v) for v in state["violations_last_run"].values())
-    print(f"\n{rounds} rounds in {args.minutes:g} min; faults: {len(faults)}; goals past the "
+    print(f"\n{rounds} rounds in {args.minutes:g} min ({no_preview} without a preview); "
+          f"faults: {len(faults)}; goals past the "
           f"stops: {violations}; bus errors {health.get('bus errors')}, replies missed "
           f"{health.get('replies missed')}")
     for message in faults:
