@@ -75,7 +75,13 @@ def check_lengths(lengths, robot, key: str) -> np.ndarray:
     r = robot
     _require(len(lengths) == r.sections, key,
              f"needs one entry per section ({r.sections}), got {len(lengths)}")
-    arr = np.array(lengths, float)
+    # Each entry's length first: numpy refuses a ragged list ([[], [0.1]]) with a ValueError.
+    _require(all(isinstance(row, list | tuple) and len(row) == 3 for row in lengths), key,
+             "each entry must be [l1, l2, l3]")
+    try:
+        arr = np.array(lengths, float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{key}: every length must be a number ({exc})") from exc
     _require(arr.shape == (r.sections, 3), key, "each entry must be [l1, l2, l3]")
     _require(bool(np.all(np.isfinite(arr))), key, "every length must be a finite number")
     tol = 1e-9

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from app.config import Config, ConfigError, build, resolve_paths, validate
@@ -96,6 +96,7 @@ def names_the_key(message: str, key: tuple) -> bool:
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(CONFIG_KEYS), values)
+@example(("reference", "tendon_lengths_m"), [[], [0.0]])   # found by it: a ragged list
 def test_any_value_for_any_scenario_key_is_refused_by_name_or_runs(key, value):
     data = with_value(SCENARIO, key, value)
     try:
