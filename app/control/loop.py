@@ -173,9 +173,10 @@ class ControlLoop:
         try:
             report = self.actuator.stop()
             self._note_report(report)
-            if report is not None and report.reason and report.reason != "hold":
+            found = None if report is None else (report.reason or "").removeprefix("hold; ")
+            if found and found != "hold" and found not in message:
                 # What the hold found (a servo whose watchdog had tripped) joins the reason.
-                self.message = f"{message}; {report.reason.removeprefix('hold; ')}"
+                self.message = f"{message}; {found}"
         except Exception as exc:  # noqa: BLE001 - report it: the robot's state is unknown
             self.mode = Mode.FAULT
             if UNKNOWN_STATE not in message:
