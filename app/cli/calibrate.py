@@ -200,22 +200,11 @@ def calibrate_tendons_command(cfg: Config, out: Path, length_m: float | None,
     if not r.length_min_m <= length <= r.length_max_m:
         raise ConfigError(f"--length-m: must be within the length stops [{r.length_min_m}, "
                           f"{r.length_max_m}] m")
-    from drivers.dynamixel.bus import PRESENT_POSITION, DynamixelBus
+    from app.devices.factory import open_servo_bus
+    from drivers.dynamixel.bus import PRESENT_POSITION
     from drivers.dynamixel.turns import save_turns, turns_path
 
-    twin = None
-    if cfg.devices.is_twin:
-        # The twin's bench where it was left: calibrating it is what a lab does to its robot.
-        from app.config.robot_model import model_from_config
-        from app.devices.factory import build_bus
-        from app.devices.twin import make_twin
-
-        twin = make_twin(cfg, model_from_config(cfg), WallClock().now)
-        bus = build_bus(cfg, twin)
-    else:
-        bus = DynamixelBus(act.port, act.baudrate)
-    try:
-        bus.open()
+    with open_servo_bus(cfg, model_from_config(cfg), WallClock().now) as bus:
         ids = [i for row in act.ids for i in row]
         for servo in ids:
             try:
@@ -223,10 +212,6 @@ def calibrate_tendons_command(cfg: Config, out: Path, length_m: float | None,
             except DeviceError as exc:
                 raise DeviceError(f"servo {servo} does not answer on {act.port}: {exc}") from exc
         present = bus.sync_read(PRESENT_POSITION, ids, signed=True)
-    finally:
-        bus.close()
-        if twin is not None:
-            twin.close()
     ticks = [[present[i] for i in row] for row in act.ids]
     out.parent.mkdir(parents=True, exist_ok=True)
     # The turns the actuator will trust from now on are the ones just calibrated.

@@ -107,6 +107,8 @@ def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
     act, grip = cfg.devices.actuator, cfg.devices.gripper
     if act.type != "dynamixel":
         return [], None
+    from app.config.robot_model import model_from_config
+    from app.devices.factory import open_servo_bus
     from drivers.dynamixel.bus import (
         FIRMWARE_VERSION,
         HARDWARE_ERROR_STATUS,
@@ -114,28 +116,10 @@ def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
         MODEL_NUMBER,
         PRESENT_POSITION,
         TORQUE_ENABLE,
-        DynamixelBus,
         HardwareAlert,
         describe_hardware_error,
     )
 
-    twin = None
-    if cfg.devices.is_twin:
-        # The twin's bench, where its horns were left (its state file), as after a power-on.
-        from app.config.robot_model import model_from_config
-        from app.devices.factory import build_bus
-        from app.devices.twin import make_twin
-
-        twin = make_twin(cfg, model_from_config(cfg), WallClock().now)
-        bus = build_bus(cfg, twin)
-    else:
-        bus = DynamixelBus(act.port, act.baudrate, act.latency_timer_ms)
-    try:
-        bus.open()
-    except BaseException:
-        if twin is not None:
-            twin.close()
-        raise
     servos = [(i, f"section {k + 1}, tendon {j + 1}") for k, row in enumerate(act.ids)
               for j, i in enumerate(row)]
     tendon_of = {i: (k, j) for k, row in enumerate(act.ids) for j, i in enumerate(row)}
@@ -143,7 +127,7 @@ def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
     if grip.type == "dynamixel":
         servos.append((grip.id, "gripper"))
     rows, problem = [], None
-    try:
+    with open_servo_bus(cfg, model_from_config(cfg), WallClock().now) as bus:
         for servo, role in servos:
             row = {"id": servo, "role": role}
             try:
@@ -173,10 +157,6 @@ def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
                 bus.write(servo, TORQUE_ENABLE, 0, tolerate_alert=True)
                 row["torque"] = "off"
             rows.append(row)
-    finally:
-        bus.close()
-        if twin is not None:
-            twin.close()
     return rows, problem
 
 

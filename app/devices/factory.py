@@ -8,6 +8,7 @@ configured intrinsics; DeviceSet.close() closes them all, whatever fails.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import sys
 from dataclasses import dataclass
@@ -106,6 +107,24 @@ def build_bus(cfg: Config, twin: TwinWorld | None = None):
     latency = (cfg.devices.twin.latency_timer_ms if act.latency_timer_ms is None
                else act.latency_timer_ms)
     return DynamixelBus(twin.bench.port, act.baudrate, latency)
+
+
+@contextlib.contextmanager
+def open_servo_bus(cfg: Config, model: RobotModel, now):
+    """The configured servo bus, open, for the commands that talk to the servos without the
+    actuator (devices, calibrate tendons). On the twin its bench is started first, where it was
+    left, and closed (its state kept) after the bus."""
+    twin = make_twin(cfg, model, now) if cfg.devices.is_twin else None
+    try:
+        bus = build_bus(cfg, twin)
+        bus.open()
+        try:
+            yield bus
+        finally:
+            bus.close()
+    finally:
+        if twin is not None:
+            twin.close()
 
 
 def build_actuator(cfg: Config, bus) -> TendonActuator:
