@@ -6,6 +6,7 @@ Exit status: 0 done, 1 the run failed (e.g. a fault), 2 invalid input (the messa
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -57,6 +58,10 @@ def _task(args) -> int:
     from app.tasks.task_file import load_task
 
     task = load_task(args.task)
+    if args.config is not None:
+        # The task's world and waypoints on another configuration's robot and devices (the
+        # digital twin's, to rehearse it; the lab's, to run it), as `serve --task` does.
+        task = dataclasses.replace(task, config=_load(args, args.config))
     if args.trials < 1:
         raise ConfigError("--trials: must be at least 1")
     if not 0 <= args.first_seed < 2**31 - args.trials:
@@ -64,7 +69,8 @@ def _task(args) -> int:
 
     def progress(r):
         status = "success" if r.success else f"failed: {r.reason}"
-        print(f"  seed {r.seed}: {status} ({r.duration_s:.0f} s simulated)", flush=True)
+        clock = "simulated" if task.config.devices.simulated else "on the wall clock"
+        print(f"  seed {r.seed}: {status} ({r.duration_s:.0f} s {clock})", flush=True)
 
     summary = run_task(task, args.trials, Path(args.out), args.first_seed, progress)
     print(f"{summary['task']}: {summary['successes']}/{summary['trials']} succeeded; "
@@ -135,10 +141,12 @@ def _serve(args) -> int:
         from app.tasks.task_file import load_task
 
         task = load_task(args.task)
-        cfg = task.config if args.config is None else _load(args, args.config)
+        if args.config is not None:
+            task = dataclasses.replace(task, config=_load(args, args.config))
+        cfg = task.config
         from app.tasks.runner import check_waypoints
 
-        check_waypoints(task)     # a waypoint out of reach is refused before anything starts
+        check_waypoints(task)     # a waypoint out of reach (for this robot) is refused at once
     else:
         cfg = _load(args, args.config)
     from app.ui.web_access import LOOPBACK_HOSTS
@@ -216,11 +224,15 @@ def build_parser() -> argparse.ArgumentParser:
                     help="answer within about this time, giving up if need be (default: none)")
     am.add_argument("--json", action="store_true", help="print one JSON object")
     am.set_defaults(func=_amorph)
-    task = sub.add_parser("task", help="run a task (pick, pour, pull) in simulation")
+    task = sub.add_parser("task", help="run a task (pick, pour, pull) in simulation, on the "
+                                     "digital twin or on the robot")
     task.add_argument("task", help="task TOML file (see static/tasks/)")
     task.add_argument("--trials", type=int, default=1)
     task.add_argument("--first-seed", type=int, default=0)
     task.add_argument("--out", required=True, help="output folder")
+    task.add_argument("--config", help="run on this configuration's robot and devices (e.g. "
+                                       "static/robots/twin_two_sections.toml) instead of the "
+                                       "task file's")
     task.set_defaults(func=_task)
     dev = sub.add_parser("devices", help="list cameras and serial ports; check the configured "
                                          "devices (exit 1 when one does not answer)")

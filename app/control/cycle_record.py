@@ -33,6 +33,7 @@ class LoopSettings:
     law: str = "paper"                     # core.servo.laws.LAWS
     settle_px: float = 3.0                 # ... unless every section is settled (below both)
     settle_mm: float = 3.0
+    check_turns: bool = True               # app.control.turn_check (not on a recording)
 
     @property
     def period_s(self) -> float:
@@ -51,7 +52,8 @@ class LoopSettings:
                    missed_frames_limit=cam.missed_frames_limit,
                    stall_timeout_s=cfg.controller.stall_timeout_s, law=cfg.controller.law,
                    settle_px=cfg.controller.settle_threshold_px,
-                   settle_mm=cfg.controller.settle_threshold_mm)
+                   settle_mm=cfg.controller.settle_threshold_mm,
+                   check_turns=cam.type != "replay")
 
 
 @dataclass(frozen=True)
@@ -82,3 +84,11 @@ class CycleRecord:
     # camera's read), and the simulated world's step before the cycle (None on hardware).
     read_ms: float | None = None
     sim_ms: float | None = None
+
+
+def with_stop(message: str | None) -> str:
+    """A fault's reason after the operator's Stop: kept, with the Stop noted once."""
+    note = "then stopped by the operator"
+    if not message:
+        return "stopped by the operator"
+    return message if message.endswith(f"({note})") else f"{message} ({note})"

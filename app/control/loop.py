@@ -7,16 +7,15 @@ of a cycle; if a batch holds a Stop, the loop ends the cycle holding, whatever e
 
 Safety: missed_frames_limit reads in a row without a frame (or one from a camera that says its
 stream ended), a frame older than max_frame_age_s when it is read (or stamped in the future, or
-one already used), a marker lost longer than marker_loss_timeout_s, a device error, or any
-exception inside the cycle makes the loop hold the tendons and enter FAULT with the reason; only
-an operator Start leaves it. If even the hold fails, the fault says that the robot's state is
-unknown. A read without a frame, or a marker missing (or rejected by the plausibility gates),
-for a shorter time holds the tendons for that cycle. The speed limit is applied over the time
-since the last command, never more than one period's travel, so that a late cycle does not make
-the tendons faster. A cycle that sends no command polls the actuator (faults show while idle; a bus
+one already used), a marker lost longer than marker_loss_timeout_s, a device error, a spool turn
+that contradicts the camera (app.control.turn_check), or any exception inside the cycle makes the
+loop hold the tendons and enter FAULT with the reason; only an operator Start leaves it. If even
+the hold fails, the fault says that the robot's state is unknown. A read without a frame, or a
+marker missing (or rejected by the plausibility gates), for a shorter time holds the tendons for
+that cycle. The speed limit is applied over the time since the last command, never more than one
+period's travel. A cycle that sends no command polls the actuator (faults show while idle; a bus
 watchdog stays fed). A Stop raises a flag that the cycle in flight checks before it commands.
 """
-
 from __future__ import annotations
 
 import queue
@@ -25,8 +24,9 @@ import time
 
 import numpy as np
 
-from app.control.cycle_record import CycleRecord, LoopSettings, Mode
+from app.control.cycle_record import CycleRecord, LoopSettings, Mode, with_stop
 from app.control.marker_choice import MarkerChoice
+from app.control.turn_check import TurnCheck
 from core.camera_model import points_from_features
 from core.marker_tracker import MarkerTracker, TrackerSettings
 from core.observation_gates import REASONS as GATE_REASONS
@@ -89,6 +89,7 @@ class ControlLoop:
         self._stall = StallWatch(StallSettings(settings.stall_timeout_s,
                                                settle_px=settings.settle_px,
                                                settle_mm=settings.settle_mm))
+        self.turn_check = TurnCheck(settings.check_turns)
 
     # ------------------------------------------------------------ operator side (any thread)
 
@@ -125,8 +126,11 @@ class ControlLoop:
             elif command == "start":
                 if self.reference is None:
                     self.message = "no reference to servo to: set a goal first"
+                elif self.turn_check.problem is not None:
+                    self.message = f"Start refused: {self.turn_check.problem}"
                 else:
                     self.actuator.resume()      # the Stop's latch (drivers.interfaces)
+                    self.turn_check.again()
                     self.mode, self.message = Mode.RUNNING, None
                     self._last_command_s = None
                     self._stall.reset()
@@ -141,13 +145,6 @@ class ControlLoop:
             self._hold(Mode.FAULT, fault)
             return False
         return stop
-
-    @staticmethod
-    def _with_stop(message: str | None) -> str:
-        note = "then stopped by the operator"
-        if not message:
-            return "stopped by the operator"
-        return message if message.endswith(f"({note})") else f"{message} ({note})"
 
     def fault(self, reason: str) -> None:
         """On the loop's thread: hold and enter FAULT with the reason (e.g. a listener failed)."""
@@ -195,7 +192,7 @@ class ControlLoop:
             if self._apply_commands():
                 if self.mode is Mode.FAULT:
                     # The fault's reason stays on screen: it is why the robot stopped.
-                    self._hold(Mode.FAULT, self._with_stop(self.message))
+                    self._hold(Mode.FAULT, with_stop(self.message))
                 else:
                     self._hold(Mode.HOLDING, "stopped by the operator")
             frame = self.camera.read(self.settings.frame_timeout_s or self.settings.period_s)
@@ -267,6 +264,7 @@ class ControlLoop:
         timings["detect"] = (t1 - t0) * 1e3
         timings["estimate"] = (t2 - t1) * 1e3
         self._last_seen_s[obs.visible] = frame.timestamp_s
+        turns_wrong = self.turn_check.check(self.actuator, est.lengths_m, bool(np.all(obs.visible)))
 
         commanded = False
         if self.mode is Mode.RUNNING:
@@ -281,6 +279,8 @@ class ControlLoop:
                 self.message = "marker " + ", ".join(
                     str(i) + (f" rejected ({self._rejected[i]})" if self._rejected[i] else "")
                     for i in np.flatnonzero(lost)) + " not seen: holding this cycle"
+            elif turns_wrong:
+                self._hold(Mode.FAULT, turns_wrong)
             else:
                 commanded = self._servo(obs, est)
                 watched = self._law.watched(n)
@@ -289,6 +289,8 @@ class ControlLoop:
                     self._out_of_reach(obs, est, watched)
         else:
             self._poll()
+            if turns_wrong and self.mode is Mode.IDLE and turns_wrong not in (self.message or ""):
+                self.message = turns_wrong
         timings["control"] = (time.perf_counter() - t2) * 1e3
         return self._record(now, frame, obs.visible, commanded, timings, obs.features,
                             est.lengths_m, obs.corners)

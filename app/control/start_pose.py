@@ -112,3 +112,16 @@ def move_to(actuator: TendonActuator, target_m: np.ndarray, max_speed_mps: float
     ControlThread(ramp).run(until=lambda _rec: ramp.done)
     if ramp.error is not None:
         raise ramp.error
+
+
+def look_before_moving(thread: ControlThread, looks: int = 10) -> None:
+    """Idle cycles of the loop (it looks and polls, it commands nothing) until the camera has
+    checked the spools' turns (app.control.turn_check), at most `looks`: DeviceError naming the
+    servos when a turn contradicts the camera, before a ramp moves anything on a wrong turn."""
+    check = thread.loop.turn_check
+    for _ in range(looks):
+        if check.passed or check.problem is not None:
+            break
+        thread.run(cycles=1)
+    if check.problem is not None:
+        raise DeviceError(check.problem)

@@ -24,15 +24,36 @@ from drivers.dynamixel.spool import SpoolCalibration
 from drivers.dynamixel.twin import DynamixelTwin, PowerCut
 
 
+@dataclass(frozen=True)
+class TwinGripper:
+    """The gripper's servo on the bench: its jaws act on the task's objects as its horn moves."""
+    servo: int
+    open_position: int
+    closed_position: int
+
+    def closed(self, horn_ticks: float) -> bool:
+        """The jaws close on an object once the horn is past halfway."""
+        return abs(horn_ticks - self.closed_position) < abs(horn_ticks - self.open_position)
+
+
 @dataclass
 class TwinWorld:
     bench: DynamixelTwin
     sim: SimDevices
+    gripper: TwinGripper | None = None
 
     def step_world(self, t_s: float) -> None:
-        """The scheduler's clock step: the plant's motors to the horns, then the frame at t_s."""
-        with self.sim.plant.lock:
-            self.sim.plant.set_setpoint(self.bench.lengths_m())
+        """The scheduler's clock step: the plant's motors to the horns (and the objects' gripper
+        to its servo's horn), then the frame at t_s."""
+        plant = self.sim.plant
+        with plant.lock:
+            plant.set_setpoint(self.bench.lengths_m())
+            objects = plant.objects
+            if self.gripper is not None and objects is not None:
+                closed = self.gripper.closed(self.bench.emulator.horn(self.gripper.servo))
+                if closed != objects.gripper_closed:
+                    objects.set_gripper_pose(plant.true_tip_poses()[-1])
+                    objects.grip(closed)
         self.sim.step_world(t_s)
 
     def close(self) -> None:
@@ -73,14 +94,17 @@ def make_twin(cfg: Config, model: RobotModel, now: Callable[[], float],
     ids = np.array(d.actuator.ids, int)
     start = (np.full(ids.shape, spools.length_at_zero_m) if start_lengths_m is None
              else np.asarray(start_lengths_m, float))
+    g = d.gripper
+    gripper = (TwinGripper(g.id, g.open_position, g.closed_position) if g.type == "dynamixel"
+               else None)
     bench = DynamixelTwin(
         ids, spools, r.length_min_m, r.length_max_m,
         Bench(baudrate=d.actuator.baudrate, latency_timer_ms=t.latency_timer_ms,
               return_delay_us=t.return_delay_us, garble_rate=t.garble_rate,
               loss_rate=t.loss_rate, seed=t.seed),
         start, state_path=twin_state_path(cfg),
-        extra_ids=(d.gripper.id,) if d.gripper.type == "dynamixel" else (),
+        extra={d.gripper.id: d.gripper.open_position} if gripper is not None else None,
         power_cut=(None if t.power_cut_at_s is None
                    else PowerCut(t.power_cut_at_s, t.power_cut_for_s)))
     sim = make_sim_devices(cfg, model, now, bench.lengths_m(), objects, servo_driven=True)
-    return TwinWorld(bench.start(), sim)
+    return TwinWorld(bench.start(), sim, gripper)

@@ -25,7 +25,7 @@ from app.config.robot_model import model_from_config
 from app.control.clock import SimClock, WallClock
 from app.control.cycle_log import CycleLog
 from app.control.loop import ControlLoop, CycleRecord, LoopSettings, Mode
-from app.control.start_pose import move_to
+from app.control.start_pose import look_before_moving, move_to
 from app.control.thread import ControlThread
 from app.devices.factory import open_devices
 from app.runs.results import ExperimentResult, summarize
@@ -70,10 +70,12 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         ref_feats = reference_features(cfg, model, ref_lengths)
         ref_tips = model.tips_camera(ref_lengths)
         settings = LoopSettings.from_config(cfg)
+        loop = ControlLoop(model, devices.camera, devices.actuator, clock, settings)
+        thread = ControlThread(loop, world_step=devices.world_step)
         if not simulated:
+            look_before_moving(thread)
             move_to(devices.actuator, start, cfg.controller.max_tendon_speed_mps, clock,
                     settings.period_s)
-        loop = ControlLoop(model, devices.camera, devices.actuator, clock, settings)
         loop.submit("set_reference", ref_feats)
         loop.submit("start")
         # The truth (for the log and the metrics only) wherever a simulated robot exists: fully
@@ -100,7 +102,6 @@ def run_experiment(cfg: Config, keep_images: bool = False,
                 last_image = rec.color_bgr
             records.append(rec if keep_images else dataclasses.replace(rec, color_bgr=None))
 
-        thread = ControlThread(loop, world_step=devices.world_step)
         thread.add_listener(on_cycle)
         fault = None
         wall0 = time.perf_counter()

@@ -90,14 +90,15 @@ def task_steps(task: Task, references: list[np.ndarray] | None = None) -> list[S
 
 def run_trial(task: Task, seed: int,
               references: list[np.ndarray] | None = None) -> TrialResult:
-    """One trial on the task's devices. In simulation the seed varies the tendon-radius
-    mismatch and the noise, and the world judges success; on hardware the trial runs on the wall
-    clock and succeeds when the sequence finishes. references: check_waypoints' answers (None:
-    solved here)."""
+    """One trial on the task's devices. Wherever the world is simulated (fully, or on the
+    digital twin) the seed varies the tendon-radius mismatch and the noise, and the world judges
+    success; on hardware the trial succeeds when the sequence finishes. The trial runs on the
+    simulated clock only when every device is simulated. references: check_waypoints' answers
+    (None: solved here)."""
     base = task.config
     simulated = base.devices.simulated
     cfg = base
-    if simulated:
+    if base.devices.sim_world:
         rng = np.random.default_rng(seed)
         sim = dataclasses.replace(base.sim, seed=seed,
                                   tendon_radius_error=base.sim.tendon_radius_error
@@ -105,7 +106,7 @@ def run_trial(task: Task, seed: int,
         cfg = dataclasses.replace(base, sim=sim)
     model = model_from_config(cfg)
     clock = SimClock() if simulated else WallClock()
-    world = build_task_objects(task) if simulated else None
+    world = build_task_objects(task) if cfg.devices.sim_world else None
     devices, model = open_devices(cfg, model, clock.now, objects=world,
                                   read_deadline=not simulated)
     with devices:

@@ -11,8 +11,8 @@ of the present positions (the measured lengths); the hardware error status and t
 are read every error_poll_s (a watchdog that reads 0 is a servo that restarted: torque off, turn
 count lost; a fault, and Start sets it up again); the multi-turn positions are saved twice a
 second, and only while no reading has contradicted physics. Every failure raises DeviceError
-naming the servo: the loop holds and faults. Goals never leave the length
-stops. close() holds with torque on; `python -m app devices --release` turns the torque off."""
+naming the servo: the loop holds and faults. Goals never leave the length stops. close() holds
+with torque on; `python -m app devices --release` turns the torque off."""
 
 from __future__ import annotations
 
@@ -39,15 +39,17 @@ from drivers.dynamixel.servo_setup import (
     arm_watchdogs,
     check_within_stops,
     ensure_extended_position_mode,
+    hardware_error,
     hold_where_they_are,
     restarted_error,
+    watchdogs_reading,
 )
 from drivers.dynamixel.tendon_settings import (  # noqa: F401 - part of this module's API
     RPM_PER_PROFILE_UNIT,
     DynamixelTendonSettings,
     profile_velocity_for,
 )
-from drivers.dynamixel.turns import TurnsWriter, load_turns, resolve_turns
+from drivers.dynamixel.turns import TurnsWriter, load_turns, resolve_turns, turns_contradicted
 from drivers.interfaces import STOPPED, ActuatorReport, DeviceError, DeviceLifecycle
 
 # At the tendon speed limit (20 mm/s on a 10 mm spool) a horn turns 650 ticks in 0.5 s: the
@@ -73,6 +75,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self._last_poll_s = -np.inf
         self._connected = False
         self._stopped = False           # a Stop latched: commands refused until resume()
+        self._held: ActuatorReport | None = None   # the latched Stop's confirmed hold
         self.models: dict[int, int] = {}
         # Ticks each servo's own count is short by (whole turns lost to power or a mode write).
         self._turn_ticks = np.zeros(self._ids.shape, np.int64)
@@ -109,8 +112,8 @@ class DynamixelTendonActuator(DeviceLifecycle):
                 try:
                     self.models[servo] = self.bus.ping(servo)
                 except HardwareAlert as alert:
-                    raise DeviceError(f"{self._hardware_error(alert)}: power-cycle or reboot "
-                                      "the servo") from alert
+                    found = hardware_error(self.bus, alert, self._name)
+                    raise DeviceError(f"{found}: power-cycle or reboot the servo") from alert
                 except DeviceError as exc:
                     raise DeviceError(f"{self._name(servo)} does not answer on "
                                       f"{self.bus.port_name}: check its id, power and cable "
@@ -140,8 +143,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
 
     def _resolve_turns(self) -> None:
         """Each servo's reading taken to its turn (drivers.dynamixel.turns.resolve_turns)."""
-        s = self.settings
-        saved = None if s.turns_path is None else load_turns(s.turns_path)
+        saved = None if self.settings.turns_path is None else load_turns(self.settings.turns_path)
         self._turn_ticks[:], self.turns = resolve_turns(self._read_own(), self._ids, saved,
                                                         self._name)
 
@@ -209,15 +211,6 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self._accepted = safe
         return safe
 
-    def _hardware_error(self, alert: HardwareAlert) -> DeviceError:
-        """The alert with the servo's name and what its error status says."""
-        try:
-            status = self.bus.read(alert.servo, HARDWARE_ERROR_STATUS, tolerate_alert=True)
-            what = describe_hardware_error(status)
-        except DeviceError:
-            what = "status unread"
-        return DeviceError(f"{self._name(alert.servo)}: hardware error: {what}")
-
     def _measure(self) -> None:
         """Present positions every call; error status and watchdog when due. A cycle whose
         read gets no usable reply keeps the last measured lengths and is counted; the limit in
@@ -239,7 +232,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
         try:
             present = self._read_present()
         except HardwareAlert as alert:
-            raise self._hardware_error(alert) from alert
+            raise hardware_error(self.bus, alert, self._name) from alert
         now = self._monotonic()
         self._check_motion(present, now)
         self._measured = self.settings.calibration.lengths(present)
@@ -252,11 +245,9 @@ class DynamixelTendonActuator(DeviceLifecycle):
                     raise DeviceError(f"{self._name(servo)}: hardware error: "
                                       f"{describe_hardware_error(status)}")
             watchdogs = self.bus.sync_read(BUS_WATCHDOG, self._flat)
-            if WATCHDOG_AFTER_RESTART in watchdogs.values():
-                watchdogs = self.bus.sync_read(BUS_WATCHDOG, self._flat)  # a second look
-            restarted = [servo for servo, value in watchdogs.items()
-                         if value == WATCHDOG_AFTER_RESTART]
-            if restarted:
+            restarted = ([] if WATCHDOG_AFTER_RESTART not in watchdogs.values() else
+                         watchdogs_reading(self.bus, self._flat, WATCHDOG_AFTER_RESTART))
+            if restarted:                                   # seen twice: not a late reply
                 self._turns_trusted = False
                 raise restarted_error(", ".join(self._name(servo) for servo in restarted))
             expired = [servo for servo, value in watchdogs.items() if value == WATCHDOG_EXPIRED]
@@ -320,9 +311,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
             self._save_turns(ticks)
             # A sync write gets no reply: say which servos ignored it (their watchdog expired).
             try:
-                expired = [servo for servo, value in self.bus.sync_read(
-                    BUS_WATCHDOG, self._flat, tolerate_alert=True).items()
-                    if value == WATCHDOG_EXPIRED]
+                expired = watchdogs_reading(self.bus, self._flat, WATCHDOG_EXPIRED, True)
             except DeviceError:       # the positions are confirmed; the next poll reads it
                 expired = []
             names = ", ".join(self._name(servo) for servo in expired)
@@ -331,14 +320,18 @@ class DynamixelTendonActuator(DeviceLifecycle):
 
     def stop(self, timeout_s: float | None = None) -> ActuatorReport:
         """Hold and latch (drivers.interfaces.TendonActuator.stop). The latch is set before the
-        bus lock is taken, so a cycle's command still waiting for the lock is refused."""
+        bus lock is taken, so a cycle's command still waiting for the lock is refused. A Stop
+        on a robot latched and held since (the loop's own after the operator's) writes nothing:
+        no goal follows a confirmed hold until Start."""
         self._stopped = True
         if not self._lock.acquire(timeout=-1 if timeout_s is None else timeout_s):
             raise DeviceError(f"tendon servos on {self.bus.port_name}: the bus is busy (a "
                               f"transfer stuck for {timeout_s:g} s?): the hold is not "
                               "confirmed")
         try:
-            return self.hold()
+            if self._held is None:
+                self._held = self.hold()
+            return self._held
         finally:
             self._lock.release()
 
@@ -350,26 +343,22 @@ class DynamixelTendonActuator(DeviceLifecycle):
         armed again."""
         with self._lock:
             if self._connected:
-                restarted = [servo for servo, value in
-                             self.bus.sync_read(BUS_WATCHDOG, self._flat).items()
-                             if value == WATCHDOG_AFTER_RESTART]
+                restarted = watchdogs_reading(self.bus, self._flat, WATCHDOG_AFTER_RESTART)
                 if restarted or not self._turns_trusted:
                     self.restarted.append((time.strftime("%H:%M:%S"), restarted))
                     self._set_up()
                 self._clear_tripped_watchdogs()
-            self._stopped = False
+            self._stopped, self._held = False, None
 
     def _clear_tripped_watchdogs(self) -> None:
-        tripped = [servo for servo, value in self.bus.sync_read(BUS_WATCHDOG, self._flat).items()
-                   if value == WATCHDOG_EXPIRED]
-        if not tripped:
-            return
+        tripped = watchdogs_reading(self.bus, self._flat, WATCHDOG_EXPIRED)
         for servo in tripped:
             self.bus.write(servo, BUS_WATCHDOG, 0)       # goal writes are refused until then
-        self.tripped.append((time.strftime("%H:%M:%S"), tripped))
-        self._watch.reset()
-        self.hold()                                      # the goals where the horns stopped
-        arm_watchdogs(self.bus, tripped, self.settings.watchdog_s)
+        if tripped:
+            self.tripped.append((time.strftime("%H:%M:%S"), tripped))
+            self._watch.reset()
+            self.hold()                                  # the goals where the horns stopped
+            arm_watchdogs(self.bus, tripped, self.settings.watchdog_s)
 
     def poll(self) -> ActuatorReport:
         """Read back without commanding (keeps the watchdog fed while the loop is idle)."""
@@ -377,6 +366,14 @@ class DynamixelTendonActuator(DeviceLifecycle):
             self._require_connected()
             self._measure()
             return ActuatorReport(self.accepted(), False, False, None, self.measured())
+
+    def contradictions(self, estimated_m: np.ndarray) -> str | None:
+        """drivers.interfaces.TendonActuator.contradictions: a tendon measured a whole spool
+        turn from the camera's estimate is on the wrong turn (drivers.dynamixel.turns)."""
+        measured = self.measured()
+        return None if measured is None else turns_contradicted(
+            measured, estimated_m, self._ids, self.settings.calibration.spool_radius_m,
+            self._name)
 
     def accepted(self) -> np.ndarray:
         with self._lock:

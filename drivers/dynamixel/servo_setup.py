@@ -20,11 +20,14 @@ from drivers.dynamixel.bus import (
     BUS_WATCHDOG,
     EXTENDED_POSITION_MODE,
     GOAL_POSITION,
+    HARDWARE_ERROR_STATUS,
     OPERATING_MODE,
     PROFILE_VELOCITY,
     TORQUE_ENABLE,
     WATCHDOG_UNIT_S,
     DynamixelBus,
+    HardwareAlert,
+    describe_hardware_error,
 )
 from drivers.interfaces import DeviceError
 
@@ -75,7 +78,26 @@ def watchdog_value(watchdog_s: float) -> int:
     return max(1, int(round(watchdog_s / WATCHDOG_UNIT_S)))
 
 
+def watchdogs_reading(bus: DynamixelBus, servos: list[int], value: int,
+                      tolerate_alert: bool = False) -> list[int]:
+    """The servos whose Bus Watchdog reads `value` (WATCHDOG_AFTER_RESTART, or the bus's
+    WATCHDOG_EXPIRED: the watchdog tripped)."""
+    return [servo for servo, v in bus.sync_read(BUS_WATCHDOG, servos,
+                                                tolerate_alert=tolerate_alert).items()
+            if v == value]
+
+
 def restarted_error(names: str) -> DeviceError:
     return DeviceError(f"{names}: restarted at {time.strftime('%H:%M:%S')} (lost power, or "
                        "rebooted): torque off and the turn count lost, so the robot may "
                        "sag; Start sets it up again from the saved turns")
+
+
+def hardware_error(bus: DynamixelBus, alert: HardwareAlert, name_of) -> DeviceError:
+    """The alert with the servo's name (name_of(servo)) and what its error status says."""
+    try:
+        what = describe_hardware_error(bus.read(alert.servo, HARDWARE_ERROR_STATUS,
+                                                tolerate_alert=True))
+    except DeviceError:
+        what = "status unread"
+    return DeviceError(f"{name_of(alert.servo)}: hardware error: {what}")

@@ -10,6 +10,9 @@ calibration (at connect, every second while it runs, and at a clean exit; atomic
 connect takes each reading to the turn nearest the saved position. A reading that lies more
 than MAX_DRIFT_TICKS from every turn of its saved position (the horn was turned by hand while
 unpowered, or the file is not this robot's) leaves the turn unknown: that servo is refused.
+A reading near the wrong turn (a whole turn by hand) is caught by the second check: the control
+loop compares the lengths with the camera's estimate before its first command
+(turns_contradicted).
 """
 
 from __future__ import annotations
@@ -109,6 +112,32 @@ def resolve_turns(readings: np.ndarray, ids: np.ndarray, saved: dict[int, int] |
         turn_ticks[k, j] = found.turns_added * TICKS_PER_TURN
         how[servo] = found.describe()
     return turn_ticks, how
+
+
+# The camera's PCC fit gives each tendon's length within a few mm (pixel noise, the tendon
+# radius's mismatch, sag); a turn lost or gained is a whole spool circumference (63-79 mm). A
+# third of a turn between the two tells a wrong turn from a fit's error with room on both sides.
+CAMERA_CHECK_TURN_FRACTION = 1 / 3
+
+
+def turns_contradicted(measured_m: np.ndarray, camera_m: np.ndarray, ids: np.ndarray,
+                       spool_radius_m: float, name_of) -> str | None:
+    """The servos whose measured tendon length (N, 3, m) lies a third of a spool turn or more
+    from the camera's estimate (N, 3, m), in words with the fix; None when every turn agrees.
+    The second check of a turn (after the saved positions): a saved file from another robot,
+    or a horn turned a whole turn by hand while unpowered, unwraps cleanly to the wrong turn."""
+    measured, camera = np.asarray(measured_m, float), np.asarray(camera_m, float)
+    if measured.shape != camera.shape or not np.all(np.isfinite(camera)):
+        return None
+    turn_m = 2 * np.pi * spool_radius_m
+    wrong = np.argwhere(np.abs(measured - camera) > CAMERA_CHECK_TURN_FRACTION * turn_m)
+    if not len(wrong):
+        return None
+    found = "; ".join(f"{name_of(int(ids[k, j]))} reads {measured[k, j] * 1e3:.0f} mm where the "
+                      f"camera sees {camera[k, j] * 1e3:.0f} mm" for k, j in wrong)
+    return (f"{found}: a spool turn is {turn_m * 1e3:.0f} mm, so its turn is wrong (the saved "
+            "turns are not this robot's, or a horn was turned by hand); put the robot straight "
+            "and run `python -m app calibrate tendons`")
 
 
 class TurnsWriter:

@@ -36,12 +36,12 @@ class DynamixelTwin:
     """The bench. ids (N, 3) are the tendon servos; spools, how each horn winds its tendon on a
     new bench (the truth, kept in the state from then on: the driver's calibration may come to
     differ from it, as a lab's does from its robot); the horns' physical stops lie at the
-    length stops [length_min_m, length_max_m]; extra_ids are servos on the same bus that wind no
-    tendon (a gripper)."""
+    length stops [length_min_m, length_max_m]; extra: {id: start position} of the servos on the
+    same bus that wind no tendon (a gripper's)."""
 
     def __init__(self, ids: np.ndarray, spools: SpoolCalibration, length_min_m: float,
                  length_max_m: float, bench: Bench, start_lengths_m: np.ndarray,
-                 state_path: Path | None = None, extra_ids: tuple[int, ...] = (),
+                 state_path: Path | None = None, extra: dict[int, int] | None = None,
                  power_cut: PowerCut | None = None):
         self.ids = np.asarray(ids, int)
         self.state_path = None if state_path is None else Path(state_path)
@@ -60,8 +60,8 @@ class DynamixelTwin:
             start = spools.ticks(np.clip(start_lengths_m, length_min_m, length_max_m))
             horns = {int(i): int(t) for i, t in zip(self.ids.ravel(), start.ravel(), strict=True)}
         self.emulator = DynamixelEmulator(
-            [*map(int, self.ids.ravel()), *extra_ids], positions=horns, bench=bench,
-            horn_limits=stops, operating_mode=4)
+            [*map(int, self.ids.ravel()), *(extra or {})], positions={**(extra or {}), **horns},
+            bench=bench, horn_limits=stops, operating_mode=4)
         # The program starts: to the servos, as after a power-on (turn count lost).
         self.emulator.power_cycle()
         self._cut_timer: threading.Timer | None = None

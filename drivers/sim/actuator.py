@@ -70,5 +70,9 @@ class SimTendonActuator(DeviceLifecycle):
         with self._world.lock:
             self._stopped = False
 
+    def contradictions(self, estimated_m: np.ndarray) -> str | None:
+        """None: the simulated motors know their lengths (no turn count to lose)."""
+        return None
+
     def close(self) -> None:
         self.hold()

@@ -5,13 +5,17 @@ through the real SDK on the emulated bench, on the wall clock) on a realistic be
 return delay 500 us, latency timer 1 ms), a slow one (57600 baud, the FTDI default 16 ms) and a
 noisy one (1 garbled reply byte in 5,000, 1 lost reply in 500) for 60 s. Prints, per bench:
 converged, fault, settling time, the true tip error, the bus errors and the cycles whose read
-failed, the cycle time; exits 1 if a run did not converge or faulted, or a goal passed the
-physical stops.
+failed, the cycle time. Then the paper's three tasks (static/tasks/) on the realistic bench, as
+`task TASK --config static/robots/twin_two_sections.toml` runs them, the gripper an emulated
+servo whose horn the objects follow: success as the world judges it, the wall time, the goals
+past the stops. Exits 1 if a run did not converge or faulted, a task failed, or a goal passed
+the physical stops.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tempfile
@@ -21,7 +25,9 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from app.runs.experiment import run_experiment  # noqa: E402
-from tests.app.devices.twin_setup import twin_config  # noqa: E402
+from app.tasks.runner import run_task  # noqa: E402
+from app.tasks.task_file import load_task  # noqa: E402
+from tests.app.devices.twin_setup import TWIN, TWIN_THREE, twin_config  # noqa: E402
 
 BENCHES = {
     "realistic": ({}, 30.0),
@@ -30,14 +36,28 @@ BENCHES = {
 }
 
 
+# Each on the twin of its robot (the drawer's is the three-section one, its camera further back).
+TASKS = {"cup_stacking": TWIN, "pouring": TWIN, "drawer_pulling": TWIN_THREE}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--bench", choices=sorted(BENCHES), action="append")
+    parser.add_argument("--task", choices=sorted(TASKS), action="append")
     args = parser.parse_args()
+    broken = 0
+    if args.task is None or args.bench is not None:
+        broken += run_benches(args.bench or list(BENCHES))
+    if args.task is not None or args.bench is None:
+        broken += run_tasks(args.task or list(TASKS))
+    return 1 if broken else 0
+
+
+def run_benches(names: list[str]) -> int:
     broken = 0
     print(f"{'bench':>9} | converged | fault | settling s | true tip mm | bus errors | "
           "reads failed | cycle p50 / p99 ms | goals past the stops")
-    for name in args.bench or list(BENCHES):
+    for name in names:
         keys, duration_s = BENCHES[name]
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp)
@@ -54,7 +74,25 @@ def main() -> int:
         if result.fault:
             print(f"          fault: {result.fault}")
         broken += (not m["converged"]) or bool(result.fault) or violations > 0
-    return 1 if broken else 0
+    return broken
+
+
+def run_tasks(names: list[str]) -> int:
+    broken = 0
+    print(f"\n{'task':>15} | success | wall s | goals past the stops | reason")
+    for name in names:
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = Path(tmp)
+            task = load_task(ROOT / "static/tasks" / f"{name}.toml")
+            cfg = twin_config(folder, twin=TASKS[name])
+            summary = run_task(dataclasses.replace(task, config=cfg), 1, folder / "out")
+            state = json.loads(next(folder.glob("*.twin.json")).read_text())
+        trial = summary["trials_detail"][0]
+        violations = sum(len(v) for v in state["violations_last_run"].values())
+        print(f"{name:>15} | {trial['success']!s:>7} | {trial['duration_s']:6.1f} | "
+              f"{violations:20d} | {trial['reason'] or ''}", flush=True)
+        broken += (not trial["success"]) or violations > 0
+    return broken
 
 
 if __name__ == "__main__":

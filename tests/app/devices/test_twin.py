@@ -115,16 +115,9 @@ def test_a_sim_camera_goes_only_with_the_sim_actuator_or_the_twin():
     assert cfg.devices.is_twin and cfg.devices.sim_world and not cfg.devices.simulated
 
 
-@pytest.mark.parametrize("CUT_S", [1.0, 0.05])   # the loop sees it; a brown-out between reads
-def test_a_power_cut_mid_run_faults_and_the_next_start_knows_every_tendon_or_refuses(
-        tmp_path, capsys, CUT_S):
-    cfg = twin_config(tmp_path, duration_s=9.0, power_cut_at_s=7.0, power_cut_for_s=CUT_S)
-    result, bench = run_on_twin(cfg, tmp_path)
-    print(f"power cut: {result.fault}")
-    assert result.fault is not None and "servo" in result.fault
-    assert bench["violations_last_run"] == {}
-    # Power is back: the servos report single turns. Each tendon is known within 1 mm, or the
-    # start is refused naming the servos.
+def assert_every_tendon_known_or_refused(cfg, tmp_path, capsys):
+    """After a power cut, power back (the servos report single turns): `devices` and the next
+    start know each tendon within 1 mm of the bench's truth, or refuse naming the servos."""
     cfg = dataclasses.replace(cfg, devices=dataclasses.replace(
         cfg.devices, twin=dataclasses.replace(cfg.devices.twin, power_cut_at_s=None)))
     # `devices` (its own process on a lab PC; here in this one) reads the same as connect.
@@ -136,13 +129,17 @@ def test_a_power_cut_mid_run_faults_and_the_next_start_knows_every_tendon_or_ref
     true_mm = load_tendon_calibration(cfg).lengths(
         np.vectorize(lambda i: horns[str(i)])(ids)) * 1e3
     for row in report["servos"]:
+        if row["role"] == "gripper":
+            assert row["answers"], row
+            continue
         k, j = np.argwhere(ids == row["id"])[0]
         assert (abs(row["length_mm"] - true_mm[k, j]) < 1.0
                 or any(f"servo {row['id']}" in p for p in report["problems"])), row
     try:
         devices, _ = open_devices(cfg, model_from_config(cfg), WallClock().now)
     except DeviceError as exc:
-        print(f"refused: {exc}")
+        with capsys.disabled():
+            print(f"refused: {exc}")
         assert "servo" in str(exc) and "calibrate tendons" in str(exc)
         return
     with devices:
@@ -150,6 +147,38 @@ def test_a_power_cut_mid_run_faults_and_the_next_start_knows_every_tendon_or_ref
         assert np.abs(devices.actuator.accepted() - truth).max() < 1e-3
     assert json.loads((tmp_path / "twin_tendons.twin.json").read_text())[
         "violations_last_run"] == {}
+
+
+def test_a_brown_out_mid_run_faults_and_the_next_start_knows_every_tendon_or_refuses(
+        tmp_path, capsys):
+    """Power gone for 0.05 s, between two of the loop's reads."""
+    cfg = twin_config(tmp_path, duration_s=9.0, power_cut_at_s=7.0, power_cut_for_s=0.05)
+    result, bench = run_on_twin(cfg, tmp_path)
+    with capsys.disabled():
+        print(f"power cut: {result.fault}")
+    assert result.fault is not None and "servo" in result.fault
+    assert bench["violations_last_run"] == {}
+    assert_every_tendon_known_or_refused(cfg, tmp_path, capsys)
+
+
+def test_a_power_cut_mid_task_faults_the_task_and_the_next_start_knows_every_tendon(
+        tmp_path, capsys):
+    """`task --config` on the twin: the paper's cup stacking, cut to its first four waypoints
+    (the gripper closes on the red cup at the second); the servos lose power for 1 s in the
+    middle of it."""
+    cfg = twin_config(tmp_path, power_cut_at_s=9.0, power_cut_for_s=1.0)
+    text = (ROOT / "static/tasks/cup_stacking.toml").read_text()
+    (tmp_path / "task.toml").write_text("[[waypoint]]".join(text.split("[[waypoint]]")[:5]))
+    code = main(["task", str(tmp_path / "task.toml"), "--config", str(tmp_path / "twin.toml"),
+                 "--out", str(tmp_path / "trial")])
+    trial = json.loads((tmp_path / "trial/results.json").read_text())["trials_detail"][0]
+    with capsys.disabled():
+        print(f"power cut mid-task: exit {code}, {trial['reason']}")
+    assert code == 1 and not trial["success"]
+    assert trial["reason"].startswith("waypoint ") and "servo" in trial["reason"]
+    bench = json.loads((tmp_path / "twin_tendons.twin.json").read_text())
+    assert bench["violations_last_run"] == {}
+    assert_every_tendon_known_or_refused(cfg, tmp_path, capsys)
 
 
 def test_after_a_brown_out_start_sets_the_servos_up_again_from_the_saved_turns(tmp_path):
@@ -207,3 +236,50 @@ def test_200_stops_at_random_phases_on_the_twin_leave_no_goal_written_after_the_
     print(f"twin: 200 Stops, {sent} commands sent between them, {held} refused as held, "
           f"{late_writes} goal writes after a hold")
     assert late_writes == 0 and held > 0 and sent > 200
+
+
+def test_a_turn_that_contradicts_the_camera_is_refused_before_anything_moves(tmp_path, capsys):
+    """The saved turns unwrap cleanly to the wrong turn (a whole turn off: another robot's
+    file, or a horn turned a whole turn by hand): the camera's estimate catches it."""
+    from app.control.loop import ControlLoop, LoopSettings, Mode
+    from app.control.thread import ControlThread
+
+    cfg = twin_config(tmp_path)
+    clock, period = WallClock(), 1.0 / cfg.controller.rate_hz
+    devices, model = open_devices(cfg, model_from_config(cfg), clock.now)
+    with devices:
+        # Servo 1's tendon at 0.10 m: a turn (62.8 mm) longer still lies inside the stops.
+        move_to(devices.actuator, np.array([[0.10, 0.12, 0.12], [0.14, 0.14, 0.14]]),
+                cfg.controller.max_tendon_speed_mps, clock, period)
+    turns_file = tmp_path / "twin_tendons.turns.json"
+    saved = json.loads(turns_file.read_text())
+    cal = load_tendon_calibration(cfg)
+    longer = cal.lengths(np.full((2, 3), 4096)) > cal.lengths(np.zeros((2, 3)))
+    saved["positions"]["1"] += 4096 if longer[0, 0] else -4096      # a turn longer
+    turns_file.write_text(json.dumps(saved))
+    state = tmp_path / "twin_tendons.twin.json"
+    horns = json.loads(state.read_text())["horn_ticks"]
+
+    capsys.readouterr()
+    assert main(["experiment", str(tmp_path / "twin.toml"), "--out", str(tmp_path / "r")]) == 1
+    err = capsys.readouterr().err
+    print(err)
+    assert "servo 1 (section 1, tendon 1) reads 16" in err and "calibrate tendons" in err
+    assert "servo 2 " not in err
+    after = json.loads(state.read_text())
+    assert after["violations_last_run"] == {}
+    assert max(abs(after["horn_ticks"][i] - horns[i]) for i in horns) < 20   # nothing moved
+
+    # The app's Start: the problem on screen while idle, and Start refused.
+    devices, model = open_devices(cfg, model_from_config(cfg), clock.now)
+    with devices:
+        loop = ControlLoop(model, devices.camera, devices.actuator, clock,
+                           LoopSettings.from_config(cfg))
+        thread = ControlThread(loop, world_step=devices.world_step)
+        thread.run(cycles=3)
+        assert "servo 1 (section 1, tendon 1) reads" in (loop.message or ""), loop.message
+        loop.submit("set_reference", model.features_of_lengths(np.full((2, 3), 0.14)))
+        loop.submit("start")
+        thread.run(cycles=3)
+        assert loop.mode is Mode.IDLE and loop.message.startswith("Start refused: servo 1")
+    assert json.loads(state.read_text())["violations_last_run"] == {}

@@ -10,14 +10,16 @@ from app.config import Config, load_config
 
 ROOT = Path(__file__).resolve().parents[3]
 TWIN = ROOT / "static/robots/twin_two_sections.toml"
+TWIN_THREE = ROOT / "static/robots/twin_three_sections.toml"
 
 
-def twin_config(folder: Path, duration_s: float = 14.0, **keys) -> Config:
-    """static/robots/twin_two_sections.toml as folder/twin.toml, its calibration (and so the
-    bench's state and the driver's turns) beside it; keys: [devices.twin] keys (and the
-    actuator's baudrate) to set."""
-    shutil.copy(TWIN.parent / "twin_tendons.toml", folder / "twin_tendons.toml")
-    text = TWIN.read_text()
+def twin_config(folder: Path, duration_s: float = 14.0, twin: Path = TWIN, **keys) -> Config:
+    """static/robots/twin_two_sections.toml (or twin) as folder/twin.toml, its calibration
+    (and so the bench's state and the driver's turns) beside it; keys: [devices.twin] keys (and
+    any other key of the file, by its name) to set."""
+    text = twin.read_text()
+    calibration = re.search(r'^calibration = "(.*)"', text, flags=re.M).group(1)
+    shutil.copy(twin.parent / calibration, folder / calibration)
     for key, value in keys.items():
         line = f"{key} = {json.dumps(value)}"
         text, found = re.subn(rf"^{key} = .*$", line, text, count=1, flags=re.M)

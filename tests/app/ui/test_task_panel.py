@@ -1,6 +1,8 @@
 """The app's task panel while a task runs: its waypoints cannot be edited, and Pause and Abort
 hold the robot at once, out of band, as Stop does."""
 
+import json
+
 import numpy as np
 
 from app.config import load_config
@@ -58,3 +60,50 @@ def test_abort_holds_at_once_and_ends_the_task(tmp_path):
         assert panel.sequencer.message == "aborted by the operator"
     finally:
         app.close()
+
+
+def test_pause_and_abort_at_random_phases_on_the_twin_leave_no_goal_written_after_the_hold(
+        tmp_path):
+    """The panel's Pause and Abort, 100 of each at random phases of the control cycle, while a
+    task servoes the digital twin: the emulator's own record of goal writes shows none after
+    either returned (the loop's own hold after them writes nothing either)."""
+    import time
+
+    from tests.app.devices.twin_setup import twin_config
+
+    cfg = twin_config(tmp_path, rate_hz=30)
+    cfg.app.files_folder = str(tmp_path)
+    app = OperatorApp(cfg, port=0)
+    panel, period = app.task_panel, 1.0 / cfg.controller.rate_hz
+    emulator = app.devices.twin.bench.emulator
+    tendons = [int(i) for i in np.ravel(cfg.devices.actuator.ids)]
+
+    def goals() -> int:
+        written = emulator.all_goals()
+        return sum(len(written[i]) for i in tendons)
+
+    rng = np.random.default_rng(11)
+    late, presses = 0, {"pause": 0, "abort": 0}
+    try:
+        for uv in [(700.0, 430.0), (600.0, 400.0)]:
+            assert app.preview_pixel(uv).solution.reachable
+            assert panel.add_waypoint()
+        for k in range(200):
+            before = goals()
+            panel.run()
+            assert wait_for(lambda before=before: goals() > before + 6, 5), \
+                (k, app.thread.latest().record.message)
+            time.sleep(float(rng.uniform(0.0, period)))      # a random phase of the cycle
+            press = "pause" if k % 2 == 0 else "abort"
+            getattr(panel, press)()
+            presses[press] += 1
+            held = goals()
+            time.sleep(2 * period)                           # the loop runs on, held
+            late += goals() - held
+            assert wait_for(lambda: not panel.running(), 5)
+    finally:
+        app.close()
+    print(f"twin: {presses} at random phases, {late} goal writes after them")
+    assert late == 0 and presses == {"pause": 100, "abort": 100}
+    assert json.loads((tmp_path / "twin_tendons.twin.json").read_text())[
+        "violations_last_run"] == {}

@@ -11,7 +11,7 @@ from drivers.dynamixel.actuator import DynamixelTendonActuator
 from drivers.dynamixel.bus import DynamixelBus
 from drivers.dynamixel.emulator import Bench, DynamixelEmulator
 from drivers.dynamixel.spool import SpoolCalibration
-from drivers.dynamixel.turns import load_turns, unwrap
+from drivers.dynamixel.turns import load_turns, turns_contradicted, unwrap
 from drivers.interfaces import DeviceError
 from tests.drivers.dynamixel.conftest import FLAT, IDS, settings
 
@@ -50,6 +50,28 @@ def test_unwrap_finds_the_turn_a_reading_lost(saved, drift, turns):
     found = unwrap(reading, saved)
     assert found.position == saved + drift and found.turns_added == turns
     assert found.drift_ticks == abs(drift)
+
+
+@given(st.lists(st.floats(0.08, 0.20), min_size=6, max_size=6),
+       st.lists(st.floats(-0.006, 0.006), min_size=6, max_size=6),
+       st.integers(0, 5), st.sampled_from([-1, 1]), st.sampled_from([0.01, 0.0125]))
+def test_the_camera_check_names_exactly_the_tendon_a_whole_turn_off(lengths, fit_error, wrong,
+                                                                  sign, spool_radius_m):
+    """Against an independent account: the camera's estimate within a fit's error (6 mm) of
+    the truth; the driver's lengths true but for one tendon a whole spool turn off."""
+    ids = np.array(IDS)
+    truth = np.reshape(lengths, (2, 3))
+    camera = truth + np.reshape(fit_error, (2, 3))
+    names = {int(i): f"servo {i}" for i in ids.ravel()}
+    assert turns_contradicted(truth, camera, ids, spool_radius_m, names.get) is None
+    driver = truth.copy()
+    driver.flat[wrong] += sign * 2 * np.pi * spool_radius_m
+    found = turns_contradicted(driver, camera, ids, spool_radius_m, names.get)
+    named = [i for i in names if f"servo {i} reads" in found]
+    assert named == [int(ids.flat[wrong])] and "calibrate tendons" in found
+    # Nothing to compare against (a section unseen leaves NaN): no verdict, not a refusal.
+    camera[1] = np.nan
+    assert turns_contradicted(driver, camera, ids, spool_radius_m, names.get) is None
 
 
 def test_after_a_power_cut_the_lengths_are_the_true_ones_and_no_goal_passes_a_stop(tmp_path):
