@@ -27,14 +27,13 @@ from core.backbone import Backbone, pcc_backbone
 from core.camera_model import Intrinsics, project, transform_points
 from core.markers import MarkerLayout
 from core.perception import ARUCO_DICTIONARY  # print the markers the detector reads
-from drivers.sim.depth_field import interpolate, linear_taps
 from drivers.sim.render_objects import TaskObjectsDrawing
+from drivers.sim.sensor_noise import NoiseSettings, SensorNoise
 
 _MARKER_CELLS = 6          # 4x4 bits + a black border cell each side
 _QUIET_CELLS = 1           # white margin printed around the black border, in cells
 _TEXTURE_PX_PER_CELL = 16
 _BACKGROUND_BANK = 4       # noisy renderings of the static scene, one picked per frame
-_FIELD_CELLS = (6, 10)     # the low-frequency depth error field, rows x columns
 
 
 @dataclass(frozen=True)
@@ -57,6 +56,21 @@ class RenderParams:
     seed: int = 0
 
 
+def noise_settings(params: RenderParams) -> NoiseSettings:
+    return NoiseSettings(params.image_noise_std, params.depth_subpixel_std,
+                         params.depth_baseline_m, params.depth_correlated_std,
+                         params.depth_dropout, params.depth_edge_holes, params.depth_scale_m)
+
+
+@dataclass(frozen=True)
+class PreparedNoise:
+    """A noise setting ready to swap in (SceneRenderer.prepare_noise)."""
+    params: RenderParams
+    noise: SensorNoise
+    noisy_color: list
+    noisy_depth: list
+
+
 class SceneRenderer(TaskObjectsDrawing):
     """Renders (colour BGR uint8, depth uint16) frames of the robot for a camera at a fixed pose."""
 
@@ -67,6 +81,7 @@ class SceneRenderer(TaskObjectsDrawing):
         self.params = params
         self.sections = sections
         self._rng = np.random.default_rng(params.seed)
+        self._settings_made = 0          # noise settings prepared: each draws its own numbers
         h, w = intrinsics.height, intrinsics.width
         # Unit-Z ray for every pixel (x/z, y/z), used for plane depths.
         self._ray_x = ((np.arange(w) - intrinsics.cx) / intrinsics.fx).astype(np.float32)
@@ -76,48 +91,47 @@ class SceneRenderer(TaskObjectsDrawing):
         self._layout = MarkerLayout.of(sections, params.marker_offset_m, params.extra_markers)
         self._textures = [self._marker_texture(i) for i in range(self._layout.count)]
         self._background_color, self._background_depth = self._render_background()
-        pad = 64
-        self._noise_pad = pad
-        # A bank of noise frames, cropped at random offsets per frame: generating ~3 M normal
-        # samples per frame would cost more than the rest of the render.
-        self._color_noise = self._color_noise_bank(params.image_noise_std)
-        self._depth_noise = [self._rng.normal(0, 1, (h + pad, w + pad)).astype(np.float32)
-                             for _ in range(3)]
-        self._uniform = [self._rng.random((h + pad, w + pad), dtype=np.float32)
-                         for _ in range(3)]
-        # Where cv2.resize (INTER_LINEAR) takes each row and column of the coarse depth error
-        # field from, when it blows it up to the frame: so that a box can be filled on its own.
-        self._field_rows = linear_taps(h, _FIELD_CELLS[0])
-        self._field_cols = linear_taps(w, _FIELD_CELLS[1])
+        self._noise = SensorNoise(intrinsics, noise_settings(params), self._rng)
         self._color_work = self._background_color.copy()
         self._depth_work = self._background_depth.copy()
         self._last_dirty = (0, 0, 0, 0)
         self._make_noisy_backgrounds()
 
     def _make_noisy_backgrounds(self) -> None:
-        full = (0, 0, self.intr.width, self.intr.height)
-        self._noisy_color = [self._add_color_noise(self._background_color, full)
-                             for _ in range(_BACKGROUND_BANK)]
-        self._noisy_depth = [self._depth_to_sensor(self._background_depth, full)
-                             for _ in range(_BACKGROUND_BANK)]
+        self._noisy_color, self._noisy_depth = self._noisy_backgrounds(self._noise)
 
-    def _color_noise_bank(self, std: float) -> list[np.ndarray]:
-        h, w, pad = self.intr.height, self.intr.width, self._noise_pad
-        return [(self._rng.normal(0, 1, (h + pad, w + pad, 3)) * std).astype(np.int16)
-                for _ in range(3)]
+    def _noisy_backgrounds(self, noise: SensorNoise):
+        full = (0, 0, self.intr.width, self.intr.height)
+        return ([noise.add_color_noise(self._background_color, full)
+                 for _ in range(_BACKGROUND_BANK)],
+                [noise.depth_to_sensor(self._background_depth, full)
+                 for _ in range(_BACKGROUND_BANK)])
+
+    def prepare_noise(self, image_noise_std: float | None = None,
+                      depth_subpixel_std: float | None = None) -> PreparedNoise:
+        """A new sensor noise setting, built on the caller's thread (~0.2 s; random numbers of
+        its own, nothing of the renderer's touched): apply_noise() swaps it in between frames.
+        None: as now."""
+        changes = {k: v for k, v in (("image_noise_std", image_noise_std),
+                                     ("depth_subpixel_std", depth_subpixel_std)) if v is not None}
+        params = dataclasses.replace(self.params, **changes)
+        self._settings_made += 1
+        now = self._noise
+        noise = SensorNoise(self.intr, noise_settings(params),
+                            np.random.default_rng([params.seed, self._settings_made]),
+                            now.color_bank if params.image_noise_std
+                            == now.settings.image_noise_std else None)
+        return PreparedNoise(params, noise, *self._noisy_backgrounds(noise))
+
+    def apply_noise(self, prepared: PreparedNoise) -> None:
+        """From the thread that renders, between frames: a cheap swap."""
+        self.params, self._noise = prepared.params, prepared.noise
+        self._noisy_color, self._noisy_depth = prepared.noisy_color, prepared.noisy_depth
 
     def set_noise(self, image_noise_std: float | None = None,
                   depth_subpixel_std: float | None = None) -> None:
-        """Change the sensor noise (the app's simulation panel). Rebuilding the colour bank takes
-        ~0.2 s: call it between frames, from the thread that renders."""
-        changes = {}
-        if image_noise_std is not None:
-            self._color_noise = self._color_noise_bank(image_noise_std)
-            changes["image_noise_std"] = image_noise_std
-        if depth_subpixel_std is not None:
-            changes["depth_subpixel_std"] = depth_subpixel_std
-        self.params = dataclasses.replace(self.params, **changes)
-        self._make_noisy_backgrounds()
+        """prepare_noise and apply_noise at once, on the thread that renders."""
+        self.apply_noise(self.prepare_noise(image_noise_std, depth_subpixel_std))
 
     # ------------------------------------------------------------------ assets
 
@@ -349,51 +363,7 @@ class SceneRenderer(TaskObjectsDrawing):
         out_color, out_depth = self._noisy_color[k].copy(), self._noisy_depth[k].copy()
         x0, y0, x1, y1 = dirty
         if x0 < x1:
-            out_color[y0:y1, x0:x1] = self._add_color_noise(color, dirty)
-            out_depth[y0:y1, x0:x1] = self._depth_to_sensor(depth, dirty)
+            out_color[y0:y1, x0:x1] = self._noise.add_color_noise(color, dirty)
+            out_depth[y0:y1, x0:x1] = self._noise.depth_to_sensor(depth, dirty)
         return out_color, out_depth
 
-    def _crop(self, bank, box):
-        """A box (x0, y0, x1, y1) of a randomly chosen and shifted noise frame."""
-        pad = self._noise_pad
-        k = int(self._rng.integers(len(bank)))
-        oy, ox = (int(v) for v in self._rng.integers(0, pad, 2))
-        x0, y0, x1, y1 = box
-        return bank[k][oy + y0:oy + y1, ox + x0:ox + x1]
-
-    def _add_color_noise(self, color: np.ndarray, box) -> np.ndarray:
-        """The box of colour with sensor noise (a new array)."""
-        x0, y0, x1, y1 = box
-        if self.params.image_noise_std <= 0:
-            return color[y0:y1, x0:x1].copy()
-        return cv2.add(color[y0:y1, x0:x1], self._crop(self._color_noise, box), dtype=cv2.CV_8U)
-
-    def _depth_to_sensor(self, depth: np.ndarray, box) -> np.ndarray:
-        """The box (x0, y0, x1, y1) of metric depth -> z16 with noise and holes (a new array)."""
-        p = self.params
-        x0, y0, x1, y1 = box
-        d = depth[y0:y1, x0:x1]
-        k = p.depth_subpixel_std / (self.intr.fx * p.depth_baseline_m)
-        # sigma_Z = k Z^2; in z16 units: Z/scale + (k/scale) Z^2 n
-        # Per-pixel noise plus a smooth per-frame error field: stereo depth errors are spatially
-        # correlated, so averaging over a marker does not remove them.
-        coarse = self._rng.normal(0.0, p.depth_correlated_std, _FIELD_CELLS).astype(np.float32)
-        field = interpolate(interpolate(coarse.T, self._field_rows, y0, y1).T,
-                             self._field_cols, x0, x1)
-        noise = cv2.multiply(cv2.multiply(d, d), cv2.add(self._crop(self._depth_noise, box), field),
-                             scale=k / p.depth_scale_m)
-        raw = cv2.scaleAdd(d, 1.0 / p.depth_scale_m, noise)
-        holes = self._crop(self._uniform, box) < p.depth_dropout
-        if p.depth_edge_holes > 0:
-            # The depth gradient needs the pixels around the box too.
-            h, w = depth.shape
-            ex0, ey0, ex1, ey1 = max(x0 - 1, 0), max(y0 - 1, 0), min(x1 + 1, w), min(y1 + 1, h)
-            grad = cv2.morphologyEx(depth[ey0:ey1, ex0:ex1], cv2.MORPH_GRADIENT,
-                                    np.ones((3, 3), np.uint8))
-            edges = grad[y0 - ey0:y0 - ey0 + (y1 - y0), x0 - ex0:x0 - ex0 + (x1 - x0)] > 0.03
-            holes |= edges & (self._crop(self._uniform, box) > 1.0 - p.depth_edge_holes)
-        # Depths are positive and below 65 m, so adding 0.5 and truncating rounds to z16 units.
-        np.add(raw, 0.5, out=raw)
-        out = raw.astype(np.uint16)
-        np.putmask(out, holes, 0)
-        return out
