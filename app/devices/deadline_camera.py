@@ -6,6 +6,10 @@ started again: later calls wait on the same one. An exception from the driver is
 caller. The worker starts on the first read, from the control thread, so that it inherits that
 thread's real-time scheduling. Used on the wall clock (the app, hardware runs); a simulated
 clock has no deadline to keep.
+
+A read that came back late, after its caller had given up, is the driver's newest frame: the
+next read returns it at once if it is still young enough for the loop (max_age_s on the loop's
+clock), else it is dropped (counted) and a new read is started.
 """
 
 from __future__ import annotations
@@ -16,8 +20,14 @@ from drivers.interfaces import Frame
 
 
 class DeadlineCamera:
-    def __init__(self, camera):
+    def __init__(self, camera, now=None, max_age_s: float | None = None):
+        """now, max_age_s: the loop's clock and the oldest frame it uses (None: a late frame is
+        never kept)."""
         self.camera = camera
+        self._now = now
+        self._max_age_s = max_age_s
+        self.late_frames_used = 0
+        self.late_frames_dropped = 0
         self._cond = threading.Condition()
         self._asked: float | None = None      # the timeout of the read asked for, if any
         self._busy = False
@@ -34,8 +44,15 @@ class DeadlineCamera:
                 self._worker = threading.Thread(target=self._work, name="camera-read",
                                                 daemon=True)
                 self._worker.start()
-            if not self._busy:
-                self._busy, self._result, self._asked = True, None, timeout_s
+            if not self._busy and self._result is not None:   # finished after a read gave up
+                frame, error = self._result
+                if error is None and not self._young(frame):
+                    self._result = None          # too old, or an empty read: read anew
+                    self.late_frames_dropped += frame is not None
+                else:
+                    self.late_frames_used += error is None
+            if not self._busy and self._result is None:
+                self._busy, self._asked = True, timeout_s
                 self._cond.notify_all()
             if not self._cond.wait_for(lambda: self._result is not None, timeout_s):
                 return None              # the driver is late: no frame this cycle
@@ -43,6 +60,17 @@ class DeadlineCamera:
         if error is not None:
             raise error
         return frame
+
+    def _young(self, frame: Frame | None) -> bool:
+        return (frame is not None and self._now is not None and self._max_age_s is not None
+                and self._now() - frame.timestamp_s <= self._max_age_s)
+
+    def health(self) -> dict:
+        out = dict(self.camera.health())
+        if self.late_frames_used or self.late_frames_dropped:
+            out["late frames used / dropped"] = (f"{self.late_frames_used} / "
+                                                 f"{self.late_frames_dropped}")
+        return out
 
     def _work(self) -> None:
         while True:

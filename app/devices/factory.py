@@ -176,7 +176,8 @@ def open_devices(cfg: Config, model: RobotModel, now, *, start_lengths_m=None,
             from drivers.sim.gripper import SimGripper
 
             gripper = SimGripper(sim.plant, now)
-        camera = DeadlineCamera(sim.camera) if read_deadline else sim.camera
+        camera = (DeadlineCamera(sim.camera, now, d.camera.max_frame_age_s) if read_deadline
+                  else sim.camera)
         return DeviceSet(camera, sim.actuator, gripper, sim), model
     twin = make_twin(cfg, model, now, start_lengths_m, objects) if d.is_twin else None
     try:
@@ -203,5 +204,5 @@ def open_devices(cfg: Config, model: RobotModel, now, *, start_lengths_m=None,
         devices.close()
         raise
     if read_deadline:
-        devices.camera = DeadlineCamera(devices.camera)
+        devices.camera = DeadlineCamera(devices.camera, now, d.camera.max_frame_age_s)
     return devices, dataclasses.replace(model, intrinsics=devices.camera.intrinsics)
