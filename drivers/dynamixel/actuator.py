@@ -39,6 +39,7 @@ from drivers.dynamixel.servo_setup import (
     arm_watchdogs,
     check_within_stops,
     ensure_extended_position_mode,
+    expired_error,
     hardware_error,
     hold_where_they_are,
     restarted_error,
@@ -73,6 +74,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self._accepted: np.ndarray | None = None
         self._measured: np.ndarray | None = None
         self._last_poll_s = -np.inf
+        self._poll_watchdogs = True      # which register the next error poll reads: not these
         self._connected = False
         self._stopped = False           # a Stop latched: commands refused until resume()
         self._held: ActuatorReport | None = None   # the latched Stop's confirmed hold
@@ -126,7 +128,9 @@ class DynamixelTendonActuator(DeviceLifecycle):
         (drivers.dynamixel.servo_setup); at connect, and at Start after a servo restarted."""
         s = self.settings
         ensure_extended_position_mode(self.bus, self._flat)
-        self._resolve_turns()
+        saved = None if s.turns_path is None else load_turns(s.turns_path)
+        self._turn_ticks[:], self.turns = resolve_turns(self._read_own(), self._ids, saved,
+                                                        self._name)   # each reading's turn
         self._watch.reset()
         present = self._read_present()
         lengths = s.calibration.lengths(present)
@@ -140,12 +144,6 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self._measured = lengths
         self._turns_trusted = True
         self._save_turns(present, force=True)
-
-    def _resolve_turns(self) -> None:
-        """Each servo's reading taken to its turn (drivers.dynamixel.turns.resolve_turns)."""
-        saved = None if self.settings.turns_path is None else load_turns(self.settings.turns_path)
-        self._turn_ticks[:], self.turns = resolve_turns(self._read_own(), self._ids, saved,
-                                                        self._name)
 
     def _save_turns(self, present: np.ndarray, force: bool = False) -> None:
         """Hand the multi-turn positions to the writer (at most once a second), or write them
@@ -237,26 +235,29 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self._check_motion(present, now)
         self._measured = self.settings.calibration.lengths(present)
         self._save_turns(present)
-        if now - self._last_poll_s >= self.settings.error_poll_s:
-            self._last_poll_s = now
+        if now - self._last_poll_s < self.settings.error_poll_s:
+            return
+        # One register a cycle, the error status, then the watchdogs the next: on a slow bus
+        # (57600 baud behind a 16 ms latency timer) both in one cycle overran its period.
+        self._poll_watchdogs = not self._poll_watchdogs
+        if not self._poll_watchdogs:
             errors = self.bus.sync_read(HARDWARE_ERROR_STATUS, self._flat)
             for servo, status in errors.items():
                 if status:
                     raise DeviceError(f"{self._name(servo)}: hardware error: "
                                       f"{describe_hardware_error(status)}")
-            watchdogs = self.bus.sync_read(BUS_WATCHDOG, self._flat)
-            restarted = ([] if WATCHDOG_AFTER_RESTART not in watchdogs.values() else
-                         watchdogs_reading(self.bus, self._flat, WATCHDOG_AFTER_RESTART))
-            if restarted:                                   # seen twice: not a late reply
-                self._turns_trusted = False
-                raise restarted_error(", ".join(self._name(servo) for servo in restarted))
-            expired = [servo for servo, value in watchdogs.items() if value == WATCHDOG_EXPIRED]
-            if expired:
-                names = ", ".join(self._name(servo) for servo in expired)
-                raise DeviceError(f"{names}: bus watchdog expired at "
-                                  f"{time.strftime('%H:%M:%S')} (the host was silent for more "
-                                  f"than {self.settings.watchdog_s:g} s): the servos stopped; "
-                                  "Start clears it")
+            return
+        self._last_poll_s = now
+        watchdogs = self.bus.sync_read(BUS_WATCHDOG, self._flat)
+        restarted = ([] if WATCHDOG_AFTER_RESTART not in watchdogs.values() else
+                     watchdogs_reading(self.bus, self._flat, WATCHDOG_AFTER_RESTART))
+        if restarted:                                       # seen twice: not a late reply
+            self._turns_trusted = False
+            raise restarted_error(", ".join(self._name(servo) for servo in restarted))
+        expired = [servo for servo, value in watchdogs.items() if value == WATCHDOG_EXPIRED]
+        if expired:
+            raise expired_error(", ".join(self._name(servo) for servo in expired),
+                                self.settings.watchdog_s)
 
     def _check_motion(self, present: np.ndarray, now: float) -> None:
         found = self._watch.check(present, now)

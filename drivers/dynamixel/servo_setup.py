@@ -87,6 +87,12 @@ def watchdogs_reading(bus: DynamixelBus, servos: list[int], value: int,
             if v == value]
 
 
+def expired_error(names: str, watchdog_s: float) -> DeviceError:
+    return DeviceError(f"{names}: bus watchdog expired at {time.strftime('%H:%M:%S')} (the host "
+                       f"was silent for more than {watchdog_s:g} s): the servos stopped; Start "
+                       "clears it")
+
+
 def restarted_error(names: str) -> DeviceError:
     return DeviceError(f"{names}: restarted at {time.strftime('%H:%M:%S')} (lost power, or "
                        "rebooted): torque off and the turn count lost, so the robot may "

@@ -164,7 +164,8 @@ def test_corrupt_replies_are_a_fault_after_the_missed_replies_limit(emulator, ac
 def test_watchdog_expiry_is_reported_and_cleared_by_a_reconnect(emulator, actuator):
     time.sleep(0.8)                                      # the host is silent > 0.5 s
     with pytest.raises(DeviceError, match="watchdog expired"):
-        actuator.poll()
+        for _ in range(2):          # the error status one poll, the watchdogs the next
+            actuator.poll()
     actuator.close()
     actuator.connect()
     actuator.poll()
@@ -175,7 +176,8 @@ def test_a_tripped_watchdog_is_named_and_the_next_start_clears_it(emulator, actu
     time.sleep(0.8)                                      # a freeze of the whole program
     with pytest.raises(DeviceError, match=r"servo 1 \(section 1, tendon 1\).*servo 6 .*"
                                           r"watchdog expired.*Start clears it"):
-        actuator.poll()
+        for _ in range(2):          # the error status one poll, the watchdogs the next
+            actuator.poll()
     actuator.stop()                                      # the loop's fault holds and latches
     actuator.resume()                                    # ... and the operator's Start
     assert actuator.tripped and actuator.tripped[-1][1] == FLAT
