@@ -16,6 +16,7 @@ that cycle. The speed limit is applied over the time since the last command, nev
 period's travel. A cycle that sends no command polls the actuator (faults show while idle; a bus
 watchdog stays fed). A Stop raises a flag that the cycle in flight checks before it commands.
 """
+
 from __future__ import annotations
 
 import queue

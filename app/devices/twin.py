@@ -103,7 +103,7 @@ def make_twin(cfg: Config, model: RobotModel, now: Callable[[], float],
               return_delay_us=t.return_delay_us, garble_rate=t.garble_rate,
               loss_rate=t.loss_rate, seed=t.seed),
         start, state_path=twin_state_path(cfg),
-        extra={d.gripper.id: d.gripper.open_position} if gripper is not None else None,
+        extra=None if gripper is None else {g.id: g.open_position},
         power_cut=(None if t.power_cut_at_s is None
                    else PowerCut(t.power_cut_at_s, t.power_cut_for_s)))
     sim = make_sim_devices(cfg, model, now, bench.lengths_m(), objects, servo_driven=True)
