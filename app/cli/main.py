@@ -30,7 +30,13 @@ def _experiment(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")
-    result = run_experiment(cfg, log_path=out / "log.csv", ref_lengths=ref_lengths)
+    from app.runs.run_mcap import mcap_available
+
+    no_mcap = mcap_available()
+    if no_mcap:
+        print(f"note: {no_mcap}", file=sys.stderr)
+    result = run_experiment(cfg, log_path=out / "log.csv", ref_lengths=ref_lengths,
+                            mcap_path=None if no_mcap else out / "run.mcap")
     write_outputs(cfg, result, out, Path(args.scenario).stem, write_log=False)
     m = result.metrics
     ss = m["steady_state"]
@@ -40,7 +46,8 @@ def _experiment(args) -> int:
           f"task {ss['task_px']:.2f} px / {ss['task_mm']:.2f} mm, "
           f"settling {_seconds(m['settling_time_s']['stringent'])}, {truth}"
           f"{m['sim_seconds'] / max(m['wall_seconds'], 1e-9):.1f}x real time")
-    print(f"wrote {out / 'metrics.json'}, {out / 'log.csv'}, {out / 'plot.png'}")
+    print(f"wrote {out / 'metrics.json'}, {out / 'log.csv'}, {out / 'plot.png'}"
+          + ("" if no_mcap else f", {out / 'run.mcap'}"))
     if result.fault:
         print(f"fault: {result.fault}", file=sys.stderr)
         return 1

@@ -37,6 +37,16 @@ def header(sections: int, measured: bool, truth: bool) -> list[str]:
     return cols
 
 
+def section_errors(rec: CycleRecord) -> tuple[np.ndarray, np.ndarray]:
+    """Each section's image error (px) and depth error (mm, absolute) against the reference
+    (NaN without one, or where the marker is unseen): (N,), (N,)."""
+    n = rec.features.shape[0]
+    ref = rec.reference if rec.reference is not None else np.full((n, 3), np.nan)
+    f = rec.features
+    return (np.hypot(f[:, 0] - ref[:, 0], f[:, 1] - ref[:, 1]),
+            np.abs(np.exp(f[:, 2]) - np.exp(ref[:, 2])) * 1e3)
+
+
 def row(rec: CycleRecord, read_ms: float | None, truth_err_mm, measured: bool,
         truth: bool) -> list:
     """read_ms None: the record's own (the scheduler's figure)."""
@@ -48,12 +58,11 @@ def row(rec: CycleRecord, read_ms: float | None, truth_err_mm, measured: bool,
     read_ms = rec.read_ms if read_ms is None else read_ms
     out += [f"{nan if v is None else v:.3f}" for v in (read_ms, rec.sim_ms)]
     f = rec.features
+    err_px, err_mm = section_errors(rec)
     for k in range(n):
-        duv = np.hypot(*(f[k, :2] - ref[k, :2]))
-        dz = (np.exp(f[k, 2]) - np.exp(ref[k, 2])) * 1e3
         out += [f"{f[k, 0]:.3f}", f"{f[k, 1]:.3f}", f"{np.exp(f[k, 2]):.5f}",
                 int(rec.visible[k]), f"{ref[k, 0]:.3f}", f"{ref[k, 1]:.3f}",
-                f"{np.exp(ref[k, 2]):.5f}", f"{duv:.3f}", f"{abs(dz):.3f}"]
+                f"{np.exp(ref[k, 2]):.5f}", f"{err_px[k]:.3f}", f"{err_mm[k]:.3f}"]
         out += [f"{v:.6f}" for v in rec.estimated_lengths_m[k]]
         out += [f"{v:.6f}" for v in rec.setpoint_m[k]]
         if measured:

@@ -29,6 +29,7 @@ from app.control.start_pose import look_before_moving, move_to
 from app.control.thread import ControlThread
 from app.devices.factory import open_devices
 from app.runs.results import ExperimentResult, summarize
+from app.runs.run_mcap import SIMULATED_EPOCH_S, RunMcap
 from core.camera_model import transform_points
 from core.robot_model import RobotModel
 
@@ -53,7 +54,8 @@ def start_lengths(cfg: Config, model: RobotModel) -> np.ndarray:
 
 def run_experiment(cfg: Config, keep_images: bool = False,
                    log_path: Path | None = None,
-                   ref_lengths: np.ndarray | None = None) -> ExperimentResult:
+                   ref_lengths: np.ndarray | None = None,
+                   mcap_path: Path | None = None) -> ExperimentResult:
     """Run one servo experiment on the configured devices and compute its metrics. log_path:
     stream log.csv there as the cycles come (flushed every second). ref_lengths: the reference
     as app.config.reference_shape.reference_lengths gave it, when the caller checked it already."""
@@ -84,6 +86,10 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         log = None if log_path is None else CycleLog(
             log_path, model.sections, measured=devices.actuator.measured() is not None,
             truth=truth)
+        recording = None if mcap_path is None else RunMcap(
+            mcap_path, model.intrinsics, model.cam_T_base,
+            SIMULATED_EPOCH_S if simulated else time.time() - clock.now(),
+            wait_when_behind=simulated)
 
         cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1
         records: list[CycleRecord] = []
@@ -98,6 +104,8 @@ def run_experiment(cfg: Config, keep_images: bool = False,
                 truth_err.append(np.linalg.norm(true_tips - ref_tips, axis=1) * 1e3)
             if log is not None:
                 log.add(rec, rec.read_ms, truth_err[-1] if truth else None)
+            if recording is not None:
+                recording.add(rec)
             if rec.color_bgr is not None:
                 last_image = rec.color_bgr
             records.append(rec if keep_images else dataclasses.replace(rec, color_bgr=None))
@@ -117,6 +125,8 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         finally:
             if log is not None:
                 log.close()
+            if recording is not None:
+                recording.close()      # finished and indexed, also after Ctrl-C
         wall = time.perf_counter() - wall0
         # What the devices counted (bus errors, replies missed, frames dropped), for the record.
         device_health = devices.health()
@@ -126,6 +136,9 @@ def run_experiment(cfg: Config, keep_images: bool = False,
     result = summarize(records, ref_feats, truth_err_mm=np.array(truth_err[:n]) if truth_err
                        else None, wall_s=wall, last_image=last_image, fault=fault)
     result.metrics["devices"] = device_health
+    if recording is not None and (recording.dropped or recording.error):
+        result.metrics["run_mcap"] = {"cycles_dropped": recording.dropped,
+                                      "error": recording.error}
     return result
 
 

@@ -16,6 +16,7 @@ from tests.app.devices.hardware_setup import (
     ZERO,
     hardware_config,
 )
+from tests.app.runs.conftest import read_run_mcap
 
 REFERENCE = """
 [reference]
@@ -107,6 +108,14 @@ def test_hardware_error_mid_run_ends_it_within_a_second_with_only_the_hold(tmp_p
         assert abs(goals[-1][1] - r["present"][servo]) <= 10, (servo, goals[-1], r["present"])
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert "hardware error" in metrics["fault"]
+    # run.mcap, on the wall clock: the fault is in /events as an error, and every cycle that
+    # log.csv has is in /servo.
+    run = read_run_mcap(tmp_path / "out" / "run.mcap")
+    faults = [m.message for _, _, m in run["/events"] if m.level == 4]      # Log.ERROR
+    assert faults and "hardware error: overload" in faults[0]
+    rows = (tmp_path / "out" / "log.csv").read_text().splitlines()[1:]
+    assert len(run["/servo"]) == len(rows) and run["/servo"][-1][2]["mode"] == "fault"
+    assert abs(run["/servo"][0][0] / 1e9 - time.time()) < 120        # Unix time
 
 
 def test_bus_that_stops_answering_ends_the_run_within_one_and_a_half_seconds(tmp_path,

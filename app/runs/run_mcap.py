@@ -1,0 +1,193 @@
+"""Every run as MCAP, in Foxglove's schemas (foxglove-sdk), beside log.csv: `run.mcap`.
+
+Topics (names fixed: tools and layouts rely on them):
+  /camera/color        foxglove.CompressedImage (JPEG), every frame the loop used
+  /camera/calibration  foxglove.CameraCalibration, the intrinsics the loop used (once a second)
+  /tf                  foxglove.FrameTransforms, camera -> robot base (once a second)
+  /servo               JSON, one message a cycle: time, mode, message, the errors of every
+                       section (px and mm, as log.csv has them), the features and references,
+                       the estimated, commanded and measured tendon lengths, the stage timings,
+                       the markers seen and the reasons of those rejected
+  /events              foxglove.Log: mode changes and the messages that came with them (a fault's
+                       reason is an Error)
+
+Log times are the loop's clock from an epoch: simulated runs from SIMULATED_EPOCH_S (so that two
+runs of the same sweep give the same file), runs on the wall clock from the Unix time the run
+started. The writer runs on a thread of its own (a JPEG costs milliseconds that a cycle on the
+wall clock should not wait for); the file is flushed every second of log time, so a run killed
+outright loses at most its last second.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from app.control.cycle_log import section_errors
+from app.control.cycle_record import CycleRecord, Mode
+from core.camera_model import Intrinsics
+from core.rotations import matrix_to_wxyz
+
+SIMULATED_EPOCH_S = 946_684_800      # 2000-01-01T00:00:00Z
+JPEG_QUALITY = 80
+CHUNK_BYTES = 1 << 20
+TOPICS = ("/camera/color", "/camera/calibration", "/tf", "/servo", "/events")
+
+
+def mcap_available() -> str | None:
+    """None when run.mcap can be written; else why not, with the fix."""
+    try:
+        import foxglove  # noqa: F401
+    except ImportError:
+        return "run.mcap not written: it needs foxglove-sdk (pip install -e '.[recording]')"
+    return None
+
+
+class RunMcap:
+    """Writes one run. add(record) from the loop's listener; close() at the end (also on
+    Ctrl-C: the file is then finished and indexed)."""
+
+    def __init__(self, path: Path, intrinsics: Intrinsics, cam_T_base: np.ndarray,
+                 epoch_s: float, wait_when_behind: bool = True):
+        """wait_when_behind: on a simulated clock the loop waits for the writer (the file then
+        has every cycle); on the wall clock a cycle never waits: what the writer cannot take
+        is dropped and counted (`dropped`)."""
+        import foxglove
+        from foxglove.channels import (
+            CameraCalibrationChannel,
+            CompressedImageChannel,
+            FrameTransformsChannel,
+            LogChannel,
+        )
+        from foxglove.mcap import MCAPWriteOptions
+
+        self._m = foxglove.messages
+        self._intr = intrinsics
+        self._cam_T_base = np.asarray(cam_T_base, float)
+        self._epoch_ns = int(round(epoch_s * 1e9))
+        # A context of its own: runs in one process (a sweep) write files of their own.
+        self._context = foxglove.Context()
+        self._writer = foxglove.open_mcap(
+            Path(path), allow_overwrite=True, context=self._context,
+            writer_options=MCAPWriteOptions(chunk_size=CHUNK_BYTES))
+        self._color = CompressedImageChannel("/camera/color", context=self._context)
+        self._calibration = CameraCalibrationChannel("/camera/calibration",
+                                                     context=self._context)
+        self._tf = FrameTransformsChannel("/tf", context=self._context)
+        self._servo = foxglove.Channel("/servo", message_encoding="json", context=self._context)
+        self._events = LogChannel("/events", context=self._context)
+        self._queue: queue.Queue = queue.Queue(maxsize=256)
+        self._last_mode: Mode | None = None
+        self._last_message: str | None = None
+        self._next_static_s = -np.inf
+        self._next_flush_s = 1.0
+        self.error: str | None = None
+        self.dropped = 0
+        self._wait = wait_when_behind
+        self._thread = threading.Thread(target=self._run, name="run-mcap", daemon=True)
+        self._thread.start()
+
+    def add(self, record: CycleRecord) -> None:
+        """From the loop's listener: handed to the writer's thread."""
+        try:
+            self._queue.put(record, block=self._wait)
+        except queue.Full:
+            self.dropped += 1
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join()
+        self._writer.close()
+
+    # ------------------------------------------------------------------ the writer's thread
+
+    def _run(self) -> None:
+        while True:
+            record = self._queue.get()
+            if record is None:
+                return
+            try:
+                self._write(record)
+            except Exception as exc:  # noqa: BLE001 - a recording must never stop the run
+                self.error = f"run.mcap: {type(exc).__name__}: {exc}"
+
+    def _stamp(self, time_s: float):
+        ns = self._epoch_ns + int(round(time_s * 1e9))
+        return ns, self._m.Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    def _write(self, rec: CycleRecord) -> None:
+        ns, stamp = self._stamp(rec.time_s)
+        if rec.time_s >= self._next_static_s:
+            self._next_static_s = rec.time_s + 1.0
+            self._write_static(ns, stamp)
+        if rec.color_bgr is not None:
+            ok, jpeg = cv2.imencode(".jpg", rec.color_bgr,
+                                    [int(cv2.IMWRITE_JPEG_QUALITY), JPEG_QUALITY])
+            if ok:
+                self._color.log(self._m.CompressedImage(
+                    timestamp=stamp, frame_id="camera", data=jpeg.tobytes(), format="jpeg"),
+                    log_time=ns)
+        self._servo.log(servo_message(rec), log_time=ns)
+        if rec.mode is not self._last_mode or rec.message != self._last_message:
+            if rec.mode is not self._last_mode or rec.message:
+                level = (self._m.LogLevel.Error if rec.mode is Mode.FAULT
+                         else self._m.LogLevel.Info)
+                text = rec.mode.value + (f": {rec.message}" if rec.message else "")
+                self._events.log(self._m.Log(timestamp=stamp, level=level, message=text,
+                                             name="shapeservo"), log_time=ns)
+            self._last_mode, self._last_message = rec.mode, rec.message
+        if rec.time_s >= self._next_flush_s:
+            self._next_flush_s = rec.time_s + 1.0
+            self._writer.flush()
+
+    def _write_static(self, ns: int, stamp) -> None:
+        m, i = self._m, self._intr
+        self._calibration.log(m.CameraCalibration(
+            timestamp=stamp, frame_id="camera", width=i.width, height=i.height,
+            distortion_model="plumb_bob", D=[0.0] * 5,
+            K=[i.fx, 0.0, i.cx, 0.0, i.fy, i.cy, 0.0, 0.0, 1.0],
+            R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            P=[i.fx, 0.0, i.cx, 0.0, 0.0, i.fy, i.cy, 0.0, 0.0, 0.0, 1.0, 0.0]), log_time=ns)
+        w, x, y, z = matrix_to_wxyz(self._cam_T_base[:3, :3])
+        t = self._cam_T_base[:3, 3]
+        self._tf.log(m.FrameTransforms(transforms=[m.FrameTransform(
+            timestamp=stamp, parent_frame_id="camera", child_frame_id="base",
+            translation=m.Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
+            rotation=m.Quaternion(x=float(x), y=float(y), z=float(z), w=float(w)))]),
+            log_time=ns)
+
+
+def _list(a) -> list | None:
+    return None if a is None else np.asarray(a, float).tolist()
+
+
+def servo_message(rec: CycleRecord) -> dict:
+    """The /servo message of a cycle (JSON: NaN written as null)."""
+    err_px, err_mm = section_errors(rec)
+    msg = {
+        "time_s": rec.time_s, "frame_time_s": rec.frame_time_s, "mode": rec.mode.value,
+        "message": rec.message, "commanded": rec.commanded,
+        "err_px": _list(err_px), "err_mm": _list(err_mm),
+        "features": _list(rec.features), "visible": [bool(v) for v in rec.visible],
+        "reference": _list(rec.reference),
+        "estimated_lengths_m": _list(rec.estimated_lengths_m),
+        "setpoint_m": _list(rec.setpoint_m), "measured_m": _list(rec.measured_m),
+        "timings_ms": dict(rec.timings_ms), "read_ms": rec.read_ms, "sim_ms": rec.sim_ms,
+        "rejected": list(rec.rejected), "stops": rec.stops,
+    }
+    return _nulls(msg)
+
+
+def _nulls(value):
+    """NaN -> None throughout (JSON has no NaN)."""
+    if isinstance(value, float):
+        return None if not np.isfinite(value) else value
+    if isinstance(value, dict):
+        return {k: _nulls(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_nulls(v) for v in value]
+    return value

@@ -1,0 +1,114 @@
+"""Every run as MCAP (app.runs.run_mcap): `experiment --out DIR` writes DIR/run.mcap, read back
+here with the mcap reader and checked against log.csv, the run's other record."""
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from tests.app.runs.conftest import read_run_mcap
+
+pytestmark = pytest.mark.sim_clock
+
+ROOT = Path(__file__).resolve().parents[3]
+SCHEMAS = {"/camera/color": "foxglove.CompressedImage",
+           "/camera/calibration": "foxglove.CameraCalibration",
+           "/tf": "foxglove.FrameTransforms", "/events": "foxglove.Log"}
+
+
+def test_an_experiment_writes_run_mcap_with_a_message_per_cycle_as_log_csv_has_it(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text((ROOT / "static/scenarios/two_sections.toml").read_text()
+                        + "\n[run]\nduration_s = 4.0\n")
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "app", "experiment", str(scenario), "--out",
+                           str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "run.mcap" in proc.stdout
+    run = read_run_mcap(out / "run.mcap")
+    rows = list(csv.DictReader((out / "log.csv").open()))
+    for topic, name in SCHEMAS.items():
+        assert {s for _, s, _ in run[topic]} == {name}, topic
+    assert len(run["/servo"]) == len(rows) == len(run["/camera/color"]) > 30
+    for topic, messages in run.items():
+        times = [t for t, _, _ in messages]
+        assert times == sorted(times), topic
+    # The errors as log.csv has them (written there to 3 decimals).
+    for (_, _, servo), row in zip(run["/servo"], rows, strict=True):
+        assert abs(servo["time_s"] - float(row["time_s"])) < 1e-3
+        assert servo["mode"] == row["mode"]
+        for k in range(2):
+            assert servo["err_px"][k] == pytest.approx(float(row[f"err{k + 1}_px"]), abs=1e-3)
+            assert servo["err_mm"][k] == pytest.approx(float(row[f"err{k + 1}_mm"]), abs=1e-3)
+    # Simulated time from the fixed epoch: the same sweep writes the same times.
+    assert run["/servo"][0][0] == 946_684_800 * 10**9 + round(float(rows[0]["time_s"]) * 1e9)
+    _, _, image = run["/camera/color"][-1]
+    decoded = cv2.imdecode(np.frombuffer(image.data, np.uint8), cv2.IMREAD_COLOR)
+    _, _, calibration = run["/camera/calibration"][0]
+    assert decoded.shape == (calibration.height, calibration.width, 3) == (720, 1280, 3)
+    assert image.format == "jpeg" and image.frame_id == "camera"
+    assert [m.message for _, _, m in run["/events"]][:1] == ["running"]
+    tf = run["/tf"][0][2].transforms[0]
+    assert (tf.parent_frame_id, tf.child_frame_id) == ("camera", "base")
+
+
+def streamed_servo_messages(path) -> tuple[int, bool]:
+    """The /servo messages a streaming reader gets from the start of the file up to where it
+    ends (a run killed outright leaves no summary), and whether the file was finished."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Footer, Message
+    from mcap.stream_reader import StreamReader
+
+    topics, count, finished = {}, 0, False
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f).records:
+                if isinstance(record, Channel):
+                    topics[record.id] = record.topic
+                elif isinstance(record, Message):
+                    count += topics.get(record.channel_id) == "/servo"
+                elif isinstance(record, Footer):
+                    finished = True
+        except (McapError, EOFError, ValueError):
+            pass                           # the last, unfinished chunk
+    return count, finished
+
+
+@pytest.mark.parametrize("signal_name", ["SIGTERM", "SIGKILL"])
+def test_a_run_killed_leaves_a_finished_file_or_every_chunk_but_the_last(tmp_path, signal_name):
+    import signal
+    import time
+
+    from mcap.reader import make_reader
+
+    scenario = tmp_path / "s.toml"
+    scenario.write_text((ROOT / "static/scenarios/two_sections.toml").read_text()
+                        + "\n[run]\nduration_s = 600.0\n")
+    out = tmp_path / "out"
+    run = subprocess.Popen([sys.executable, "-m", "app", "experiment", str(scenario), "--out",
+                            str(out)], cwd=ROOT, stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (not (out / "log.csv").exists()
+                                           or (out / "log.csv").stat().st_size < 200_000):
+        time.sleep(0.2)                     # well into the run: several seconds of cycles
+    run.send_signal(getattr(signal, signal_name))
+    run.communicate(timeout=120)
+    count, finished = streamed_servo_messages(out / "run.mcap")
+    print(f"{signal_name}: {count} /servo messages streamed, finished: {finished}")
+    if signal_name == "SIGTERM":
+        assert finished
+        with open(out / "run.mcap", "rb") as f:           # indexed: its summary reads
+            summary = make_reader(f).get_summary()
+        servo = next(c.id for c in summary.channels.values() if c.topic == "/servo")
+        assert summary.statistics.channel_message_counts[servo] == count > 50
+    else:
+        # Flushed every second of the run's clock (10 cycles): what streams is the run but its
+        # last second, against log.csv's complete rows (flushed every second of wall time).
+        rows = (out / "log.csv").read_text().count("\n") - 2     # the header, a torn last row
+        print(f"SIGKILL: log.csv has {rows} whole rows")
+        assert not finished and count > 50 and count >= rows - 10
