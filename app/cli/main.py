@@ -79,7 +79,13 @@ def _task(args) -> int:
         clock = "simulated" if task.config.devices.simulated else "on the wall clock"
         print(f"  seed {r.seed}: {status} ({r.duration_s:.0f} s {clock})", flush=True)
 
-    summary = run_task(task, args.trials, Path(args.out), args.first_seed, progress)
+    from app.runs.run_mcap import mcap_available
+
+    no_mcap = mcap_available()
+    if no_mcap:
+        print(f"note: {no_mcap}", file=sys.stderr)
+    summary = run_task(task, args.trials, Path(args.out), args.first_seed, progress,
+                       record=no_mcap is None)
     print(f"{summary['task']}: {summary['successes']}/{summary['trials']} succeeded; "
           f"wrote {Path(args.out) / 'results.json'}")
     return 0 if summary["successes"] == summary["trials"] else 1

@@ -24,6 +24,7 @@ from app.control.clock import SimClock, WallClock
 from app.control.loop import ControlLoop, LoopSettings
 from app.control.thread import ControlThread
 from app.devices.factory import open_devices
+from app.runs.run_mcap import SIMULATED_EPOCH_S, RunMcap  # sideways: the runs' own record
 from app.tasks.objects import build_task_objects, judge, measure
 from app.tasks.sequencer import Step, TaskSequencer, TaskState
 from app.tasks.task_file import Task, WaypointSpec
@@ -88,13 +89,13 @@ def task_steps(task: Task, references: list[np.ndarray] | None = None) -> list[S
             for wp, ref in zip(task.spec.waypoint, refs, strict=True)]
 
 
-def run_trial(task: Task, seed: int,
-              references: list[np.ndarray] | None = None) -> TrialResult:
+def run_trial(task: Task, seed: int, references: list[np.ndarray] | None = None,
+              mcap_path: Path | None = None) -> TrialResult:
     """One trial on the task's devices. Wherever the world is simulated (fully, or on the
     digital twin) the seed varies the tendon-radius mismatch and the noise, and the world judges
     success; on hardware the trial succeeds when the sequence finishes. The trial runs on the
     simulated clock only when every device is simulated. references: check_waypoints' answers
-    (None: solved here)."""
+    (None: solved here); mcap_path: where to write the trial's run.mcap (app.runs.run_mcap)."""
     base = task.config
     simulated = base.devices.simulated
     cfg = base
@@ -121,6 +122,12 @@ def run_trial(task: Task, seed: int,
             task_steps(task, references), loop, devices.gripper,
             resolve=lambda step, bend: waypoint_reference(step.payload, model, bend))
         thread = ControlThread(loop, world_step=devices.world_step)
+        recording = None if mcap_path is None else RunMcap(
+            mcap_path, model.intrinsics, model.cam_T_base,
+            SIMULATED_EPOCH_S if simulated else time.time() - clock.now(),
+            wait_when_behind=simulated)
+        if recording is not None:
+            thread.add_listener(recording.add)
         t0 = clock.now()
         try:
             # A first look, so that the first reference is warm-started from the image.
@@ -132,6 +139,9 @@ def run_trial(task: Task, seed: int,
         except KeyboardInterrupt:
             sequencer.abort()
             sequencer.message = "interrupted by the operator (Ctrl-C): the robot holds"
+        finally:
+            if recording is not None:
+                recording.close()      # finished and indexed, also after Ctrl-C
         duration = clock.now() - t0
     errors = list(sequencer.errors_px)
     measured = measure(task, world) if world is not None else {}
@@ -166,12 +176,18 @@ def check_waypoints(task: Task, model: RobotModel | None = None) -> list[np.ndar
 
 
 def run_task(task: Task, trials: int, out_dir: Path, first_seed: int = 0,
-             progress=None) -> dict:
+             progress=None, record: bool = False) -> dict:
+    """record: each trial's run.mcap in out_dir/trial_<seed>/."""
     references = check_waypoints(task)
     results = []
     wall0 = time.perf_counter()
     for i in range(trials):
-        r = run_trial(task, first_seed + i, references)
+        seed = first_seed + i
+        mcap_path = None
+        if record:
+            (out_dir / f"trial_{seed}").mkdir(parents=True, exist_ok=True)
+            mcap_path = out_dir / f"trial_{seed}" / "run.mcap"
+        r = run_trial(task, seed, references, mcap_path)
         results.append(r)
         if progress is not None:
             progress(r)

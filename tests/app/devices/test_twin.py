@@ -22,6 +22,7 @@ from app.devices.factory import load_tendon_calibration, open_devices
 from app.runs.experiment import run_experiment
 from drivers.interfaces import DeviceError
 from tests.app.devices.twin_setup import twin_config
+from tests.app.runs.conftest import read_run_mcap
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -176,6 +177,9 @@ def test_a_power_cut_mid_task_faults_the_task_and_the_next_start_knows_every_ten
         print(f"power cut mid-task: exit {code}, {trial['reason']}")
     assert code == 1 and not trial["success"]
     assert trial["reason"].startswith("waypoint ") and "servo" in trial["reason"]
+    # The trial's run.mcap has the fault, as an error, among its events.
+    run = read_run_mcap(tmp_path / "trial" / "trial_0" / "run.mcap")
+    assert any(m.level == 4 and "servo 1" in m.message for _, _, m in run["/events"])
     bench = json.loads((tmp_path / "twin_tendons.twin.json").read_text())
     assert bench["violations_last_run"] == {}
     assert_every_tendon_known_or_refused(cfg, tmp_path, capsys)

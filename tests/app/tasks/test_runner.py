@@ -12,6 +12,7 @@ import pytest
 from app.config import ConfigError
 from app.tasks.runner import check_waypoints, run_task, run_trial
 from app.tasks.task_file import load_task, loads_task
+from tests.app.runs.conftest import read_run_mcap
 
 ROOT = Path(__file__).resolve().parents[3]
 TASKS = ROOT / "static" / "tasks"
@@ -87,6 +88,13 @@ def test_results_json_and_cli(tmp_path):
     assert res["success_rate"] == res["successes"] / 2
     for t in res["trials_detail"]:
         assert {"seed", "success", "reason", "duration_s", "waypoint_errors_px"} <= set(t)
+        # One run.mcap a trial (app.runs.run_mcap): a /servo message and a frame every cycle,
+        # for as long as the trial lasted (simulated time, 10 Hz).
+        run = read_run_mcap(tmp_path / f"trial_{t['seed']}" / "run.mcap")
+        cycles = len(run["/servo"])
+        assert cycles == len(run["/camera/color"])
+        assert abs(cycles - t["duration_s"] * 10) <= 3, (cycles, t["duration_s"])
+        assert run["/servo"][-1][2]["time_s"] == pytest.approx(t["duration_s"], abs=0.25)
     bad = tmp_path / "bad.toml"
     bad.write_text(MINIMAL.replace("kind = \"stacked\"", "kind = \"juggled\""))
     proc = subprocess.run([sys.executable, "-m", "app", "task", str(bad), "--out",
