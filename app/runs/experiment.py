@@ -87,7 +87,7 @@ def run_experiment(cfg: Config, keep_images: bool = False,
             log_path, model.sections, measured=devices.actuator.measured() is not None,
             truth=truth)
         recording = None if mcap_path is None else RunMcap(
-            mcap_path, model.intrinsics, model.cam_T_base,
+            mcap_path, model,
             SIMULATED_EPOCH_S if simulated else time.time() - clock.now(),
             wait_when_behind=simulated)
 

@@ -10,11 +10,22 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from core.camera_model import project, transform_points
+from core.pcc import backbone_points
+
 # Per-section trajectory colours (BGR), as in the paper's figures: purple, red, pink, then more.
 SECTION_COLORS = [(200, 60, 140), (40, 40, 220), (180, 120, 255), (0, 160, 255), (255, 160, 0),
                   (0, 200, 200), (120, 120, 0), (80, 80, 80)]
 REFERENCE_COLOR = (40, 200, 40)
+ESTIMATE_COLOR = (0, 215, 255)       # the estimated PCC arcs, on the app's image
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
+
+
+def backbone_pixels(model, bend, samples: int = 16) -> np.ndarray:
+    """The PCC backbone of a bend (core.pcc) projected into the image: (M, 2) px, the points
+    behind the camera left out. model: a core.robot_model.RobotModel."""
+    pts = transform_points(model.cam_T_base, backbone_points(bend, samples))
+    return project(pts[pts[:, 2] > 0.01], model.intrinsics)
 
 
 def _nice_ticks(lo: float, hi: float, count: int = 5) -> np.ndarray:

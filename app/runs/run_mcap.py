@@ -3,6 +3,9 @@
 Topics (names fixed: tools and layouts rely on them):
   /camera/color        foxglove.CompressedImage (JPEG), every frame the loop used
   /camera/calibration  foxglove.CameraCalibration, the intrinsics the loop used (once a second)
+  /markers             foxglove.ImageAnnotations with every frame: the detected markers' outlines
+                       and ids, the reference features as circles, the estimated arcs projected
+                       as a line (the overlay the app draws)
   /tf                  foxglove.FrameTransforms, camera -> robot base (once a second)
   /servo               JSON, one message a cycle: time, mode, message, the errors of every
                        section (px and mm, as log.csv has them), the features and references,
@@ -29,13 +32,14 @@ import numpy as np
 
 from app.control.cycle_log import section_errors
 from app.control.cycle_record import CycleRecord, Mode
-from core.camera_model import Intrinsics
+from app.runs.plot import ESTIMATE_COLOR, REFERENCE_COLOR, SECTION_COLORS, backbone_pixels
+from core.robot_model import RobotModel
 from core.rotations import matrix_to_wxyz
 
 SIMULATED_EPOCH_S = 946_684_800      # 2000-01-01T00:00:00Z
 JPEG_QUALITY = 80
 CHUNK_BYTES = 1 << 20
-TOPICS = ("/camera/color", "/camera/calibration", "/tf", "/servo", "/events")
+TOPICS = ("/camera/color", "/camera/calibration", "/markers", "/tf", "/servo", "/events")
 
 
 def mcap_available() -> str | None:
@@ -51,8 +55,8 @@ class RunMcap:
     """Writes one run. add(record) from the loop's listener; close() at the end (also on
     Ctrl-C: the file is then finished and indexed)."""
 
-    def __init__(self, path: Path, intrinsics: Intrinsics, cam_T_base: np.ndarray,
-                 epoch_s: float, wait_when_behind: bool = True):
+    def __init__(self, path: Path, model: RobotModel, epoch_s: float,
+                 wait_when_behind: bool = True):
         """wait_when_behind: on a simulated clock the loop waits for the writer (the file then
         has every cycle); on the wall clock a cycle never waits: what the writer cannot take
         is dropped and counted (`dropped`)."""
@@ -61,13 +65,15 @@ class RunMcap:
             CameraCalibrationChannel,
             CompressedImageChannel,
             FrameTransformsChannel,
+            ImageAnnotationsChannel,
             LogChannel,
         )
         from foxglove.mcap import MCAPWriteOptions
 
         self._m = foxglove.messages
-        self._intr = intrinsics
-        self._cam_T_base = np.asarray(cam_T_base, float)
+        self._model = model
+        self._intr = model.intrinsics
+        self._cam_T_base = np.asarray(model.cam_T_base, float)
         self._epoch_ns = int(round(epoch_s * 1e9))
         # A context of its own: runs in one process (a sweep) write files of their own.
         self._context = foxglove.Context()
@@ -77,6 +83,7 @@ class RunMcap:
         self._color = CompressedImageChannel("/camera/color", context=self._context)
         self._calibration = CameraCalibrationChannel("/camera/calibration",
                                                      context=self._context)
+        self._markers = ImageAnnotationsChannel("/markers", context=self._context)
         self._tf = FrameTransformsChannel("/tf", context=self._context)
         self._servo = foxglove.Channel("/servo", message_encoding="json", context=self._context)
         self._events = LogChannel("/events", context=self._context)
@@ -131,6 +138,7 @@ class RunMcap:
                 self._color.log(self._m.CompressedImage(
                     timestamp=stamp, frame_id="camera", data=jpeg.tobytes(), format="jpeg"),
                     log_time=ns)
+                self._markers.log(self._annotations(rec, stamp), log_time=ns)
         self._servo.log(servo_message(rec), log_time=ns)
         if rec.mode is not self._last_mode or rec.message != self._last_message:
             if rec.mode is not self._last_mode or rec.message:
@@ -143,6 +151,35 @@ class RunMcap:
         if rec.time_s >= self._next_flush_s:
             self._next_flush_s = rec.time_s + 1.0
             self._writer.flush()
+
+    def _annotations(self, rec: CycleRecord, stamp):
+        """The app's overlay (app.ui.overlay) as annotations: Foxglove draws them on the image."""
+        m = self._m
+        points, circles, texts = [], [], []
+        if rec.marker_corners is not None:
+            for k, quad in enumerate(np.asarray(rec.marker_corners, float)):
+                if not np.all(np.isfinite(quad)):
+                    continue
+                points.append(m.PointsAnnotation(
+                    timestamp=stamp, type=m.PointsAnnotationType.LineLoop,
+                    points=[m.Point2(x=float(u), y=float(v)) for u, v in quad], thickness=2.0,
+                    outline_color=_rgba(m, SECTION_COLORS[k % len(SECTION_COLORS)])))
+                texts.append(m.TextAnnotation(
+                    timestamp=stamp, text=f"id {k}", font_size=14.0,
+                    position=m.Point2(x=float(quad[:, 0].max() + 6), y=float(quad[:, 1].min())),
+                    text_color=m.Color(r=1.0, g=1.0, b=1.0, a=1.0),
+                    background_color=m.Color(r=0.0, g=0.0, b=0.0, a=0.6)))
+        if rec.reference is not None:
+            for u, v, _ in np.asarray(rec.reference, float):
+                circles.append(m.CircleAnnotation(
+                    timestamp=stamp, position=m.Point2(x=float(u), y=float(v)), diameter=22.0,
+                    thickness=2.0, outline_color=_rgba(m, REFERENCE_COLOR)))
+        arc = backbone_pixels(self._model, rec.estimated_bend)
+        points.append(m.PointsAnnotation(
+            timestamp=stamp, type=m.PointsAnnotationType.LineStrip, thickness=2.0,
+            points=[m.Point2(x=float(u), y=float(v)) for u, v in arc],
+            outline_color=_rgba(m, ESTIMATE_COLOR)))
+        return m.ImageAnnotations(circles=circles, points=points, texts=texts)
 
     def _write_static(self, ns: int, stamp) -> None:
         m, i = self._m, self._intr
@@ -159,6 +196,11 @@ class RunMcap:
             translation=m.Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
             rotation=m.Quaternion(x=float(x), y=float(y), z=float(z), w=float(w)))]),
             log_time=ns)
+
+
+def _rgba(m, bgr, alpha: float = 1.0):
+    b, g, r = bgr
+    return m.Color(r=r / 255, g=g / 255, b=b / 255, a=alpha)
 
 
 def _list(a) -> list | None:

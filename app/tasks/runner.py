@@ -123,7 +123,7 @@ def run_trial(task: Task, seed: int, references: list[np.ndarray] | None = None,
             resolve=lambda step, bend: waypoint_reference(step.payload, model, bend))
         thread = ControlThread(loop, world_step=devices.world_step)
         recording = None if mcap_path is None else RunMcap(
-            mcap_path, model.intrinsics, model.cam_T_base,
+            mcap_path, model,
             SIMULATED_EPOCH_S if simulated else time.time() - clock.now(),
             wait_when_behind=simulated)
         if recording is not None:

@@ -7,9 +7,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from app.runs.plot import REFERENCE_COLOR, SECTION_COLORS
-from core.camera_model import project, transform_points
-from core.pcc import backbone_points
+from app.runs.plot import ESTIMATE_COLOR, REFERENCE_COLOR, SECTION_COLORS, backbone_pixels
 from core.robot_model import RobotModel
 
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
@@ -29,7 +27,7 @@ def draw_overlay(image_bgr, model: RobotModel, *, corners=None, estimated_bend=N
     if preview_bend is not None:
         _polyline(img, model, preview_bend, (120, 220, 120), 1, scale)
     if estimated_bend is not None:
-        _polyline(img, model, estimated_bend, (0, 215, 255), 2, scale)
+        _polyline(img, model, estimated_bend, ESTIMATE_COLOR, 2, scale)
     if trajectories is not None and len(trajectories) > 1:
         f = np.asarray(trajectories, float)
         for k in range(f.shape[1]):
@@ -61,8 +59,6 @@ def draw_overlay(image_bgr, model: RobotModel, *, corners=None, estimated_bend=N
 
 
 def _polyline(img, model: RobotModel, bend, color, thickness, scale):
-    pts = transform_points(model.cam_T_base, backbone_points(bend, 16))
-    ok = pts[:, 2] > 0.01
-    uv = project(pts[ok], model.intrinsics) * scale
+    uv = backbone_pixels(model, bend) * scale
     if len(uv) > 1:
         cv2.polylines(img, [np.round(uv).astype(np.int32)], False, color, thickness, cv2.LINE_AA)

@@ -17,6 +17,7 @@ pytestmark = pytest.mark.sim_clock
 ROOT = Path(__file__).resolve().parents[3]
 SCHEMAS = {"/camera/color": "foxglove.CompressedImage",
            "/camera/calibration": "foxglove.CameraCalibration",
+           "/markers": "foxglove.ImageAnnotations",
            "/tf": "foxglove.FrameTransforms", "/events": "foxglove.Log"}
 
 
@@ -52,6 +53,21 @@ def test_an_experiment_writes_run_mcap_with_a_message_per_cycle_as_log_csv_has_i
     assert decoded.shape == (calibration.height, calibration.width, 3) == (720, 1280, 3)
     assert image.format == "jpeg" and image.frame_id == "camera"
     assert [m.message for _, _, m in run["/events"]][:1] == ["running"]
+    # The overlay with every frame: both markers outlined and named, the references as circles,
+    # the estimated arcs as a line on the image, all where log.csv puts them.
+    assert len(run["/markers"]) == len(run["/camera/color"])
+    _, _, overlay = run["/markers"][-1]
+    last = rows[-1]
+    assert sorted(t.text for t in overlay.texts) == ["id 0", "id 1"]
+    centres = [np.mean([[p.x, p.y] for p in a.points], axis=0) for a in overlay.points[:2]]
+    for k, centre in enumerate(centres):
+        assert np.hypot(centre[0] - float(last[f"u{k + 1}_px"]),
+                        centre[1] - float(last[f"v{k + 1}_px"])) < 1.0
+    np.testing.assert_allclose(
+        [(c.position.x, c.position.y) for c in overlay.circles],
+        [(float(last[f"ref_u{k}_px"]), float(last[f"ref_v{k}_px"])) for k in (1, 2)], atol=1e-3)
+    arc = np.array([[p.x, p.y] for p in overlay.points[-1].points])
+    assert len(arc) > 10 and np.all((arc >= 0) & (arc < [1280, 720]))
     tf = run["/tf"][0][2].transforms[0]
     assert (tf.parent_frame_id, tf.child_frame_id) == ("camera", "base")
 
