@@ -32,6 +32,7 @@ from app.runs.results import ExperimentResult, summarize
 from app.runs.run_mcap import SIMULATED_EPOCH_S, RunMcap
 from core.camera_model import transform_points
 from core.robot_model import RobotModel
+from core.tendons import bend_from_lengths
 
 
 def reference_features(cfg: Config, model: RobotModel, lengths=None) -> np.ndarray:
@@ -90,6 +91,8 @@ def run_experiment(cfg: Config, keep_images: bool = False,
             mcap_path, model,
             SIMULATED_EPOCH_S if simulated else time.time() - clock.now(),
             wait_when_behind=simulated)
+        if recording is not None:
+            recording.reference_bend = bend_from_lengths(ref_lengths, model.tendon_radius_m)
 
         cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1
         records: list[CycleRecord] = []
@@ -105,7 +108,7 @@ def run_experiment(cfg: Config, keep_images: bool = False,
             if log is not None:
                 log.add(rec, rec.read_ms, truth_err[-1] if truth else None)
             if recording is not None:
-                recording.add(rec)
+                recording.add(rec, devices.sim.plant.backbone(0.01).points_m if truth else None)
             if rec.color_bgr is not None:
                 last_image = rec.color_bgr
             records.append(rec if keep_images else dataclasses.replace(rec, color_bgr=None))

@@ -6,6 +6,9 @@ Topics (names fixed: tools and layouts rely on them):
   /markers             foxglove.ImageAnnotations with every frame: the detected markers' outlines
                        and ids, the reference features as circles, the estimated arcs projected
                        as a line (the overlay the app draws)
+  /robot/shape         foxglove.SceneUpdate a cycle, in the base frame: the estimated backbone, the
+                       reference shape (where the run has one) and, in simulation, the true
+                       backbone (which the controller never sees)
   /tf                  foxglove.FrameTransforms, camera -> robot base (once a second)
   /servo               JSON, one message a cycle: time, mode, message, the errors of every
                        section (px and mm, as log.csv has them), the features and references,
@@ -33,13 +36,16 @@ import numpy as np
 from app.control.cycle_log import section_errors
 from app.control.cycle_record import CycleRecord, Mode
 from app.runs.plot import ESTIMATE_COLOR, REFERENCE_COLOR, SECTION_COLORS, backbone_pixels
+from core.pcc import backbone_points
 from core.robot_model import RobotModel
 from core.rotations import matrix_to_wxyz
 
 SIMULATED_EPOCH_S = 946_684_800      # 2000-01-01T00:00:00Z
 JPEG_QUALITY = 80
 CHUNK_BYTES = 1 << 20
-TOPICS = ("/camera/color", "/camera/calibration", "/markers", "/tf", "/servo", "/events")
+TOPICS = ("/camera/color", "/camera/calibration", "/markers", "/robot/shape", "/tf", "/servo",
+          "/events")
+TRUTH_COLOR = (160, 160, 160)        # BGR: the simulated robot's true backbone
 
 
 def mcap_available() -> str | None:
@@ -67,11 +73,13 @@ class RunMcap:
             FrameTransformsChannel,
             ImageAnnotationsChannel,
             LogChannel,
+            SceneUpdateChannel,
         )
         from foxglove.mcap import MCAPWriteOptions
 
         self._m = foxglove.messages
         self._model = model
+        self.reference_bend: np.ndarray | None = None    # (N, 3) the reference shape, if any
         self._intr = model.intrinsics
         self._cam_T_base = np.asarray(model.cam_T_base, float)
         self._epoch_ns = int(round(epoch_s * 1e9))
@@ -84,6 +92,7 @@ class RunMcap:
         self._calibration = CameraCalibrationChannel("/camera/calibration",
                                                      context=self._context)
         self._markers = ImageAnnotationsChannel("/markers", context=self._context)
+        self._shape = SceneUpdateChannel("/robot/shape", context=self._context)
         self._tf = FrameTransformsChannel("/tf", context=self._context)
         self._servo = foxglove.Channel("/servo", message_encoding="json", context=self._context)
         self._events = LogChannel("/events", context=self._context)
@@ -98,10 +107,11 @@ class RunMcap:
         self._thread = threading.Thread(target=self._run, name="run-mcap", daemon=True)
         self._thread.start()
 
-    def add(self, record: CycleRecord) -> None:
-        """From the loop's listener: handed to the writer's thread."""
+    def add(self, record: CycleRecord, true_backbone_m: np.ndarray | None = None) -> None:
+        """From the loop's listener: handed to the writer's thread. true_backbone_m: (M, 3) the
+        simulated robot's backbone in the base frame (the truth), or None."""
         try:
-            self._queue.put(record, block=self._wait)
+            self._queue.put((record, true_backbone_m), block=self._wait)
         except queue.Full:
             self.dropped += 1
 
@@ -114,11 +124,11 @@ class RunMcap:
 
     def _run(self) -> None:
         while True:
-            record = self._queue.get()
-            if record is None:
+            item = self._queue.get()
+            if item is None:
                 return
             try:
-                self._write(record)
+                self._write(*item)
             except Exception as exc:  # noqa: BLE001 - a recording must never stop the run
                 self.error = f"run.mcap: {type(exc).__name__}: {exc}"
 
@@ -126,7 +136,7 @@ class RunMcap:
         ns = self._epoch_ns + int(round(time_s * 1e9))
         return ns, self._m.Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
 
-    def _write(self, rec: CycleRecord) -> None:
+    def _write(self, rec: CycleRecord, truth_m: np.ndarray | None) -> None:
         ns, stamp = self._stamp(rec.time_s)
         if rec.time_s >= self._next_static_s:
             self._next_static_s = rec.time_s + 1.0
@@ -140,6 +150,7 @@ class RunMcap:
                     log_time=ns)
                 self._markers.log(self._annotations(rec, stamp), log_time=ns)
         self._servo.log(servo_message(rec), log_time=ns)
+        self._shape.log(self._scene(rec, truth_m, stamp), log_time=ns)
         if rec.mode is not self._last_mode or rec.message != self._last_message:
             if rec.mode is not self._last_mode or rec.message:
                 level = (self._m.LogLevel.Error if rec.mode is Mode.FAULT
@@ -180,6 +191,20 @@ class RunMcap:
             points=[m.Point2(x=float(u), y=float(v)) for u, v in arc],
             outline_color=_rgba(m, ESTIMATE_COLOR)))
         return m.ImageAnnotations(circles=circles, points=points, texts=texts)
+
+    def _scene(self, rec: CycleRecord, truth_m, stamp):
+        m = self._m
+        shapes = [("estimate", backbone_points(rec.estimated_bend, 16), ESTIMATE_COLOR)]
+        if self.reference_bend is not None:
+            shapes.append(("reference", backbone_points(self.reference_bend, 16),
+                           REFERENCE_COLOR))
+        if truth_m is not None:
+            shapes.append(("truth", np.asarray(truth_m, float), TRUTH_COLOR))
+        return m.SceneUpdate(entities=[m.SceneEntity(
+            timestamp=stamp, frame_id="base", id=name, lines=[m.LinePrimitive(
+                type=m.LinePrimitiveLineType.LineStrip, thickness=0.004, color=_rgba(m, color),
+                points=[m.Point3(x=float(x), y=float(y), z=float(z)) for x, y, z in points])])
+            for name, points, color in shapes])
 
     def _write_static(self, ns: int, stamp) -> None:
         m, i = self._m, self._intr

@@ -17,7 +17,7 @@ pytestmark = pytest.mark.sim_clock
 ROOT = Path(__file__).resolve().parents[3]
 SCHEMAS = {"/camera/color": "foxglove.CompressedImage",
            "/camera/calibration": "foxglove.CameraCalibration",
-           "/markers": "foxglove.ImageAnnotations",
+           "/markers": "foxglove.ImageAnnotations", "/robot/shape": "foxglove.SceneUpdate",
            "/tf": "foxglove.FrameTransforms", "/events": "foxglove.Log"}
 
 
@@ -68,6 +68,18 @@ def test_an_experiment_writes_run_mcap_with_a_message_per_cycle_as_log_csv_has_i
         [(float(last[f"ref_u{k}_px"]), float(last[f"ref_v{k}_px"])) for k in (1, 2)], atol=1e-3)
     arc = np.array([[p.x, p.y] for p in overlay.points[-1].points])
     assert len(arc) > 10 and np.all((arc >= 0) & (arc < [1280, 720]))
+    # The shapes in the base frame, a scene a cycle: the estimate follows the simulated robot's
+    # true backbone (a few mm), the reference stays put.
+    assert len(run["/robot/shape"]) == len(rows)
+    tips = {}
+    for _, _, scene in run["/robot/shape"][-1:] + run["/robot/shape"][:1]:
+        assert all(e.frame_id == "base" for e in scene.entities)
+        for e in scene.entities:
+            last_point = e.lines[0].points[-1]
+            tips.setdefault(e.id, []).append([last_point.x, last_point.y, last_point.z])
+    assert set(tips) == {"estimate", "reference", "truth"}
+    assert np.linalg.norm(np.subtract(tips["estimate"], tips["truth"]), axis=1).max() < 0.005
+    np.testing.assert_array_equal(*tips["reference"])
     tf = run["/tf"][0][2].transforms[0]
     assert (tf.parent_frame_id, tf.child_frame_id) == ("camera", "base")
 
