@@ -1,6 +1,6 @@
 """Recording a run of the app to a folder, in the experiment runner's formats: config.json,
-log.csv (one row per control cycle), metrics.json, plot.png, and video.mp4 of the overlaid
-camera image as the operator saw it.
+log.csv (one row per control cycle), metrics.json, plot.png, video.mp4 of the overlaid
+camera image as the operator saw it, and run.mcap (app.runs.run_mcap).
 
 Cycle records arrive from the control thread (cheap: appended under a lock); a writer thread
 streams them to log.csv and flushes it every second, so that a killed app loses at most a
@@ -24,13 +24,21 @@ from app.config import Config, to_dict
 from app.control.cycle_log import FLUSH_PERIOD_S, CycleLog
 from app.control.loop import CycleRecord
 from app.runs.results import summarize, write_outputs
+from app.runs.run_mcap import RunMcap, mcap_available
+from core.robot_model import RobotModel
 
 
 class RunRecorder:
     def __init__(self, folder: str | Path, cfg: Config, video_fps: float,
-                 sections: int | None = None, measured: bool = False, truth: bool = True):
+                 sections: int | None = None, measured: bool = False, truth: bool = True,
+                 mcap: tuple[RobotModel, float] | None = None):
+        """mcap: (the model, the Unix time of the loop clock's zero) to write run.mcap too
+        (app.runs.run_mcap; on the wall clock: what its writer cannot take is dropped)."""
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
+        self.mcap = (None if mcap is None or mcap_available() else
+                     RunMcap(self.folder / "run.mcap", mcap[0], mcap[1],
+                             wait_when_behind=False))
         self.cfg = cfg
         self._lock = threading.Lock()
         self._video_lock = threading.Lock()
@@ -50,7 +58,10 @@ class RunRecorder:
                                         daemon=True)
         self._writer.start()
 
-    def add_cycle(self, record: CycleRecord, truth_err_mm: np.ndarray | None = None) -> None:
+    def add_cycle(self, record: CycleRecord, truth_err_mm: np.ndarray | None = None,
+                  true_backbone_m: np.ndarray | None = None) -> None:
+        if self.mcap is not None:
+            self.mcap.add(record, true_backbone_m)
         with self._lock:
             if record.color_bgr is not None:
                 self._last_image = record.color_bgr
@@ -91,6 +102,8 @@ class RunRecorder:
         self._writer.join(2.0)
         self._write_pending()
         self._log.close()
+        if self.mcap is not None:
+            self.mcap.close()
         with self._lock:
             records, truth = list(self._records), list(self._truth)
         with_ref = [i for i, r in enumerate(records) if r.reference is not None]

@@ -20,13 +20,18 @@ from core.robot_model import RobotModel
 
 
 class RunRecording:
-    def __init__(self, cfg: Config, model: RobotModel, sim: SimDevices | None):
+    def __init__(self, cfg: Config, model: RobotModel, sim: SimDevices | None,
+                 clock_now=None):
+        """clock_now: the loop's clock (run.mcap's times are it, from the Unix time of its
+        zero)."""
         self.cfg = cfg
         self.model = model
         self._sim = sim
+        self._clock_now = clock_now
         self._lock = threading.Lock()
         self._recorder: RunRecorder | None = None
         self.reference_tips: np.ndarray | None = None   # (N, 3) camera frame, of the run
+        self.reference_bend: np.ndarray | None = None   # (N, 3) the run's reference shape
 
     @property
     def folder(self) -> Path | None:
@@ -37,11 +42,22 @@ class RunRecording:
         """Record to folder (a new one beside it if it is not empty); returns where."""
         if folder.exists() and any(folder.iterdir()):
             folder = folder.with_name(f"{folder.name}-{time.strftime('%Y%m%d-%H%M%S')}")
+        epoch_s = time.time() - (0.0 if self._clock_now is None else self._clock_now())
         recorder = RunRecorder(folder, self.cfg, self.cfg.app.stream_fps, self.model.sections,
-                               measured=self._sim is None, truth=self._sim is not None)
+                               measured=self._sim is None, truth=self._sim is not None,
+                               mcap=(self.model, epoch_s))
+        if recorder.mcap is not None:
+            recorder.mcap.reference_bend = self.reference_bend
         with self._lock:
             self._recorder = recorder
         return folder
+
+    def set_reference(self, tips_camera_m, bend) -> None:
+        """The reference the operator started: for the truth columns and run.mcap's shape."""
+        self.reference_tips, self.reference_bend = tips_camera_m, bend
+        recorder = self._recorder
+        if recorder is not None and recorder.mcap is not None:
+            recorder.mcap.reference_bend = bend
 
     def stop(self) -> tuple[Path | None, dict | None]:
         """Write the recording; (its folder, its metrics or None)."""
@@ -67,4 +83,7 @@ class RunRecording:
             true_tips = transform_points(self.model.cam_T_base,
                                          self._sim.plant.true_tip_poses()[:, :3, 3])
             truth = np.linalg.norm(true_tips - tips, axis=1) * 1e3
-        recorder.add_cycle(record, truth)
+        backbone = None
+        if self._sim is not None and recorder.mcap is not None:
+            backbone = self._sim.plant.backbone(0.01).points_m
+        recorder.add_cycle(record, truth, backbone)

@@ -72,7 +72,7 @@ class OperatorRuntime:
         self.thread.add_listener(self._on_cycle)
         self.lease = OperatorLease()
         self.previews = Previews(self.model)
-        self.recorder = RunRecording(cfg, self.model, self.devices.sim)
+        self.recorder = RunRecording(cfg, self.model, self.devices.sim, self.clock.now)
         self.display = DisplayHistory()
         # The twin's plant follows its bench's servos: its robot and motors are not the
         # simulation's to change.
@@ -142,7 +142,7 @@ class OperatorRuntime:
         if preview is None:
             return "Set a goal first: click the camera image."
         self.display.clear()
-        self.recorder.reference_tips = preview.solution.tips_camera_m
+        self.recorder.set_reference(preview.solution.tips_camera_m, preview.solution.bend)
         # Cycles finished when the Start was asked: the next one applies it.
         self._start_asked_at = self.thread.latest().cycles
         self.thread.submit("set_reference", preview.solution.features)

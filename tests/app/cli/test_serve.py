@@ -112,3 +112,10 @@ def test_sigterm_during_a_recorded_run_leaves_readable_files_and_the_robot_held(
     video = cv2.VideoCapture(str(folder / "video.mp4"))
     ok, frame = video.read()
     assert ok and frame.shape[0] > 0 and int(video.get(cv2.CAP_PROP_FRAME_COUNT)) > 10
+    # run.mcap: finished and indexed (its summary reads), every cycle of log.csv in it.
+    from mcap.reader import make_reader
+
+    with open(folder / "run.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    servo = next(c.id for c in summary.channels.values() if c.topic == "/servo")
+    assert summary.statistics.channel_message_counts[servo] == len(rows) - 1

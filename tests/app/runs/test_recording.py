@@ -8,7 +8,7 @@ import cv2
 from app.config import load_config
 from app.control.loop import Mode
 from app.ui.operator_app import OperatorApp
-from tests.app.runs.conftest import METRIC_KEYS
+from tests.app.runs.conftest import METRIC_KEYS, read_run_mcap
 
 
 def test_record_a_run(tmp_path):
@@ -40,6 +40,14 @@ def test_record_a_run(tmp_path):
     assert saved["truth"]["tip_error_mm"] < 3.0 and saved["steady_state"]["task_px"] < 3.0
     rows = (folder / "log.csv").read_text().splitlines()
     assert rows[0].startswith("time_s,mode") and len(rows) > 50
+    # run.mcap beside them, on the wall clock: every cycle that log.csv has (none dropped by a
+    # busy writer here), in Unix time.
+    run = read_run_mcap(folder / "run.mcap")
+    assert len(run["/servo"]) == len(rows) - 1 == len(run["/robot/shape"])
+    assert len(run["/camera/color"]) > 50
+    assert abs(run["/servo"][-1][0] / 1e9 - time.time()) < 60
+    assert {e.id for e in run["/robot/shape"][-1][2].entities} == {"estimate", "reference",
+                                                                    "truth"}
     video = cv2.VideoCapture(str(folder / "video.mp4"))
     frames = int(video.get(cv2.CAP_PROP_FRAME_COUNT))
     ok, first = video.read()
