@@ -107,7 +107,7 @@ def _compare(args) -> int:
     try:
         return compare_main(Path(args.out), args.references, args.duration_s, args.jobs,
                             tuple(args.laws), tuple(args.profiles), tuple(args.sections),
-                            from_runs=args.from_runs)
+                            from_runs=args.from_runs, record=not args.no_mcap)
     except FileNotFoundError as exc:
         raise ConfigError(f"--from-runs: {exc}") from exc
 
@@ -141,7 +141,8 @@ def _devices(args) -> int:
 def _paper(args) -> int:
     from app.runs.paper_protocol import main as paper_main
 
-    return paper_main(out_dir=Path(args.out), trials=args.trials, profile=args.profile)
+    return paper_main(out_dir=Path(args.out), trials=args.trials, profile=args.profile,
+                      record=not args.no_mcap)
 
 
 def _serve(args) -> int:
@@ -280,6 +281,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--sections", nargs="+", type=int, default=[2, 3], choices=[2, 3])
     cmp.add_argument("--from-runs", action="store_true",
                      help="rewrite the table and the figure from DIR's run folders, run nothing")
+    cmp.add_argument("--no-mcap", action="store_true",
+                     help="no run.mcap per run (about 6.8 MB each at 20 s)")
     cmp.set_defaults(func=_compare)
     paper = sub.add_parser("paper",
                            help="run the paper's protocol and print its tables beside ours")
@@ -288,6 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     paper.add_argument("--profile", choices=["ideal", "realistic"], default="ideal",
                        help="ideal: the PCC plant; realistic: the Cosserat plant and what a "
                             "lab's hardware adds (static/scenarios/realistic_*.toml)")
+    paper.add_argument("--no-mcap", action="store_true", help="no run.mcap per run")
     paper.set_defaults(func=_paper)
     return parser
 

@@ -25,6 +25,7 @@ from app.config import ReferenceConfig, load_config, validate
 from app.config.robot_model import model_from_config
 from app.runs.paper_protocol import PAPER_TABLE1, PAPER_TABLE2, PROFILES, SCENARIOS
 from app.runs.plot import _nice_ticks
+from app.runs.run_mcap import mcap_available
 from core.reference_sampler import ReferenceSpace, sample_reference
 from core.servo.laws import LAWS
 
@@ -56,10 +57,11 @@ def _run(job) -> dict:
     from app.runs.experiment import run_experiment
     from app.runs.results import write_outputs
 
-    profile, sections, law, index, lengths, duration_s, out_dir = job
+    profile, sections, law, index, lengths, duration_s, out_dir, record = job
     cfg = run_config(profile, sections, law, lengths, index, duration_s)
-    result = run_experiment(cfg)
     folder = Path(out_dir) / "runs" / f"{profile}_{sections}_sections" / law / f"ref_{index:02d}"
+    folder.mkdir(parents=True, exist_ok=True)
+    result = run_experiment(cfg, mcap_path=folder / "run.mcap" if record else None)
     write_outputs(cfg, result, folder, f"{profile}, {sections} sections, {law}, reference {index}")
     return {"profile": profile, "sections": sections, "law": law, "index": index,
             "metrics": result.metrics, "fault": result.fault}
@@ -192,7 +194,10 @@ def write_summary(out_dir: Path, rows: list[dict]) -> None:
 
 
 def main(out_dir: Path, count: int = 20, duration_s: float = 20.0, jobs: int | None = None,
-         laws=LAWS, profiles=tuple(PROFILES), sections=(2, 3), from_runs: bool = False) -> int:
+         laws=LAWS, profiles=tuple(PROFILES), sections=(2, 3), from_runs: bool = False,
+         record: bool = True) -> int:
+    """record: each run's run.mcap in its folder (where foxglove-sdk is installed)."""
+    record = record and mcap_available() is None
     if from_runs:
         rows = rows_from_runs(out_dir)
         if not rows:
@@ -205,7 +210,7 @@ def main(out_dir: Path, count: int = 20, duration_s: float = 20.0, jobs: int | N
         refs = references(n, count)
         for profile in profiles:
             for law in laws:
-                work += [(profile, n, law, i, refs[i], duration_s, str(out_dir))
+                work += [(profile, n, law, i, refs[i], duration_s, str(out_dir), record)
                          for i in range(count)]
     print(f"{len(work)} runs ({', '.join(profiles)}; {', '.join(laws)}; "
           f"{count} references per robot) on {jobs} processes", flush=True)

@@ -18,6 +18,7 @@ from app.config import ReferenceConfig, load_config, validate
 from app.config.robot_model import model_from_config
 from app.runs.experiment import run_experiment
 from app.runs.results import write_outputs
+from app.runs.run_mcap import mcap_available
 from core.reference_sampler import ReferenceSpace, sample_reference
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "static" / "scenarios"
@@ -70,15 +71,18 @@ def _fmt(ms) -> str:
     return f"{ms[0]:5.2f} +- {ms[1]:4.2f}"
 
 
-def main(out_dir: Path, trials: int = 6, profile: str = "ideal") -> int:
+def main(out_dir: Path, trials: int = 6, profile: str = "ideal", record: bool = True) -> int:
+    """record: each run's run.mcap in its folder (where foxglove-sdk is installed)."""
+    record = record and mcap_available() is None
     runs = {}
     print(f"profile: {profile} ({', '.join(PROFILES[profile].values())})")
     for sections in (2, 3):
         metrics = []
         for i, cfg in enumerate(protocol_configs(sections, trials, profile=profile)):
-            result = run_experiment(cfg)
-            write_outputs(cfg, result, out_dir / f"{sections}_sections_{i}",
-                          f"{sections} sections, reference {i}")
+            folder = out_dir / f"{sections}_sections_{i}"
+            folder.mkdir(parents=True, exist_ok=True)
+            result = run_experiment(cfg, mcap_path=folder / "run.mcap" if record else None)
+            write_outputs(cfg, result, folder, f"{sections} sections, reference {i}")
             metrics.append(result.metrics)
             m = result.metrics
             print(f"  {sections} sections, reference {i}: converged={m['converged']} "

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from app.runs.compare import references, rows_from_runs, summarize, table_markdown
+from tests.app.runs.conftest import read_run_mcap
 
 # Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
 # priority (tests/suite.py).
@@ -62,3 +63,14 @@ def test_bad_arguments_are_refused_with_status_2(tmp_path):
                                str(tmp_path / "none"), *args], cwd=ROOT, capture_output=True,
                               text=True, timeout=60)
         assert proc.returncode == 2, (args, proc.stderr)
+
+
+def test_a_comparison_run_writes_its_run_mcap_beside_its_metrics(tmp_path):
+    from app.runs.compare import _run
+
+    lengths = references(2, 1)[0]
+    row = _run(("ideal", 2, "paper", 0, lengths, 2.0, str(tmp_path), True))
+    folder = tmp_path / "runs" / "ideal_2_sections" / "paper" / "ref_00"
+    run = read_run_mcap(folder / "run.mcap")
+    rows = (folder / "log.csv").read_text().splitlines()[1:]
+    assert len(run["/servo"]) == len(rows) == row["metrics"]["cycles"]
