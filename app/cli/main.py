@@ -33,10 +33,16 @@ def _experiment(args) -> int:
     from app.runs.run_mcap import mcap_available
 
     no_mcap = mcap_available()
+    if no_mcap and args.foxglove_port is not None:
+        raise ConfigError("--foxglove-port: "
+                          + no_mcap.replace("run.mcap not written", "no live view"))
     if no_mcap:
         print(f"note: {no_mcap}", file=sys.stderr)
+    if args.foxglove_port is not None:
+        print(f"live in Foxglove: ws://127.0.0.1:{args.foxglove_port}", flush=True)
     result = run_experiment(cfg, log_path=out / "log.csv", ref_lengths=ref_lengths,
-                            mcap_path=None if no_mcap else out / "run.mcap")
+                            mcap_path=None if no_mcap else out / "run.mcap",
+                            foxglove_port=args.foxglove_port)
     write_outputs(cfg, result, out, Path(args.scenario).stem, write_log=False)
     m = result.metrics
     ss = m["steady_state"]
@@ -214,6 +220,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--out", required=True, help="output folder")
     exp.add_argument("--calibration", default=argparse.SUPPRESS,
                      help="a camera calibration file to apply")
+    exp.add_argument("--foxglove-port", type=int, default=None,
+                     help="serve the run's topics live to Foxglove on ws://127.0.0.1:PORT")
     exp.set_defaults(func=_experiment)
     am = sub.add_parser("amorph", help="solve a reference shape for an end-effector goal")
     am.add_argument("--scenario", help="robot and camera (scenario TOML; defaults if omitted)")

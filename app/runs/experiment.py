@@ -56,10 +56,13 @@ def start_lengths(cfg: Config, model: RobotModel) -> np.ndarray:
 def run_experiment(cfg: Config, keep_images: bool = False,
                    log_path: Path | None = None,
                    ref_lengths: np.ndarray | None = None,
-                   mcap_path: Path | None = None) -> ExperimentResult:
+                   mcap_path: Path | None = None,
+                   foxglove_port: int | None = None) -> ExperimentResult:
     """Run one servo experiment on the configured devices and compute its metrics. log_path:
     stream log.csv there as the cycles come (flushed every second). ref_lengths: the reference
-    as app.config.reference_shape.reference_lengths gave it, when the caller checked it already."""
+    as app.config.reference_shape.reference_lengths gave it, when the caller checked it already.
+    mcap_path, foxglove_port: run.mcap there; the same topics live on that port
+    (app.runs.run_mcap)."""
     model = model_from_config(cfg)
     if ref_lengths is None:
         ref_lengths = reference_lengths(cfg, model)
@@ -87,10 +90,10 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         log = None if log_path is None else CycleLog(
             log_path, model.sections, measured=devices.actuator.measured() is not None,
             truth=truth)
-        recording = None if mcap_path is None else RunMcap(
+        recording = None if mcap_path is None and foxglove_port is None else RunMcap(
             mcap_path, model,
             SIMULATED_EPOCH_S if simulated else time.time() - clock.now(),
-            wait_when_behind=simulated)
+            wait_when_behind=simulated, live_port=foxglove_port)
         if recording is not None:
             recording.reference_bend = bend_from_lengths(ref_lengths, model.tendon_radius_m)
 

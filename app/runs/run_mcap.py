@@ -61,11 +61,13 @@ class RunMcap:
     """Writes one run. add(record) from the loop's listener; close() at the end (also on
     Ctrl-C: the file is then finished and indexed)."""
 
-    def __init__(self, path: Path, model: RobotModel, epoch_s: float,
-                 wait_when_behind: bool = True):
-        """wait_when_behind: on a simulated clock the loop waits for the writer (the file then
-        has every cycle); on the wall clock a cycle never waits: what the writer cannot take
-        is dropped and counted (`dropped`)."""
+    def __init__(self, path: Path | None, model: RobotModel, epoch_s: float,
+                 wait_when_behind: bool = True, live_port: int | None = None):
+        """path: the file (None: none, only the live view); wait_when_behind: on a simulated
+        clock the loop waits for the writer (the file then has every cycle); on the wall clock
+        a cycle never waits: what the writer cannot take is dropped and counted (`dropped`).
+        live_port: the same topics served live to Foxglove on 127.0.0.1 (foxglove.start_server,
+        WebSocket subprotocol foxglove.sdk.v1)."""
         import foxglove
         from foxglove.channels import (
             CameraCalibrationChannel,
@@ -85,9 +87,11 @@ class RunMcap:
         self._epoch_ns = int(round(epoch_s * 1e9))
         # A context of its own: runs in one process (a sweep) write files of their own.
         self._context = foxglove.Context()
-        self._writer = foxglove.open_mcap(
+        self._writer = None if path is None else foxglove.open_mcap(
             Path(path), allow_overwrite=True, context=self._context,
             writer_options=MCAPWriteOptions(chunk_size=CHUNK_BYTES))
+        self.server = None if live_port is None else foxglove.start_server(
+            name="shapeservo", host="127.0.0.1", port=live_port, context=self._context)
         self._color = CompressedImageChannel("/camera/color", context=self._context)
         self._calibration = CameraCalibrationChannel("/camera/calibration",
                                                      context=self._context)
@@ -118,7 +122,10 @@ class RunMcap:
     def close(self) -> None:
         self._queue.put(None)
         self._thread.join()
-        self._writer.close()
+        if self._writer is not None:
+            self._writer.close()
+        if self.server is not None:
+            self.server.stop()
 
     # ------------------------------------------------------------------ the writer's thread
 
@@ -159,7 +166,7 @@ class RunMcap:
                 self._events.log(self._m.Log(timestamp=stamp, level=level, message=text,
                                              name="shapeservo"), log_time=ns)
             self._last_mode, self._last_message = rec.mode, rec.message
-        if rec.time_s >= self._next_flush_s:
+        if rec.time_s >= self._next_flush_s and self._writer is not None:
             self._next_flush_s = rec.time_s + 1.0
             self._writer.flush()
 

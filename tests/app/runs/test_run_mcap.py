@@ -140,3 +140,56 @@ def test_a_run_killed_leaves_a_finished_file_or_every_chunk_but_the_last(tmp_pat
         rows = (out / "log.csv").read_text().count("\n") - 2     # the header, a torn last row
         print(f"SIGKILL: log.csv has {rows} whole rows")
         assert not finished and count > 50 and count >= rows - 10
+
+
+def test_foxglove_port_serves_the_run_live_to_a_websocket_client(tmp_path):
+    """A Foxglove client, as the WebSocket protocol (foxglove.sdk.v1) has it: the channels
+    advertised, a subscription to /servo, its messages while the run goes on."""
+    import json
+    import socket
+    import struct
+    import time
+
+    from websockets.sync.client import connect
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    scenario = tmp_path / "s.toml"
+    scenario.write_text((ROOT / "static/scenarios/two_sections.toml").read_text()
+                        + "\n[run]\nduration_s = 600.0\n")
+    run = subprocess.Popen([sys.executable, "-m", "app", "experiment", str(scenario), "--out",
+                            str(tmp_path / "out"), "--foxglove-port", str(port)], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+                             open_timeout=2)
+                break
+            except OSError:
+                assert time.monotonic() < deadline and run.poll() is None
+                time.sleep(0.2)
+        with ws:
+            channels, data = {}, []
+            while len(data) < 5:
+                message = ws.recv(timeout=30)
+                if isinstance(message, str):
+                    op = json.loads(message)
+                    if op["op"] == "advertise":
+                        channels.update({c["topic"]: c for c in op["channels"]})
+                        if "/servo" in channels and not data:
+                            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                                {"id": 7, "channelId": channels["/servo"]["id"]}]}))
+                elif message[0] == 1:                       # message data
+                    subscription, log_time = struct.unpack_from("<IQ", message, 1)
+                    assert subscription == 7
+                    data.append((log_time, json.loads(message[13:])))
+    finally:
+        run.terminate()
+        run.communicate(timeout=60)
+    assert {"/camera/color", "/markers", "/robot/shape", "/servo", "/events"} <= set(channels)
+    assert channels["/camera/color"]["schemaName"] == "foxglove.CompressedImage"
+    times = [t for t, _ in data]
+    assert times == sorted(times) and all("err_px" in m for _, m in data)
