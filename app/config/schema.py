@@ -1,6 +1,6 @@
 """The configuration's schema: one dataclass per TOML table (app.config.robot, camera, sim,
-controller, reference, run, devices, app_settings), composed here, and `validate`, which checks
-each table with its own function and then what spans tables.
+controller, reference, run, devices, app_settings, record), composed here, and `validate`,
+which checks each table with its own function and then what spans tables.
 
 One schema serves scenario files (experiments) and robot files (the app). Every key has a
 default except [reference] in a scenario.
@@ -15,6 +15,7 @@ from app.config.camera import CameraConfig, validate_camera
 from app.config.controller import ControllerConfig, validate_controller
 from app.config.devices import DevicesConfig, validate_devices
 from app.config.errors import require as _require
+from app.config.record import RecordConfig, validate_record
 from app.config.reference import ReferenceConfig, reference_lengths_m, validate_goal
 from app.config.robot import RobotConfig, validate_robot
 from app.config.run import RunConfig, validate_run
@@ -31,6 +32,7 @@ class Config:
     run: RunConfig = field(default_factory=RunConfig)
     devices: DevicesConfig = field(default_factory=DevicesConfig)
     app: AppConfig = field(default_factory=AppConfig)
+    record: RecordConfig = field(default_factory=RecordConfig)
 
 
 
@@ -43,6 +45,7 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     validate_run(cfg.run, cfg.robot)
     validate_devices(cfg.devices, cfg.robot.sections, cfg.controller.rate_hz)
     validate_app(cfg.app)
+    validate_record(cfg.record, cfg.controller.rate_hz)
     if need_reference:
         _require(cfg.reference is not None, "reference", "required")
     if cfg.reference is not None:

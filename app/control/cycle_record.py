@@ -3,6 +3,7 @@ saw and did (CycleRecord): the loop's vocabulary, shared by every scheduler, run
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 from dataclasses import dataclass, field
 
@@ -73,6 +74,10 @@ class CycleRecord:
     commanded: bool                 # a new servo setpoint was sent this cycle
     timings_ms: dict = field(default_factory=dict)   # detect, estimate, control
     color_bgr: np.ndarray | None = None
+    # The frame's aligned depth (H, W) z16 and its scale: kept like the colour, for the
+    # listeners that record it; those that store records drop both (without_images).
+    depth_raw: np.ndarray | None = None
+    depth_scale_m: float | None = None
     marker_corners: np.ndarray | None = None          # (N, 4, 2) as detected, NaN if not
     measured_m: np.ndarray | None = None              # tendon lengths the actuator measured
     frame_age_s: float | None = None                  # at the read, against the loop's clock
@@ -92,3 +97,8 @@ def with_stop(message: str | None) -> str:
     if not message:
         return "stopped by the operator"
     return message if message.endswith(f"({note})") else f"{message} ({note})"
+
+
+def without_images(rec: CycleRecord) -> CycleRecord:
+    """The record without its frame's images (for the lists that keep every cycle)."""
+    return dataclasses.replace(rec, color_bgr=None, depth_raw=None)

@@ -390,6 +390,8 @@ class ControlLoop:
             estimated_bend=self.bend.copy(), setpoint_m=self.actuator.accepted(),
             commanded=commanded, timings_ms=timings,
             color_bgr=None if frame is None else frame.color_bgr, marker_corners=corners,
+            depth_raw=None if frame is None else frame.depth_raw,
+            depth_scale_m=None if frame is None else frame.depth_scale_m,
             measured_m=None if self._measured is None else self._measured.copy(),
             frame_age_s=self._frame_age_s, stops=self.stops, rejected=self._rejected,
             rejections=dict(self.rejections),

@@ -59,6 +59,8 @@ def _run(job) -> dict:
 
     profile, sections, law, index, lengths, duration_s, out_dir, record = job
     cfg = run_config(profile, sections, law, lengths, index, duration_s)
+    # A sweep's run.mcap leaves the depth out: at 2 Hz it is four fifths of the file.
+    cfg = dataclasses.replace(cfg, record=dataclasses.replace(cfg.record, depth_hz=0.0))
     folder = Path(out_dir) / "runs" / f"{profile}_{sections}_sections" / law / f"ref_{index:02d}"
     folder.mkdir(parents=True, exist_ok=True)
     result = run_experiment(cfg, mcap_path=folder / "run.mcap" if record else None)

@@ -13,7 +13,6 @@ Writes DIR/metrics.json, DIR/log.csv (one row per control cycle) and DIR/plot.pn
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from pathlib import Path
 
@@ -24,6 +23,7 @@ from app.config.reference_shape import reference_lengths
 from app.config.robot_model import model_from_config
 from app.control.clock import SimClock, WallClock
 from app.control.cycle_log import CycleLog
+from app.control.cycle_record import without_images
 from app.control.loop import ControlLoop, CycleRecord, LoopSettings, Mode
 from app.control.start_pose import look_before_moving, move_to
 from app.control.thread import ControlThread
@@ -93,6 +93,7 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         recording = None if mcap_path is None and foxglove_port is None else RunMcap(
             mcap_path, model,
             SIMULATED_EPOCH_S if simulated else time.time() - clock.now(),
+            depth_hz=cfg.record.depth_hz, jpeg_quality=cfg.record.jpeg_quality,
             wait_when_behind=simulated, live_port=foxglove_port)
         if recording is not None:
             recording.reference_bend = bend_from_lengths(ref_lengths, model.tendon_radius_m)
@@ -114,7 +115,7 @@ def run_experiment(cfg: Config, keep_images: bool = False,
                 recording.add(rec, devices.sim.plant.backbone(0.01).points_m if truth else None)
             if rec.color_bgr is not None:
                 last_image = rec.color_bgr
-            records.append(rec if keep_images else dataclasses.replace(rec, color_bgr=None))
+            records.append(rec if keep_images else without_images(rec))
 
         thread.add_listener(on_cycle)
         fault = None

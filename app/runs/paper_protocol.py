@@ -79,6 +79,8 @@ def main(out_dir: Path, trials: int = 6, profile: str = "ideal", record: bool = 
     for sections in (2, 3):
         metrics = []
         for i, cfg in enumerate(protocol_configs(sections, trials, profile=profile)):
+            # A sweep's run.mcap leaves the depth out: at 2 Hz it is four fifths of the file.
+            cfg = dataclasses.replace(cfg, record=dataclasses.replace(cfg.record, depth_hz=0.0))
             folder = out_dir / f"{sections}_sections_{i}"
             folder.mkdir(parents=True, exist_ok=True)
             result = run_experiment(cfg, mcap_path=folder / "run.mcap" if record else None)

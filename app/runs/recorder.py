@@ -11,7 +11,6 @@ cycles that servoed to it (a new goal mid-recording starts the metrics' span ane
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import threading
 import time
@@ -22,6 +21,7 @@ import numpy as np
 
 from app.config import Config, to_dict
 from app.control.cycle_log import FLUSH_PERIOD_S, CycleLog
+from app.control.cycle_record import without_images
 from app.control.loop import CycleRecord
 from app.runs.results import summarize, write_outputs
 from app.runs.run_mcap import RunMcap, mcap_available
@@ -38,7 +38,8 @@ class RunRecorder:
         self.folder.mkdir(parents=True, exist_ok=True)
         self.mcap = (None if mcap is None or mcap_available() else
                      RunMcap(self.folder / "run.mcap", mcap[0], mcap[1],
-                             wait_when_behind=False))
+                             wait_when_behind=False, depth_hz=cfg.record.depth_hz,
+                             jpeg_quality=cfg.record.jpeg_quality))
         self.cfg = cfg
         self._lock = threading.Lock()
         self._video_lock = threading.Lock()
@@ -65,7 +66,7 @@ class RunRecorder:
         with self._lock:
             if record.color_bgr is not None:
                 self._last_image = record.color_bgr
-            self._records.append(dataclasses.replace(record, color_bgr=None))
+            self._records.append(without_images(record))
             self._truth.append(truth_err_mm)
 
     def add_frame(self, image_bgr: np.ndarray) -> None:

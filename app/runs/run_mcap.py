@@ -2,6 +2,8 @@
 
 Topics (names fixed: tools and layouts rely on them):
   /camera/color        foxglove.CompressedImage (JPEG), every frame the loop used
+  /camera/depth        foxglove.RawImage (16UC1, the aligned depth in the camera's z16 units), at
+                       most [record] depth_hz (2 Hz) of those frames
   /camera/calibration  foxglove.CameraCalibration, the intrinsics the loop used (once a second)
   /markers             foxglove.ImageAnnotations with every frame: the detected markers' outlines
                        and ids, the reference features as circles, the estimated arcs projected
@@ -43,8 +45,8 @@ from core.rotations import matrix_to_wxyz
 SIMULATED_EPOCH_S = 946_684_800      # 2000-01-01T00:00:00Z
 JPEG_QUALITY = 80
 CHUNK_BYTES = 1 << 20
-TOPICS = ("/camera/color", "/camera/calibration", "/markers", "/robot/shape", "/tf", "/servo",
-          "/events")
+TOPICS = ("/camera/color", "/camera/depth", "/camera/calibration", "/markers", "/robot/shape",
+          "/tf", "/servo", "/events")
 TRUTH_COLOR = (160, 160, 160)        # BGR: the simulated robot's true backbone
 
 
@@ -62,12 +64,14 @@ class RunMcap:
     Ctrl-C: the file is then finished and indexed)."""
 
     def __init__(self, path: Path | None, model: RobotModel, epoch_s: float,
-                 wait_when_behind: bool = True, live_port: int | None = None):
+                 wait_when_behind: bool = True, live_port: int | None = None,
+                 depth_hz: float = 2.0, jpeg_quality: int = JPEG_QUALITY):
         """path: the file (None: none, only the live view); wait_when_behind: on a simulated
         clock the loop waits for the writer (the file then has every cycle); on the wall clock
         a cycle never waits: what the writer cannot take is dropped and counted (`dropped`).
         live_port: the same topics served live to Foxglove on 127.0.0.1 (foxglove.start_server,
-        WebSocket subprotocol foxglove.sdk.v1)."""
+        WebSocket subprotocol foxglove.sdk.v1). depth_hz, jpeg_quality: [record] (app.config.
+        record)."""
         import foxglove
         from foxglove.channels import (
             CameraCalibrationChannel,
@@ -75,6 +79,7 @@ class RunMcap:
             FrameTransformsChannel,
             ImageAnnotationsChannel,
             LogChannel,
+            RawImageChannel,
             SceneUpdateChannel,
         )
         from foxglove.mcap import MCAPWriteOptions
@@ -89,10 +94,16 @@ class RunMcap:
         self._context = foxglove.Context()
         self._writer = None if path is None else foxglove.open_mcap(
             Path(path), allow_overwrite=True, context=self._context,
-            writer_options=MCAPWriteOptions(chunk_size=CHUNK_BYTES))
+            # Chunks compressed on the writer's thread, not on zstd's pool of one a core: those
+            # would compete with the control thread.
+            writer_options=MCAPWriteOptions(chunk_size=CHUNK_BYTES, compression_threads=0))
         self.server = None if live_port is None else foxglove.start_server(
             name="shapeservo", host="127.0.0.1", port=live_port, context=self._context)
         self._color = CompressedImageChannel("/camera/color", context=self._context)
+        self._depth = RawImageChannel("/camera/depth", context=self._context)
+        self._depth_period_s = np.inf if depth_hz <= 0 else 1.0 / depth_hz
+        self._last_depth_s = -np.inf
+        self._jpeg_quality = int(jpeg_quality)
         self._calibration = CameraCalibrationChannel("/camera/calibration",
                                                      context=self._context)
         self._markers = ImageAnnotationsChannel("/markers", context=self._context)
@@ -150,12 +161,20 @@ class RunMcap:
             self._write_static(ns, stamp)
         if rec.color_bgr is not None:
             ok, jpeg = cv2.imencode(".jpg", rec.color_bgr,
-                                    [int(cv2.IMWRITE_JPEG_QUALITY), JPEG_QUALITY])
+                                    [int(cv2.IMWRITE_JPEG_QUALITY), self._jpeg_quality])
             if ok:
                 self._color.log(self._m.CompressedImage(
                     timestamp=stamp, frame_id="camera", data=jpeg.tobytes(), format="jpeg"),
                     log_time=ns)
                 self._markers.log(self._annotations(rec, stamp), log_time=ns)
+        if rec.depth_raw is not None and \
+                rec.time_s - self._last_depth_s >= self._depth_period_s - 1e-9:
+            self._last_depth_s = rec.time_s       # at most depth_hz, whatever the jitter
+            h, w = rec.depth_raw.shape
+            self._depth.log(self._m.RawImage(
+                timestamp=stamp, frame_id="camera", width=w, height=h, encoding="16UC1",
+                step=2 * w, data=np.ascontiguousarray(rec.depth_raw, "<u2").tobytes()),
+                log_time=ns)
         self._servo.log(servo_message(rec), log_time=ns)
         self._shape.log(self._scene(rec, truth_m, stamp), log_time=ns)
         if rec.mode is not self._last_mode or rec.message != self._last_message:

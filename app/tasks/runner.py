@@ -125,6 +125,7 @@ def run_trial(task: Task, seed: int, references: list[np.ndarray] | None = None,
         recording = None if mcap_path is None else RunMcap(
             mcap_path, model,
             SIMULATED_EPOCH_S if simulated else time.time() - clock.now(),
+            depth_hz=cfg.record.depth_hz, jpeg_quality=cfg.record.jpeg_quality,
             wait_when_behind=simulated)
         if recording is not None:
             thread.add_listener(recording.add)

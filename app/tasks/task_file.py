@@ -124,7 +124,7 @@ class Task:
     source: Path | None = None
 
 
-_CONFIG_SECTIONS = ("robot", "camera", "sim", "controller", "devices", "app")
+_CONFIG_SECTIONS = ("robot", "camera", "sim", "controller", "devices", "app", "record")
 
 
 def parse_task(data: dict, source: Path | None = None) -> Task:

@@ -18,8 +18,8 @@ def read_run_mcap(path):
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for schema, channel, message, decoded in reader.iter_decoded_messages(
-                topics=["/camera/color", "/camera/calibration", "/markers", "/robot/shape", "/tf",
-                        "/events"]):
+                topics=["/camera/color", "/camera/depth", "/camera/calibration", "/markers",
+                        "/robot/shape", "/tf", "/events"]):
             out.setdefault(channel.topic, []).append((message.log_time, schema.name, decoded))
         f.seek(0)
         for _schema, channel, message in make_reader(f).iter_messages(topics=["/servo"]):

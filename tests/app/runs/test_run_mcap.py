@@ -15,7 +15,7 @@ from tests.app.runs.conftest import read_run_mcap
 pytestmark = pytest.mark.sim_clock
 
 ROOT = Path(__file__).resolve().parents[3]
-SCHEMAS = {"/camera/color": "foxglove.CompressedImage",
+SCHEMAS = {"/camera/color": "foxglove.CompressedImage", "/camera/depth": "foxglove.RawImage",
            "/camera/calibration": "foxglove.CameraCalibration",
            "/markers": "foxglove.ImageAnnotations", "/robot/shape": "foxglove.SceneUpdate",
            "/tf": "foxglove.FrameTransforms", "/events": "foxglove.Log"}
@@ -80,6 +80,14 @@ def test_an_experiment_writes_run_mcap_with_a_message_per_cycle_as_log_csv_has_i
     assert set(tips) == {"estimate", "reference", "truth"}
     assert np.linalg.norm(np.subtract(tips["estimate"], tips["truth"]), axis=1).max() < 0.005
     np.testing.assert_array_equal(*tips["reference"])
+    # Depth at 2 Hz ([record] depth_hz), the camera's z16 as it came: the markers' depths in it.
+    assert len(run["/camera/depth"]) == pytest.approx(float(rows[-1]["time_s"]) * 2, abs=1.5)
+    _, _, depth = run["/camera/depth"][-1]
+    assert (depth.encoding, depth.width, depth.height, depth.step) == ("16UC1", 1280, 720, 2560)
+    z16 = np.frombuffer(depth.data, "<u2").reshape(720, 1280)
+    u, v = (int(round(float(rows[-1][f"{c}1_px"]))) for c in "uv")
+    near = z16[v - 3:v + 4, u - 3:u + 4]
+    assert abs(np.median(near[near > 0]) * 1e-3 - float(rows[-1]["z1_m"])) < 0.02
     tf = run["/tf"][0][2].transforms[0]
     assert (tf.parent_frame_id, tf.child_frame_id) == ("camera", "base")
 
