@@ -17,7 +17,8 @@ Topics (names fixed: tools and layouts rely on them):
                        the estimated, commanded and measured tendon lengths, the stage timings,
                        the markers seen and the reasons of those rejected
   /events              foxglove.Log: mode changes and the messages that came with them (a fault's
-                       reason is an Error)
+                       reason is an Error), and what the runner says (event()): an operator's
+                       action and who pressed it, a waypoint switch, a gripper action
 
 Log times are the loop's clock from an epoch: simulated runs from SIMULATED_EPOCH_S (so that two
 runs of the same sweep give the same file), runs on the wall clock from the Unix time the run
@@ -130,6 +131,14 @@ class RunMcap:
         except queue.Full:
             self.dropped += 1
 
+    def event(self, time_s: float, text: str, error: bool = False) -> None:
+        """An event in /events beside the mode changes: an operator's action (who pressed
+        what), a waypoint switch, a gripper action. time_s: on the loop's clock."""
+        try:
+            self._queue.put(("event", time_s, text, error), block=self._wait)
+        except queue.Full:
+            self.dropped += 1
+
     def close(self) -> None:
         self._queue.put(None)
         self._thread.join()
@@ -146,13 +155,22 @@ class RunMcap:
             if item is None:
                 return
             try:
-                self._write(*item)
+                if item[0] == "event":
+                    self._event(*item[1:])
+                else:
+                    self._write(*item)
             except Exception as exc:  # noqa: BLE001 - a recording must never stop the run
                 self.error = f"run.mcap: {type(exc).__name__}: {exc}"
 
     def _stamp(self, time_s: float):
         ns = self._epoch_ns + int(round(time_s * 1e9))
         return ns, self._m.Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    def _event(self, time_s: float, text: str, error: bool) -> None:
+        ns, stamp = self._stamp(time_s)
+        level = self._m.LogLevel.Error if error else self._m.LogLevel.Info
+        self._events.log(self._m.Log(timestamp=stamp, level=level, message=text,
+                                     name="shapeservo"), log_time=ns)
 
     def _write(self, rec: CycleRecord, truth_m: np.ndarray | None) -> None:
         ns, stamp = self._stamp(rec.time_s)
@@ -179,11 +197,8 @@ class RunMcap:
         self._shape.log(self._scene(rec, truth_m, stamp), log_time=ns)
         if rec.mode is not self._last_mode or rec.message != self._last_message:
             if rec.mode is not self._last_mode or rec.message:
-                level = (self._m.LogLevel.Error if rec.mode is Mode.FAULT
-                         else self._m.LogLevel.Info)
-                text = rec.mode.value + (f": {rec.message}" if rec.message else "")
-                self._events.log(self._m.Log(timestamp=stamp, level=level, message=text,
-                                             name="shapeservo"), log_time=ns)
+                self._event(rec.time_s, rec.mode.value + (f": {rec.message}" if rec.message
+                                                          else ""), rec.mode is Mode.FAULT)
             self._last_mode, self._last_message = rec.mode, rec.message
         if rec.time_s >= self._next_flush_s and self._writer is not None:
             self._next_flush_s = rec.time_s + 1.0

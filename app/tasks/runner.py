@@ -135,6 +135,8 @@ def run_trial(task: Task, seed: int, references: list[np.ndarray] | None = None,
             thread.run(cycles=1)
             sequencer.run()
             thread.add_listener(lambda rec: sequencer.on_cycle(rec, clock.now(), loop.bend))
+            if recording is not None:
+                thread.add_listener(task_events(sequencer, recording))
             if sequencer.state is TaskState.RUNNING:
                 thread.run(until=lambda _rec: sequencer.state is not TaskState.RUNNING)
         except KeyboardInterrupt:
@@ -152,6 +154,26 @@ def run_trial(task: Task, seed: int, references: list[np.ndarray] | None = None,
         return TrialResult(seed, True, None, duration, errors, measured)
     success, reason = judge(task, world)
     return TrialResult(seed, success, reason, duration, errors, measured)
+
+
+def task_events(sequencer: TaskSequencer, recording):
+    """A listener that puts the sequence's own account into run.mcap's /events (a RunMcap's
+    event()): each waypoint as it begins, and the sequencer's messages (a gripper action, a
+    timeout, why it paused, that it finished)."""
+    said: dict = {"index": None, "message": None}
+
+    def listen(rec) -> None:
+        i = sequencer.index
+        if i != said["index"] and i < len(sequencer.steps) and \
+                sequencer.state is TaskState.RUNNING:
+            said["index"] = i
+            recording.event(rec.time_s, f"task: waypoint {i + 1} of {len(sequencer.steps)}, "
+                                        f"{sequencer.steps[i].name!r}")
+        if sequencer.message and sequencer.message != said["message"]:
+            said["message"] = sequencer.message
+            recording.event(rec.time_s, f"task: {sequencer.message}",
+                            sequencer.state is TaskState.FAILED)
+    return listen
 
 
 def check_waypoints(task: Task, model: RobotModel | None = None) -> list[np.ndarray]:

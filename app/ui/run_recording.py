@@ -52,6 +52,12 @@ class RunRecording:
             self._recorder = recorder
         return folder
 
+    def event(self, text: str) -> None:
+        """An operator's action, into the recording's run.mcap (/events), if one is going."""
+        recorder = self._recorder
+        if recorder is not None and recorder.mcap is not None and self._clock_now is not None:
+            recorder.mcap.event(self._clock_now(), text)
+
     def set_reference(self, tips_camera_m, bend) -> None:
         """The reference the operator started: for the truth columns and run.mcap's shape."""
         self.reference_tips, self.reference_bend = tips_camera_m, bend

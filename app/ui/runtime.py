@@ -116,7 +116,15 @@ class OperatorRuntime:
         # A Start still in the loop's queue is a robot about to move.
         starting = self._start_asked_at is not None and status.cycles <= self._start_asked_at
         moving = starting or record is not None and record.mode is Mode.RUNNING
-        return self.lease.take(client_id, moving)
+        refused = self.lease.take(client_id, moving)
+        if refused is None:
+            self.recorder.event(f"client {client_id} took control")
+        return refused
+
+    def note(self, action: str) -> None:
+        """Who pressed what, into a recording's run.mcap (/events)."""
+        who = "the app" if self.operator is None else f"client {self.operator}"
+        self.recorder.event(f"{who}: {action}")
 
     def client_gone(self, client_id: int) -> bool:
         """A client disconnected. If it operated, nobody does now and the robot holds at once
@@ -124,6 +132,7 @@ class OperatorRuntime:
         if not self.lease.release(client_id):
             return False
         self.thread.stop_now()
+        self.recorder.event(f"client {client_id}, the operator, disconnected: the robot holds")
         return True
 
     # ------------------------------------------------------------------ goal and run
@@ -147,14 +156,18 @@ class OperatorRuntime:
         self._start_asked_at = self.thread.latest().cycles
         self.thread.submit("set_reference", preview.solution.features)
         self.thread.submit("start")
+        self.note("Start")
         return None
 
     def stop(self) -> str | None:
         """Stop, out of band (app.control.thread.ControlThread.stop_now): why the immediate hold
         failed, or None."""
-        return self.thread.stop_now()
+        failed = self.thread.stop_now()
+        self.note("Stop" + ("" if failed is None else f" (the hold failed: {failed})"))
+        return failed
 
     def clear_goal(self) -> None:
+        self.note("Clear goal")
         self.previews.clear()
         self.thread.submit("stop")
         self.thread.submit("set_reference", None)

@@ -12,7 +12,7 @@ import threading
 import numpy as np
 
 from app.config import ConfigError
-from app.tasks.runner import check_waypoints, task_steps, waypoint_reference
+from app.tasks.runner import check_waypoints, task_events, task_steps, waypoint_reference
 from app.tasks.sequencer import Step, TaskSequencer, TaskState
 from app.tasks.task_file import ACTIONS, load_task
 from app.ui.operator_guard import operator_only
@@ -26,6 +26,7 @@ class TaskPanel:
         self.steps: list[Step] = (task_steps(task, check_waypoints(task, runtime.model))
                                   if task is not None else [])
         self.sequencer: TaskSequencer | None = None
+        self._task_events = lambda _record: None     # the sequence's account (task_events)
         with gui.add_folder("Task"):
             self.list_md = gui.add_markdown("")
             self.action = gui.add_dropdown("Action", list(ACTIONS), initial_value="none")
@@ -161,7 +162,10 @@ class TaskPanel:
                                                                   TaskState.FAILED):
                 self.sequencer = TaskSequencer(self.steps, self.runtime.thread,
                                                self.runtime.gripper, resolve=self._resolve)
+                # The sequence's own account into a recording's run.mcap.
+                self._task_events = task_events(self.sequencer, _RecordingEvents(self.runtime))
             seq = self.sequencer
+        self.runtime.note("Step" if step_only else "Run task")
         self._in_loop(seq.step_once if step_only else seq.run)
 
     def _resolve(self, step: Step, bend):
@@ -184,11 +188,13 @@ class TaskPanel:
     def pause(self) -> None:
         """Hold at once, out of band (as Stop does), and pause the sequence."""
         self.runtime.thread.stop_now()
+        self.runtime.note("Pause")
         self._with_sequencer(lambda s: s.pause())
 
     def abort(self) -> None:
         """Hold at once, out of band, and end the sequence."""
         self.runtime.thread.stop_now()
+        self.runtime.note("Abort")
         self._with_sequencer(lambda s: s.abort())
 
     def stop(self) -> None:
@@ -200,6 +206,7 @@ class TaskPanel:
         seq = self.sequencer
         if seq is not None:
             seq.on_cycle(record, self.runtime.clock.now(), self.runtime.loop.bend)
+            self._task_events(record)
 
     # -------------------------------------------------------------- display
 
@@ -224,3 +231,13 @@ class TaskPanel:
         if seq.message:
             text += f"  \n{seq.message}"
         self.progress_md.content = text
+
+
+class _RecordingEvents:
+    """task_events' sink in the app: the recording going on, if any (app.ui.run_recording)."""
+
+    def __init__(self, runtime):
+        self._runtime = runtime
+
+    def event(self, _time_s: float, text: str, error: bool = False) -> None:
+        self._runtime.recorder.event(text)

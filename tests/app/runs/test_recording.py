@@ -48,6 +48,8 @@ def test_record_a_run(tmp_path):
     assert abs(run["/servo"][-1][0] / 1e9 - time.time()) < 60
     assert {e.id for e in run["/robot/shape"][-1][2].entities} == {"estimate", "reference",
                                                                     "truth"}
+    said = [m.message for _, _, m in run["/events"]]
+    assert said.index("the app: Start") < said.index("running"), said   # who pressed what
     video = cv2.VideoCapture(str(folder / "video.mp4"))
     frames = int(video.get(cv2.CAP_PROP_FRAME_COUNT))
     ok, first = video.read()

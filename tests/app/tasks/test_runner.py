@@ -95,6 +95,12 @@ def test_results_json_and_cli(tmp_path):
         assert cycles == len(run["/camera/color"])
         assert abs(cycles - t["duration_s"] * 10) <= 3, (cycles, t["duration_s"])
         assert run["/servo"][-1][2]["time_s"] == pytest.approx(t["duration_s"], abs=0.25)
+        # The sequence's own account among the events: every waypoint, the gripper's actions.
+        said = [m.message for _, _, m in run["/events"] if m.message.startswith("task: ")]
+        task = load_task(TASKS / "drawer_pulling.toml")
+        for i, wp in enumerate(task.spec.waypoint):
+            assert f"task: waypoint {i + 1} of {len(task.spec.waypoint)}, {wp.name!r}" in said
+        assert any(m.startswith("task: grasp the handle: ") for m in said), said   # gripper
     bad = tmp_path / "bad.toml"
     bad.write_text(MINIMAL.replace("kind = \"stacked\"", "kind = \"juggled\""))
     proc = subprocess.run([sys.executable, "-m", "app", "task", str(bad), "--out",
