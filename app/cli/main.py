@@ -174,6 +174,13 @@ def _serve(args) -> int:
     if args.host not in LOOPBACK_HOSTS:
         print(f"warning: serving on {args.host}: anyone with the URL below (it holds the token) "
               "can move the robot", file=sys.stderr)
+    if args.foxglove_port is not None:
+        from app.runs.run_mcap import mcap_available
+
+        no_mcap = mcap_available()
+        if no_mcap:
+            raise ConfigError("--foxglove-port: "
+                              + no_mcap.replace("run.mcap not written", "no live view"))
     app = OperatorApp(cfg, host=args.host, port=args.port, task=task)
     failed = None
     try:   # from here on, whatever happens (Ctrl-C included), the app closes and the robot holds
@@ -186,6 +193,9 @@ def _serve(args) -> int:
               flush=True)
         if args.record is not None:
             print(f"recording to {app.runtime.start_recording(args.record)}", flush=True)
+        if args.foxglove_port is not None:
+            app.runtime.start_live_view(args.foxglove_port)
+            print(f"live in Foxglove: ws://127.0.0.1:{args.foxglove_port}", flush=True)
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:
@@ -213,6 +223,8 @@ def build_parser() -> argparse.ArgumentParser:
                                               "(what `calibrate camera` writes)")
     parser.add_argument("--record", metavar="DIR",
                         help="record from the start (the app's Recording panel's formats)")
+    parser.add_argument("--foxglove-port", type=int, default=None, metavar="PORT",
+                        help="serve the run's topics live to Foxglove on ws://127.0.0.1:PORT")
     parser.set_defaults(func=_serve)
     sub = parser.add_subparsers(dest="command")
     exp = sub.add_parser("experiment", help="run one servo experiment in simulation")

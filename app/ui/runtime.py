@@ -81,6 +81,7 @@ class OperatorRuntime:
         self._health: dict = {}
         self._health_at = -np.inf
         self._start_asked_at: int | None = None
+        self.live = None                 # app.runs.run_mcap.RunMcap serving --foxglove-port
 
     @property
     def simulated(self) -> bool:
@@ -96,8 +97,20 @@ class OperatorRuntime:
         failed = self.thread.shutdown()
         if self.recording is not None:
             self.stop_recording()
+        if self.live is not None:
+            self.live.close()
         self.devices.close()
         return failed
+
+    def start_live_view(self, port: int) -> None:
+        """The run's topics live to Foxglove on ws://127.0.0.1:port (app.runs.run_mcap, no
+        file): always on loopback, whatever --host says."""
+        from app.runs.run_mcap import RunMcap
+
+        self.live = RunMcap(None, self.model, time.time() - self.clock.now(),
+                            wait_when_behind=False, live_port=port,
+                            depth_hz=self.cfg.record.depth_hz,
+                            jpeg_quality=self.cfg.record.jpeg_quality)
 
     # ------------------------------------------------------------------ who operates
 
@@ -125,6 +138,8 @@ class OperatorRuntime:
         """Who pressed what, into a recording's run.mcap (/events)."""
         who = "the app" if self.operator is None else f"client {self.operator}"
         self.recorder.event(f"{who}: {action}")
+        if self.live is not None:
+            self.live.event(self.clock.now(), f"{who}: {action}")
 
     def client_gone(self, client_id: int) -> bool:
         """A client disconnected. If it operated, nobody does now and the robot holds at once
@@ -197,6 +212,9 @@ class OperatorRuntime:
     def _on_cycle(self, record: CycleRecord) -> None:
         """Runs on the control thread after every cycle: keep it short."""
         self.recorder.on_cycle(record)
+        if self.live is not None:
+            self.live.add(record, None if self.devices.sim is None
+                          else self.devices.sim.plant.backbone(0.01).points_m)
 
     # ------------------------------------------------------------------ for display
 

@@ -119,3 +119,29 @@ def test_sigterm_during_a_recorded_run_leaves_readable_files_and_the_robot_held(
         summary = make_reader(f).get_summary()
     servo = next(c.id for c in summary.channels.values() if c.topic == "/servo")
     assert summary.statistics.channel_message_counts[servo] == len(rows) - 1
+
+
+
+def test_the_app_serves_its_topics_live_to_foxglove(tmp_path):
+    """--foxglove-port: a Foxglove client sees the app's channels and its cycles while the robot
+    idles, and the operator's actions in /events would come the same way."""
+    import json
+
+    from tests.app.runs.conftest import foxglove_live
+
+    port, live = free_port(), free_port()
+    config = tmp_path / "robot.toml"
+    config.write_text(f'[app]\nfiles_folder = "{tmp_path}"\n')
+    proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port), "--config",
+                             str(config), "--foxglove-port", str(live)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        channels, raw = foxglove_live(live, "/servo", 5, lambda: proc.poll() is None)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=60)
+    assert f"live in Foxglove: ws://127.0.0.1:{live}" in out
+    assert {"/camera/color", "/markers", "/robot/shape", "/servo", "/events"} <= set(channels)
+    messages = [json.loads(payload) for _, payload in raw]
+    assert all(m["mode"] == "idle" for m in messages)
+    assert proc.returncode == 0, out

@@ -27,3 +27,41 @@ def read_run_mcap(path):
             out.setdefault("/servo", []).append(
                 (message.log_time, None, json.loads(message.data)))
     return out
+
+
+def foxglove_live(port: int, topic: str, count: int, alive, timeout_s: float = 60.0):
+    """A Foxglove client, as the WebSocket protocol (subprotocol foxglove.sdk.v1) has it:
+    connect (retrying while alive() and the server is not up yet), take the advertised channels,
+    subscribe to topic and collect count of its messages. Returns (the channels by topic, [(log
+    time ns, payload bytes)])."""
+    import json
+    import struct
+    import time
+
+    from websockets.sync.client import connect
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+                         open_timeout=2)
+            break
+        except OSError:
+            assert time.monotonic() < deadline and alive(), "no Foxglove server came up"
+            time.sleep(0.2)
+    channels, data = {}, []
+    with ws:
+        while len(data) < count:
+            message = ws.recv(timeout=30)
+            if isinstance(message, str):
+                op = json.loads(message)
+                if op["op"] == "advertise":
+                    channels.update({c["topic"]: c for c in op["channels"]})
+                    if topic in channels and not data:
+                        ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                            {"id": 7, "channelId": channels[topic]["id"]}]}))
+            elif message[0] == 1:                           # message data
+                subscription, log_time = struct.unpack_from("<IQ", message, 1)
+                assert subscription == 7
+                data.append((log_time, bytes(message[13:])))
+    return channels, data

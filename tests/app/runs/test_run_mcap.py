@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.app.runs.conftest import read_run_mcap
+from tests.app.runs.conftest import foxglove_live, read_run_mcap
 
 pytestmark = pytest.mark.sim_clock
 
@@ -155,10 +155,6 @@ def test_foxglove_port_serves_the_run_live_to_a_websocket_client(tmp_path):
     advertised, a subscription to /servo, its messages while the run goes on."""
     import json
     import socket
-    import struct
-    import time
-
-    from websockets.sync.client import connect
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -170,33 +166,11 @@ def test_foxglove_port_serves_the_run_live_to_a_websocket_client(tmp_path):
                             str(tmp_path / "out"), "--foxglove-port", str(port)], cwd=ROOT,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
-                             open_timeout=2)
-                break
-            except OSError:
-                assert time.monotonic() < deadline and run.poll() is None
-                time.sleep(0.2)
-        with ws:
-            channels, data = {}, []
-            while len(data) < 5:
-                message = ws.recv(timeout=30)
-                if isinstance(message, str):
-                    op = json.loads(message)
-                    if op["op"] == "advertise":
-                        channels.update({c["topic"]: c for c in op["channels"]})
-                        if "/servo" in channels and not data:
-                            ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                                {"id": 7, "channelId": channels["/servo"]["id"]}]}))
-                elif message[0] == 1:                       # message data
-                    subscription, log_time = struct.unpack_from("<IQ", message, 1)
-                    assert subscription == 7
-                    data.append((log_time, json.loads(message[13:])))
+        channels, raw = foxglove_live(port, "/servo", 5, lambda: run.poll() is None)
     finally:
         run.terminate()
         run.communicate(timeout=60)
+    data = [(t, json.loads(payload)) for t, payload in raw]
     assert {"/camera/color", "/markers", "/robot/shape", "/servo", "/events"} <= set(channels)
     assert channels["/camera/color"]["schemaName"] == "foxglove.CompressedImage"
     times = [t for t, _ in data]
