@@ -36,6 +36,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from app.config import ConfigError
 from app.control.cycle_log import section_errors
 from app.control.cycle_record import CycleRecord, Mode
 from app.runs.plot import ESTIMATE_COLOR, REFERENCE_COLOR, SECTION_COLORS, backbone_pixels
@@ -93,13 +94,18 @@ class RunMcap:
         self._epoch_ns = int(round(epoch_s * 1e9))
         # A context of its own: runs in one process (a sweep) write files of their own.
         self._context = foxglove.Context()
+        self.server = None
+        if live_port is not None:
+            try:
+                self.server = foxglove.start_server(
+                    name="shapeservo", host="127.0.0.1", port=live_port, context=self._context)
+            except RuntimeError as exc:       # FoxgloveError: the port is taken, or not ours
+                raise ConfigError(f"--foxglove-port: {live_port}: {exc}") from exc
         self._writer = None if path is None else foxglove.open_mcap(
             Path(path), allow_overwrite=True, context=self._context,
             # Chunks compressed on the writer's thread, not on zstd's pool of one a core: those
             # would compete with the control thread.
             writer_options=MCAPWriteOptions(chunk_size=CHUNK_BYTES, compression_threads=0))
-        self.server = None if live_port is None else foxglove.start_server(
-            name="shapeservo", host="127.0.0.1", port=live_port, context=self._context)
         self._color = CompressedImageChannel("/camera/color", context=self._context)
         self._depth = RawImageChannel("/camera/depth", context=self._context)
         self._depth_period_s = np.inf if depth_hz <= 0 else 1.0 / depth_hz

@@ -175,3 +175,19 @@ def test_foxglove_port_serves_the_run_live_to_a_websocket_client(tmp_path):
     assert channels["/camera/color"]["schemaName"] == "foxglove.CompressedImage"
     times = [t for t, _ in data]
     assert times == sorted(times) and all("err_px" in m for _, m in data)
+
+
+def test_a_taken_foxglove_port_is_refused_by_name(tmp_path):
+    import socket
+
+    from app.config import ConfigError, load_config
+    from app.config.robot_model import model_from_config
+    from app.runs.run_mcap import RunMcap
+
+    model = model_from_config(load_config(None))
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(ConfigError, match=f"--foxglove-port: {port}: .*in use"):
+            RunMcap(tmp_path / "run.mcap", model, 0.0, live_port=port)
