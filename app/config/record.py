@@ -9,12 +9,17 @@ from app.config.errors import require as _require
 
 @dataclass
 class RecordConfig:
-    depth_hz: float = 2.0        # /camera/depth at most this often (0: none); 1.8 MB a frame raw
+    depth_hz: float = 2.0        # /camera/depth at most this often (0: none; above the control
+                                 # rate: every frame); 1.8 MB a frame raw
     jpeg_quality: int = 80       # /camera/color
 
 
-def validate_record(r: RecordConfig, rate_hz: float) -> None:
-    _require(0 <= r.depth_hz <= rate_hz, "record.depth_hz",
-             f"must be in [0, {rate_hz:g}] (the control rate): 0 records no depth")
+MAX_DEPTH_HZ = 90.0             # a RealSense's fastest depth stream
+
+
+def validate_record(r: RecordConfig) -> None:
+    # Above the control rate it means every frame the loop used: nothing to refuse there.
+    _require(0 <= r.depth_hz <= MAX_DEPTH_HZ, "record.depth_hz",
+             f"must be in [0, {MAX_DEPTH_HZ:g}] Hz: 0 records no depth")
     _require(isinstance(r.jpeg_quality, int) and 1 <= r.jpeg_quality <= 100,
              "record.jpeg_quality", "must be an integer in [1, 100]")

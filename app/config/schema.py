@@ -45,7 +45,7 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     validate_run(cfg.run, cfg.robot)
     validate_devices(cfg.devices, cfg.robot.sections, cfg.controller.rate_hz)
     validate_app(cfg.app)
-    validate_record(cfg.record, cfg.controller.rate_hz)
+    validate_record(cfg.record)
     if need_reference:
         _require(cfg.reference is not None, "reference", "required")
     if cfg.reference is not None:

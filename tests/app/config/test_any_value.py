@@ -113,6 +113,7 @@ def test_any_value_for_any_scenario_key_is_refused_by_name_or_runs(key, value):
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(TASK_KEYS), values)
+@example(("controller", "rate_hz"), 1)    # found by it: refused as record.depth_hz's fault
 def test_any_value_for_any_task_key_is_refused_by_name_or_loads(key, value):
     data = with_value(TASK, key, value)
     try:
