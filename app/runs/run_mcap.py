@@ -118,7 +118,9 @@ class RunMcap:
         self._tf = FrameTransformsChannel("/tf", context=self._context)
         self._servo = foxglove.Channel("/servo", message_encoding="json", context=self._context)
         self._events = LogChannel("/events", context=self._context)
-        self._queue: queue.Queue = queue.Queue(maxsize=256)
+        # Each item holds a frame (2.7 MB of colour, 1.8 of depth at 1280 x 720): a writer
+        # stuck behind may hold at most ~150 MB of them.
+        self._queue: queue.Queue = queue.Queue(maxsize=32)
         self._last_mode: Mode | None = None
         self._last_message: str | None = None
         self._next_static_s = -np.inf
