@@ -29,7 +29,7 @@ from app.control.start_pose import look_before_moving, move_to
 from app.control.thread import ControlThread
 from app.devices.factory import open_devices
 from app.runs.results import ExperimentResult, summarize
-from app.runs.run_mcap import SIMULATED_EPOCH_S, RunMcap
+from app.runs.run_mcap import RunMcap
 from core.camera_model import transform_points
 from core.robot_model import RobotModel
 from core.tendons import bend_from_lengths
@@ -90,11 +90,8 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         log = None if log_path is None else CycleLog(
             log_path, model.sections, measured=devices.actuator.measured() is not None,
             truth=truth)
-        recording = None if mcap_path is None and foxglove_port is None else RunMcap(
-            mcap_path, model,
-            SIMULATED_EPOCH_S if simulated else time.time() - clock.now(),
-            depth_hz=cfg.record.depth_hz, jpeg_quality=cfg.record.jpeg_quality,
-            wait_when_behind=simulated, live_port=foxglove_port)
+        recording = None if mcap_path is None and foxglove_port is None else RunMcap.for_loop(
+            mcap_path, model, cfg.record, clock, live_port=foxglove_port)
         if recording is not None:
             recording.reference_bend = bend_from_lengths(ref_lengths, model.tendon_radius_m)
 

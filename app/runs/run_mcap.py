@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 from pathlib import Path
 
 import cv2
@@ -130,6 +131,17 @@ class RunMcap:
         self._wait = wait_when_behind
         self._thread = threading.Thread(target=self._run, name="run-mcap", daemon=True)
         self._thread.start()
+
+    @classmethod
+    def for_loop(cls, path: Path | None, model: RobotModel, record, clock,
+                 live_port: int | None = None) -> RunMcap:
+        """For a loop on clock (app.control.clock): on a simulated one the times start at
+        SIMULATED_EPOCH_S and the loop waits for the writer; on the wall clock they are Unix
+        time and a cycle never waits. record: the [record] table (app.config.record)."""
+        real_time = getattr(clock, "real_time", True)
+        return cls(path, model, time.time() - clock.now() if real_time else SIMULATED_EPOCH_S,
+                   wait_when_behind=not real_time, live_port=live_port,
+                   depth_hz=record.depth_hz, jpeg_quality=record.jpeg_quality)
 
     def add(self, record: CycleRecord, true_backbone_m: np.ndarray | None = None) -> None:
         """From the loop's listener: handed to the writer's thread. true_backbone_m: (M, 3) the

@@ -24,7 +24,7 @@ from app.control.clock import SimClock, WallClock
 from app.control.loop import ControlLoop, LoopSettings
 from app.control.thread import ControlThread
 from app.devices.factory import open_devices
-from app.runs.run_mcap import SIMULATED_EPOCH_S, RunMcap  # sideways: the runs' own record
+from app.runs.run_mcap import RunMcap  # sideways: the runs' own record
 from app.tasks.objects import build_task_objects, judge, measure
 from app.tasks.sequencer import Step, TaskSequencer, TaskState
 from app.tasks.task_file import Task, WaypointSpec
@@ -122,11 +122,8 @@ def run_trial(task: Task, seed: int, references: list[np.ndarray] | None = None,
             task_steps(task, references), loop, devices.gripper,
             resolve=lambda step, bend: waypoint_reference(step.payload, model, bend))
         thread = ControlThread(loop, world_step=devices.world_step)
-        recording = None if mcap_path is None else RunMcap(
-            mcap_path, model,
-            SIMULATED_EPOCH_S if simulated else time.time() - clock.now(),
-            depth_hz=cfg.record.depth_hz, jpeg_quality=cfg.record.jpeg_quality,
-            wait_when_behind=simulated)
+        recording = (None if mcap_path is None
+                     else RunMcap.for_loop(mcap_path, model, cfg.record, clock))
         if recording is not None:
             thread.add_listener(recording.add)
         t0 = clock.now()

@@ -107,10 +107,8 @@ class OperatorRuntime:
         file): always on loopback, whatever --host says."""
         from app.runs.run_mcap import RunMcap
 
-        self.live = RunMcap(None, self.model, time.time() - self.clock.now(),
-                            wait_when_behind=False, live_port=port,
-                            depth_hz=self.cfg.record.depth_hz,
-                            jpeg_quality=self.cfg.record.jpeg_quality)
+        self.live = RunMcap.for_loop(None, self.model, self.cfg.record, self.clock,
+                                     live_port=port)
 
     # ------------------------------------------------------------------ who operates
 
