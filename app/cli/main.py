@@ -151,6 +151,12 @@ def _paper(args) -> int:
                       record=not args.no_mcap)
 
 
+def _review(args) -> int:
+    from app.cli.review import run
+
+    return run(args)
+
+
 def _serve(args) -> int:
     import time
 
@@ -313,6 +319,14 @@ def build_parser() -> argparse.ArgumentParser:
                             "lab's hardware adds (static/scenarios/realistic_*.toml)")
     paper.add_argument("--no-mcap", action="store_true", help="no run.mcap per run")
     paper.set_defaults(func=_paper)
+    review = sub.add_parser("review", help="review a recorded run (run.mcap) in the browser, "
+                                           "read-only: no device is opened")
+    review.add_argument("recording", help="a run.mcap, or the folder that holds one")
+    review.add_argument("--host", default=argparse.SUPPRESS,
+                        help="address to listen on (default 127.0.0.1)")
+    review.add_argument("--port", type=int, default=argparse.SUPPRESS,
+                        help="port (default 8080; an error if taken)")
+    review.set_defaults(func=_review)
     return parser
 
 

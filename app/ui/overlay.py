@@ -1,6 +1,7 @@
 """What the operator sees drawn on the camera image: detected markers with their ids, the
 estimated PCC arcs projected into the image, the feature trajectories of the current run, the
-reference features as green circles (as in the paper's figures), and the goal."""
+reference features as green circles (as in the paper's figures), and the goal; and the same
+overlay drawn back from a recording's /markers annotations (draw_annotations, for review)."""
 
 from __future__ import annotations
 
@@ -18,12 +19,7 @@ def draw_overlay(image_bgr, model: RobotModel, *, corners=None, estimated_bend=N
                  scale: float = 1.0):
     """The overlaid image, resized by `scale` first (streaming a smaller image costs less on
     both ends); every pixel coordinate is scaled to match."""
-    if scale != 1.0:
-        h, w = image_bgr.shape[:2]
-        img = cv2.resize(image_bgr, (round(w * scale), round(h * scale)),
-                         interpolation=cv2.INTER_AREA)
-    else:
-        img = image_bgr.copy()
+    img = _scaled(image_bgr, scale)
     if preview_bend is not None:
         _polyline(img, model, preview_bend, (120, 220, 120), 1, scale)
     if estimated_bend is not None:
@@ -43,11 +39,7 @@ def draw_overlay(image_bgr, model: RobotModel, *, corners=None, estimated_bend=N
             pts = np.round(quad * scale).astype(np.int32)
             cv2.polylines(img, [pts], True, SECTION_COLORS[k % len(SECTION_COLORS)], 2,
                           cv2.LINE_AA)
-            x, y = pts[:, 0].max() + 6, pts[:, 1].min() + 12
-            cv2.putText(img, f"id {k}", (int(x), int(y)), _FONT, 0.5, (255, 255, 255), 3,
-                        cv2.LINE_AA)
-            cv2.putText(img, f"id {k}", (int(x), int(y)), _FONT, 0.5, (30, 30, 30), 1,
-                        cv2.LINE_AA)
+            _label(img, f"id {k}", pts[:, 0].max() + 6, pts[:, 1].min() + 12)
     if reference is not None:
         for u, v, _ in np.asarray(reference, float) * [scale, scale, 1.0]:
             cv2.circle(img, (int(round(u)), int(round(v))), max(4, round(11 * scale)),
@@ -56,6 +48,38 @@ def draw_overlay(image_bgr, model: RobotModel, *, corners=None, estimated_bend=N
         u, v = (int(round(c * scale)) for c in goal_pixel)
         cv2.drawMarker(img, (u, v), (255, 60, 255), cv2.MARKER_CROSS, 22, 2, cv2.LINE_AA)
     return img
+
+
+def draw_annotations(image_bgr, overlay, scale: float = 1.0):
+    """A recorded cycle's overlay (app.runs.recorded_run.Overlay: what run.mcap's /markers
+    holds) drawn on its image, resized by `scale` first as draw_overlay does."""
+    img = _scaled(image_bgr, scale)
+    for points, closed, rgb, thickness in overlay.lines:
+        pts = points[np.all(np.isfinite(points), axis=1)] * scale
+        if len(pts) > 1:
+            cv2.polylines(img, [np.round(pts).astype(np.int32)], closed, rgb[::-1],
+                          max(1, round(thickness)), cv2.LINE_AA)
+    for centre, diameter, rgb in overlay.circles:
+        u, v = np.round(centre * scale).astype(int)
+        cv2.circle(img, (int(u), int(v)), max(4, round(diameter / 2 * scale)), rgb[::-1], 2,
+                   cv2.LINE_AA)
+    for position, text in overlay.texts:
+        _label(img, text, position[0] * scale, position[1] * scale + 12)
+    return img
+
+
+def _scaled(image_bgr, scale: float):
+    if scale == 1.0:
+        return image_bgr.copy()
+    h, w = image_bgr.shape[:2]
+    return cv2.resize(image_bgr, (round(w * scale), round(h * scale)),
+                      interpolation=cv2.INTER_AREA)
+
+
+def _label(img, text: str, x: float, y: float) -> None:
+    """White text with a dark outline, legible on any background."""
+    for color, thickness in (((255, 255, 255), 3), ((30, 30, 30), 1)):
+        cv2.putText(img, text, (int(x), int(y)), _FONT, 0.5, color, thickness, cv2.LINE_AA)
 
 
 def _polyline(img, model: RobotModel, bend, color, thickness, scale):

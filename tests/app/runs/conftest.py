@@ -65,3 +65,43 @@ def foxglove_live(port: int, topic: str, count: int, alive, timeout_s: float = 6
                 assert subscription == 7
                 data.append((log_time, bytes(message[13:])))
     return channels, data
+
+
+def record_faulting_run(path, running_cycles: int = 30, covered_cycles: int = 13):
+    """A run.mcap of the loop on the simulated devices and clock (10 Hz): servoing to a
+    reference for running_cycles, then the camera covered (grey frames, no marker) until the
+    loop faults (1 s) and beyond. Returns the records, as the loop gave them."""
+    import numpy as np
+
+    from app.config.record import RecordConfig
+    from app.runs.run_mcap import RunMcap
+    from core.tendons import bend_from_lengths
+    from tests.app.control.conftest import make_loop
+
+    loop, clock, dev, ref = make_loop()
+    recording = RunMcap.for_loop(path, loop.model, RecordConfig(), clock)
+    recording.reference_bend = bend_from_lengths(
+        np.array([[0.12, 0.16, 0.15], [0.16, 0.12, 0.14]]), loop.model.tendon_radius_m)
+    real_read = dev.camera.read
+    covered = {"on": False}
+
+    def read(timeout):
+        frame = real_read(timeout)
+        if covered["on"] and frame is not None:
+            frame.color_bgr[:, :] = 128
+        return frame
+
+    dev.camera.read = read
+    loop.submit("set_reference", ref)
+    loop.submit("start")
+    records = []
+    try:
+        for k in range(running_cycles + covered_cycles):
+            covered["on"] = k >= running_cycles
+            clock.sleep_until(k * loop.settings.period_s)
+            rec = loop.step()
+            records.append(rec)
+            recording.add(rec, dev.plant.backbone(0.01).points_m)
+    finally:
+        recording.close()
+    return records

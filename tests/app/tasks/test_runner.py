@@ -14,6 +14,8 @@ from app.tasks.runner import check_waypoints, run_task, run_trial
 from app.tasks.task_file import load_task, loads_task
 from tests.app.runs.conftest import read_run_mcap
 
+# Trials on the simulated clock: nothing here depends on how long anything takes.
+pytestmark = pytest.mark.sim_clock
 ROOT = Path(__file__).resolve().parents[3]
 TASKS = ROOT / "static" / "tasks"
 MINIMAL = """
