@@ -5,7 +5,10 @@ its length stops; at each the markers are observed and deprojected, and the came
 transform is fitted (core.camera_calibration: a rigid fit, then a refinement on reprojection).
 Prints the residuals; a poor fit is refused and nothing is written. FILE holds [camera]
 base_position_m and base_wxyz, which `--calibration FILE` or `[camera] calibration = FILE`
-applies. The robot ends retracted.
+applies. The robot ends retracted. Beside FILE, run.mcap (app.runs.run_mcap) holds every frame
+observed, its markers and, as the estimate, the commanded pose through the configured camera
+(where the fit's correction shows); /events has each pose and the fit's figures or why it
+failed; written also when the fit is refused.
 
 tendons: with the robot held straight at a known length (--length-m, default the shortest),
 records every tendon servo's present position as its zero and writes the tendons file
@@ -24,6 +27,7 @@ import numpy as np
 from app.config import Config, ConfigError
 from app.config.robot_model import model_from_config
 from app.control.clock import SimClock, WallClock
+from app.control.cycle_record import CycleRecord, Mode
 from app.control.start_pose import move_to
 from app.control.thread import ControlThread
 from app.devices.factory import open_devices
@@ -31,7 +35,7 @@ from core.camera_calibration import calibrate_camera
 from core.perception import make_detector, observe
 from core.robot_model import RobotModel
 from core.rotations import matrix_to_wxyz
-from core.tendons import lengths_from_arc
+from core.tendons import bend_from_lengths, lengths_from_arc
 from drivers.interfaces import DeviceError
 
 MAX_RESIDUAL_PX = 3.0
@@ -78,8 +82,12 @@ class PoseObservation:
     frames_per_pose frames were observed. `done` then; `error` if the camera gave no frame."""
 
     def __init__(self, devices, model: RobotModel, clock, period_s: float, settle_s: float,
-                 frames_per_pose: int, detector):
+                 frames_per_pose: int, detector, pose_m: np.ndarray | None = None,
+                 listen=None, label: str | None = None):
+        """pose_m: (N, 3) the pose's tendon lengths; listen: called with a CycleRecord of every
+        frame observed (the pose as the estimate, mode idle, label as its message)."""
         self.devices, self.model, self.clock = devices, model, clock
+        self.pose_m, self.listen, self.label = pose_m, listen, label
         self.actuator = devices.actuator
         self.settings = _Settings(period_s)
         self.first_read_s = clock.now() + settle_s + period_s
@@ -113,15 +121,45 @@ class PoseObservation:
                           self.detector, m.intrinsics)
             self.seen.append(np.where(obs.visible[:, None], obs.features, np.nan))
             self.done = len(self.seen) >= self.frames_per_pose
+            if self.listen is not None:
+                self.listen(self._record(frame, obs))
         except Exception as exc:  # noqa: BLE001 - handed to observe_poses' caller
             self.done, self.error = True, exc
         return None
 
 
+    def _record(self, frame, obs) -> CycleRecord:
+        accepted = np.asarray(self.actuator.accepted(), float)
+        pose = accepted if self.pose_m is None else np.asarray(self.pose_m, float)
+        return CycleRecord(
+            time_s=self.clock.now(), frame_time_s=frame.timestamp_s, mode=Mode.IDLE,
+            message=self.label, features=obs.features, visible=obs.visible, reference=None,
+            estimated_lengths_m=pose,
+            estimated_bend=bend_from_lengths(pose, self.model.tendon_radius_m),
+            setpoint_m=accepted, commanded=False, color_bgr=frame.color_bgr,
+            depth_raw=frame.depth_raw, depth_scale_m=frame.depth_scale_m,
+            marker_corners=obs.corners, measured_m=self.actuator.measured())
+
+
+@dataclass
+class Observations:
+    """features (P, N, 3) and visible (P, N) of the poses; the model with the camera's own
+    intrinsics; the recording (still open: the caller adds the fit and closes it) or None;
+    end_s: the clock's time at the end."""
+    features: np.ndarray
+    visible: np.ndarray
+    model: RobotModel
+    recording: object | None
+    end_s: float
+
+
 def observe_poses(cfg: Config, model: RobotModel, poses: np.ndarray, settle_s: float,
-                  frames_per_pose: int = 5, progress=print):
-    """Move through the poses and observe the markers. Returns (features (P, N, 3), visible
-    (P, N)), and the model with the camera's own intrinsics."""
+                  frames_per_pose: int = 5, progress=print,
+                  mcap_path: Path | None = None) -> Observations:
+    """Move through the poses and observe the markers, each frame into run.mcap at mcap_path
+    (None: none)."""
+    from app.runs.run_mcap import RunMcap
+
     simulated = cfg.devices.simulated
     clock = SimClock() if simulated else WallClock()
     devices, model = open_devices(cfg, model, clock.now,
@@ -132,22 +170,35 @@ def observe_poses(cfg: Config, model: RobotModel, poses: np.ndarray, settle_s: f
     period = 1.0 / cfg.controller.rate_hz
     features = np.full(poses.shape, np.nan)
     visible = np.zeros(poses.shape[:2], bool)
-    with devices:
-        for p, lengths in enumerate(poses):
-            move_to(devices.actuator, lengths, speed, clock, period)
-            pose = PoseObservation(devices, model, clock, period, settle_s, frames_per_pose,
-                                   detector)
-            ControlThread(pose, world_step=devices.world_step).run(
-                until=lambda _rec, pose=pose: pose.done)
-            if pose.error is not None:
-                raise pose.error
-            seen = np.array(pose.seen)
-            ok = np.all(np.isfinite(seen), axis=2).sum(axis=0) >= (frames_per_pose + 1) // 2
-            features[p] = np.nanmedian(np.where(ok[None, :, None], seen, 0.0), axis=0)
-            visible[p] = ok
-            progress(f"pose {p + 1}/{len(poses)}: {int(ok.sum())}/{model.sections} markers seen")
-        move_to(devices.actuator, model.retracted_lengths(), speed, clock, period)
-    return features, visible, model
+    recording = (None if mcap_path is None else
+                 RunMcap.for_loop(mcap_path, model, cfg.record, clock))
+    try:
+        with devices:
+            for p, lengths in enumerate(poses):
+                move_to(devices.actuator, lengths, speed, clock, period)
+                # The label is each frame's message: /events has it once a pose.
+                label = f"calibration: pose {p + 1} of {len(poses)}"
+                pose = PoseObservation(devices, model, clock, period, settle_s,
+                                       frames_per_pose, detector, pose_m=lengths,
+                                       listen=None if recording is None else recording.add,
+                                       label=label)
+                ControlThread(pose, world_step=devices.world_step).run(
+                    until=lambda _rec, pose=pose: pose.done)
+                if pose.error is not None:
+                    raise pose.error
+                seen = np.array(pose.seen)
+                ok = np.all(np.isfinite(seen), axis=2).sum(axis=0) >= (frames_per_pose + 1) // 2
+                features[p] = np.nanmedian(np.where(ok[None, :, None], seen, 0.0), axis=0)
+                visible[p] = ok
+                progress(f"pose {p + 1}/{len(poses)}: {int(ok.sum())}/{model.sections} "
+                         "markers seen")
+            move_to(devices.actuator, model.retracted_lengths(), speed, clock, period)
+    except BaseException as exc:
+        if recording is not None:
+            recording.event(clock.now(), f"calibration failed: {exc}", error=True)
+            recording.close()
+        raise
+    return Observations(features, visible, model, recording, clock.now())
 
 
 def calibrate_camera_command(cfg: Config, out: Path, settle_s: float, progress=print) -> int:
@@ -156,24 +207,47 @@ def calibrate_camera_command(cfg: Config, out: Path, settle_s: float, progress=p
     if len(poses) < 4:
         raise ConfigError("calibrate camera: fewer than 4 safe poses keep every marker in the "
                           "image: check [camera] and the length stops")
-    features, visible, model = observe_poses(cfg, model, poses, settle_s, progress=progress)
+    from app.runs.run_mcap import mcap_available
+
+    no_mcap = mcap_available()
+    if no_mcap:
+        progress(no_mcap)
+    mcap_path = None if no_mcap else out.parent / "run.mcap"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    seen = observe_poses(cfg, model, poses, settle_s, progress=progress, mcap_path=mcap_path)
     try:
-        result = calibrate_camera(poses, features, visible, model.intrinsics,
+        written = _fit_and_write(seen, poses, out, progress)
+    finally:
+        if seen.recording is not None:
+            seen.recording.close()
+            progress(f"wrote {mcap_path}")
+    return written
+
+
+def _fit_and_write(seen: Observations, poses: np.ndarray, out: Path, progress) -> int:
+    model = seen.model
+
+    def say(text: str, error: bool = False) -> None:
+        progress(text)
+        if seen.recording is not None:
+            seen.recording.event(seen.end_s, text, error)
+
+    try:
+        result = calibrate_camera(poses, seen.features, seen.visible, model.intrinsics,
                                   model.tendon_radius_m, model.marker_offset_m)
     except ValueError as exc:
-        progress(f"calibration failed: {exc}")
+        say(f"calibration failed: {exc}", error=True)
         return 1
-    progress(f"fit over {result.markers} markers: reprojection {result.residual_px_rms:.2f} px "
-             f"rms ({result.residual_px_max:.2f} max), 3-D {result.residual_mm_rms:.2f} mm rms; "
-             f"effective tendon radius {result.tendon_radius_m * 1e3:.2f} mm "
-             f"(configured {model.tendon_radius_m * 1e3:.2f})")
+    say(f"fit over {result.markers} markers: reprojection {result.residual_px_rms:.2f} px "
+        f"rms ({result.residual_px_max:.2f} max), 3-D {result.residual_mm_rms:.2f} mm rms; "
+        f"effective tendon radius {result.tendon_radius_m * 1e3:.2f} mm "
+        f"(configured {model.tendon_radius_m * 1e3:.2f})")
     if result.residual_px_rms > MAX_RESIDUAL_PX or result.residual_mm_rms > MAX_RESIDUAL_MM:
-        progress(f"refused: the fit is poor (limits {MAX_RESIDUAL_PX:g} px, "
-                 f"{MAX_RESIDUAL_MM:g} mm rms); nothing written")
+        say(f"refused: the fit is poor (limits {MAX_RESIDUAL_PX:g} px, "
+            f"{MAX_RESIDUAL_MM:g} mm rms); nothing written", error=True)
         return 1
     position = result.cam_T_base[:3, 3]
     wxyz = matrix_to_wxyz(result.cam_T_base[:3, :3])
-    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(
         f"# Camera calibration by `python -m app calibrate camera`, "
         f"{time.strftime('%Y-%m-%d %H:%M')}.\n"
@@ -186,7 +260,8 @@ def calibrate_camera_command(cfg: Config, out: Path, settle_s: float, progress=p
         f"residual_px_rms = {result.residual_px_rms:.3f}\n"
         f"residual_mm_rms = {result.residual_mm_rms:.3f}\n"
         f"tendon_radius_m = {result.tendon_radius_m:.6f}\n")
-    progress(f"wrote {out}")
+    say(f"wrote {out}: base_position_m {np.round(position, 4).tolist()}, base_wxyz "
+        f"{np.round(wxyz, 5).tolist()}")
     return 0
 
 

@@ -8,6 +8,8 @@ import numpy as np
 from app.config import Config, ConfigError, ReferenceConfig, reference_lengths_m
 from app.config.obstacles_file import load_obstacles
 from core.amorph import Goal, Solution, SolverOptions, solve
+from core.amorph.goal import resolve_goal
+from core.camera_model import transform_points
 from core.robot_model import RobotModel
 
 
@@ -28,6 +30,15 @@ def goal_and_options(ref: ReferenceConfig, model: RobotModel, warm_start_bend=No
                          max_bend_rad=float(np.deg2rad(ref.max_bend_deg)),
                          clearance_m=ref.clearance_m, obstacles=obstacles)
     return goal, opts
+
+
+def goal_and_obstacles_base(cfg: Config, model: RobotModel) -> tuple:
+    """(the goal (3,) m or None, the obstacles) of cfg's reference, in the robot's base frame:
+    what a run's record draws beside its shapes. An explicit shape has neither."""
+    if cfg.reference is None or not cfg.reference.is_goal:
+        return None, ()
+    goal, opts = goal_and_options(cfg.reference, model)
+    return transform_points(model.base_T_cam, resolve_goal(goal, model)), opts.obstacles
 
 
 def solve_reference(cfg: Config, model: RobotModel) -> Solution:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from app.config import Config, ConfigError
-from app.config.reference_shape import reference_lengths
+from app.config.reference_shape import goal_and_obstacles_base, reference_lengths
 from app.config.robot_model import model_from_config
 from app.control.clock import SimClock, WallClock
 from app.control.cycle_log import CycleLog
@@ -93,7 +93,9 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         recording = None if mcap_path is None and foxglove_port is None else RunMcap.for_loop(
             mcap_path, model, cfg.record, clock, live_port=foxglove_port)
         if recording is not None:
-            recording.reference_bend = bend_from_lengths(ref_lengths, model.tendon_radius_m)
+            goal_base, obstacles = goal_and_obstacles_base(cfg, model)
+            recording.set_scene(bend_from_lengths(ref_lengths, model.tendon_radius_m),
+                                goal_base, obstacles)
 
         cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1
         records: list[CycleRecord] = []

@@ -50,10 +50,12 @@ class Overlay:
 @dataclass
 class Cycle:
     """What one cycle recorded beside its /servo message. jpeg: the camera frame's bytes (None:
-    the cycle had no frame); shapes: {name: (points (M, 3) in the base frame, rgb 0-255)}."""
+    the cycle had no frame); shapes: {name: (points (M, 3) in the base frame, rgb 0-255)};
+    goal_base_m: (3,) the goal in the base frame, or None."""
     jpeg: bytes | None
     overlay: Overlay
     shapes: dict
+    goal_base_m: np.ndarray | None = None
 
 
 def reading_available() -> str | None:
@@ -70,7 +72,9 @@ def reading_available() -> str | None:
 class RecordedRun:
     """servo: one dict a cycle (run_mcap.servo_message); times_s: (K,) their times since the
     first cycle; log_times_ns: (K,) their MCAP log times; events: [Event]; intrinsics and
-    cam_T_base (4x4): the camera the loop used, as /camera/calibration and /tf have them."""
+    cam_T_base (4x4): the camera the loop used, as /camera/calibration and /tf have them;
+    obstacles: {name: (triangles (F, 3, 3) m in the base frame, rgb 0-255)}, as /robot/shape
+    wrote them first (they stay put through a run)."""
 
     def __init__(self, path: Path):
         from mcap.exceptions import McapError
@@ -94,7 +98,10 @@ class RecordedRun:
             except (McapError, StopIteration, ValueError, OSError):
                 indexed = False     # no footer: a run killed outright
             self.indexed = indexed
+            self.obstacles: dict = {}
             self._read(INDEX_TOPICS if indexed else None)
+            if indexed and len(self.log_times_ns):
+                self._read_obstacles()
         except BaseException:
             self._file.close()
             raise
@@ -136,10 +143,11 @@ class RecordedRun:
         ns = int(self.log_times_ns[k])
         if self._kept is not None:
             return self._cycle(self._kept.get(ns, {}))
+        found: dict = {}
         with self._lock:
-            found = {channel.topic: decoded for _s, channel, _m, decoded in
-                     self._reader.iter_decoded_messages(topics=list(CYCLE_TOPICS),
-                                                        starting_at=ns, ending_at=ns)}
+            for _s, channel, _m, decoded in self._reader.iter_decoded_messages(
+                    topics=list(CYCLE_TOPICS), starting_at=ns, ending_at=ns):
+                _keep(found, channel.topic, decoded)
         return self._cycle(found)
 
     # ------------------------------------------------------------------ reading
@@ -178,7 +186,9 @@ class RecordedRun:
                                                  height=int(decoded.height), fx=k[0], fy=k[4],
                                                  cx=k[2], cy=k[5])
                 elif self._kept is not None and topic in CYCLE_TOPICS:
-                    self._kept.setdefault(message.log_time, {})[topic] = decoded
+                    _keep(self._kept.setdefault(message.log_time, {}), topic, decoded)
+                    if topic == "/robot/shape" and not self.obstacles:
+                        self.obstacles = _obstacles(decoded)
         except (McapError, EOFError, ValueError) as exc:
             if topics is not None:
                 raise ConfigError(f"{self.path}: {type(exc).__name__}: {exc}") from exc
@@ -193,11 +203,29 @@ class RecordedRun:
         if self.intrinsics is None and len(order):
             raise ConfigError(f"{self.path}: no /camera/calibration")
 
+    def _read_obstacles(self) -> None:
+        """The obstacles from the first second's /robot/shape (written once a second)."""
+        first = int(self.log_times_ns[0])
+        with self._lock:
+            for _s, _c, _m, decoded in self._reader.iter_decoded_messages(
+                    topics=["/robot/shape"], starting_at=first,
+                    ending_at=first + 1_100_000_000):
+                self.obstacles = self.obstacles or _obstacles(decoded)
+
     def _cycle(self, found: dict) -> Cycle:
         image = found.get("/camera/color")
+        shapes, goal = _shapes(found.get("/robot/shape", []))
         return Cycle(jpeg=None if image is None else bytes(image.data),
-                     overlay=_overlay(found.get("/markers")),
-                     shapes=_shapes(found.get("/robot/shape")))
+                     overlay=_overlay(found.get("/markers")), shapes=shapes, goal_base_m=goal)
+
+
+def _keep(found: dict, topic: str, decoded) -> None:
+    """A cycle's messages by topic; /robot/shape may hold two at one time (the cycle's, and the
+    obstacles' of that second)."""
+    if topic == "/robot/shape":
+        found.setdefault(topic, []).append(decoded)
+    else:
+        found[topic] = decoded
 
 
 class _JsonDecoders:
@@ -227,14 +255,27 @@ def _overlay(annotations) -> Overlay:
     return out
 
 
-def _shapes(update) -> dict:
-    if update is None:
-        return {}
+def _shapes(updates) -> tuple[dict, np.ndarray | None]:
+    """The lines of a cycle's /robot/shape by entity id, and the goal (the "goal" sphere)."""
+    out, goal = {}, None
+    for update in updates:
+        for entity in update.entities:
+            for line in entity.lines:
+                pts = np.array([[p.x, p.y, p.z] for p in line.points], float).reshape(-1, 3)
+                out[entity.id] = (pts, _rgb(line.color))
+            if entity.id == "goal" and entity.spheres:
+                p = entity.spheres[0].pose.position
+                goal = np.array([p.x, p.y, p.z], float)
+    return out, goal
+
+
+def _obstacles(update) -> dict:
     out = {}
     for entity in update.entities:
-        for line in entity.lines:
-            pts = np.array([[p.x, p.y, p.z] for p in line.points], float).reshape(-1, 3)
-            out[entity.id] = (pts, _rgb(line.color))
+        if entity.id.startswith("obstacle/") and entity.triangles:
+            tri = entity.triangles[0]
+            pts = np.array([[p.x, p.y, p.z] for p in tri.points], float).reshape(-1, 3, 3)
+            out[entity.id.removeprefix("obstacle/")] = (pts, _rgb(tri.color))
     return out
 
 

@@ -9,8 +9,10 @@ Topics (names fixed: tools and layouts rely on them):
                        and ids, the reference features as circles, the estimated arcs projected
                        as a line (the overlay the app draws)
   /robot/shape         foxglove.SceneUpdate a cycle, in the base frame: the estimated backbone, the
-                       reference shape (where the run has one) and, in simulation, the true
-                       backbone (which the controller never sees)
+                       reference shape and the goal (where the run has them: set_scene) and, in
+                       simulation, the true backbone (which the controller never sees); the
+                       obstacles as triangle lists once a second (entities "obstacle/<name>",
+                       which Foxglove keeps until they are written again)
   /tf                  foxglove.FrameTransforms, camera -> robot base (once a second)
   /servo               JSON, one message a cycle: time, mode, message, the errors of every
                        section (px and mm, as log.csv has them), the features and references,
@@ -51,6 +53,10 @@ CHUNK_BYTES = 1 << 20
 TOPICS = ("/camera/color", "/camera/depth", "/camera/calibration", "/markers", "/robot/shape",
           "/tf", "/servo", "/events")
 TRUTH_COLOR = (160, 160, 160)        # BGR: the simulated robot's true backbone
+GOAL_COLOR = (230, 40, 230)          # BGR, as the app's goal marker
+GOAL_DIAMETER_M = 0.016
+OBSTACLE_COLOR = (90, 90, 200)       # BGR
+OBSTACLE_ALPHA = 0.5
 
 
 def mcap_available() -> str | None:
@@ -89,7 +95,10 @@ class RunMcap:
 
         self._m = foxglove.messages
         self._model = model
-        self.reference_bend: np.ndarray | None = None    # (N, 3) the reference shape, if any
+        # (reference bend (N, 3) or None, goal (3,) m in the base frame or None, obstacles
+        # [(name, triangles (F, 3, 3) m in the base frame)]): one tuple, replaced whole by
+        # set_scene, so that the writer's thread never reads half of a new scene.
+        self._scene_set: tuple = (None, None, [])
         self._intr = model.intrinsics
         self._cam_T_base = np.asarray(model.cam_T_base, float)
         self._epoch_ns = int(round(epoch_s * 1e9))
@@ -142,6 +151,17 @@ class RunMcap:
         return cls(path, model, time.time() - clock.now() if real_time else SIMULATED_EPOCH_S,
                    wait_when_behind=not real_time, live_port=live_port,
                    depth_hz=record.depth_hz, jpeg_quality=record.jpeg_quality)
+
+    def set_scene(self, reference_bend: np.ndarray | None = None,
+                  goal_base_m: np.ndarray | None = None, obstacles=()) -> None:
+        """What /robot/shape shows beside the estimate from now on: the reference shape's bend
+        (N, 3), the goal (3,) m and the obstacles (core.obstacles.Obstacle meshes), all in the
+        robot's base frame."""
+        bend = None if reference_bend is None else np.array(reference_bend, float)
+        goal = None if goal_base_m is None else np.array(goal_base_m, float).reshape(3)
+        tris = [(o.name, np.asarray(o.mesh.triangles, float)) for o in obstacles]
+        self._scene_set = (bend, goal, tris)
+        self._next_static_s = -np.inf         # the obstacles go out with the next cycle
 
     def add(self, record: CycleRecord, true_backbone_m: np.ndarray | None = None) -> None:
         """From the loop's listener: handed to the writer's thread. true_backbone_m: (M, 3) the
@@ -255,17 +275,36 @@ class RunMcap:
 
     def _scene(self, rec: CycleRecord, truth_m, stamp):
         m = self._m
+        reference_bend, goal, _ = self._scene_set
         shapes = [("estimate", backbone_points(rec.estimated_bend, 16), ESTIMATE_COLOR)]
-        if self.reference_bend is not None:
-            shapes.append(("reference", backbone_points(self.reference_bend, 16),
-                           REFERENCE_COLOR))
+        if reference_bend is not None:
+            shapes.append(("reference", backbone_points(reference_bend, 16), REFERENCE_COLOR))
         if truth_m is not None:
             shapes.append(("truth", np.asarray(truth_m, float), TRUTH_COLOR))
-        return m.SceneUpdate(entities=[m.SceneEntity(
+        entities = [m.SceneEntity(
             timestamp=stamp, frame_id="base", id=name, lines=[m.LinePrimitive(
                 type=m.LinePrimitiveLineType.LineStrip, thickness=0.004, color=_rgba(m, color),
-                points=[m.Point3(x=float(x), y=float(y), z=float(z)) for x, y, z in points])])
-            for name, points, color in shapes])
+                points=[_point(m, p) for p in points])])
+            for name, points, color in shapes]
+        if goal is not None:
+            entities.append(m.SceneEntity(
+                timestamp=stamp, frame_id="base", id="goal", spheres=[m.SpherePrimitive(
+                    pose=m.Pose(position=m.Vector3(x=float(goal[0]), y=float(goal[1]),
+                                                   z=float(goal[2])),
+                                orientation=m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+                    size=m.Vector3(x=GOAL_DIAMETER_M, y=GOAL_DIAMETER_M, z=GOAL_DIAMETER_M),
+                    color=_rgba(m, GOAL_COLOR))]))
+        return m.SceneUpdate(entities=entities)
+
+    def _obstacles(self, stamp):
+        """The obstacles as triangle lists: once a second, not a cycle (a sphere is 320
+        triangles, some 30 kB)."""
+        m = self._m
+        return m.SceneUpdate(entities=[m.SceneEntity(
+            timestamp=stamp, frame_id="base", id=f"obstacle/{name}", triangles=[
+                m.TriangleListPrimitive(points=[_point(m, p) for p in tris.reshape(-1, 3)],
+                                        color=_rgba(m, OBSTACLE_COLOR, OBSTACLE_ALPHA))])
+            for name, tris in self._scene_set[2]])
 
     def _write_static(self, ns: int, stamp) -> None:
         m, i = self._m, self._intr
@@ -282,6 +321,12 @@ class RunMcap:
             translation=m.Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
             rotation=m.Quaternion(x=float(x), y=float(y), z=float(z), w=float(w)))]),
             log_time=ns)
+        if self._scene_set[2]:
+            self._shape.log(self._obstacles(stamp), log_time=ns)
+
+
+def _point(m, p):
+    return m.Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
 
 def _rgba(m, bgr, alpha: float = 1.0):

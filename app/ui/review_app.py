@@ -1,10 +1,11 @@
 """Review a recorded run in the browser (viser), read-only: `python -m app review DIR/run.mcap`.
 
 The camera image with the overlay the loop drew (/markers), the 3-D scene (the estimated, the
-reference and, in simulation, the true backbone from /robot/shape, seen through the recorded
-camera), the error plot of the whole run with a dot at the time picked, and the state of that
-cycle (/servo), at a time picked with a slider or played at 1x or 4x; the events (/events) in a
-list that jumps to the one picked, and a button to the first fault.
+reference and, in simulation, the true backbone from /robot/shape, with the goal and the
+obstacles, seen through the recorded camera), the error plot of the whole run with a dot at the
+time picked, and the state of that cycle (/servo), at a time picked with a slider or played at
+1x or 4x; the events (/events) in a list that jumps to the one picked, and a button to the
+first fault.
 
 Nothing here can drive a device: the review opens no configuration and no device, and has none
 of the operator app's control, goal, task or recording buttons. The web server follows the
@@ -36,6 +37,7 @@ SPEEDS = {"1x": 1.0, "4x": 4.0}
 PLAY_PERIOD_S = 0.1          # the player shows a cycle every 0.1 s of wall time
 STREAM_WIDTH_PX = 960        # images wider than this are halved (as the app streams them)
 NO_EVENT = "(pick an event to jump to it)"
+GOAL_RGB = (230, 40, 230)    # as the operator app's goal marker
 
 
 class ReviewApp:
@@ -91,6 +93,12 @@ class ReviewApp:
             w_m, h_m, format="jpeg", jpeg_quality=80, wxyz=matrix_to_wxyz(plane[:3, :3]),
             position=plane[:3, 3])
         self._lines: dict = {}
+        self._goal = None
+        for name, (triangles, rgb) in self.run.obstacles.items():
+            world = transform_points(self._world_T_base, triangles.reshape(-1, 3))
+            scene.add_mesh_simple(f"/obstacle/{name}", world,
+                                  np.arange(len(world)).reshape(-1, 3), color=rgb,
+                                  opacity=0.5, side="double")
         self.server.initial_camera.position = tuple(cam[:3, 3])
         self.server.initial_camera.look_at = tuple(cam[:3, 3] + cam[:3, 2])
         self.server.initial_camera.up = tuple(-cam[:3, 1])
@@ -201,6 +209,7 @@ class ReviewApp:
                     img = draw_annotations(img, cycle.overlay, self._scale)
                     self.image.image = img[:, :, ::-1]
             self._show_shapes(cycle.shapes)
+            self._show_goal(cycle.goal_base_m)
             self.status.content = self.text(k)
             self.plot.series = self._series(k)
             self.shown += 1
@@ -215,6 +224,19 @@ class ReviewApp:
             self._lines[name] = self.server.scene.add_spline_catmull_rom(
                 f"/shape/{name}", world, thickness=6.0 if name == "estimate" else 3.0,
                 thickness_units="screen", color=rgb)
+
+    def _show_goal(self, goal_base_m) -> None:
+        if goal_base_m is None:
+            if self._goal is not None:
+                self._goal.remove()
+                self._goal = None
+            return
+        world = transform_points(self._world_T_base, goal_base_m)
+        if self._goal is None:
+            self._goal = self.server.scene.add_icosphere("/goal", radius=0.008,
+                                                         color=GOAL_RGB, position=world)
+        else:
+            self._goal.position = tuple(float(c) for c in world)
 
     def text(self, k: int) -> str:
         """The state of cycle k, as the operator app's status panel words it."""

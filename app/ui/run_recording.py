@@ -32,6 +32,7 @@ class RunRecording:
         self._recorder: RunRecorder | None = None
         self.reference_tips: np.ndarray | None = None   # (N, 3) camera frame, of the run
         self.reference_bend: np.ndarray | None = None   # (N, 3) the run's reference shape
+        self.goal_base_m: np.ndarray | None = None      # (3,) its goal, in the base frame
 
     @property
     def folder(self) -> Path | None:
@@ -47,7 +48,7 @@ class RunRecording:
                                measured=self._sim is None, truth=self._sim is not None,
                                mcap=(self.model, epoch_s))
         if recorder.mcap is not None:
-            recorder.mcap.reference_bend = self.reference_bend
+            recorder.mcap.set_scene(self.reference_bend, self.goal_base_m)
         with self._lock:
             self._recorder = recorder
         return folder
@@ -58,12 +59,14 @@ class RunRecording:
         if recorder is not None and recorder.mcap is not None and self._clock_now is not None:
             recorder.mcap.event(self._clock_now(), text)
 
-    def set_reference(self, tips_camera_m, bend) -> None:
-        """The reference the operator started: for the truth columns and run.mcap's shape."""
+    def set_reference(self, tips_camera_m, bend, goal_base_m=None) -> None:
+        """The reference the operator started: for the truth columns and run.mcap's shape and
+        goal."""
         self.reference_tips, self.reference_bend = tips_camera_m, bend
+        self.goal_base_m = goal_base_m
         recorder = self._recorder
         if recorder is not None and recorder.mcap is not None:
-            recorder.mcap.reference_bend = bend
+            recorder.mcap.set_scene(bend, goal_base_m)
 
     def stop(self) -> tuple[Path | None, dict | None]:
         """Write the recording; (its folder, its metrics or None)."""

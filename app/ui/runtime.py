@@ -33,6 +33,7 @@ from app.ui.previews import Preview, Previews
 from app.ui.run_recording import RunRecording
 from app.ui.simulation_controls import SimulationControls
 from core.amorph import Goal
+from core.camera_model import transform_points
 from drivers.sim.objects import TaskObjects, WorldParams
 from drivers.sim.render import RenderParams
 
@@ -164,7 +165,12 @@ class OperatorRuntime:
         if preview is None:
             return "Set a goal first: click the camera image."
         self.display.clear()
-        self.recorder.set_reference(preview.solution.tips_camera_m, preview.solution.bend)
+        sol = preview.solution
+        goal_base = (None if sol.goal_camera_m is None else
+                     transform_points(self.model.base_T_cam, sol.goal_camera_m))
+        self.recorder.set_reference(sol.tips_camera_m, sol.bend, goal_base)
+        if self.live is not None:
+            self.live.set_scene(sol.bend, goal_base)
         # Cycles finished when the Start was asked: the next one applies it.
         self._start_asked_at = self.thread.latest().cycles
         self.thread.submit("set_reference", preview.solution.features)

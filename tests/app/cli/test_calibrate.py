@@ -48,6 +48,39 @@ def test_calibration_recovers_the_true_camera_pose(calibrated):
     assert after_m < 0.002 and after_deg < 0.5
 
 
+def test_the_calibration_leaves_run_mcap_with_every_frame_it_observed(calibrated):
+    """run.mcap beside the calibration: 5 frames a pose, each with its image, markers and the
+    commanded pose; /events names each pose once and ends with the fit's figures."""
+    import cv2
+
+    from app.runs.recorded_run import RecordedRun
+    from tests.app.runs.conftest import read_run_mcap
+
+    scenario, out = calibrated
+    poses = calibration_poses(model_from_config(load_config(scenario, need_reference=True)))
+    path = out.parent / "run.mcap"
+    run = read_run_mcap(path)
+    frames = 5 * len(poses)
+    assert len(run["/servo"]) == len(run["/camera/color"]) == len(run["/markers"]) == frames
+    times = [t for t, _, _ in run["/servo"]]
+    assert times == sorted(times) and len(set(times)) == frames
+    servo = [m for _, _, m in run["/servo"]]
+    assert {m["mode"] for m in servo} == {"idle"}
+    assert all(all(m["visible"]) for m in servo)                  # both markers, every frame
+    for p in (0, len(poses) - 1):
+        assert servo[5 * p]["message"] == f"calibration: pose {p + 1} of {len(poses)}"
+        np.testing.assert_allclose(servo[5 * p]["estimated_lengths_m"], poses[p])
+    events = [m.message for _, _, m in run["/events"]]
+    assert [e for e in events if "pose" in e] == [
+        f"idle: calibration: pose {p + 1} of {len(poses)}" for p in range(len(poses))]
+    assert events[-2].startswith("fit over") and events[-1].startswith(f"wrote {out}")
+    image = cv2.imdecode(np.frombuffer(run["/camera/color"][0][2].data, np.uint8),
+                         cv2.IMREAD_COLOR)
+    assert image.shape == (720, 1280, 3)
+    with RecordedRun(path) as recorded:
+        assert len(recorded.servo) == frames and recorded.cycle(frames - 1).jpeg is not None
+
+
 def test_experiment_with_the_calibration_reaches_the_usual_figures(calibrated, tmp_path):
     scenario, out = calibrated
     cfg = load_config(scenario, need_reference=True)

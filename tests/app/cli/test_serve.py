@@ -122,9 +122,24 @@ def test_sigterm_during_a_recorded_run_leaves_readable_files_and_the_robot_held(
 
 
 
-def test_the_app_serves_its_topics_live_to_foxglove(tmp_path):
+def listening_addresses(port: int) -> set[str]:
+    """The IPv4 addresses a TCP socket of this machine listens on at port (/proc/net/tcp)."""
+    import ipaddress
+
+    out = set()
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        local, state = line.split()[1], line.split()[3]
+        address, port_hex = local.split(":")
+        if int(port_hex, 16) == port and state == "0A":          # 0A: LISTEN
+            out.add(str(ipaddress.IPv4Address(int(address, 16).to_bytes(4, "little"))))
+    return out
+
+
+def test_the_app_serves_its_topics_live_to_foxglove_on_loopback_only(tmp_path):
     """--foxglove-port: a Foxglove client sees the app's channels and its cycles while the robot
-    idles, and the operator's actions in /events would come the same way."""
+    idles, and the operator's actions in /events would come the same way. With the app served
+    beyond loopback (--host 0.0.0.0, behind its token) the live view, which has no token, stays
+    on 127.0.0.1, and the app says how to reach it."""
     import json
 
     from tests.app.runs.conftest import foxglove_live
@@ -133,14 +148,18 @@ def test_the_app_serves_its_topics_live_to_foxglove(tmp_path):
     config = tmp_path / "robot.toml"
     config.write_text(f'[app]\nfiles_folder = "{tmp_path}"\n')
     proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port), "--config",
-                             str(config), "--foxglove-port", str(live)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                             str(config), "--foxglove-port", str(live), "--host", "0.0.0.0"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
     try:
         channels, raw = foxglove_live(live, "/servo", 5, lambda: proc.poll() is None)
+        assert listening_addresses(live) == {"127.0.0.1"}
+        assert listening_addresses(port) == {"0.0.0.0"}
     finally:
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=60)
     assert f"live in Foxglove: ws://127.0.0.1:{live}" in out
+    assert f"ssh -L {live}:127.0.0.1:{live}" in out
     assert {"/camera/color", "/markers", "/robot/shape", "/servo", "/events"} <= set(channels)
     messages = [json.loads(payload) for _, payload in raw]
     assert all(m["mode"] == "idle" for m in messages)

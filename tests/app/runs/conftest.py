@@ -80,8 +80,8 @@ def record_faulting_run(path, running_cycles: int = 30, covered_cycles: int = 13
 
     loop, clock, dev, ref = make_loop()
     recording = RunMcap.for_loop(path, loop.model, RecordConfig(), clock)
-    recording.reference_bend = bend_from_lengths(
-        np.array([[0.12, 0.16, 0.15], [0.16, 0.12, 0.14]]), loop.model.tendon_radius_m)
+    recording.set_scene(bend_from_lengths(
+        np.array([[0.12, 0.16, 0.15], [0.16, 0.12, 0.14]]), loop.model.tendon_radius_m))
     real_read = dev.camera.read
     covered = {"on": False}
 

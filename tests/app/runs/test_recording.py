@@ -4,10 +4,12 @@ import json
 import time
 
 import cv2
+import numpy as np
 
 from app.config import load_config
 from app.control.loop import Mode
 from app.ui.operator_app import OperatorApp
+from core.camera_model import transform_points
 from tests.app.runs.conftest import METRIC_KEYS, read_run_mcap
 
 
@@ -17,7 +19,9 @@ def test_record_a_run(tmp_path):
     app = OperatorApp(cfg, port=0)
     try:
         app.recording.folder.value = "run1"
-        assert app.preview_pixel((700.0, 430.0)).solution.reachable
+        solution = app.preview_pixel((700.0, 430.0)).solution
+        assert solution.reachable
+        goal_base = transform_points(app.runtime.model.base_T_cam, solution.goal_camera_m)
         app.toggle_recording()
         app.start()
         end = time.monotonic() + 40
@@ -46,8 +50,10 @@ def test_record_a_run(tmp_path):
     assert len(run["/servo"]) == len(rows) - 1 == len(run["/robot/shape"])
     assert len(run["/camera/color"]) > 50
     assert abs(run["/servo"][-1][0] / 1e9 - time.time()) < 60
-    assert {e.id for e in run["/robot/shape"][-1][2].entities} == {"estimate", "reference",
-                                                                    "truth"}
+    last = {e.id: e for e in run["/robot/shape"][-1][2].entities}
+    assert set(last) == {"estimate", "reference", "truth", "goal"}
+    p = last["goal"].spheres[0].pose.position
+    np.testing.assert_allclose([p.x, p.y, p.z], goal_base, atol=1e-9)  # the goal clicked
     said = [m.message for _, _, m in run["/events"]]
     assert said.index("the app: Start") < said.index("running"), said   # who pressed what
     video = cv2.VideoCapture(str(folder / "video.mp4"))

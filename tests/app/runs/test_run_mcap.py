@@ -92,6 +92,53 @@ def test_an_experiment_writes_run_mcap_with_a_message_per_cycle_as_log_csv_has_i
     assert (tf.parent_frame_id, tf.child_frame_id) == ("camera", "base")
 
 
+def test_the_goal_and_the_obstacles_are_in_the_scene_and_the_review_reads_them(tmp_path):
+    """A goal behind a box: /robot/shape has the goal a cycle (where the configuration puts it,
+    in the base frame) and the box once a second, as its 12 triangles on the box's faces; the
+    review's reader gives both back."""
+    import dataclasses
+
+    from app.config import load_config
+    from app.config.robot_model import model_from_config
+    from app.runs.experiment import run_experiment
+    from app.runs.recorded_run import RecordedRun
+    from core.camera_model import transform_points
+
+    cfg = load_config(ROOT / "static/scenarios/goal_with_obstacle.toml", need_reference=True)
+    cfg.run = dataclasses.replace(cfg.run, duration_s=2.5)
+    path = tmp_path / "run.mcap"
+    run_experiment(cfg, mcap_path=path)
+    run = read_run_mcap(path)
+    model = model_from_config(cfg)
+    goal_base = transform_points(model.base_T_cam, np.array([0.02, 0.02, 0.93]))
+    cycles = [scene for _, _, scene in run["/robot/shape"]
+              if any(e.id == "estimate" for e in scene.entities)]
+    statics = [(t, scene) for t, _, scene in run["/robot/shape"]
+               if any(e.id.startswith("obstacle/") for e in scene.entities)]
+    assert len(cycles) == len(run["/servo"])
+    for scene in cycles:
+        (goal,) = [e for e in scene.entities if e.id == "goal"]
+        p = goal.spheres[0].pose.position
+        np.testing.assert_allclose([p.x, p.y, p.z], goal_base, atol=1e-9)
+    # Once a second of the run's 2.5 s, from its first cycle.
+    times_s = [(t - statics[0][0]) / 1e9 for t, _ in statics]
+    assert statics[0][0] == run["/servo"][0][0]
+    np.testing.assert_allclose(times_s, [0.0, 1.0, 2.0], atol=0.06)
+    (box,) = statics[0][1].entities
+    assert box.id == "obstacle/block" and box.frame_id == "base"
+    corners = np.array([[q.x, q.y, q.z] for q in box.triangles[0].points])
+    assert len(corners) == 36                               # 12 triangles
+    in_camera = transform_points(model.cam_T_base, corners)
+    np.testing.assert_allclose(np.abs(in_camera - [0.045, -0.15, 0.95]), 0.015, atol=1e-9)
+    with RecordedRun(path) as recorded:
+        assert set(recorded.obstacles) == {"block"}
+        triangles, _rgb = recorded.obstacles["block"]
+        np.testing.assert_allclose(triangles.reshape(-1, 3), corners)
+        cycle = recorded.cycle(len(recorded.servo) // 2)
+        np.testing.assert_allclose(cycle.goal_base_m, goal_base, atol=1e-9)
+        assert {"estimate", "reference", "truth"} <= set(cycle.shapes)
+
+
 def streamed_servo_messages(path) -> tuple[int, bool]:
     """The /servo messages a streaming reader gets from the start of the file up to where it
     ends (a run killed outright leaves no summary), and whether the file was finished."""
