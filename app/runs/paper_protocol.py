@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.config import ReferenceConfig, load_config, validate
+from app.config import Config, ReferenceConfig, load_config, validate
 from app.config.robot_model import model_from_config
 from app.runs.experiment import run_experiment
 from app.runs.results import write_outputs
@@ -71,6 +71,17 @@ def _fmt(ms) -> str:
     return f"{ms[0]:5.2f} +- {ms[1]:4.2f}"
 
 
+def protocol_run(cfg: Config, folder: Path, label: str, record: bool) -> dict:
+    """One run of the protocol into folder (log.csv, plot.png, metrics.json, config.json and,
+    with record, run.mcap); returns its metrics."""
+    # A sweep's run.mcap leaves the depth out: at 2 Hz it is four fifths of the file.
+    cfg = dataclasses.replace(cfg, record=dataclasses.replace(cfg.record, depth_hz=0.0))
+    folder.mkdir(parents=True, exist_ok=True)
+    result = run_experiment(cfg, mcap_path=folder / "run.mcap" if record else None)
+    write_outputs(cfg, result, folder, label)
+    return result.metrics
+
+
 def main(out_dir: Path, trials: int = 6, profile: str = "ideal", record: bool = True) -> int:
     """record: each run's run.mcap in its folder (where foxglove-sdk is installed)."""
     record = record and mcap_available() is None
@@ -79,14 +90,9 @@ def main(out_dir: Path, trials: int = 6, profile: str = "ideal", record: bool = 
     for sections in (2, 3):
         metrics = []
         for i, cfg in enumerate(protocol_configs(sections, trials, profile=profile)):
-            # A sweep's run.mcap leaves the depth out: at 2 Hz it is four fifths of the file.
-            cfg = dataclasses.replace(cfg, record=dataclasses.replace(cfg.record, depth_hz=0.0))
-            folder = out_dir / f"{sections}_sections_{i}"
-            folder.mkdir(parents=True, exist_ok=True)
-            result = run_experiment(cfg, mcap_path=folder / "run.mcap" if record else None)
-            write_outputs(cfg, result, folder, f"{sections} sections, reference {i}")
-            metrics.append(result.metrics)
-            m = result.metrics
+            m = protocol_run(cfg, out_dir / f"{sections}_sections_{i}",
+                             f"{sections} sections, reference {i}", record)
+            metrics.append(m)
             print(f"  {sections} sections, reference {i}: converged={m['converged']} "
                   f"task {m['steady_state']['task_px']:.2f} px / "
                   f"{m['steady_state']['task_mm']:.2f} mm, settling (5 %) "

@@ -5,9 +5,10 @@ when asked for.
 An indexed file (every run that ended, even by Ctrl-C or SIGTERM) is read by seeking: opening
 it keeps only /servo, /events, /tf and /camera/calibration (every chunk is still decompressed
 once, as they hold every topic), and a cycle costs the one chunk (<= 1 MB) that holds it.
-Measured on a minute at 10 Hz with depth (103 MB): opened in 1.3 s holding 5 MB, a cycle read in
-13 ms. A file without its index (a run killed outright) is read once from its start to its last
-complete chunk, and its cycles are kept in memory.
+Measured on a minute at 10 Hz with depth (103 MB; tests/benchmarks/bench_mcap.py): opened in
+0.65 s holding 4.7 MB, a cycle read in 3.4 ms. A file without its index (a run killed
+outright) is read once from its start to its last complete chunk, and its cycles are kept in
+memory.
 
 Reading needs the `mcap` and `mcap-protobuf-support` packages (the `recording` extra).
 """

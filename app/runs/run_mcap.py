@@ -225,7 +225,8 @@ class RunMcap:
                     timestamp=stamp, frame_id="camera", data=jpeg.tobytes(), format="jpeg"),
                     log_time=ns)
                 self._markers.log(self._annotations(rec, stamp), log_time=ns)
-        if rec.depth_raw is not None and \
+        # (depth_hz 0: none; inf - inf would let the first frame through)
+        if rec.depth_raw is not None and np.isfinite(self._depth_period_s) and \
                 rec.time_s - self._last_depth_s >= self._depth_period_s - 1e-9:
             self._last_depth_s = rec.time_s       # at most depth_hz, whatever the jitter
             h, w = rec.depth_raw.shape

@@ -74,3 +74,26 @@ def test_a_comparison_run_writes_its_run_mcap_beside_its_metrics(tmp_path):
     run = read_run_mcap(folder / "run.mcap")
     rows = (folder / "log.csv").read_text().splitlines()[1:]
     assert len(run["/servo"]) == len(rows) == row["metrics"]["cycles"]
+    assert "/camera/depth" not in run                 # a sweep's records leave the depth out
+    assert len(run["/camera/color"]) == len(rows)
+
+
+def test_a_paper_protocol_run_writes_its_run_mcap_beside_its_log(tmp_path):
+    """`paper`'s runs (app.runs.paper_protocol.protocol_run, each of its twelve): run.mcap
+    beside log.csv, a /servo message and a frame a cycle, the errors log.csv has."""
+    import csv
+    import dataclasses
+
+    from app.runs.paper_protocol import protocol_configs, protocol_run
+
+    cfg = protocol_configs(2, 1)[0]
+    cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, duration_s=2.0))
+    metrics = protocol_run(cfg, tmp_path / "2_sections_0", "2 sections, reference 0", True)
+    folder = tmp_path / "2_sections_0"
+    run = read_run_mcap(folder / "run.mcap")
+    rows = list(csv.DictReader((folder / "log.csv").open()))
+    assert len(run["/servo"]) == len(rows) == len(run["/camera/color"]) == metrics["cycles"]
+    assert "/camera/depth" not in run
+    for (_, _, servo), row in zip(run["/servo"], rows, strict=True):
+        assert servo["err_px"][-1] == pytest.approx(float(row["err2_px"]), abs=1e-3)
+    assert (folder / "plot.png").stat().st_size > 0 and (folder / "metrics.json").is_file()
