@@ -1,8 +1,26 @@
 """Helpers shared by the runs tests."""
 
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[3]
+
 
 METRIC_KEYS = {"converged", "steady_state", "rise_time_s", "settling_time_s", "overshoot_percent",
                "truth", "cycle_ms", "cycles", "markers_lost", "sim_seconds", "wall_seconds"}
+
+
+def two_sections_scenario(folder: Path, duration_s: float) -> Path:
+    """static/scenarios/two_sections.toml run for duration_s, as a scenario file in folder."""
+    scenario = folder / "s.toml"
+    scenario.write_text((ROOT / "static/scenarios/two_sections.toml").read_text()
+                        + f"\n[run]\nduration_s = {duration_s}\n")
+    return scenario
+
+
+def experiment_command(scenario: Path, out: Path, *extra: str) -> list[str]:
+    """`python -m app experiment SCENARIO --out OUT ...`, to run from ROOT."""
+    return [sys.executable, "-m", "app", "experiment", str(scenario), "--out", str(out), *extra]
 
 
 def read_run_mcap(path):

@@ -2,7 +2,6 @@
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +13,7 @@ from app.control.clock import SimClock
 from app.control.loop import ControlLoop, LoopSettings
 from app.devices.sim import make_sim_devices
 from drivers.interfaces import Frame
-from tests.app.runs.conftest import METRIC_KEYS
+from tests.app.runs.conftest import METRIC_KEYS, experiment_command, two_sections_scenario
 
 # Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
 # priority (tests/suite.py).
@@ -24,12 +23,9 @@ ROOT = Path(__file__).resolve().parents[3]
 
 
 def test_cli_experiment_writes_metrics_log_and_plot(tmp_path):
-    scenario = tmp_path / "s.toml"
-    scenario.write_text((ROOT / "static/scenarios/two_sections.toml").read_text()
-                        + "\n[run]\nduration_s = 15.0\n")
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "app", "experiment", str(scenario), "--out",
-                           str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(experiment_command(two_sections_scenario(tmp_path, 15.0), out),
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert METRIC_KEYS <= set(m)
@@ -50,8 +46,8 @@ def test_cli_refuses_unknown_key_with_status_2_and_runs_nothing(tmp_path):
     scenario.write_text("[controller]\ngian = 0.5\n[reference]\n"
                         "tendon_lengths_m = [[0.1, 0.1, 0.1], [0.1, 0.1, 0.1]]\n")
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "app", "experiment", str(scenario), "--out",
-                           str(out)], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(experiment_command(scenario, out), cwd=ROOT, capture_output=True,
+                          text=True, timeout=60)
     assert proc.returncode == 2
     assert "controller.gian" in proc.stderr
     assert not out.exists()

@@ -3,18 +3,21 @@ here with the mcap reader and checked against log.csv, the run's other record.""
 
 import csv
 import subprocess
-import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
-from tests.app.runs.conftest import foxglove_live, read_run_mcap
+from tests.app.runs.conftest import (
+    ROOT,
+    experiment_command,
+    foxglove_live,
+    read_run_mcap,
+    two_sections_scenario,
+)
 
 pytestmark = pytest.mark.sim_clock
 
-ROOT = Path(__file__).resolve().parents[3]
 SCHEMAS = {"/camera/color": "foxglove.CompressedImage", "/camera/depth": "foxglove.RawImage",
            "/camera/calibration": "foxglove.CameraCalibration",
            "/markers": "foxglove.ImageAnnotations", "/robot/shape": "foxglove.SceneUpdate",
@@ -22,12 +25,9 @@ SCHEMAS = {"/camera/color": "foxglove.CompressedImage", "/camera/depth": "foxglo
 
 
 def test_an_experiment_writes_run_mcap_with_a_message_per_cycle_as_log_csv_has_it(tmp_path):
-    scenario = tmp_path / "s.toml"
-    scenario.write_text((ROOT / "static/scenarios/two_sections.toml").read_text()
-                        + "\n[run]\nduration_s = 4.0\n")
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "app", "experiment", str(scenario), "--out",
-                           str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(experiment_command(two_sections_scenario(tmp_path, 4.0), out),
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "run.mcap" in proc.stdout
     run = read_run_mcap(out / "run.mcap")
@@ -168,13 +168,9 @@ def test_a_run_killed_leaves_a_finished_file_or_every_chunk_but_the_last(tmp_pat
 
     from mcap.reader import make_reader
 
-    scenario = tmp_path / "s.toml"
-    scenario.write_text((ROOT / "static/scenarios/two_sections.toml").read_text()
-                        + "\n[run]\nduration_s = 600.0\n")
     out = tmp_path / "out"
-    run = subprocess.Popen([sys.executable, "-m", "app", "experiment", str(scenario), "--out",
-                            str(out)], cwd=ROOT, stdout=subprocess.PIPE,
-                           stderr=subprocess.STDOUT, text=True)
+    run = subprocess.Popen(experiment_command(two_sections_scenario(tmp_path, 600.0), out),
+                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and (not (out / "log.csv").exists()
                                            or (out / "log.csv").stat().st_size < 200_000):
@@ -206,12 +202,9 @@ def test_foxglove_port_serves_the_run_live_to_a_websocket_client(tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    scenario = tmp_path / "s.toml"
-    scenario.write_text((ROOT / "static/scenarios/two_sections.toml").read_text()
-                        + "\n[run]\nduration_s = 600.0\n")
-    run = subprocess.Popen([sys.executable, "-m", "app", "experiment", str(scenario), "--out",
-                            str(tmp_path / "out"), "--foxglove-port", str(port)], cwd=ROOT,
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    run = subprocess.Popen(experiment_command(two_sections_scenario(tmp_path, 600.0),
+                                              tmp_path / "out", "--foxglove-port", str(port)),
+                           cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         channels, raw = foxglove_live(port, "/servo", 5, lambda: run.poll() is None)
     finally:
