@@ -31,15 +31,13 @@ from core.robot_model import RobotModel
 class RunRecorder:
     def __init__(self, folder: str | Path, cfg: Config, video_fps: float,
                  sections: int | None = None, measured: bool = False, truth: bool = True,
-                 mcap: tuple[RobotModel, float] | None = None):
-        """mcap: (the model, the Unix time of the loop clock's zero) to write run.mcap too
-        (app.runs.run_mcap; on the wall clock: what its writer cannot take is dropped)."""
+                 mcap: tuple[RobotModel, object] | None = None):
+        """mcap: (the model, the loop's clock) to write run.mcap too (app.runs.run_mcap,
+        RunMcap.for_loop: on the wall clock what its writer cannot take is dropped)."""
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.mcap = (None if mcap is None or mcap_available() else
-                     RunMcap(self.folder / "run.mcap", mcap[0], mcap[1],
-                             wait_when_behind=False, depth_hz=cfg.record.depth_hz,
-                             jpeg_quality=cfg.record.jpeg_quality))
+                     RunMcap.for_loop(self.folder / "run.mcap", mcap[0], cfg.record, mcap[1]))
         self.cfg = cfg
         self._lock = threading.Lock()
         self._video_lock = threading.Lock()

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from app.config import Config
+from app.control.clock import WallClock
 from app.control.loop import CycleRecord
 from app.devices.sim import SimDevices
 from app.runs.recorder import RunRecorder
@@ -20,14 +21,13 @@ from core.robot_model import RobotModel
 
 
 class RunRecording:
-    def __init__(self, cfg: Config, model: RobotModel, sim: SimDevices | None,
-                 clock_now=None):
-        """clock_now: the loop's clock (run.mcap's times are it, from the Unix time of its
-        zero)."""
+    def __init__(self, cfg: Config, model: RobotModel, sim: SimDevices | None, clock=None):
+        """clock: the loop's (app.control.clock; run.mcap's times are it, from the Unix time
+        of its zero); None: no run.mcap events."""
         self.cfg = cfg
         self.model = model
         self._sim = sim
-        self._clock_now = clock_now
+        self._clock = clock
         self._lock = threading.Lock()
         self._recorder: RunRecorder | None = None
         self.reference_tips: np.ndarray | None = None   # (N, 3) camera frame, of the run
@@ -43,10 +43,9 @@ class RunRecording:
         """Record to folder (a new one beside it if it is not empty); returns where."""
         if folder.exists() and any(folder.iterdir()):
             folder = folder.with_name(f"{folder.name}-{time.strftime('%Y%m%d-%H%M%S')}")
-        epoch_s = time.time() - (0.0 if self._clock_now is None else self._clock_now())
         recorder = RunRecorder(folder, self.cfg, self.cfg.app.stream_fps, self.model.sections,
                                measured=self._sim is None, truth=self._sim is not None,
-                               mcap=(self.model, epoch_s))
+                               mcap=(self.model, self._clock or WallClock()))
         if recorder.mcap is not None:
             recorder.mcap.set_scene(self.reference_bend, self.goal_base_m)
         with self._lock:
@@ -56,8 +55,8 @@ class RunRecording:
     def event(self, text: str) -> None:
         """An operator's action, into the recording's run.mcap (/events), if one is going."""
         recorder = self._recorder
-        if recorder is not None and recorder.mcap is not None and self._clock_now is not None:
-            recorder.mcap.event(self._clock_now(), text)
+        if recorder is not None and recorder.mcap is not None and self._clock is not None:
+            recorder.mcap.event(self._clock.now(), text)
 
     def set_reference(self, tips_camera_m, bend, goal_base_m=None) -> None:
         """The reference the operator started: for the truth columns and run.mcap's shape and

@@ -73,7 +73,7 @@ class OperatorRuntime:
         self.thread.add_listener(self._on_cycle)
         self.lease = OperatorLease()
         self.previews = Previews(self.model)
-        self.recorder = RunRecording(cfg, self.model, self.devices.sim, self.clock.now)
+        self.recorder = RunRecording(cfg, self.model, self.devices.sim, self.clock)
         self.display = DisplayHistory()
         # The twin's plant follows its bench's servos: its robot and motors are not the
         # simulation's to change.
