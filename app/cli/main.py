@@ -157,15 +157,6 @@ def _review(args) -> int:
     return run(args)
 
 
-def foxglove_beyond_loopback(port: int) -> str:
-    """Why the live view stays on loopback when the app serves beyond it, and the way in."""
-    # foxglove-sdk's server (0.30) has no token or password: on another interface anyone who
-    # reached the port would see the camera. An SSH tunnel brings the operator's own login.
-    return (f"note: the Foxglove live view stays on 127.0.0.1 (it has no token); from another "
-            f"machine: ssh -L {port}:127.0.0.1:{port} <this host>, then open "
-            f"ws://127.0.0.1:{port} there")
-
-
 def _serve(args) -> int:
     import time
 
@@ -209,10 +200,8 @@ def _serve(args) -> int:
         if args.record is not None:
             print(f"recording to {app.runtime.start_recording(args.record)}", flush=True)
         if args.foxglove_port is not None:
-            app.runtime.start_live_view(args.foxglove_port)
-            print(f"live in Foxglove: ws://127.0.0.1:{args.foxglove_port}", flush=True)
-            if args.host not in LOOPBACK_HOSTS:
-                print(foxglove_beyond_loopback(args.foxglove_port), flush=True)
+            live = app.runtime.start_live_view(args.foxglove_port, app.access)
+            print(f"live in Foxglove: {live}", flush=True)
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:
@@ -241,7 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--record", metavar="DIR",
                         help="record from the start (the app's Recording panel's formats)")
     parser.add_argument("--foxglove-port", type=int, default=None, metavar="PORT",
-                        help="serve the run's topics live to Foxglove on ws://127.0.0.1:PORT")
+                        help="serve the run's topics live to Foxglove on ws://127.0.0.1:PORT "
+                             "(with --host beyond loopback: on that host, behind the token)")
     parser.set_defaults(func=_serve)
     sub = parser.add_subparsers(dest="command")
     exp = sub.add_parser("experiment", help="run one servo experiment in simulation")

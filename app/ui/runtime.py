@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from app.config import Config
+from app.config import Config, ConfigError
 from app.config.robot_model import model_from_config
 from app.control.clock import WallClock
 from app.control.loop import ControlLoop, CycleRecord, LoopSettings, Mode
@@ -32,6 +32,7 @@ from app.ui.operator_lease import OperatorLease
 from app.ui.previews import Preview, Previews
 from app.ui.run_recording import RunRecording
 from app.ui.simulation_controls import SimulationControls
+from app.ui.web_access import AccessPolicy
 from core.amorph import Goal
 from core.camera_model import transform_points
 from drivers.sim.objects import TaskObjects, WorldParams
@@ -83,6 +84,7 @@ class OperatorRuntime:
         self._health_at = -np.inf
         self._start_asked_at: int | None = None
         self.live = None                 # app.runs.run_mcap.RunMcap serving --foxglove-port
+        self.live_relay = None           # app.ui.foxglove_relay.FoxgloveRelay beyond loopback
 
     @property
     def simulated(self) -> bool:
@@ -98,18 +100,33 @@ class OperatorRuntime:
         failed = self.thread.shutdown()
         if self.recording is not None:
             self.stop_recording()
+        if self.live_relay is not None:
+            self.live_relay.close()
         if self.live is not None:
             self.live.close()
         self.devices.close()
         return failed
 
-    def start_live_view(self, port: int) -> None:
-        """The run's topics live to Foxglove on ws://127.0.0.1:port (app.runs.run_mcap, no
-        file): always on loopback, whatever --host says."""
+    def start_live_view(self, port: int, policy: AccessPolicy | None = None) -> str:
+        """The run's topics live to Foxglove (app.runs.run_mcap, no file); returns the URL to
+        connect to. On loopback (policy None or a loopback one) foxglove-sdk's server listens
+        on 127.0.0.1:port; beyond it the server stays on loopback and app.ui.foxglove_relay
+        serves policy's host and port behind the app's token."""
         from app.runs.run_mcap import RunMcap
 
+        beyond = policy is not None and not policy.loopback
         self.live = RunMcap.for_loop(None, self.model, self.cfg.record, self.clock,
-                                     live_port=port)
+                                     live_port=0 if beyond else port)
+        if not beyond:
+            return f"ws://127.0.0.1:{port}"
+        from app.ui.foxglove_relay import FoxgloveRelay
+
+        try:
+            self.live_relay = FoxgloveRelay(policy.host, port, self.live.server.port, policy)
+        except OSError as exc:
+            raise ConfigError(f"--foxglove-port: {port}: {exc.strerror or exc}") from exc
+        host = f"[{policy.host}]" if ":" in policy.host else policy.host
+        return f"ws://{host}:{port}/?token={policy.token}"
 
     # ------------------------------------------------------------------ who operates
 

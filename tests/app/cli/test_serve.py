@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[3]
 
 
@@ -122,25 +124,42 @@ def test_sigterm_during_a_recorded_run_leaves_readable_files_and_the_robot_held(
 
 
 
-def listening_addresses(port: int) -> set[str]:
-    """The IPv4 addresses a TCP socket of this machine listens on at port (/proc/net/tcp)."""
+def listening_sockets(pid: int) -> set[tuple[str, int]]:
+    """The (IPv4 address, port) pairs that process pid listens on (/proc/net/tcp, its fds)."""
     import ipaddress
+    import os
 
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
     out = set()
     for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
-        local, state = line.split()[1], line.split()[3]
-        address, port_hex = local.split(":")
-        if int(port_hex, 16) == port and state == "0A":          # 0A: LISTEN
-            out.add(str(ipaddress.IPv4Address(int(address, 16).to_bytes(4, "little"))))
+        fields = line.split()
+        address, port_hex = fields[1].split(":")
+        if fields[3] == "0A" and fields[9] in inodes:                 # 0A: LISTEN
+            out.add((str(ipaddress.IPv4Address(int(address, 16).to_bytes(4, "little"))),
+                     int(port_hex, 16)))
     return out
 
 
-def test_the_app_serves_its_topics_live_to_foxglove_on_loopback_only(tmp_path):
+@pytest.mark.parametrize("host", ["127.0.0.1", "0.0.0.0"])
+def test_the_app_serves_its_topics_live_to_foxglove_behind_its_token_beyond_loopback(tmp_path,
+                                                                                    host):
     """--foxglove-port: a Foxglove client sees the app's channels and its cycles while the robot
-    idles, and the operator's actions in /events would come the same way. With the app served
-    beyond loopback (--host 0.0.0.0, behind its token) the live view, which has no token, stays
-    on 127.0.0.1, and the app says how to reach it."""
+    idles, and the operator's actions in /events would come the same way. On loopback (the
+    default) foxglove-sdk's server is on the port; with the app served beyond loopback (--host
+    0.0.0.0) the live view is too, behind the app's token: refused without it; the SDK's own
+    server (no token) then listens on loopback only."""
     import json
+    import re
+
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
 
     from tests.app.runs.conftest import foxglove_live
 
@@ -148,18 +167,38 @@ def test_the_app_serves_its_topics_live_to_foxglove_on_loopback_only(tmp_path):
     config = tmp_path / "robot.toml"
     config.write_text(f'[app]\nfiles_folder = "{tmp_path}"\n')
     proc = subprocess.Popen([sys.executable, "-m", "app", "--port", str(port), "--config",
-                             str(config), "--foxglove-port", str(live), "--host", "0.0.0.0"],
+                             str(config), "--foxglove-port", str(live), "--host", host],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
+    lines = []
     try:
-        channels, raw = foxglove_live(live, "/servo", 5, lambda: proc.poll() is None)
-        assert listening_addresses(live) == {"127.0.0.1"}
-        assert listening_addresses(port) == {"0.0.0.0"}
+        while not any("live in Foxglove" in line for line in lines):
+            line = proc.stdout.readline()
+            assert line, "".join(lines)
+            lines.append(line)
+        if host == "127.0.0.1":
+            assert f"live in Foxglove: ws://127.0.0.1:{live}\n" in lines
+            path = ""
+        else:
+            token = re.search(r"live in Foxglove: ws://0\.0\.0\.0:\d+/\?token=(\S+)",
+                              "".join(lines)).group(1)
+            for wrong in ("", "/?token=wrong"):
+                with pytest.raises(InvalidStatus, match="403"):
+                    connect(f"ws://127.0.0.1:{live}{wrong}",
+                            subprotocols=["foxglove.sdk.v1"], open_timeout=5)
+            path = f"/?token={token}"
+        channels, raw = foxglove_live(live, "/servo", 5, lambda: proc.poll() is None,
+                                      path=path)
+        listening = listening_sockets(proc.pid)
     finally:
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=60)
-    assert f"live in Foxglove: ws://127.0.0.1:{live}" in out
-    assert f"ssh -L {live}:127.0.0.1:{live}" in out
+    out = "".join(lines) + out
+    if host == "127.0.0.1":
+        assert listening == {(host, port), (host, live)}
+    else:
+        beyond = {p for address, p in listening if address != "127.0.0.1"}
+        assert beyond == {port, live} and len(listening) == 3, listening  # the SDK's: loopback
     assert {"/camera/color", "/markers", "/robot/shape", "/servo", "/events"} <= set(channels)
     messages = [json.loads(payload) for _, payload in raw]
     assert all(m["mode"] == "idle" for m in messages)

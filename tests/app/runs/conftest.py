@@ -47,11 +47,12 @@ def read_run_mcap(path):
     return out
 
 
-def foxglove_live(port: int, topic: str, count: int, alive, timeout_s: float = 60.0):
+def foxglove_live(port: int, topic: str, count: int, alive, timeout_s: float = 60.0,
+                  path: str = ""):
     """A Foxglove client, as the WebSocket protocol (subprotocol foxglove.sdk.v1) has it:
-    connect (retrying while alive() and the server is not up yet), take the advertised channels,
-    subscribe to topic and collect count of its messages. Returns (the channels by topic, [(log
-    time ns, payload bytes)])."""
+    connect to ws://127.0.0.1:port + path (retrying while alive() and the server is not up yet),
+    take the advertised channels, subscribe to topic and collect count of its messages. Returns
+    (the channels by topic, [(log time ns, payload bytes)])."""
     import json
     import struct
     import time
@@ -61,7 +62,7 @@ def foxglove_live(port: int, topic: str, count: int, alive, timeout_s: float = 6
     deadline = time.monotonic() + timeout_s
     while True:
         try:
-            ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+            ws = connect(f"ws://127.0.0.1:{port}{path}", subprotocols=["foxglove.sdk.v1"],
                          open_timeout=2)
             break
         except OSError:
