@@ -110,6 +110,13 @@ def _refuse(client: socket.socket, status: str, reason: str) -> None:
     try:
         client.sendall(f"HTTP/1.1 {status}\r\nContent-Type: text/plain\r\nContent-Length: "
                        f"{len(body)}\r\nConnection: close\r\n\r\n".encode() + body)
+        # Closed with the client's bytes unread, the socket would answer with a reset, which
+        # can discard the answer before the client reads it: end our side, drain a little.
+        client.shutdown(socket.SHUT_WR)
+        client.settimeout(0.5)
+        for _ in range(16):
+            if not client.recv(4096):
+                break
     except OSError:
         pass
 
