@@ -59,6 +59,7 @@ class ReviewApp:
         self._build_scene(image_plane_distance_m)
         self._build_gui()
         self._playing = threading.Event()
+        self._played_from = 0.0
         self._halt = threading.Event()
         self._player = threading.Thread(target=self._play, name="review-player", daemon=True)
         self._player.start()
@@ -167,6 +168,7 @@ class ReviewApp:
     def play(self) -> None:
         if self.index is not None and self.index >= len(self.run.servo) - 1:
             self.slider.value = 0.0        # at the end: play from the start
+        self._played_from = time.monotonic()   # the time before Play is not played
         self._playing.set()
         self.play_button.disabled, self.pause_button.disabled = True, False
 
@@ -184,7 +186,8 @@ class ReviewApp:
         while not self._halt.wait(PLAY_PERIOD_S):
             now = time.monotonic()
             if self._playing.is_set():
-                t = self.slider.value + (now - last) * SPEEDS[self.speed.value]
+                since = max(last, self._played_from)
+                t = self.slider.value + (now - since) * SPEEDS[self.speed.value]
                 if t >= self.run.duration_s:
                     t = self.run.duration_s
                     self.pause()
