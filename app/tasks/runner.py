@@ -29,6 +29,7 @@ from app.tasks.objects import build_task_objects, judge, measure
 from app.tasks.sequencer import Step, TaskSequencer, TaskState
 from app.tasks.task_file import Task, WaypointSpec
 from core.amorph import Goal, SolverOptions, solve
+from core.amorph.goal import resolve_goal
 from core.camera_model import transform_points
 from core.robot_model import RobotModel
 from core.tendons import bend_from_lengths, lengths_from_arc
@@ -47,28 +48,44 @@ class TrialResult:
         return dataclasses.asdict(self)
 
 
-def waypoint_reference(wp: WaypointSpec, model: RobotModel, warm_bend) -> np.ndarray:
-    """Reference features for a waypoint; ConfigError with the reason if it cannot be reached."""
-    if wp.arcs is not None or wp.tendon_lengths_m is not None:
-        return model.features_of_lengths(waypoint_lengths(wp, model))
+def waypoint_goal(wp: WaypointSpec, model: RobotModel) -> Goal:
+    """The solver's goal of a goal waypoint (one with no arcs and no tendon lengths)."""
     rot = model.cam_R_base
     tangent = (None if wp.tangent is None and wp.tangent_base is None else
                tuple(wp.tangent) if wp.tangent is not None else tuple(rot @ wp.tangent_base))
     if wp.goal_point_base_m is not None:
         point = tuple(transform_points(model.cam_T_base, np.array(wp.goal_point_base_m)))
-        goal = Goal(point_camera_m=point, tangent_camera=tangent,
+        return Goal(point_camera_m=point, tangent_camera=tangent,
                     tangent_weight=wp.tangent_weight)
-    elif wp.goal_point_m is not None:
-        goal = Goal(point_camera_m=tuple(wp.goal_point_m), tangent_camera=tangent,
+    if wp.goal_point_m is not None:
+        return Goal(point_camera_m=tuple(wp.goal_point_m), tangent_camera=tangent,
                     tangent_weight=wp.tangent_weight)
-    else:
-        goal = Goal(pixel=tuple(wp.goal_pixel), depth_m=wp.goal_depth_m, plane=wp.plane,
-                    tangent_camera=tangent, tangent_weight=wp.tangent_weight)
-    sol = solve(goal, model, SolverOptions(balance=wp.balance,
-                                                      warm_start_bend=warm_bend))
+    return Goal(pixel=tuple(wp.goal_pixel), depth_m=wp.goal_depth_m, plane=wp.plane,
+                tangent_camera=tangent, tangent_weight=wp.tangent_weight)
+
+
+def waypoint_reference(wp: WaypointSpec, model: RobotModel, warm_bend) -> np.ndarray:
+    """Reference features for a waypoint; ConfigError with the reason if it cannot be reached."""
+    if wp.arcs is not None or wp.tendon_lengths_m is not None:
+        return model.features_of_lengths(waypoint_lengths(wp, model))
+    sol = solve(waypoint_goal(wp, model), model,
+                SolverOptions(balance=wp.balance, warm_start_bend=warm_bend))
     if not sol.reachable:
         raise ConfigError(f"waypoint {wp.name!r}: {sol.reason}")
     return sol.features
+
+
+def waypoint_scene(wp: WaypointSpec, model: RobotModel) -> tuple:
+    """What run.mcap's /robot/shape shows for a waypoint (RunMcap.set_scene): the shape (bend
+    (N, 3)) of one given as arcs or tendon lengths, or the goal (3,) m in the base frame of a
+    goal waypoint (whose solved shape the sequencer does not keep)."""
+    if wp.arcs is not None or wp.tendon_lengths_m is not None:
+        return bend_from_lengths(waypoint_lengths(wp, model), model.tendon_radius_m), None
+    try:
+        goal_camera = resolve_goal(waypoint_goal(wp, model), model)
+    except ValueError:
+        return None, None          # a pixel whose ray misses the plane: nothing to draw
+    return None, transform_points(model.base_T_cam, goal_camera)
 
 
 def waypoint_lengths(wp: WaypointSpec, model: RobotModel) -> np.ndarray:
@@ -133,7 +150,8 @@ def run_trial(task: Task, seed: int, references: list[np.ndarray] | None = None,
             sequencer.run()
             thread.add_listener(lambda rec: sequencer.on_cycle(rec, clock.now(), loop.bend))
             if recording is not None:
-                thread.add_listener(task_events(sequencer, recording))
+                thread.add_listener(task_events(
+                    sequencer, recording, lambda step: waypoint_scene(step.payload, model)))
             if sequencer.state is TaskState.RUNNING:
                 thread.run(until=lambda _rec: sequencer.state is not TaskState.RUNNING)
         except KeyboardInterrupt:
@@ -153,10 +171,12 @@ def run_trial(task: Task, seed: int, references: list[np.ndarray] | None = None,
     return TrialResult(seed, success, reason, duration, errors, measured)
 
 
-def task_events(sequencer: TaskSequencer, recording):
+def task_events(sequencer: TaskSequencer, recording, scene_of=None):
     """A listener that puts the sequence's own account into run.mcap's /events (a RunMcap's
     event()): each waypoint as it begins, and the sequencer's messages (a gripper action, a
-    timeout, why it paused, that it finished)."""
+    timeout, why it paused, that it finished). scene_of(step) -> (bend or None, goal or None):
+    each waypoint's shape or goal, which goes to /robot/shape as it begins
+    (recording.set_scene)."""
     said: dict = {"index": None, "message": None}
 
     def listen(rec) -> None:
@@ -164,6 +184,8 @@ def task_events(sequencer: TaskSequencer, recording):
         if i != said["index"] and i < len(sequencer.steps) and \
                 sequencer.state is TaskState.RUNNING:
             said["index"] = i
+            if scene_of is not None:
+                recording.set_scene(*scene_of(sequencer.steps[i]))
             recording.event(rec.time_s, f"task: waypoint {i + 1} of {len(sequencer.steps)}, "
                                         f"{sequencer.steps[i].name!r}")
         if sequencer.message and sequencer.message != said["message"]:

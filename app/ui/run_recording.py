@@ -58,14 +58,18 @@ class RunRecording:
         if recorder is not None and recorder.mcap is not None and self._clock is not None:
             recorder.mcap.event(self._clock.now(), text)
 
-    def set_reference(self, tips_camera_m, bend, goal_base_m=None) -> None:
-        """The reference the operator started: for the truth columns and run.mcap's shape and
-        goal."""
-        self.reference_tips, self.reference_bend = tips_camera_m, bend
-        self.goal_base_m = goal_base_m
+    def set_reference(self, tips_camera_m) -> None:
+        """The tips (N, 3) in the camera frame of the reference the operator started: for the
+        truth columns."""
+        self.reference_tips = tips_camera_m
+
+    def set_scene(self, reference_bend, goal_base_m=None) -> None:
+        """The reference shape (bend (N, 3)) and goal (3,) m, base frame, for run.mcap's shape
+        (app.runs.run_mcap.RunMcap.set_scene): kept for a recording started later."""
+        self.reference_bend, self.goal_base_m = reference_bend, goal_base_m
         recorder = self._recorder
         if recorder is not None and recorder.mcap is not None:
-            recorder.mcap.set_scene(bend, goal_base_m)
+            recorder.mcap.set_scene(reference_bend, goal_base_m)
 
     def stop(self) -> tuple[Path | None, dict | None]:
         """Write the recording; (its folder, its metrics or None)."""

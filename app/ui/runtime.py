@@ -185,15 +185,21 @@ class OperatorRuntime:
         sol = preview.solution
         goal_base = (None if sol.goal_camera_m is None else
                      transform_points(self.model.base_T_cam, sol.goal_camera_m))
-        self.recorder.set_reference(sol.tips_camera_m, sol.bend, goal_base)
-        if self.live is not None:
-            self.live.set_scene(sol.bend, goal_base)
+        self.recorder.set_reference(sol.tips_camera_m)
+        self.show_in_records(sol.bend, goal_base)
         # Cycles finished when the Start was asked: the next one applies it.
         self._start_asked_at = self.thread.latest().cycles
         self.thread.submit("set_reference", preview.solution.features)
         self.thread.submit("start")
         self.note("Start")
         return None
+
+    def show_in_records(self, reference_bend, goal_base_m) -> None:
+        """The reference shape and goal that run.mcap's /robot/shape draws from now on, in the
+        recording and the live view (a task's waypoint, as it begins)."""
+        self.recorder.set_scene(reference_bend, goal_base_m)
+        if self.live is not None:
+            self.live.set_scene(reference_bend, goal_base_m)
 
     def stop(self) -> str | None:
         """Stop, out of band (app.control.thread.ControlThread.stop_now): why the immediate hold

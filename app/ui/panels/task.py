@@ -12,10 +12,17 @@ import threading
 import numpy as np
 
 from app.config import ConfigError
-from app.tasks.runner import check_waypoints, task_events, task_steps, waypoint_reference
+from app.tasks.runner import (
+    check_waypoints,
+    task_events,
+    task_steps,
+    waypoint_reference,
+    waypoint_scene,
+)
 from app.tasks.sequencer import Step, TaskSequencer, TaskState
 from app.tasks.task_file import ACTIONS, load_task
 from app.ui.operator_guard import operator_only
+from core.tendons import bend_from_lengths
 
 
 class TaskPanel:
@@ -163,7 +170,8 @@ class TaskPanel:
                 self.sequencer = TaskSequencer(self.steps, self.runtime.thread,
                                                self.runtime.gripper, resolve=self._resolve)
                 # The sequence's own account into a recording's run.mcap.
-                self._task_events = task_events(self.sequencer, _RecordingEvents(self.runtime))
+                self._task_events = task_events(self.sequencer, _RecordingEvents(self.runtime),
+                                               self._scene_of)
             seq = self.sequencer
         self.runtime.note("Step" if step_only else "Run task")
         self._in_loop(seq.step_once if step_only else seq.run)
@@ -172,6 +180,16 @@ class TaskPanel:
         if isinstance(step.payload, dict) or step.payload is None:
             return step.reference
         return waypoint_reference(step.payload, self.runtime.model, bend)
+
+    def _scene_of(self, step) -> tuple:
+        """A step's shape or goal for the records: a waypoint added from a preview holds its
+        tendon lengths; one loaded from a task file is its WaypointSpec."""
+        model = self.runtime.model
+        if step.payload is None:
+            return None, None
+        if isinstance(step.payload, dict):
+            return bend_from_lengths(step.payload["lengths"], model.tendon_radius_m), None
+        return waypoint_scene(step.payload, model)
 
     def _in_loop(self, fn) -> None:
         """The sequencer changes only on the control thread, which also runs its on_cycle:
@@ -241,3 +259,6 @@ class _RecordingEvents:
 
     def event(self, _time_s: float, text: str, error: bool = False) -> None:
         self._runtime.recorder.event(text)
+
+    def set_scene(self, reference_bend=None, goal_base_m=None) -> None:
+        self._runtime.show_in_records(reference_bend, goal_base_m)

@@ -103,6 +103,18 @@ def test_results_json_and_cli(tmp_path):
         for i, wp in enumerate(task.spec.waypoint):
             assert f"task: waypoint {i + 1} of {len(task.spec.waypoint)}, {wp.name!r}" in said
         assert any(m.startswith("task: grasp the handle: ") for m in said), said   # gripper
+        # Each waypoint's goal in /robot/shape from the cycle it begins, in the base frame.
+        goals = []
+        for _, _, scene in run["/robot/shape"]:
+            for e in scene.entities:
+                if e.id == "goal":
+                    p = e.spheres[0].pose.position
+                    goal = [round(p.x, 9), round(p.y, 9), round(p.z, 9)]
+                    if not goals or goals[-1] != goal:
+                        goals.append(goal)
+        wanted = [wp.goal_point_base_m for wp in task.spec.waypoint]
+        assert np.allclose(goals, wanted, atol=1e-9) if t["success"] else \
+            np.allclose(goals, wanted[:len(goals)], atol=1e-9)
     bad = tmp_path / "bad.toml"
     bad.write_text(MINIMAL.replace("kind = \"stacked\"", "kind = \"juggled\""))
     proc = subprocess.run([sys.executable, "-m", "app", "task", str(bad), "--out",

@@ -49,17 +49,39 @@ def test_a_running_task_cannot_be_edited_and_pause_holds_at_once(tmp_path):
 
 
 def test_abort_holds_at_once_and_ends_the_task(tmp_path):
+    """... and a recording has the task's account: the waypoint begun, its shape in
+    /robot/shape, who aborted."""
+    from core.pcc import backbone_points
+    from core.tendons import bend_from_lengths
+    from tests.app.runs.conftest import read_run_mcap
+
     app = app_with_two_waypoints(tmp_path)
     panel = app.task_panel
     try:
+        app.recording.folder.value = "task_run"
+        app.toggle_recording()
         panel.run()
         assert wait_for(panel.running, 10)
+        assert wait_for(lambda: app.thread.latest().cycles > 3, 10)
         panel.abort()
         assert app.devices.actuator.command(np.full((2, 3), 0.15)).held
         assert wait_for(lambda: panel.sequencer.state is TaskState.FAILED, 10)
         assert panel.sequencer.message == "aborted by the operator"
+        app.toggle_recording()
     finally:
         app.close()
+    run = read_run_mcap(tmp_path / "task_run" / "run.mcap")
+    said = [m.message for _, _, m in run["/events"]]
+    assert "task: waypoint 1 of 2, 'waypoint 1'" in said
+    assert "task: aborted by the operator" in said, said
+    first = panel.steps[0].payload["lengths"]
+    wanted = bend_from_lengths(first, app.runtime.model.tendon_radius_m)
+    shapes = [e for _, _, scene in run["/robot/shape"] for e in scene.entities
+              if e.id == "reference"]
+    assert shapes, "no reference shape in /robot/shape"
+    tip = shapes[-1].lines[0].points[-1]
+    np.testing.assert_allclose([tip.x, tip.y, tip.z], backbone_points(wanted, 16)[-1],
+                               atol=1e-9)
 
 
 def test_pause_and_abort_at_random_phases_on_the_twin_leave_no_goal_written_after_the_hold(
