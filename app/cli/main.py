@@ -98,6 +98,7 @@ def _task(args) -> int:
 
 
 def _compare(args) -> int:
+    from app.cli.sweep_options import sweep_options
     from app.runs.compare import LAWS, PROFILES
     from app.runs.compare import main as compare_main
 
@@ -111,9 +112,10 @@ def _compare(args) -> int:
     if args.references < 1 or not 1.0 <= args.duration_s <= 600:
         raise ConfigError("--references must be >= 1 and --duration-s in [1, 600]")
     try:
-        return compare_main(Path(args.out), args.references, args.duration_s, args.jobs,
-                            tuple(args.laws), tuple(args.profiles), tuple(args.sections),
-                            from_runs=args.from_runs, record=not args.no_mcap)
+        return compare_main(Path(args.out), args.references, args.duration_s,
+                            sweep_options(args), tuple(args.laws), tuple(args.profiles),
+                            tuple(args.sections), from_runs=args.from_runs,
+                            record=not args.no_mcap)
     except FileNotFoundError as exc:
         raise ConfigError(f"--from-runs: {exc}") from exc
 
@@ -216,6 +218,8 @@ def _serve(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from app.cli.sweep_options import add_sweep_arguments
+
     parser = argparse.ArgumentParser(
         prog="shapeservo", description=__doc__.splitlines()[0],
         epilog="Without a command: serve the operator app in the browser.")
@@ -300,7 +304,6 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--out", required=True, help="output folder")
     cmp.add_argument("--references", type=int, default=20, help="per robot (default 20)")
     cmp.add_argument("--duration-s", type=float, default=20.0, help="per run (default 20)")
-    cmp.add_argument("--jobs", type=int, default=None, help="processes (default 2)")
     cmp.add_argument("--laws", nargs="+", default=["paper", "end_effector", "broyden",
                                                    "integral"], help="which laws")
     cmp.add_argument("--profiles", nargs="+", default=["ideal", "realistic"],
@@ -310,6 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="rewrite the table and the figure from DIR's run folders, run nothing")
     cmp.add_argument("--no-mcap", action="store_true",
                      help="no run.mcap per run (about 6.8 MB each at 20 s)")
+    add_sweep_arguments(cmp)
     cmp.set_defaults(func=_compare)
     paper = sub.add_parser("paper",
                            help="run the paper's protocol and print its tables beside ours")

@@ -7,15 +7,13 @@ The references (--references per robot, 20 by default) are drawn once per robot 
 of the realistic robot, which knows what its tendons can hold, so they are the same for every
 law and both plants. Each run starts retracted and lasts --duration-s. Writes DIR/table.md
 (printed too), DIR/summary.json, DIR/comparison.png and one folder per run under DIR/runs.
-Runs go on --jobs processes.
+Runs go through app.runs.sweep (local processes or Ray; --resume skips the runs done).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import os
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -52,21 +50,40 @@ def run_config(profile: str, sections: int, law: str, lengths: np.ndarray, index
     return validate(cfg, need_reference=True)
 
 
-def _run(job) -> dict:
-    """One run, in a worker process: its metrics, with where it came from."""
+def run_one(params: dict, folder: Path) -> dict:
+    """One run of the comparison (app.runs.sweep's run_one): its metrics, with where it came
+    from. params: profile, sections, law, index, lengths (N x 3 list), duration_s, record."""
     from app.runs.experiment import run_experiment
     from app.runs.results import write_outputs
 
-    profile, sections, law, index, lengths, duration_s, out_dir, record = job
-    cfg = run_config(profile, sections, law, lengths, index, duration_s)
+    p = params
+    cfg = run_config(p["profile"], p["sections"], p["law"], p["lengths"], p["index"],
+                     p["duration_s"])
     # A sweep's run.mcap leaves the depth out: at 2 Hz it is four fifths of the file.
     cfg = dataclasses.replace(cfg, record=dataclasses.replace(cfg.record, depth_hz=0.0))
-    folder = Path(out_dir) / "runs" / f"{profile}_{sections}_sections" / law / f"ref_{index:02d}"
-    folder.mkdir(parents=True, exist_ok=True)
-    result = run_experiment(cfg, mcap_path=folder / "run.mcap" if record else None)
-    write_outputs(cfg, result, folder, f"{profile}, {sections} sections, {law}, reference {index}")
-    return {"profile": profile, "sections": sections, "law": law, "index": index,
-            "metrics": result.metrics, "fault": result.fault}
+    result = run_experiment(cfg, mcap_path=folder / "run.mcap" if p["record"] else None)
+    write_outputs(cfg, result, folder, f"{p['profile']}, {p['sections']} sections, {p['law']}, "
+                                       f"reference {p['index']}")
+    return {"profile": p["profile"], "sections": p["sections"], "law": p["law"],
+            "index": p["index"], "metrics": result.metrics, "fault": result.fault}
+
+
+def sweep_specs(count: int, duration_s: float, laws, profiles, sections, record: bool):
+    """The comparison's runs (app.runs.sweep.RunSpec), robot by robot, profile, law, reference."""
+    from app.runs.sweep import RunSpec
+
+    specs = []
+    for n in sections:
+        refs = references(n, count)
+        for profile in profiles:
+            for law in laws:
+                specs += [RunSpec(
+                    {"profile": profile, "sections": n, "law": law, "index": i,
+                     "lengths": np.asarray(refs[i]).tolist(), "duration_s": duration_s,
+                     "record": record},
+                    f"runs/{profile}_{n}_sections/{law}/ref_{i:02d}",
+                    f"{profile} {n} sections {law} ref {i}") for i in range(count)]
+    return specs
 
 
 def _mean_std(values) -> list[float] | None:
@@ -76,15 +93,21 @@ def _mean_std(values) -> list[float] | None:
     return [float(np.nanmean(v)), float(np.nanstd(v))]
 
 
-def summarize(rows: list[dict]) -> dict:
+def summarize(rows: list[dict], failed: list[dict] = ()) -> dict:
     """Per profile, robot and law: how many converged (the paper's criterion: the whole
     shape's error within 10 % of its start), how many ended in a fault, and the means (+- std)
     over the runs that did not fault (a fault's last seconds are not a steady state) of the
-    steady state, settling, and the true tip and whole-shape error."""
+    steady state, settling, and the true tip and whole-shape error. failed: the runs that
+    raised ({profile, sections, law, index, error}), counted apart with their reasons."""
     out: dict = {}
     for row in rows:
         key = (row["profile"], row["sections"], row["law"])
         out.setdefault(key, []).append(row)
+    errors: dict = {}
+    for row in failed:
+        key = (row["profile"], row["sections"], row["law"])
+        out.setdefault(key, [])
+        errors.setdefault(key, []).append(f"ref {row['index']}: {row['error']}")
     summary = {}
     for (profile, sections, law), group in sorted(out.items()):
         ok = [r["metrics"] for r in group if not r["fault"]]
@@ -98,6 +121,9 @@ def summarize(rows: list[dict]) -> dict:
             "true_tip_mm": _mean_std([m["truth"]["tip_error_mm"] for m in ok]),
             "true_shape_mm": _mean_std([m["truth"]["shape_error_mm"] for m in ok]),
         }
+        if (profile, sections, law) in errors:
+            entry["failed"] = len(errors[profile, sections, law])
+            entry["failures"] = errors[profile, sections, law]
         summary.setdefault(profile, {}).setdefault(f"{sections}_sections", {})[law] = entry
     return summary
 
@@ -123,11 +149,21 @@ def table_markdown(summary: dict) -> str:
                 settle = " / ".join(_cell(e["settling_s"][c], 1) for c in ("stringent", "relaxed"))
                 lines.append(
                     f"| {profile} | {robot.split('_')[0]} | {law} | {e['converged']}/{e['runs']} "
-                    f"| {e['faulted']} | {_cell(e['task_px'])} | {_cell(e['task_mm'])} | "
+                    f"| {e['faulted']}{failed_cell(e)} | {_cell(e['task_px'])} | "
+                    f"{_cell(e['task_mm'])} | "
                     f"{_cell(e['config_px'])} "
                     f"| {_cell(e['config_mm'])} | {settle} | {_cell(e['true_tip_mm'])} | "
                     f"{_cell(e['true_shape_mm'])} |")
+    failures = [f"- {profile}, {robot.split('_')[0]} sections, {law}, {line}"
+                for profile, robots in summary.items() for robot, laws in robots.items()
+                for law, e in laws.items() for line in e.get("failures", [])]
+    if failures:
+        lines += ["", "Runs that failed (they raised; not in the figures above):", *failures]
     return "\n".join(lines) + "\n"
+
+
+def failed_cell(entry: dict) -> str:
+    return f" (+{entry['failed']} failed)" if entry.get("failed") else ""
 
 
 def comparison_figure(summary: dict) -> np.ndarray:
@@ -185,8 +221,8 @@ def rows_from_runs(out_dir: Path) -> list[dict]:
     return rows
 
 
-def write_summary(out_dir: Path, rows: list[dict]) -> None:
-    summary = summarize(rows)
+def write_summary(out_dir: Path, rows: list[dict], failed: list[dict] = ()) -> None:
+    summary = summarize(rows, failed)
     out_dir.mkdir(parents=True, exist_ok=True)
     table = table_markdown(summary)
     (out_dir / "table.md").write_text(table)
@@ -195,10 +231,14 @@ def write_summary(out_dir: Path, rows: list[dict]) -> None:
     print("\n" + table + f"wrote {out_dir / 'table.md'}, summary.json, comparison.png")
 
 
-def main(out_dir: Path, count: int = 20, duration_s: float = 20.0, jobs: int | None = None,
+def main(out_dir: Path, count: int = 20, duration_s: float = 20.0, options=None,
          laws=LAWS, profiles=tuple(PROFILES), sections=(2, 3), from_runs: bool = False,
          record: bool = True) -> int:
-    """record: each run's run.mcap in its folder (where foxglove-sdk is installed)."""
+    """options: app.runs.sweep.SweepOptions (the backend, --jobs, --resume); record: each
+    run's run.mcap in its folder (where foxglove-sdk is installed). Exit status: 1 when a run
+    failed (it raised), 130 when interrupted (the table is written from the finished runs)."""
+    from app.runs.sweep import SweepOptions, run_sweep
+
     record = record and mcap_available() is None
     if from_runs:
         rows = rows_from_runs(out_dir)
@@ -206,24 +246,9 @@ def main(out_dir: Path, count: int = 20, duration_s: float = 20.0, jobs: int | N
             raise FileNotFoundError(f"no runs under {out_dir / 'runs'}")
         write_summary(out_dir, rows)
         return 0
-    jobs = jobs or min(2, os.cpu_count() or 1)
-    work = []
-    for n in sections:
-        refs = references(n, count)
-        for profile in profiles:
-            for law in laws:
-                work += [(profile, n, law, i, refs[i], duration_s, str(out_dir), record)
-                         for i in range(count)]
-    print(f"{len(work)} runs ({', '.join(profiles)}; {', '.join(laws)}; "
-          f"{count} references per robot) on {jobs} processes", flush=True)
-    rows = []
-    with ProcessPoolExecutor(jobs) as pool:
-        for row in pool.map(_run, work):
-            m = row["metrics"]
-            print(f"  {row['profile']:9s} {row['sections']} sections {row['law']:12s} "
-                  f"ref {row['index']:2d}: converged={m['converged']} config "
-                  f"{m['steady_state']['config_px']:.2f} px"
-                  + (f"  ({row['fault']})" if row["fault"] else ""), flush=True)
-            rows.append(row)
-    write_summary(out_dir, rows)
-    return 0
+    specs = sweep_specs(count, duration_s, laws, profiles, sections, record)
+    sweep = run_sweep(specs, run_one, out_dir, options or SweepOptions(), title="compare")
+    failed = [{**o.spec.params, "error": o.error} for o in sweep.failed]
+    if sweep.results or failed:
+        write_summary(out_dir, sweep.results, failed)
+    return sweep.exit_status

@@ -66,11 +66,14 @@ def test_bad_arguments_are_refused_with_status_2(tmp_path):
 
 
 def test_a_comparison_run_writes_its_run_mcap_beside_its_metrics(tmp_path):
-    from app.runs.compare import _run
+    from app.runs.compare import run_one, sweep_specs
 
-    lengths = references(2, 1)[0]
-    row = _run(("ideal", 2, "paper", 0, lengths, 2.0, str(tmp_path), True))
-    folder = tmp_path / "runs" / "ideal_2_sections" / "paper" / "ref_00"
+    (spec,) = sweep_specs(1, 2.0, ("paper",), ("ideal",), (2,), True)
+    assert spec.folder == "runs/ideal_2_sections/paper/ref_00"
+    assert spec.params["lengths"] == references(2, 1)[0].tolist()
+    folder = tmp_path / spec.folder
+    folder.mkdir(parents=True)
+    row = run_one(spec.params, folder)
     run = read_run_mcap(folder / "run.mcap")
     rows = (folder / "log.csv").read_text().splitlines()[1:]
     assert len(run["/servo"]) == len(rows) == row["metrics"]["cycles"]
