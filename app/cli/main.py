@@ -147,10 +147,11 @@ def _devices(args) -> int:
 
 
 def _paper(args) -> int:
+    from app.cli.sweep_options import sweep_options
     from app.runs.paper_protocol import main as paper_main
 
     return paper_main(out_dir=Path(args.out), trials=args.trials, profile=args.profile,
-                      record=not args.no_mcap)
+                      record=not args.no_mcap, options=sweep_options(args))
 
 
 def _review(args) -> int:
@@ -323,6 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="ideal: the PCC plant; realistic: the Cosserat plant and what a "
                             "lab's hardware adds (static/scenarios/realistic_*.toml)")
     paper.add_argument("--no-mcap", action="store_true", help="no run.mcap per run")
+    add_sweep_arguments(paper)
     paper.set_defaults(func=_paper)
     review = sub.add_parser("review", help="review a recorded run (run.mcap) in the browser, "
                                            "read-only: no device is opened")

@@ -55,16 +55,24 @@ def protocol_configs(sections: int, trials: int, seed0: int = 0, profile: str = 
     out = []
     for i in range(trials):
         lengths, _ = sample_reference(rng, space)
-        cfg = dataclasses.replace(
-            base, reference=ReferenceConfig(tendon_lengths_m=lengths.tolist()),
-            sim=dataclasses.replace(base.sim, seed=seed0 + i))
-        out.append(validate(cfg, need_reference=True))
+        out.append(protocol_config(base, lengths.tolist(), seed0 + i))
     return out
+
+
+def protocol_config(base, lengths: list, seed: int):
+    """base (the profile's scenario) with a reference (N x 3 tendon lengths) and a seed."""
+    cfg = dataclasses.replace(base, reference=ReferenceConfig(tendon_lengths_m=lengths),
+                              sim=dataclasses.replace(base.sim, seed=seed))
+    return validate(cfg, need_reference=True)
 
 
 def _mean_std(values) -> tuple[float, float]:
     v = np.array([np.nan if x is None else x for x in values], float)
     return float(np.nanmean(v)), float(np.nanstd(v))
+
+
+def _seconds(t) -> str:
+    return "not reached" if t is None else f"{t:.1f} s"
 
 
 def _fmt(ms) -> str:
@@ -82,22 +90,56 @@ def protocol_run(cfg: Config, folder: Path, label: str, record: bool) -> dict:
     return result.metrics
 
 
-def main(out_dir: Path, trials: int = 6, profile: str = "ideal", record: bool = True) -> int:
-    """record: each run's run.mcap in its folder (where foxglove-sdk is installed)."""
-    record = record and mcap_available() is None
-    runs = {}
-    print(f"profile: {profile} ({', '.join(PROFILES[profile].values())})")
+def sweep_specs(trials: int, profile: str, record: bool) -> list:
+    """The protocol's runs (app.runs.sweep.RunSpec): trials references for 2, then 3 sections."""
+    from app.runs.sweep import RunSpec
+
+    specs = []
     for sections in (2, 3):
-        metrics = []
         for i, cfg in enumerate(protocol_configs(sections, trials, profile=profile)):
-            m = protocol_run(cfg, out_dir / f"{sections}_sections_{i}",
-                             f"{sections} sections, reference {i}", record)
-            metrics.append(m)
-            print(f"  {sections} sections, reference {i}: converged={m['converged']} "
-                  f"task {m['steady_state']['task_px']:.2f} px / "
-                  f"{m['steady_state']['task_mm']:.2f} mm, settling (5 %) "
-                  f"{m['settling_time_s']['stringent']} s", flush=True)
-        runs[sections] = metrics
+            specs.append(RunSpec(
+                {"profile": profile, "sections": sections, "index": i,
+                 "lengths": cfg.reference.tendon_lengths_m, "seed": cfg.sim.seed,
+                 "record": record},
+                f"{sections}_sections_{i}", f"{sections} sections, reference {i}"))
+    return specs
+
+
+def run_one(params: dict, folder: Path) -> dict:
+    """One run of the protocol (app.runs.sweep's run_one): its metrics."""
+    base = load_config(SCENARIOS / PROFILES[params["profile"]][params["sections"]])
+    cfg = protocol_config(base, params["lengths"], params["seed"])
+    return protocol_run(cfg, folder, f"{params['sections']} sections, reference "
+                                     f"{params['index']}", params["record"])
+
+
+def main(out_dir: Path, trials: int = 6, profile: str = "ideal", record: bool = True,
+         options=None) -> int:
+    """record: each run's run.mcap in its folder (where foxglove-sdk is installed); options:
+    app.runs.sweep.SweepOptions (the backend, --jobs, --resume). Exit status: 0 when every run
+    converged, 1 when one did not or failed (raised), 130 interrupted (nothing written)."""
+    from app.runs.sweep import SweepOptions, run_sweep
+
+    record = record and mcap_available() is None
+    print(f"profile: {profile} ({', '.join(PROFILES[profile].values())})")
+    specs = sweep_specs(trials, profile, record)
+    sweep = run_sweep(specs, run_one, out_dir, options or SweepOptions(), title="paper")
+    if sweep.interrupted:
+        return sweep.exit_status
+    runs: dict = {2: [], 3: []}
+    for outcome in sweep.outcomes:
+        if not outcome.ok:
+            print(f"  {outcome.spec.label}: FAILED: {outcome.error}")
+            continue
+        m = outcome.result
+        runs[outcome.spec.params["sections"]].append(m)
+        print(f"  {outcome.spec.label}: converged={m['converged']} "
+              f"task {m['steady_state']['task_px']:.2f} px / "
+              f"{m['steady_state']['task_mm']:.2f} mm, settling (5 %) "
+              f"{_seconds(m['settling_time_s']['stringent'])}", flush=True)
+    if not all(runs.values()):
+        print("paper: no table: a section count has no run that finished")
+        return 1
 
     summary = {}
     print("\nTable 1: steady-state error (px / mm), mean +- std over the references")
@@ -141,4 +183,4 @@ def main(out_dir: Path, trials: int = 6, profile: str = "ideal", record: bool = 
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     ok = all(summary[f"{n}_sections"]["converged"] == trials for n in (2, 3))
-    return 0 if ok else 1
+    return 0 if ok and not sweep.failed else 1

@@ -100,3 +100,27 @@ def test_a_paper_protocol_run_writes_its_run_mcap_beside_its_log(tmp_path):
     for (_, _, servo), row in zip(run["/servo"], rows, strict=True):
         assert servo["err_px"][-1] == pytest.approx(float(row["err2_px"]), abs=1e-3)
     assert (folder / "plot.png").stat().st_size > 0 and (folder / "metrics.json").is_file()
+
+
+def test_the_paper_sweep_runs_the_protocol_configurations():
+    """paper through the sweep runner (app.runs.paper_protocol.sweep_specs): each run's
+    configuration, rebuilt from its JSON specification in a worker, is the protocol's."""
+    import json
+
+    from app.config import load_config, to_dict
+    from app.runs.paper_protocol import (
+        PROFILES,
+        SCENARIOS,
+        protocol_config,
+        protocol_configs,
+        sweep_specs,
+    )
+
+    specs = sweep_specs(3, "ideal", False)
+    assert [s.folder for s in specs] == [f"{n}_sections_{i}" for n in (2, 3) for i in range(3)]
+    for n in (2, 3):
+        for i, cfg in enumerate(protocol_configs(n, 3)):
+            p = json.loads(json.dumps(specs[3 * (n - 2) + i].params))
+            rebuilt = protocol_config(load_config(SCENARIOS / PROFILES["ideal"][n]),
+                                      p["lengths"], p["seed"])
+            assert to_dict(rebuilt) == to_dict(cfg)
