@@ -67,6 +67,8 @@ def _amorph(args) -> int:
 
 
 def _task(args) -> int:
+    from app.cli.sweep_options import sweep_options
+    from app.runs.sweep import SweepOptions
     from app.tasks.runner import run_task
     from app.tasks.task_file import load_task
 
@@ -90,10 +92,18 @@ def _task(args) -> int:
     no_mcap = mcap_available()
     if no_mcap:
         print(f"note: {no_mcap}", file=sys.stderr)
+    options = sweep_options(args)
+    if not task.config.devices.simulated and options != SweepOptions(verbose=options.verbose):
+        raise ConfigError("--backend, --jobs, --address, --resume: trials on devices run one "
+                          "after the other, in this process (the robot is its own)")
     summary = run_task(task, args.trials, Path(args.out), args.first_seed, progress,
-                       record=no_mcap is None)
-    print(f"{summary['task']}: {summary['successes']}/{summary['trials']} succeeded; "
-          f"wrote {Path(args.out) / 'results.json'}")
+                       record=no_mcap is None, options=options)
+    print(f"{summary['task']}: {summary['successes']}/{summary['trials']} succeeded"
+          + (f", {len(summary['failed'])} failed to run" if summary["failed"] else "")
+          + (" (interrupted)" if summary["interrupted"] else "")
+          + f"; wrote {Path(args.out) / 'results.json'}")
+    if summary["interrupted"]:
+        return 130
     return 0 if summary["successes"] == summary["trials"] else 1
 
 
@@ -279,6 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     task.add_argument("--config", help="run on this configuration's robot and devices (e.g. "
                                        "static/robots/twin_two_sections.toml) instead of the "
                                        "task file's")
+    add_sweep_arguments(task)
     task.set_defaults(func=_task)
     dev = sub.add_parser("devices", help="list cameras and serial ports; check the configured "
                                          "devices (exit 1 when one does not answer)")

@@ -27,7 +27,7 @@ from app.devices.factory import open_devices
 from app.runs.run_mcap import RunMcap  # sideways: the runs' own record
 from app.tasks.objects import build_task_objects, judge, measure
 from app.tasks.sequencer import Step, TaskSequencer, TaskState
-from app.tasks.task_file import Task, WaypointSpec
+from app.tasks.task_file import Task, WaypointSpec, task_from_json, task_to_json
 from core.amorph import Goal, SolverOptions, solve
 from core.amorph.goal import resolve_goal
 from core.camera_model import transform_points
@@ -217,22 +217,47 @@ def check_waypoints(task: Task, model: RobotModel | None = None) -> list[np.ndar
     return references
 
 
+def trial_run(params: dict, folder: Path) -> dict:
+    """One trial of a sweep (app.runs.sweep's run_one): params task (task_to_json), seed,
+    references (lists), record; its TrialResult as JSON."""
+    task = task_from_json(params["task"])
+    references = [np.array(r, float) for r in params["references"]]
+    mcap_path = folder / "run.mcap" if params["record"] else None
+    return run_trial(task, params["seed"], references, mcap_path).to_json()
+
+
 def run_task(task: Task, trials: int, out_dir: Path, first_seed: int = 0,
-             progress=None, record: bool = False) -> dict:
-    """record: each trial's run.mcap in out_dir/trial_<seed>/."""
+             progress=None, record: bool = False, options=None) -> dict:
+    """record: each trial's run.mcap in out_dir/trial_<seed>/. Trials in simulation go
+    through the sweep runner (app.runs.sweep; options: its SweepOptions), each in
+    out_dir/trial_<seed>/; trials on devices (the twin's, a lab's) run here, one after the
+    other, so that the robot is this process's and its Ctrl-C holds it."""
+    from app.runs.sweep import RunSpec, SweepOptions, run_sweep  # sideways: the runs' runner
+
     references = check_waypoints(task)
-    results = []
     wall0 = time.perf_counter()
-    for i in range(trials):
-        seed = first_seed + i
-        mcap_path = None
-        if record:
-            (out_dir / f"trial_{seed}").mkdir(parents=True, exist_ok=True)
-            mcap_path = out_dir / f"trial_{seed}" / "run.mcap"
-        r = run_trial(task, seed, references, mcap_path)
-        results.append(r)
-        if progress is not None:
+    seeds = [first_seed + i for i in range(trials)]
+    failed, interrupted = [], False
+    if task.config.devices.simulated:
+        as_json = task_to_json(task)
+        refs = [np.asarray(r).tolist() for r in references]
+        specs = [RunSpec({"task": as_json, "seed": seed, "references": refs, "record": record},
+                         f"trial_{seed}", f"seed {seed}") for seed in seeds]
+        sweep = run_sweep(specs, trial_run, out_dir, options or SweepOptions(), title="task")
+        interrupted = sweep.interrupted
+        results = [TrialResult(**o.result) for o in sweep.outcomes if o.ok]
+        failed = [{"seed": o.spec.params["seed"], "error": o.error} for o in sweep.failed]
+        for r in results if progress is not None else ():
             progress(r)
+    else:
+        results = []
+        for seed in seeds:
+            folder = out_dir / f"trial_{seed}"
+            folder.mkdir(parents=True, exist_ok=True)
+            results.append(run_trial(task, seed, references,
+                                     folder / "run.mcap" if record else None))
+            if progress is not None:
+                progress(results[-1])
     successes = sum(r.success for r in results)
     summary = {
         "task": task.spec.name, "trials": trials, "successes": successes,
@@ -240,6 +265,8 @@ def run_task(task: Task, trials: int, out_dir: Path, first_seed: int = 0,
         "mean_trial_s": float(np.mean([r.duration_s for r in results])) if results else 0.0,
         "wall_seconds": time.perf_counter() - wall0,
         "trials_detail": [r.to_json() for r in results],
+        "failed": failed,
+        "interrupted": interrupted,     # Ctrl-C: the trials that finished, the rest not run
     }
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "results.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -30,6 +30,7 @@ World coordinates are in the robot base frame (z down, along the robot's axis), 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -42,6 +43,7 @@ from app.config import (
     build,
     read_toml,
     resolve_paths,
+    to_dict,
     validate,
 )
 from app.config.errors import require as _require
@@ -137,6 +139,17 @@ def parse_task(data: dict, source: Path | None = None) -> Task:
     spec = build(TaskFile, task_part)
     _check(spec, cfg.robot.sections)
     return Task(spec, cfg, source)
+
+
+def task_to_json(task: Task) -> dict:
+    """The task as JSON (its spec and its configuration), for a sweep's specification."""
+    return {"spec": dataclasses.asdict(task.spec), "config": to_dict(task.config)}
+
+
+def task_from_json(data: dict) -> Task:
+    """task_to_json's task again (its paths already resolved; no source file)."""
+    cfg = validate(build(Config, data["config"]), need_reference=False)
+    return Task(build(TaskFile, data["spec"]), cfg, None)
 
 
 def load_task(path: str | Path) -> Task:

@@ -201,3 +201,21 @@ def test_goals_are_solved_before_the_task_and_never_on_the_control_thread(monkey
     result = run_trial(task, seed=3, references=references)
     assert result.waypoint_errors_px, result.reason     # it servoed to the waypoint
     assert solved_on == []
+
+
+def test_a_task_goes_to_a_sweep_worker_as_json_and_comes_back_the_same():
+    """task --trials through the sweep runner: the task (its spec and configuration, a
+    --config's included) as JSON in each trial's specification, rebuilt the same."""
+    import dataclasses
+
+    from app.config import load_config, to_dict
+    from app.tasks.task_file import task_from_json, task_to_json
+
+    for name in ("drawer_pulling", "cup_stacking", "pouring"):
+        task = load_task(TASKS / f"{name}.toml")
+        back = task_from_json(json.loads(json.dumps(task_to_json(task))))
+        assert back.spec == task.spec and to_dict(back.config) == to_dict(task.config)
+    twin = dataclasses.replace(task, config=load_config(
+        ROOT / "static/robots/twin_two_sections.toml"))
+    back = task_from_json(json.loads(json.dumps(task_to_json(twin))))
+    assert to_dict(back.config) == to_dict(twin.config)
