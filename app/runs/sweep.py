@@ -156,7 +156,7 @@ def run_sweep(specs: list[RunSpec], run_one, out_dir: Path, options: SweepOption
                              progress_stream)
     result = SweepResult(outcomes)
     t0 = time.perf_counter()
-    backend = open_backend(options) if todo else None
+    backend = open_backend(options, run_one) if todo else None
     try:
         if backend is not None:
             for i, raw in backend.run([(i, (run_one, specs[i], str(out_dir), token))

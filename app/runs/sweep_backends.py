@@ -20,11 +20,12 @@ from concurrent.futures.process import BrokenProcessPool
 from app.config import ConfigError
 
 
-def open_backend(options):
+def open_backend(options, run_one=None):
+    """run_one: the sweep's run, whose module the local workers import before they start."""
     if options.backend == "ray":
         return RayBackend(options.workers if options.jobs else None, options.address,
                           options.cpus_per_run)
-    return ProcessesBackend(options.workers)
+    return ProcessesBackend(options.workers, () if run_one is None else (run_one.__module__,))
 
 
 def _ignore_sigint() -> None:
@@ -34,12 +35,15 @@ def _ignore_sigint() -> None:
 
 
 class ProcessesBackend:
-    def __init__(self, jobs: int):
+    def __init__(self, jobs: int, preload=()):
         # forkserver: workers forked from a clean server process, not from the driver (which
-        # may hold threads). concurrent.futures, not multiprocessing.Pool: a worker that dies
-        # (a crash in a native library) breaks its futures with an error instead of hanging.
-        self._pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context(
-            "forkserver"), initializer=_ignore_sigint)
+        # may hold threads), with the run's modules imported once, there (preload: taken by
+        # the first sweep of a process, which starts the server). concurrent.futures, not
+        # multiprocessing.Pool: a worker that dies (a crash in a native library) breaks its
+        # futures with an error instead of hanging.
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(["app.runs.sweep", *preload])
+        self._pool = ProcessPoolExecutor(jobs, mp_context=context, initializer=_ignore_sigint)
         self._futures: dict = {}
 
     def run(self, tasks):
