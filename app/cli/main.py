@@ -132,13 +132,19 @@ def _compare(args) -> int:
 
 def _calibrate(args) -> int:
     from app.cli.calibrate import calibrate_camera_command, calibrate_tendons_command
+    from app.cli.sweep_options import sweep_options
+    from app.runs.sweep import SweepOptions
 
     cfg = _load(args, args.config)
-    if args.what == "camera":
-        return calibrate_camera_command(cfg, Path(args.out), args.settle_s)
+    options = sweep_options(args)
     if args.what == "reach":
         from app.runs.reach_identification import identify_reach_command
-        return identify_reach_command(cfg, Path(args.out))
+        return identify_reach_command(cfg, Path(args.out), options)
+    if options != SweepOptions():
+        raise ConfigError("--backend, --jobs, --address, --resume, --verbose: only for "
+                          "calibrate reach (a sweep)")
+    if args.what == "camera":
+        return calibrate_camera_command(cfg, Path(args.out), args.settle_s)
     return calibrate_tendons_command(cfg, Path(args.out), args.length_m)
 
 
@@ -310,6 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--length-m", type=float,
                      help="tendons: the length every tendon has now, the robot straight "
                           "(default: robot.length_min_m)")
+    add_sweep_arguments(cal)
     cal.set_defaults(func=_calibrate)
     cmp = sub.add_parser("compare", help="every servo law on the same references, on the "
                                          "ideal and the realistic plant, side by side")

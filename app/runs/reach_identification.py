@@ -13,6 +13,7 @@ On the edge, for the slack tendons j,
 a linear least-squares problem in (k L0, k, c_g) (core.reach.fit_reach), with the robot
 file's section_mass_kg (a weighed module; without it, or without gravity, c_g is not fitted).
 
+The shapes are a sweep's runs (app.runs.sweep: local processes or Ray, --resume).
 `python -m app calibrate reach --config F --out FILE` prints the [robot] keys to store in the
 robot file (reach_rest_length_m, reach_bend_coupling, reach_gravity_coupling_m_per_nm) and writes
 them to FILE. It needs `[sim] plant = "cosserat"`: the PCC plant has no coupling to identify,
@@ -26,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.config import Config, ConfigError
+from app.config import Config, ConfigError, build, to_dict, validate
 from core.reach import Reach, fit_reach
 from core.rotations import invert_transform
 from core.state_estimation import bend_from_tip_point
@@ -37,42 +38,71 @@ PULLS_M = (0.17, 0.15, 0.13, 0.11)
 CARRIED_LENGTH_M = 0.15     # the straight section on top, in the second sweep
 
 
-def edge_shapes(cfg: Config, pulls_m, sections: int = 1):
-    """[(model tendon lengths (sections, 3), the slack tendons of section 1)] on the edge."""
+def edge_specs(cfg: Config, pulls_m, sections: int = 1) -> list:
+    """The sweep's runs (app.runs.sweep.RunSpec) for one section alone (sections 1) or carrying
+    a second (2): towards a tendon, and between two, at each pull."""
+    from app.runs.sweep import RunSpec
+
+    as_json = to_dict(cfg)
+    return [RunSpec({"config": as_json, "sections": sections, "pulled": list(pulled),
+                     "pull_m": float(pull)},
+                    f"{sections}_sections/pull_{'_'.join(map(str, pulled))}_{pull * 1e3:.0f}mm",
+                    f"{sections} section(s), tendon(s) {pulled} at {pull * 1e3:.0f} mm")
+            for pulled in ((0,), (1, 2)) for pull in pulls_m]
+
+
+def edge_run(params: dict, _folder: Path) -> dict:
+    """One shape on the edge (app.runs.sweep's run_one): the model's tendon lengths (sections x
+    3) of the shape the rod settles in, and the slack tendons of section 1."""
     from app.config.robot_model import model_from_config
     from app.devices.sim import make_sim_devices
 
+    cfg = validate(build(Config, params["config"]), need_reference=False)
+    sections, pulled = params["sections"], params["pulled"]
     one = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, sections=sections))
     model = model_from_config(one)
-    r = one.robot
-    shapes = []
-    for pulled in ((0,), (1, 2)):                   # towards a tendon, between two
-        for pull in pulls_m:
-            setpoint = np.full((sections, 3), CARRIED_LENGTH_M)
-            setpoint[0] = r.length_max_m
-            setpoint[0, list(pulled)] = pull
-            # The motors start where they are to be; the rod settles from the PCC shape.
-            world = make_sim_devices(one, model, lambda: 0.0, start_lengths_m=setpoint).plant
-            world.advance_to(SETTLE_S)
-            tips = world.true_tip_poses()
-            bases = np.concatenate([np.eye(4)[None], tips[:-1]])
-            q = np.array([bend_from_tip_point((invert_transform(b) @ t)[:3, 3])
-                          for b, t in zip(bases, tips, strict=True)])
-            slack = [j for j in range(3) if j not in pulled]
-            shapes.append((lengths_from_bend(q, model.tendon_radius_m), slack))
-    return shapes
+    setpoint = np.full((sections, 3), CARRIED_LENGTH_M)
+    setpoint[0] = one.robot.length_max_m
+    setpoint[0, pulled] = params["pull_m"]
+    # The motors start where they are to be; the rod settles from the PCC shape.
+    world = make_sim_devices(one, model, lambda: 0.0, start_lengths_m=setpoint).plant
+    world.advance_to(SETTLE_S)
+    tips = world.true_tip_poses()
+    bases = np.concatenate([np.eye(4)[None], tips[:-1]])
+    q = np.array([bend_from_tip_point((invert_transform(b) @ t)[:3, 3])
+                  for b, t in zip(bases, tips, strict=True)])
+    return {"lengths_m": lengths_from_bend(q, model.tendon_radius_m).tolist(),
+            "slack": [j for j in range(3) if j not in pulled]}
 
 
-def identify_reach(cfg: Config, pulls_m=PULLS_M) -> tuple[Reach, np.ndarray]:
-    """(the fitted Reach, rows (s, max slack excess l_j - s, fitted excess) in m)."""
+def identify_reach(cfg: Config, pulls_m=PULLS_M, options=None,
+                   out_dir: Path | None = None) -> tuple[Reach, np.ndarray]:
+    """(the fitted Reach, rows (s, max slack excess l_j - s, fitted excess) in m). The shapes
+    go through the sweep runner (app.runs.sweep; options: its SweepOptions), its folder out_dir
+    (None: a temporary one); a shape that failed to settle is a ConfigError with its reason."""
+    import tempfile
+
+    from app.runs.sweep import SweepOptions, run_sweep  # the runs' own runner
+
     mass = cfg.robot.section_mass_kg if cfg.sim.cosserat.gravity_mps2 > 0 else 0.0
-    shapes = edge_shapes(cfg, pulls_m) + (edge_shapes(cfg, pulls_m, 2) if mass else [])
+    specs = edge_specs(cfg, pulls_m) + (edge_specs(cfg, pulls_m, 2) if mass else [])
+    with tempfile.TemporaryDirectory() as tmp:
+        sweep = run_sweep(specs, edge_run, Path(tmp) if out_dir is None else out_dir,
+                          options or SweepOptions(), title="reach")
+    if sweep.interrupted:
+        raise KeyboardInterrupt
+    if sweep.failed:
+        raise ConfigError(f"calibrate reach: {sweep.failed[0].spec.label}: "
+                          f"{sweep.failed[0].error}")
+    shapes = [(np.array(r["lengths_m"]), r["slack"]) for r in sweep.results]
     reach, rows = fit_reach(shapes, cfg.robot.tendon_radius_m, mass)
     # The weighed mass goes to the robot file even when gravity's part was not fitted.
     return dataclasses.replace(reach, section_mass_kg=cfg.robot.section_mass_kg), rows
 
 
-def identify_reach_command(cfg: Config, out: Path) -> int:
+def identify_reach_command(cfg: Config, out: Path, options=None) -> int:
+    """options: the sweep's (app.runs.sweep.SweepOptions); its folder is FILE's stem +
+    ".sweep" beside FILE (progress.json, each shape's sweep_run.json for --resume)."""
     if not cfg.devices.simulated or cfg.sim.plant != "cosserat":
         raise ConfigError('sim.plant: reach is identified on the simulated Cosserat plant: set '
                           '[sim] plant = "cosserat" (and the simulated devices)')
@@ -80,7 +110,8 @@ def identify_reach_command(cfg: Config, out: Path) -> int:
           + (", and again carrying a second" if cfg.robot.section_mass_kg else
              " (robot.section_mass_kg not given: gravity's part is not fitted)") + " ...",
           flush=True)
-    reach, points = identify_reach(cfg)
+    reach, points = identify_reach(cfg, options=options,
+                                   out_dir=out.parent / f"{out.stem}.sweep")
     print("  length (mm)  slack tendon excess (mm)  fit (mm)")
     for s, excess, fit in points:
         print(f"  {s * 1e3:10.1f}  {excess * 1e3:24.2f}  {fit * 1e3:8.2f}")

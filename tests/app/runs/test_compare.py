@@ -124,3 +124,21 @@ def test_the_paper_sweep_runs_the_protocol_configurations():
             rebuilt = protocol_config(load_config(SCENARIOS / PROFILES["ideal"][n]),
                                       p["lengths"], p["seed"])
             assert to_dict(rebuilt) == to_dict(cfg)
+
+
+def test_a_run_that_failed_is_in_the_table_with_its_reason():
+    rows = [{"profile": "ideal", "sections": 2, "law": "paper", "index": 0, "fault": None,
+             "metrics": {"converged": True,
+                         "steady_state": dict.fromkeys(("task_px", "task_mm", "config_px",
+                                                        "config_mm"), 1.0),
+                         "settling_time_s": {"stringent": 5.0, "relaxed": 4.0},
+                         "truth": {"tip_error_mm": 0.2, "shape_error_mm": 0.3}}}]
+    failed = [{"profile": "ideal", "sections": 2, "law": "paper", "index": 1,
+               "error": "RuntimeError: the plant diverged"}]
+    summary = summarize(rows, failed)
+    entry = summary["ideal"]["2_sections"]["paper"]
+    assert (entry["runs"], entry["failed"]) == (1, 1)
+    assert entry["failures"] == ["ref 1: RuntimeError: the plant diverged"]
+    table = table_markdown(summary)
+    assert "| ideal | 2 | paper | 1/1 | 0 (+1 failed) |" in table
+    assert "- ideal, 2 sections, paper, ref 1: RuntimeError: the plant diverged" in table
