@@ -85,8 +85,10 @@ class RayBackend:
             if address:
                 ray.init(address=address, log_to_driver=False, logging_level="WARNING")
             else:
-                ray.init(num_cpus=jobs or os.cpu_count() or 1, include_dashboard=False,
-                         log_to_driver=False, logging_level="WARNING")
+                # "local": a Ray of its own, even beside a cluster `ray start` left running
+                # (which ray.init() would otherwise join, refusing num_cpus).
+                ray.init(address="local", num_cpus=jobs or os.cpu_count() or 1,
+                         include_dashboard=False, log_to_driver=False, logging_level="WARNING")
             self._connected = True       # ours to disconnect (and, if local, to stop)
         from app.runs.sweep import execute
 

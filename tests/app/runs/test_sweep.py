@@ -67,9 +67,9 @@ def test_a_specification_changed_is_run_again_on_resume(tmp_path):
     assert again.results[0]["square"] == 49
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def local_ray():
-    """A local Ray of 2 CPUs, started once for the module (about 3 s)."""
+    """A local Ray of 2 CPUs (about 3 s to start)."""
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
              logging_level="WARNING")
@@ -127,3 +127,33 @@ def test_an_interrupted_compare_resumed_gives_the_table_of_an_uninterrupted_one(
     assert whole.returncode == 0, whole.stderr
     assert (out / "table.md").read_text() == (tmp_path / "whole" / "table.md").read_text()
     assert (out / "summary.json").read_bytes() == (tmp_path / "whole/summary.json").read_bytes()
+
+
+def test_with_address_auto_a_sweep_joins_the_running_cluster_and_leaves_it_running(tmp_path):
+    """RAY_ADDRESS=auto: the sweep attaches to the cluster `ray start --head` started (with a
+    cluster on the machine, starting one of its own would have been refused for its num_cpus,
+    had it not asked for a local one), runs there and leaves the cluster running."""
+    import os
+    from pathlib import Path
+
+    pytest.importorskip("ray")
+    ray_cli = str(Path(sys.executable).parent / "ray")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    subprocess.run([ray_cli, "start", "--head", "--num-cpus", "2", "--include-dashboard",
+                    "false", "--disable-usage-stats"], env=env, check=True,
+                   capture_output=True, timeout=120)
+    try:
+        out = tmp_path / "out"
+        done = subprocess.run(
+            [sys.executable, "-m", "app", "compare", "--out", str(out), "--laws", "paper",
+             "--references", "2", "--duration-s", "2", "--profiles", "ideal", "--sections",
+             "2", "--no-mcap", "--backend", "ray"], cwd=ROOT, capture_output=True, text=True,
+            timeout=300, env={**env, "RAY_ADDRESS": "auto"})
+        assert done.returncode == 0, done.stderr
+        progress = json.loads((out / "progress.json").read_text())
+        assert (progress["backend"], progress["done"], progress["failed"]) == ("ray", 2, 0)
+        status = subprocess.run([ray_cli, "status"], env={**env, "RAY_ADDRESS": "auto"},
+                                capture_output=True, text=True, timeout=60)
+        assert status.returncode == 0 and "2.0 CPU" in status.stdout, status.stdout
+    finally:
+        subprocess.run([ray_cli, "stop", "--force"], env=env, capture_output=True, timeout=120)
