@@ -130,9 +130,8 @@ def test_an_interrupted_compare_resumed_gives_the_table_of_an_uninterrupted_one(
 
 
 def test_with_address_auto_a_sweep_joins_the_running_cluster_and_leaves_it_running(tmp_path):
-    """RAY_ADDRESS=auto: the sweep attaches to the cluster `ray start --head` started (with a
-    cluster on the machine, starting one of its own would have been refused for its num_cpus,
-    had it not asked for a local one), runs there and leaves the cluster running."""
+    """RAY_ADDRESS=auto: the sweep attaches to the cluster `ray start --head` started, runs its
+    runs and leaves the cluster running."""
     import os
     from pathlib import Path
 
