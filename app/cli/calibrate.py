@@ -40,6 +40,7 @@ from drivers.interfaces import DeviceError
 
 MAX_RESIDUAL_PX = 3.0
 MAX_RESIDUAL_MM = 5.0
+MISSED_FRAMES_LIMIT = 5
 
 
 def calibration_poses(model: RobotModel) -> np.ndarray:
@@ -94,6 +95,7 @@ class PoseObservation:
         self.frames_per_pose = frames_per_pose
         self.detector = detector
         self.seen: list[np.ndarray] = []
+        self.missed = 0
         self.done = False
         self.error: BaseException | None = None
 
@@ -115,7 +117,14 @@ class PoseObservation:
                 return None
             frame = self.devices.camera.read(1.0)
             if frame is None:
-                raise DeviceError("calibration: the camera gave no frame")
+                # A camera drops a frame now and then (USB, a busy host): only a camera that
+                # gives none several periods in a row has stopped.
+                self.missed += 1
+                if self.missed >= MISSED_FRAMES_LIMIT:
+                    raise DeviceError(f"calibration: the camera gave no frame "
+                                      f"{MISSED_FRAMES_LIMIT} times in a row")
+                return None
+            self.missed = 0
             m = self.model
             obs = observe(frame.color_bgr, frame.depth_raw, frame.depth_scale_m, m.sections,
                           self.detector, m.intrinsics)

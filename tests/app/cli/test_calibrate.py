@@ -127,3 +127,14 @@ def test_tendon_calibration_records_the_zero_positions(tmp_path, capsys):
 def test_tendon_calibration_refuses_the_simulated_actuator(capsys):
     assert main(["calibrate", "tendons", "--out", "/tmp/never.toml"]) == 2
     assert "devices.actuator.type" in capsys.readouterr().err
+
+
+def test_a_camera_that_drops_frames_still_calibrates(tmp_path):
+    """A third of the frames dropped (seeded: the same drops every run): the calibration waits
+    for the next frame, as the loop does, instead of giving up at the first one missing."""
+    scenario = tmp_path / "lossy.toml"
+    scenario.write_text((ROOT / "static/scenarios/two_sections.toml").read_text()
+                        + POSE_ERROR + "camera_drop_rate = 0.3\n")
+    out = tmp_path / "cam.toml"
+    assert main(["calibrate", "camera", "--config", str(scenario), "--out", str(out)]) == 0
+    assert tomllib.loads(out.read_text())["calibration"]["residual_px_rms"] < 1.0
