@@ -1,0 +1,107 @@
+"""Tendon lengths of a robot whose sections differ and whose tendons may run from the base.
+
+The first step of issue 21 (not yet wired into the model, the loop or the configuration, which
+still use core.tendons' one radius and three tendons a section): the linear map from the bend
+coordinates of every section to the length of every tendon, for
+
+- per-section geometry: section k has its own eyelet radius d_k and its own tendons, T_k of
+  them (3 or 4) at angles psi_kj about its axis (from its base x axis, as core.pcc's phi);
+- routing: "per_section", each tendon anchored at its own section's base (a motor per section,
+  as on the paper's modules), or "from_base", each tendon of section i running from its motor
+  at the robot's base through the eyelets of every section below (at the same angle psi_ij and
+  each section's own radius d_k; the frames are chained twist-free, core.pcc).
+
+In bend coordinates q_k = (s_k, wx_k, wy_k), the part of a tendon at angle psi in section k is
+    s_k - d_k (cos psi, sin psi) . w_k
+(core.tendons, one section), so a tendon's length is a sum of such parts, linear in q:
+    l = R q,  R (sum T_i x 3N),
+block diagonal for "per_section" and block lower triangular for "from_base" (block (i, k) for
+k <= i: the rows [1, -d_k cos psi_ij, -d_k sin psi_ij]). R is also the Jacobian dl/dq: the shape
+Jacobian in tendon lengths is the one in bend coordinates times R's pseudo-inverse. With four
+tendons R has more rows than columns: tendon motions in its left null space change no shape
+(pretension), and bend_from_lengths is the least-squares inverse.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+ROUTINGS = ("per_section", "from_base")
+
+
+def evenly_spaced_angles_rad(tendons: int) -> np.ndarray:
+    """T angles from 90 degrees, evenly spaced (3: 90, 210, 330, as core.tendons)."""
+    return np.deg2rad(90.0 + 360.0 * np.arange(tendons) / tendons)
+
+
+@dataclass(frozen=True)
+class TendonRouting:
+    """radii_m: (N,) each section's eyelet radius; angles_rad: N arrays, section i's tendon
+    angles (T_i,); routing: "per_section" or "from_base"."""
+
+    radii_m: tuple
+    angles_rad: tuple
+    routing: str = "per_section"
+
+    def __post_init__(self):
+        if self.routing not in ROUTINGS:
+            raise ValueError(f"routing: {self.routing!r} is not one of {', '.join(ROUTINGS)}")
+        if len(self.radii_m) != len(self.angles_rad) or not self.radii_m:
+            raise ValueError("one radius and one set of tendon angles a section")
+        for k, angles in enumerate(self.angles_rad):
+            if len(angles) < 3:
+                raise ValueError(f"section {k + 1}: at least three tendons bend it every way")
+
+    @classmethod
+    def uniform(cls, sections: int, radius_m: float, tendons: int = 3,
+                routing: str = "per_section") -> TendonRouting:
+        angles = tuple(evenly_spaced_angles_rad(tendons) for _ in range(sections))
+        return cls(tuple([float(radius_m)] * sections), angles, routing)
+
+    @property
+    def sections(self) -> int:
+        return len(self.radii_m)
+
+    @property
+    def tendons(self) -> list[int]:
+        """T_i, the tendons of each section."""
+        return [len(a) for a in self.angles_rad]
+
+    def matrix(self) -> np.ndarray:
+        """R (sum T_i, 3N): tendon lengths = R @ q.ravel(), q (N, 3) bend coordinates; the rows
+        section by section, each section's tendons in the order of its angles."""
+        n = self.sections
+        rows = []
+        for i, angles in enumerate(self.angles_rad):
+            first = 0 if self.routing == "from_base" else i
+            for psi in angles:
+                row = np.zeros(3 * n)
+                for k in range(first, i + 1):
+                    d = self.radii_m[k]
+                    row[3 * k:3 * k + 3] = [1.0, -d * np.cos(psi), -d * np.sin(psi)]
+                rows.append(row)
+        return np.array(rows)
+
+    def lengths(self, q) -> np.ndarray:
+        """Every tendon's length (sum T_i,) m of the shape q (N, 3)."""
+        return self.matrix() @ np.asarray(q, float).reshape(-1)
+
+    def bend_from_lengths(self, lengths_m) -> np.ndarray:
+        """The shape q (N, 3) whose tendons are closest to lengths_m (least squares: exact
+        for lengths a shape has, whatever their pretension)."""
+        q, *_ = np.linalg.lstsq(self.matrix(), np.asarray(lengths_m, float), rcond=None)
+        return q.reshape(self.sections, 3)
+
+    def null_space(self) -> np.ndarray:
+        """(sum T_i, K) an orthonormal basis of the tendon motions that change no shape (K = 0
+        with three tendons a section)."""
+        r = self.matrix()
+        u, sv, _ = np.linalg.svd(r, full_matrices=True)
+        rank = int(np.sum(sv > sv[0] * 1e-12))
+        return u[:, rank:]
+
+    def section_of_tendon(self) -> np.ndarray:
+        """(sum T_i,) the section each tendon belongs to (0-based)."""
+        return np.repeat(np.arange(self.sections), self.tendons)

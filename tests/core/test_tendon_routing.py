@@ -1,0 +1,109 @@
+"""core.tendon_routing against an independent computation: each tendon's path as the chain of
+PCC frames along the backbone (core.pcc.frames_along_backbone) carries its eyelets, and the
+tendon is the polyline through them, section by section, from its anchor (its own section's
+base, or the robot's base) to its section's tip. Random shapes of a tapered three-section robot
+with four tendons a section, routed from the base, and of the paper's robot."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from core.pcc import bend_from_arc, frames_along_backbone
+from core.tendon_routing import TendonRouting, evenly_spaced_angles_rad
+from core.tendons import lengths_from_bend
+from tests.conftest import arcs_strategy
+
+pytestmark = pytest.mark.sim_clock
+
+TAPERED = TendonRouting(radii_m=(0.014, 0.011, 0.008),
+                        angles_rad=tuple(evenly_spaced_angles_rad(4) + np.deg2rad(15.0 * k)
+                                         for k in range(3)),
+                        routing="from_base")
+
+
+def path_lengths(routing: TendonRouting, q, samples: int = 400) -> np.ndarray:
+    """Every tendon's length as the polyline through its eyelets (independent of the matrix)."""
+    frames = frames_along_backbone(q, samples)
+    out = []
+    for i, angles in enumerate(routing.angles_rad):
+        first = 0 if routing.routing == "from_base" else i
+        for psi in angles:
+            total = 0.0
+            for k in range(first, i + 1):
+                d = routing.radii_m[k]
+                eyelet = np.array([d * np.cos(psi), d * np.sin(psi), 0.0, 1.0])
+                block = frames[k * samples:(k + 1) * samples + 1]     # section k, both ends
+                points = (block @ eyelet)[:, :3]
+                total += np.linalg.norm(np.diff(points, axis=0), axis=1).sum()
+            out.append(total)
+    return np.array(out)
+
+
+def shapes(sections: int):
+    """Bend coordinates (N, 3) of random arcs (tests.conftest's, straight ones among them),
+    bent up to 1.5 rad: the polylines of 400 points keep within 1e-7 m of the arcs."""
+    return arcs_strategy(sections, max_theta=1.5).map(
+        lambda a: bend_from_arc(a[:, 0], a[:, 1], a[:, 2]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(shapes(3))
+def test_the_lengths_of_a_tapered_four_tendon_robot_routed_from_the_base_are_its_paths(q):
+    np.testing.assert_allclose(TAPERED.lengths(q), path_lengths(TAPERED, q), atol=1e-6)
+
+
+@settings(max_examples=40, deadline=None)
+@given(shapes(3))
+def test_per_section_routing_is_each_sections_own_path(q):
+    own = TendonRouting(TAPERED.radii_m, TAPERED.angles_rad, "per_section")
+    np.testing.assert_allclose(own.lengths(q), path_lengths(own, q), atol=1e-6)
+
+
+@settings(max_examples=25, deadline=None)
+@given(shapes(2))
+def test_three_tendons_a_section_at_one_radius_is_the_papers_tendon_map(q):
+    paper = TendonRouting.uniform(2, 0.02)
+    np.testing.assert_allclose(paper.lengths(q), lengths_from_bend(q, 0.02).ravel(),
+                               atol=1e-15)
+    assert paper.null_space().shape == (6, 0)
+
+
+@settings(max_examples=10, deadline=None)
+@given(shapes(3))
+def test_the_matrix_is_the_jacobian_of_the_paths(q):
+    """Central differences of the polyline lengths in every bend coordinate."""
+    h = 1e-6
+    numeric = np.empty((sum(TAPERED.tendons), 9))
+    for c in range(9):
+        dq = np.zeros(9)
+        dq[c] = h
+        numeric[:, c] = (path_lengths(TAPERED, q + dq.reshape(3, 3), 100)
+                         - path_lengths(TAPERED, q - dq.reshape(3, 3), 100)) / (2 * h)
+    np.testing.assert_allclose(TAPERED.matrix(), numeric, atol=2e-5)
+
+
+def test_routed_from_the_base_the_map_is_block_lower_triangular():
+    r = TAPERED.matrix()
+    assert r.shape == (12, 9)
+    for i in range(3):
+        for k in range(3):
+            block = r[4 * i:4 * i + 4, 3 * k:3 * k + 3]
+            assert np.any(block) == (k <= i), (i, k)
+    own = TendonRouting(TAPERED.radii_m, TAPERED.angles_rad, "per_section").matrix()
+    assert all(not np.any(own[4 * i:4 * i + 4, 3 * k:3 * k + 3])
+               for i in range(3) for k in range(3) if k != i)
+
+
+@settings(max_examples=25, deadline=None)
+@given(shapes(3), st.lists(st.floats(-0.01, 0.01), min_size=3, max_size=3))
+def test_four_tendons_a_section_leave_a_pretension_that_changes_no_shape(q, tension):
+    """One null-space direction a section (a fourth tendon); lengths moved along it give the
+    same shape back, and lengths of a shape give it back exactly."""
+    null = TAPERED.null_space()
+    assert null.shape == (12, 3)
+    np.testing.assert_allclose(TAPERED.matrix().T @ null, 0.0, atol=1e-12)
+    lengths = TAPERED.lengths(q)
+    np.testing.assert_allclose(TAPERED.bend_from_lengths(lengths), q, atol=1e-12)
+    np.testing.assert_allclose(TAPERED.bend_from_lengths(lengths + null @ tension), q,
+                               atol=1e-12)
