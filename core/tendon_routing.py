@@ -19,7 +19,8 @@ block diagonal for "per_section" and block lower triangular for "from_base" (blo
 k <= i: the rows [1, -d_k cos psi_ij, -d_k sin psi_ij]). R is also the Jacobian dl/dq: the shape
 Jacobian in tendon lengths is the one in bend coordinates times R's pseudo-inverse. With four
 tendons R has more rows than columns: tendon motions in its left null space change no shape
-(pretension), and bend_from_lengths is the least-squares inverse.
+(pretension), and bend_from_lengths is the least-squares inverse. shape_jacobian gives the
+robot-shape Jacobian in these tendons' velocities.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from core.shape_jacobian import feature_point_jacobian_bend
 
 ROUTINGS = ("per_section", "from_base")
 
@@ -101,6 +104,15 @@ class TendonRouting:
         u, sv, _ = np.linalg.svd(r, full_matrices=True)
         rank = int(np.sum(sv > sv[0] * 1e-12))
         return u[:, rank:]
+
+    def shape_jacobian(self, lengths_m, marker_offset_m=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """J_shape (3N, sum T_i): tendon velocities (m/s, in the order of matrix()'s rows) ->
+        feature point velocities (m/s, base frame), at the shape these lengths hold: the
+        Jacobian in bend coordinates (core.shape_jacobian) times R's pseudo-inverse, which is
+        blind to the pretension (a null-space motion moves no feature point). For three
+        tendons a section anchored per section it is core.shape_jacobian.shape_jacobian."""
+        q = self.bend_from_lengths(lengths_m)
+        return feature_point_jacobian_bend(q, marker_offset_m) @ np.linalg.pinv(self.matrix())
 
     def section_of_tendon(self) -> np.ndarray:
         """(sum T_i,) the section each tendon belongs to (0-based)."""

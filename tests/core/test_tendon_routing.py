@@ -107,3 +107,37 @@ def test_four_tendons_a_section_leave_a_pretension_that_changes_no_shape(q, tens
     np.testing.assert_allclose(TAPERED.bend_from_lengths(lengths), q, atol=1e-12)
     np.testing.assert_allclose(TAPERED.bend_from_lengths(lengths + null @ tension), q,
                                atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(shapes(2))
+def test_the_shape_jacobian_of_the_papers_robot_is_the_one_the_loop_uses(q):
+    from core.shape_jacobian import shape_jacobian
+
+    paper = TendonRouting.uniform(2, 0.02)
+    lengths = lengths_from_bend(q, 0.02)
+    np.testing.assert_allclose(paper.shape_jacobian(lengths.ravel(), (0.0, 0.035, 0.0)),
+                               shape_jacobian(lengths, 0.02, (0.0, 0.035, 0.0)), atol=1e-9)
+
+
+@settings(max_examples=15, deadline=None)
+@given(shapes(3), st.lists(st.floats(-1.0, 1.0), min_size=12, max_size=12))
+def test_the_routed_shape_jacobian_is_the_feature_points_finite_differences(q, direction):
+    """Any tendon motion, a pretension's part included: central differences of the feature
+    points of the shape the lengths hold (least squares, core.tendon_routing)."""
+    from core.pcc import feature_points
+
+    offset = (0.0, 0.03, 0.0)
+    v = np.array(direction)
+    lengths = TAPERED.lengths(q)
+    h = 1e-7
+
+    def points(tendon_lengths):
+        return feature_points(TAPERED.bend_from_lengths(tendon_lengths), offset).ravel()
+
+    numeric = (points(lengths + h * v) - points(lengths - h * v)) / (2 * h)
+    np.testing.assert_allclose(TAPERED.shape_jacobian(lengths, offset) @ v, numeric,
+                               atol=1e-6 * max(1.0, np.abs(numeric).max()))
+    # A pretension moves no feature point.
+    np.testing.assert_allclose(TAPERED.shape_jacobian(lengths, offset) @ TAPERED.null_space(),
+                               0.0, atol=1e-9)
