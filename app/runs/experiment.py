@@ -30,7 +30,9 @@ from app.control.thread import ControlThread
 from app.devices.factory import open_devices
 from app.runs.results import ExperimentResult, summarize
 from app.runs.run_mcap import RunMcap
+from core.backbone_error import mean_backbone_distance_m
 from core.camera_model import transform_points
+from core.pcc import backbone_points
 from core.robot_model import RobotModel
 from core.tendons import bend_from_lengths
 
@@ -100,18 +102,23 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1
         records: list[CycleRecord] = []
         truth_err = []
+        estimate_err = []          # mm a cycle: the estimated backbone against the true one
         last_image = None
 
         def on_cycle(rec: CycleRecord) -> None:
             nonlocal last_image
+            true_backbone = None
             if truth:
                 true_tips = transform_points(model.cam_T_base,
                                              devices.sim.plant.true_tip_poses()[:, :3, 3])
                 truth_err.append(np.linalg.norm(true_tips - ref_tips, axis=1) * 1e3)
+                true_backbone = devices.sim.plant.backbone(0.005).points_m
+                estimate_err.append(1e3 * mean_backbone_distance_m(
+                    backbone_points(rec.estimated_bend, 16), true_backbone))
             if log is not None:
                 log.add(rec, rec.read_ms, truth_err[-1] if truth else None)
             if recording is not None:
-                recording.add(rec, devices.sim.plant.backbone(0.01).points_m if truth else None)
+                recording.add(rec, true_backbone)
             if rec.color_bgr is not None:
                 last_image = rec.color_bgr
             records.append(rec if keep_images else without_images(rec))
@@ -140,7 +147,9 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         raise ConfigError("the run recorded no cycle (the camera gave no frame)")
     n = len(records)
     result = summarize(records, ref_feats, truth_err_mm=np.array(truth_err[:n]) if truth_err
-                       else None, wall_s=wall, last_image=last_image, fault=fault)
+                       else None, wall_s=wall, last_image=last_image, fault=fault,
+                       estimate_backbone_mm=np.array(estimate_err[:n]) if estimate_err
+                       else None)
     result.metrics["devices"] = device_health
     if recording is not None and (recording.dropped or recording.error):
         result.metrics["run_mcap"] = {"cycles_dropped": recording.dropped,

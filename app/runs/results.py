@@ -34,13 +34,16 @@ class ExperimentResult:
 
 
 def summarize(records: list[CycleRecord], reference: np.ndarray, *, wall_s: float,
-              last_image=None, truth_err_mm=None, fault=None) -> ExperimentResult:
+              last_image=None, truth_err_mm=None, fault=None,
+              estimate_backbone_mm=None) -> ExperimentResult:
     """The metrics.json figures of a run's cycle records against one reference (N, 3).
 
     truth_err_mm (K, N): true tip -> reference tip distances, known only in simulation (None on
-    hardware: metrics.json then has "truth": null). The camera's read and the simulated world's
-    step come from the records (the scheduler's figures); "sim_ms" is in metrics.json when the
-    world was simulated."""
+    hardware: metrics.json then has "truth": null). estimate_backbone_mm (K,): the estimated
+    backbone's mean distance to the true one (core.backbone_error), each cycle: its mean over
+    the run is truth's estimate_backbone_mm, the state estimate's own error. The camera's read
+    and the simulated world's step come from the records (the scheduler's figures); "sim_ms" is
+    in metrics.json when the world was simulated."""
     times = np.array([r.time_s for r in records])
     feats = _forward_fill(np.array([r.features for r in records]), reference)
     metrics = servo_metrics(times, feats, reference)
@@ -50,6 +53,8 @@ def summarize(records: list[CycleRecord], reference: np.ndarray, *, wall_s: floa
         truth = np.asarray(truth_err_mm, float)
         metrics["truth"] = {"tip_error_mm": float(np.mean(truth[tail, -1])),
                             "shape_error_mm": float(np.mean(truth[tail].max(axis=1)))}
+        if estimate_backbone_mm is not None and len(estimate_backbone_mm):
+            metrics["truth"]["estimate_backbone_mm"] = float(np.mean(estimate_backbone_mm))
     else:
         metrics["truth"] = None
     cycle_ms = np.array([sum(r.timings_ms.get(s, 0.0) for s in ("detect", "estimate", "control"))

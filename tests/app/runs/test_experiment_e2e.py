@@ -31,9 +31,11 @@ def test_cli_experiment_writes_metrics_log_and_plot(tmp_path):
     assert METRIC_KEYS <= set(m)
     assert set(m["steady_state"]) == {"task_px", "task_mm", "config_px", "config_mm"}
     assert set(m["rise_time_s"]) == set(m["settling_time_s"]) == {"stringent", "relaxed"}
-    assert set(m["truth"]) == {"tip_error_mm", "shape_error_mm"}
+    assert set(m["truth"]) == {"tip_error_mm", "shape_error_mm", "estimate_backbone_mm"}
     assert m["converged"] and m["steady_state"]["task_px"] < 3 and m["steady_state"]["task_mm"] < 2
     assert m["truth"]["tip_error_mm"] < 3.0
+    # The state estimate's own error: the estimated backbone against the true one (0.34 mm).
+    assert 0.0 < m["truth"]["estimate_backbone_mm"] < 1.0
     assert m["cycles"] == 151 and m["sim_seconds"] == 15.0
     lines = (out / "log.csv").read_text().splitlines()
     assert len(lines) == 152 and lines[0].startswith("time_s,mode")
