@@ -137,11 +137,13 @@ class ReviewApp:
         # an update with NaN in it, so the lost stretches are left out, not plotted as gaps.
         self._plotted = np.flatnonzero(np.all(np.isfinite(self._errors), axis=1))
         t, e = run.times_s[self._plotted], self._errors[self._plotted]
-        if not len(t):
+        title = "image error"
+        if not len(t):       # no reference all run (a calibration's frames): say so
             t, e = np.zeros(1), np.zeros((1, 2))
+            title = "image error: none (no reference in this run)"
         self.plot = gui.add_uplot(
             data=(t, e[:, 0], e[:, 1], e[:, 0]), series=self._series(0),
-            title="image error", aspect=2.5, scales={"x": viser.uplot.Scale(time=False)})
+            title=title, aspect=2.5, scales={"x": viser.uplot.Scale(time=False)})
         self.status = gui.add_markdown("")
 
     def _series(self, k: int) -> tuple:
