@@ -310,6 +310,14 @@ def calibrate_tendons_command(cfg: Config, out: Path, length_m: float | None,
     return 0
 
 
+def load_with_calibration(args, path, need_reference: bool = False) -> Config:
+    """The configuration at path, with the command line's --calibration (if any) applied."""
+    from app.config import load_config
+
+    return with_calibration(load_config(path, need_reference=need_reference),
+                            getattr(args, "calibration", None))
+
+
 def with_calibration(cfg: Config, path: str | None) -> Config:
     """cfg with a camera calibration file applied (None: as it is)."""
     if path is None:
