@@ -26,6 +26,7 @@ from app.config.devices import (
 from app.config.errors import ConfigError
 from app.config.loading import (
     apply_camera_calibration,
+    config_from_dict,
     load_config,
     loads_config,
     resolve_paths,
@@ -44,6 +45,6 @@ __all__ = [
     "ActuatorDeviceConfig", "AppConfig", "ArcSpec", "CameraConfig", "CameraDeviceConfig",
     "Config", "ConfigError", "ControllerConfig", "DevicesConfig", "ExtraMarker",
     "GripperDeviceConfig", "ReferenceConfig", "RobotConfig", "RunConfig", "SimConfig",
-    "apply_camera_calibration", "build", "load_config", "loads_config", "read_toml",
-    "reference_lengths_m", "resolve_paths", "to_dict", "validate",
+    "apply_camera_calibration", "build", "config_from_dict", "load_config", "loads_config",
+    "read_toml", "reference_lengths_m", "resolve_paths", "to_dict", "validate",
 ]

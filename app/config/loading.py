@@ -81,6 +81,12 @@ def loads_config(text: str, *, need_reference: bool = False) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"not valid TOML ({exc})") from exc
+    return config_from_dict(data, need_reference=need_reference)
+
+
+def config_from_dict(data: dict, *, need_reference: bool = False) -> Config:
+    """Build and validate a configuration from a dict in the TOML's shape (what to_dict gives,
+    e.g. a sweep's run specification; its paths taken as they are)."""
     return validate(build(Config, data), need_reference=need_reference)
 
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.config import Config, ConfigError, build, to_dict, validate
+from app.config import Config, ConfigError, config_from_dict, to_dict
 from core.reach import Reach, fit_reach
 from core.rotations import invert_transform
 from core.state_estimation import bend_from_tip_point
@@ -57,7 +57,7 @@ def edge_run(params: dict, _folder: Path) -> dict:
     from app.config.robot_model import model_from_config
     from app.devices.sim import make_sim_devices
 
-    cfg = validate(build(Config, params["config"]), need_reference=False)
+    cfg = config_from_dict(params["config"])
     sections, pulled = params["sections"], params["pulled"]
     one = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, sections=sections))
     model = model_from_config(one)
@@ -80,15 +80,17 @@ def identify_reach(cfg: Config, pulls_m=PULLS_M, options=None,
     """(the fitted Reach, rows (s, max slack excess l_j - s, fitted excess) in m). The shapes
     go through the sweep runner (app.runs.sweep; options: its SweepOptions), its folder out_dir
     (None: a temporary one); a shape that failed to settle is a ConfigError with its reason."""
+    import contextlib
     import tempfile
 
     from app.runs.sweep import SweepOptions, run_sweep  # the runs' own runner
 
     mass = cfg.robot.section_mass_kg if cfg.sim.cosserat.gravity_mps2 > 0 else 0.0
     specs = edge_specs(cfg, pulls_m) + (edge_specs(cfg, pulls_m, 2) if mass else [])
-    with tempfile.TemporaryDirectory() as tmp:
-        sweep = run_sweep(specs, edge_run, Path(tmp) if out_dir is None else out_dir,
-                          options or SweepOptions(), title="reach")
+    with (tempfile.TemporaryDirectory() if out_dir is None
+          else contextlib.nullcontext(out_dir)) as folder:
+        sweep = run_sweep(specs, edge_run, Path(folder), options or SweepOptions(),
+                          title="reach")
     if sweep.interrupted:
         raise KeyboardInterrupt
     if sweep.failed:

@@ -41,6 +41,7 @@ from app.config import (
     Config,
     ConfigError,
     build,
+    config_from_dict,
     read_toml,
     resolve_paths,
     to_dict,
@@ -148,8 +149,7 @@ def task_to_json(task: Task) -> dict:
 
 def task_from_json(data: dict) -> Task:
     """task_to_json's task again (its paths already resolved; no source file)."""
-    cfg = validate(build(Config, data["config"]), need_reference=False)
-    return Task(build(TaskFile, data["spec"]), cfg, None)
+    return Task(build(TaskFile, data["spec"]), config_from_dict(data["config"]), None)
 
 
 def load_task(path: str | Path) -> Task:
