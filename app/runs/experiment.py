@@ -102,7 +102,9 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1
         records: list[CycleRecord] = []
         truth_err = []
-        estimate_err = []          # mm a cycle: the estimated backbone against the true one
+        # The true backbone a cycle, for the estimate's own error, reckoned after the run: not
+        # on the control thread (0.5 ms a cycle), which on the twin keeps the wall clock.
+        true_backbones = []
         last_image = None
 
         def on_cycle(rec: CycleRecord) -> None:
@@ -113,8 +115,7 @@ def run_experiment(cfg: Config, keep_images: bool = False,
                                              devices.sim.plant.true_tip_poses()[:, :3, 3])
                 truth_err.append(np.linalg.norm(true_tips - ref_tips, axis=1) * 1e3)
                 true_backbone = devices.sim.plant.backbone(0.005).points_m
-                estimate_err.append(1e3 * mean_backbone_distance_m(
-                    backbone_points(rec.estimated_bend, 16), true_backbone))
+                true_backbones.append(true_backbone)
             if log is not None:
                 log.add(rec, rec.read_ms, truth_err[-1] if truth else None)
             if recording is not None:
@@ -146,9 +147,11 @@ def run_experiment(cfg: Config, keep_images: bool = False,
     if not records:
         raise ConfigError("the run recorded no cycle (the camera gave no frame)")
     n = len(records)
+    estimate_err = [1e3 * mean_backbone_distance_m(backbone_points(rec.estimated_bend, 16), true)
+                    for rec, true in zip(records, true_backbones, strict=False)]
     result = summarize(records, ref_feats, truth_err_mm=np.array(truth_err[:n]) if truth_err
                        else None, wall_s=wall, last_image=last_image, fault=fault,
-                       estimate_backbone_mm=np.array(estimate_err[:n]) if estimate_err
+                       estimate_backbone_mm=np.array(estimate_err) if estimate_err
                        else None)
     result.metrics["devices"] = device_health
     if recording is not None and (recording.dropped or recording.error):
