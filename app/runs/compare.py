@@ -21,7 +21,13 @@ import numpy as np
 
 from app.config import ReferenceConfig, load_config, validate
 from app.config.robot_model import model_from_config
-from app.runs.paper_protocol import PAPER_TABLE1, PAPER_TABLE2, PROFILES, SCENARIOS
+from app.runs.paper_protocol import (
+    PAPER_TABLE1,
+    PAPER_TABLE2,
+    PROFILES,
+    SCENARIOS,
+    protocol_run,
+)
 from app.runs.plot import _nice_ticks
 from app.runs.run_mcap import mcap_available
 from core.reference_sampler import ReferenceSpace, sample_reference
@@ -53,19 +59,14 @@ def run_config(profile: str, sections: int, law: str, lengths: np.ndarray, index
 def run_one(params: dict, folder: Path) -> dict:
     """One run of the comparison (app.runs.sweep's run_one): its metrics, with where it came
     from. params: profile, sections, law, index, lengths (N x 3 list), duration_s, record."""
-    from app.runs.experiment import run_experiment
-    from app.runs.results import write_outputs
-
     p = params
     cfg = run_config(p["profile"], p["sections"], p["law"], p["lengths"], p["index"],
                      p["duration_s"])
-    # A sweep's run.mcap leaves the depth out: at 2 Hz it is four fifths of the file.
-    cfg = dataclasses.replace(cfg, record=dataclasses.replace(cfg.record, depth_hz=0.0))
-    result = run_experiment(cfg, mcap_path=folder / "run.mcap" if p["record"] else None)
-    write_outputs(cfg, result, folder, f"{p['profile']}, {p['sections']} sections, {p['law']}, "
-                                       f"reference {p['index']}")
+    metrics = protocol_run(cfg, folder, f"{p['profile']}, {p['sections']} sections, "
+                                        f"{p['law']}, reference {p['index']}", p["record"])
+    # metrics.json has the fault of a run that ended in one (as rows_from_runs reads it).
     return {"profile": p["profile"], "sections": p["sections"], "law": p["law"],
-            "index": p["index"], "metrics": result.metrics, "fault": result.fault}
+            "index": p["index"], "metrics": metrics, "fault": metrics.get("fault")}
 
 
 def sweep_specs(count: int, duration_s: float, laws, profiles, sections, record: bool):

@@ -80,8 +80,9 @@ def _fmt(ms) -> str:
 
 
 def protocol_run(cfg: Config, folder: Path, label: str, record: bool) -> dict:
-    """One run of the protocol into folder (log.csv, plot.png, metrics.json, config.json and,
-    with record, run.mcap); returns its metrics."""
+    """One run of the protocol (or of compare) into folder (log.csv, plot.png, metrics.json,
+    config.json and, with record, run.mcap, without depth); returns its metrics (with "fault"
+    when it ended in one)."""
     # A sweep's run.mcap leaves the depth out: at 2 Hz it is four fifths of the file.
     cfg = dataclasses.replace(cfg, record=dataclasses.replace(cfg.record, depth_hz=0.0))
     folder.mkdir(parents=True, exist_ok=True)
