@@ -25,6 +25,7 @@ import viser
 
 from app.control.realtime import GIL_SWITCH_INTERVAL_S
 from app.runs.recorded_run import RecordedRun
+from app.runs.run_mcap import GOAL_COLOR, GOAL_DIAMETER_M
 from app.ui.operator_app import check_port_free
 from app.ui.overlay import draw_annotations
 from app.ui.scene_view import WORLD_T_BASE
@@ -37,7 +38,6 @@ SPEEDS = {"1x": 1.0, "4x": 4.0}
 PLAY_PERIOD_S = 0.1          # the player shows a cycle every 0.1 s of wall time
 STREAM_WIDTH_PX = 960        # images wider than this are halved (as the app streams them)
 NO_EVENT = "(pick an event to jump to it)"
-GOAL_RGB = (230, 40, 230)    # as the operator app's goal marker
 
 
 class ReviewApp:
@@ -238,8 +238,8 @@ class ReviewApp:
             return
         world = transform_points(self._world_T_base, goal_base_m)
         if self._goal is None:
-            self._goal = self.server.scene.add_icosphere("/goal", radius=0.008,
-                                                         color=GOAL_RGB, position=world)
+            self._goal = self.server.scene.add_icosphere(
+                "/goal", radius=GOAL_DIAMETER_M / 2, color=GOAL_COLOR[::-1], position=world)
         else:
             self._goal.position = tuple(float(c) for c in world)
 
