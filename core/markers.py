@@ -19,9 +19,10 @@ class MarkerLayout:
 
     @classmethod
     def of(cls, sections: int, offset_m, extra=()) -> MarkerLayout:
-        """The sections' own markers at offset_m (facing along it), then the extra ones:
-        (section 0-based, offset (3,), normal (3,)) each."""
-        own = np.tile(np.asarray(offset_m, float), (sections, 1))
+        """The sections' own markers at offset_m ((3,) for every section or (N, 3) one a
+        section, facing along it), then the extra ones: (section 0-based, offset (3,), normal
+        (3,)) each."""
+        own = np.broadcast_to(np.asarray(offset_m, float), (sections, 3))
         offs = np.vstack([own] + [np.asarray(e[1], float)[None] for e in extra])
         dirs = np.vstack([own] + [np.asarray(e[2], float)[None] for e in extra])
         secs = np.concatenate([np.arange(sections), [int(e[0]) for e in extra]]).astype(int)

@@ -19,7 +19,6 @@ import numpy as np
 
 from core.camera_model import Intrinsics, points_from_features
 from core.perception import Observation
-from core.shape_jacobian import shape_jacobian
 
 DEPTH_RANGE = "depth out of range"
 DUPLICATE = "duplicate id"
@@ -27,11 +26,10 @@ JUMP = "jump"
 REASONS = (DEPTH_RANGE, DUPLICATE, JUMP)
 
 
-def max_marker_speed_mps(lengths_m: np.ndarray, tendon_radius_m: float, marker_offset_m,
-                         max_tendon_speed_mps: float) -> float:
-    """A bound on any marker's speed (m/s) at this shape: |J l_dot| <= sigma_max(J) |l_dot|,
-    with every tendon at the speed limit."""
-    j = shape_jacobian(np.asarray(lengths_m, float), tendon_radius_m, marker_offset_m)
+def max_marker_speed_mps(shape_jacobian: np.ndarray, max_tendon_speed_mps: float) -> float:
+    """A bound on any marker's speed (m/s) at a shape whose J_shape (3N, tendons) is given:
+    |J l_dot| <= sigma_max(J) |l_dot|, with every tendon at the speed limit."""
+    j = np.asarray(shape_jacobian, float)
     return speed_bound_mps(float(np.linalg.norm(j, 2)), j.shape[1], max_tendon_speed_mps)
 
 

@@ -209,10 +209,11 @@ def tip_positions(qs) -> np.ndarray:
 
 def feature_points(qs, marker_offset_m=(0.0, 0.0, 0.0)) -> np.ndarray:
     """Points that carry the features, (N, 3) in the base frame: each section tip displaced by
-    marker_offset_m, a fixed vector in that tip's frame (the marker sits on the body surface)."""
+    marker_offset_m, a fixed vector in that tip's frame (the marker sits on the body surface):
+    (3,) for every section or (N, 3) one a section."""
     poses = chain_transforms(qs)
-    m = np.asarray(marker_offset_m, float)
-    return poses[:, :3, 3] + poses[:, :3, :3] @ m
+    m = np.broadcast_to(np.asarray(marker_offset_m, float), (len(poses), 3))
+    return poses[:, :3, 3] + np.einsum("nij,nj->ni", poses[:, :3, :3], m)
 
 
 def backbone_points(qs, samples_per_section: int = 20) -> np.ndarray:

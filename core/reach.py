@@ -23,7 +23,9 @@ its axis that they must also take up (which enlarges what they can do). With c_g
 B(tau) being the bend the torque would cause, in the section's base frame. Each section's mass
 is taken at its arc's midpoint. k, L0 and c_g are identified from the plant
 (app.runs.reach_identification) and stored in the robot file; without them the model has no
-coupling (the PCC box of tendon lengths).
+coupling (the PCC box of tendon lengths). It holds for three tendons a section at the paper's
+angles, each anchored at its own section's base; the radius d may differ between sections
+(a radius argument is one number, or (N,) one a section).
 """
 
 from __future__ import annotations
@@ -52,7 +54,8 @@ class Reach:
         n = len(l)
         if not (self.gravity_coupling_m_per_nm and self.section_mass_kg):
             return np.zeros((n, 3))
-        q = bend_from_lengths(l, tendon_radius_m)
+        radii = _radii(tendon_radius_m, n)
+        q = np.array([bend_from_lengths(l[k], radii[k]) for k in range(n)])
         tips = chain_transforms(q)
         bases = np.concatenate([np.eye(4)[None], tips[:-1]])
         # Each section's mass at its arc's midpoint, in the base frame.
@@ -65,8 +68,7 @@ class Reach:
             tau = bases[k, :3, :3].T @ np.cross(r, weight).sum(axis=0)
             pull = bases[k, :3, :3].T @ (weight * (n - k))
             bend = np.array([tau[1], -tau[0]])
-            out[k] = self.gravity_coupling_m_per_nm * (_NU @ bend
-                                                       + 0.5 * tendon_radius_m * pull[2])
+            out[k] = self.gravity_coupling_m_per_nm * (_NU @ bend + 0.5 * radii[k] * pull[2])
         return out
 
     def holding_margins_m(self, lengths_m, tendon_radius_m: float) -> np.ndarray:
@@ -99,23 +101,28 @@ class Reach:
         """One sentence per section whose shape its tendons cannot hold (empty if all can)."""
         l = np.atleast_2d(np.asarray(lengths_m, float))
         out = []
-        gravity = self.gravity_terms_m(l, tendon_radius_m)
+        radii = _radii(tendon_radius_m, len(l))
+        gravity = self.gravity_terms_m(l, radii)
         for k, margins in enumerate(self.margins_m(l) + gravity):
             if np.min(margins) >= margin_m:
                 continue
-            s, kappa, phi = (float(v) for v in arc_from_lengths(l[k], tendon_radius_m))
+            s, kappa, phi = (float(v) for v in arc_from_lengths(l[k], radii[k]))
             j = int(np.argmin(margins))
             if gravity[k, j] < 0 and margins[j] - gravity[k, j] >= margin_m:
                 out.append(f"section {k + 1} cannot hold its shape against the weight it "
                            f"carries: tendon {j + 1} would go slack")
                 continue
-            most = self.max_bend_rad(s, phi, tendon_radius_m)
+            most = self.max_bend_rad(s, phi, radii[k])
             out.append(
                 f"section {k + 1} cannot hold its shape: at {s * 1e3:.0f} mm long it bends at "
                 f"most {np.rad2deg(most):.0f} deg towards {np.rad2deg(phi) % 360:.0f} deg, not "
                 f"{np.rad2deg(kappa * s):.0f} (the tension that bends it also shortens it; "
                 f"tendon {j + 1} would go slack)")
         return out
+
+
+def _radii(tendon_radius_m, sections: int) -> np.ndarray:
+    return np.broadcast_to(np.asarray(tendon_radius_m, float), (sections,))
 
 
 def fit_reach(edges, tendon_radius_m: float, section_mass_kg: float = 0.0

@@ -1,6 +1,7 @@
 """Random reachable reference shapes, for the paper's protocol and the convergence sweeps.
 
-A reference is accepted when every tendon length is inside the limits (with a margin), the
+A reference is accepted when every tendon's part in every section it runs through is inside
+that section's length range (with a margin; routed per section, the parts are the lengths), the
 tendons can hold it (the robot's core.reach model, if it has one, with reach_margin_m), every
 section's bending angle is at most max_bend_rad, every marker lands inside the image (with a
 margin) facing the camera within max_marker_tilt_rad, and the backbone stays below the base.
@@ -13,9 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.camera_model import project, transform_points
-from core.pcc import backbone_points
+from core.pcc import backbone_points, bend_from_arc
 from core.robot_model import RobotModel
-from core.tendons import lengths_from_arc
 
 
 @dataclass(frozen=True)
@@ -41,9 +41,11 @@ def marker_view(bends, space: ReferenceSpace):
 
 def is_acceptable(lengths_m, bends, space: ReferenceSpace) -> bool:
     robot = space.robot
-    lo = robot.length_min_m + space.length_margin_m
-    hi = robot.length_max_m - space.length_margin_m
-    if np.any(lengths_m < lo) or np.any(lengths_m > hi):
+    rows, where = robot.tendons.parts()
+    parts = rows @ np.asarray(bends, float).ravel()
+    lo = robot.length_min_m[where] + space.length_margin_m
+    hi = robot.length_max_m[where] - space.length_margin_m
+    if np.any(parts < lo) or np.any(parts > hi):
         return False
     if robot.reach is not None and np.any(robot.reach.holding_margins_m(
             lengths_m, robot.tendon_radius_m) < space.reach_margin_m):
@@ -66,30 +68,31 @@ def is_acceptable(lengths_m, bends, space: ReferenceSpace) -> bool:
 
 def sample_reference(rng: np.random.Generator, space: ReferenceSpace, *, s_shape: bool = False,
                      near_limit: bool = False, max_tries: int = 10000):
-    """A random acceptable reference: returns (tendon lengths (N, 3), bends (N, 3)).
+    """A random acceptable reference: returns (tendon lengths (N, T), bends (N, 3)).
 
-    s_shape: consecutive sections bend in opposite directions. near_limit: one tendon of each
-    section within 5 mm of a stop."""
-    from core.tendons import bend_from_lengths
-
+    s_shape: consecutive sections bend in opposite directions. near_limit: in each section,
+    one tendon's part within 5 mm of the section's range."""
     robot = space.robot
     n = robot.sections
+    rows, where = robot.tendons.parts()
+    lo_range, hi_range = robot.length_min_m, robot.length_max_m
     for _ in range(max_tries):
-        s = rng.uniform(robot.length_min_m + 0.01, robot.length_max_m - 0.01, n)
+        s = rng.uniform(lo_range + 0.01, hi_range - 0.01, n)
         theta = rng.uniform(0.0, space.max_bend_rad, n)
         phi = rng.uniform(-np.pi, np.pi, n)
         if s_shape:
             phi = phi[0] + np.pi * np.arange(n) + rng.normal(0, 0.15, n)
             theta = np.maximum(theta, 0.25 * space.max_bend_rad)
-        lengths = lengths_from_arc(s, theta / s, phi, robot.tendon_radius_m)
+        bends = bend_from_arc(s, theta / s, phi)
         if near_limit:
             for k in range(n):
                 at_max = rng.random() < 0.5
-                target = (robot.length_max_m - rng.uniform(space.length_margin_m, 0.005) if at_max
-                          else robot.length_min_m + rng.uniform(space.length_margin_m, 0.005))
-                j = int(np.argmax(lengths[k]) if at_max else np.argmin(lengths[k]))
-                lengths[k] += target - lengths[k, j]   # shift the section's length, keep its bend
-        bends = bend_from_lengths(lengths, robot.tendon_radius_m)
+                target = (hi_range[k] - rng.uniform(space.length_margin_m, 0.005) if at_max
+                          else lo_range[k] + rng.uniform(space.length_margin_m, 0.005))
+                parts = rows[where == k] @ bends.ravel()
+                # Shifting the section's length moves every part in it alike; its bend stays.
+                bends[k, 0] += target - (parts.max() if at_max else parts.min())
+        lengths = robot.lengths_from_bend(bends)
         if is_acceptable(lengths, bends, space):
             return lengths, bends
     raise RuntimeError("no acceptable reference found: is the camera looking at the robot?")

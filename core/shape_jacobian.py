@@ -25,12 +25,13 @@ from core.tendons import bend_from_lengths, bend_from_lengths_matrix
 
 
 def feature_point_jacobian_bend(qs, marker_offset_m=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """d P / d q: (3N, 3N) Jacobian of the feature points w.r.t. bend coordinates."""
+    """d P / d q: (3N, 3N) Jacobian of the feature points w.r.t. bend coordinates;
+    marker_offset_m (3,) for every section or (N, 3) one a section."""
     qs = np.atleast_2d(np.asarray(qs, float))
     n = len(qs)
     poses = chain_transforms(qs)
-    m = np.asarray(marker_offset_m, float)
-    points = poses[:, :3, 3] + poses[:, :3, :3] @ m
+    m = np.broadcast_to(np.asarray(marker_offset_m, float), (n, 3))
+    points = poses[:, :3, 3] + np.einsum("nij,nj->ni", poses[:, :3, :3], m)
     jac = np.zeros((3 * n, 3 * n))
     base_rot = np.eye(3)
     for j in range(n):

@@ -55,14 +55,16 @@ class StallWatch:
 
 
 def stall_cause(section: int, accepted_m: np.ndarray, estimated_m: np.ndarray,
-                length_min_m: float, length_max_m: float, slack_m: float = 0.004) -> str | None:
-    """Why section (0-based) may be stuck, from what the motors hold and what the image shows:
-    a tendon at its stop, or one the motor has paid out further than the image shows (slack);
-    None if neither."""
+                length_min_m, length_max_m, slack_m: float = 0.004) -> str | None:
+    """Why section (0-based) may be stuck, from what the motors hold (N, T) and what the image
+    shows (N, T): a tendon at its stop (the stops one number or (N, T)), or one the motor has
+    paid out further than the image shows (slack); None if neither."""
     a, e = accepted_m[section], estimated_m[section]
-    for j in range(3):
-        if a[j] <= length_min_m + 1e-4 or a[j] >= length_max_m - 1e-4:
-            which = "shortest" if a[j] <= length_min_m + 1e-4 else "longest"
+    low = np.broadcast_to(length_min_m, np.shape(accepted_m))[section]
+    high = np.broadcast_to(length_max_m, np.shape(accepted_m))[section]
+    for j in range(len(a)):
+        if a[j] <= low[j] + 1e-4 or a[j] >= high[j] - 1e-4:
+            which = "shortest" if a[j] <= low[j] + 1e-4 else "longest"
             return f"its tendon {j + 1} is at its {which} stop ({a[j] * 1e3:.0f} mm)"
     j = int(np.argmax(a - e))
     if a[j] - e[j] > slack_m:

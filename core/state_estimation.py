@@ -2,7 +2,7 @@
 
 Pixel + depth -> 3-D point in the camera frame -> robot base frame -> the base frame of each
 section in turn (given the arcs already fitted below it) -> the arc whose feature point lands
-there -> tendon lengths (core.tendons, with the model's tendon radius).
+there -> tendon lengths (the model's tendon map, core.tendon_routing).
 
 An arc starts tangent to its base z axis, so a tip point alone fixes it (DESIGN.md):
     r = hypot(x, y), theta = 2 atan2(r, z), w = theta (x, y) / r, s = theta (r^2 + z^2) / (2 r).
@@ -24,7 +24,7 @@ from core.pcc import (
     section_transform,
 )
 from core.rotations import invert_transform, skew
-from core.tendons import lengths_from_bend
+from core.tendon_routing import TendonRouting
 
 
 def bend_from_tip_point(point) -> np.ndarray:
@@ -67,13 +67,13 @@ def bend_from_feature_point(point, marker_offset_m, iterations: int = 8,
 @dataclass(frozen=True)
 class ShapeEstimate:
     bend: np.ndarray          # (N, 3) bend coordinates per section
-    lengths_m: np.ndarray     # (N, 3) tendon lengths by the model's radius
+    lengths_m: np.ndarray     # (N, T) tendon lengths by the model's tendon map
     stale: np.ndarray         # (N,) bool: marker not seen this frame, previous arc kept
     fit_residual_m: np.ndarray  # (N,) distance left between the fitted and observed point
 
 
 def estimate_shape(features, visible, previous_bend, *, intrinsics, base_T_cam,
-                   tendon_radius_m: float, marker_offset_m) -> ShapeEstimate:
+                   tendons: TendonRouting, marker_offset_m) -> ShapeEstimate:
     """Fit the PCC arcs to the observed features.
 
     features: (N, 3) rows [u, v, log Z] (rows of unseen markers are ignored); visible: (N,) bool;
@@ -93,5 +93,5 @@ def estimate_shape(features, visible, previous_bend, *, intrinsics, base_T_cam,
             local = transform_points(invert_transform(acc), points_base[k])
             bends[k], residual[k] = bend_from_feature_point(local, offsets[k])
         acc = acc @ section_transform(bends[k])
-    return ShapeEstimate(bends, lengths_from_bend(bends, tendon_radius_m), ~seen, residual)
+    return ShapeEstimate(bends, tendons.lengths(bends).reshape(len(f), -1), ~seen, residual)
 

@@ -1,7 +1,6 @@
 """Tendon lengths of a robot whose sections differ and whose tendons may run from the base.
 
-The first step of issue 21 (not yet wired into the model, the loop or the configuration, which
-still use core.tendons' one radius and three tendons a section): the linear map from the bend
+The model's tendon map (core.robot_model.RobotModel.tendons): the linear map from the bend
 coordinates of every section to the length of every tendon, for
 
 - per-section geometry: section k has its own eyelet radius d_k and its own tendons, T_k of
@@ -26,6 +25,7 @@ robot-shape Jacobian in these tendons' velocities.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -56,6 +56,10 @@ class TendonRouting:
         for k, angles in enumerate(self.angles_rad):
             if len(angles) < 3:
                 raise ValueError(f"section {k + 1}: at least three tendons bend it every way")
+        # Tuples of floats, so that two equal maps compare equal (numpy arrays would not).
+        object.__setattr__(self, "radii_m", tuple(float(d) for d in self.radii_m))
+        object.__setattr__(self, "angles_rad", tuple(tuple(float(a) for a in angles)
+                                                     for angles in self.angles_rad))
 
     @classmethod
     def uniform(cls, sections: int, radius_m: float, tendons: int = 3,
@@ -72,9 +76,13 @@ class TendonRouting:
         """T_i, the tendons of each section."""
         return [len(a) for a in self.angles_rad]
 
-    def matrix(self) -> np.ndarray:
-        """R (sum T_i, 3N): tendon lengths = R @ q.ravel(), q (N, 3) bend coordinates; the rows
-        section by section, each section's tendons in the order of its angles."""
+    @property
+    def is_uniform(self) -> bool:
+        """Every section has as many tendons: lengths then come as (N, T) arrays."""
+        return len(set(self.tendons)) == 1
+
+    @cached_property
+    def _matrix(self) -> np.ndarray:
         n = self.sections
         rows = []
         for i, angles in enumerate(self.angles_rad):
@@ -82,28 +90,88 @@ class TendonRouting:
             for psi in angles:
                 row = np.zeros(3 * n)
                 for k in range(first, i + 1):
-                    d = self.radii_m[k]
-                    row[3 * k:3 * k + 3] = [1.0, -d * np.cos(psi), -d * np.sin(psi)]
+                    row[3 * k:3 * k + 3] = self.part_row(k, psi)
                 rows.append(row)
-        return np.array(rows)
+        out = np.array(rows)
+        out.flags.writeable = False
+        return out
+
+    def part_row(self, section: int, psi_rad: float) -> np.ndarray:
+        """(3,) the part in section `section` of a tendon at angle psi: its length is this
+        row times the section's bend coordinates (core.tendons)."""
+        d = self.radii_m[section]
+        return np.array([1.0, -d * np.cos(psi_rad), -d * np.sin(psi_rad)])
+
+    def matrix(self) -> np.ndarray:
+        """R (sum T_i, 3N): tendon lengths = R @ q.ravel(), q (N, 3) bend coordinates; the rows
+        section by section, each section's tendons in the order of its angles. Read-only."""
+        return self._matrix
+
+    @cached_property
+    def pinv(self) -> np.ndarray:
+        """R^+ (3N, sum T_i): tendon lengths or velocities -> bend coordinates (least squares,
+        blind to the pretension). Read-only."""
+        out = np.linalg.pinv(self._matrix)
+        out.flags.writeable = False
+        return out
 
     def lengths(self, q) -> np.ndarray:
-        """Every tendon's length (sum T_i,) m of the shape q (N, 3)."""
-        return self.matrix() @ np.asarray(q, float).reshape(-1)
+        """Every tendon's length (..., sum T_i) m of shapes q (..., N, 3)."""
+        q = np.asarray(q, float)
+        return q.reshape(*q.shape[:-2], -1) @ self._matrix.T
 
     def bend_from_lengths(self, lengths_m) -> np.ndarray:
-        """The shape q (N, 3) whose tendons are closest to lengths_m (least squares: exact
-        for lengths a shape has, whatever their pretension)."""
-        q, *_ = np.linalg.lstsq(self.matrix(), np.asarray(lengths_m, float), rcond=None)
-        return q.reshape(self.sections, 3)
+        """The shapes q (..., N, 3) whose tendons are closest to lengths_m (..., sum T_i), or
+        (..., N, T) (least squares: exact for lengths a shape has, whatever their pretension)."""
+        lengths = np.asarray(lengths_m, float)
+        total = sum(self.tendons)
+        if lengths.shape[-1] != total:                 # (..., N, T): one row a section
+            lengths = lengths.reshape(*lengths.shape[:-2], total)
+        return (lengths @ self.pinv.T).reshape(*lengths.shape[:-1], self.sections, 3)
+
+    def parts(self) -> tuple[np.ndarray, np.ndarray]:
+        """(P (K, 3N), sections (K,)): every tendon's part in every section it passes through,
+        as rows in the bend coordinates, and the section each part is in. A section's length
+        range bounds every part in it (the section is the length of its own tendons)."""
+        rows, where = [], []
+        n = self.sections
+        for i, angles in enumerate(self.angles_rad):
+            first = 0 if self.routing == "from_base" else i
+            for k in range(first, i + 1):
+                for psi in angles:
+                    row = np.zeros(3 * n)
+                    row[3 * k:3 * k + 3] = self.part_row(k, psi)
+                    rows.append(row)
+                    where.append(k)
+        return np.array(rows), np.array(where, int)
+
+    def path_sections(self) -> list[np.ndarray]:
+        """For each tendon (in matrix()'s order), the sections its path runs through."""
+        out = []
+        for i, t in enumerate(self.tendons):
+            first = 0 if self.routing == "from_base" else i
+            out += [np.arange(first, i + 1)] * t
+        return out
+
+    def scaled(self, factor: float) -> TendonRouting:
+        """The same map with every eyelet radius times factor (a calibration's effective
+        radius)."""
+        return TendonRouting(tuple(d * factor for d in self.radii_m), self.angles_rad,
+                             self.routing)
 
     def null_space(self) -> np.ndarray:
         """(sum T_i, K) an orthonormal basis of the tendon motions that change no shape (K = 0
         with three tendons a section)."""
-        r = self.matrix()
-        u, sv, _ = np.linalg.svd(r, full_matrices=True)
+        return self.null_space_basis.copy()
+
+    @cached_property
+    def null_space_basis(self) -> np.ndarray:
+        """null_space(), computed once; read-only."""
+        u, sv, _ = np.linalg.svd(self._matrix, full_matrices=True)
         rank = int(np.sum(sv > sv[0] * 1e-12))
-        return u[:, rank:]
+        out = u[:, rank:]
+        out.flags.writeable = False
+        return out
 
     def shape_jacobian(self, lengths_m, marker_offset_m=(0.0, 0.0, 0.0)) -> np.ndarray:
         """J_shape (3N, sum T_i): tendon velocities (m/s, in the order of matrix()'s rows) ->
@@ -112,7 +180,7 @@ class TendonRouting:
         blind to the pretension (a null-space motion moves no feature point). For three
         tendons a section anchored per section it is core.shape_jacobian.shape_jacobian."""
         q = self.bend_from_lengths(lengths_m)
-        return feature_point_jacobian_bend(q, marker_offset_m) @ np.linalg.pinv(self.matrix())
+        return feature_point_jacobian_bend(q, marker_offset_m) @ self.pinv
 
     def section_of_tendon(self) -> np.ndarray:
         """(sum T_i,) the section each tendon belongs to (0-based)."""

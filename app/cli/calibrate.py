@@ -32,10 +32,10 @@ from app.control.start_pose import move_to
 from app.control.thread import ControlThread
 from app.devices.factory import open_devices
 from core.camera_calibration import calibrate_camera
+from core.pcc import bend_from_arc
 from core.perception import make_detector, observe
 from core.robot_model import RobotModel
 from core.rotations import matrix_to_wxyz
-from core.tendons import bend_from_lengths, lengths_from_arc
 from drivers.interfaces import DeviceError
 
 MAX_RESIDUAL_PX = 3.0
@@ -44,26 +44,29 @@ MISSED_FRAMES_LIMIT = 5
 
 
 def calibration_poses(model: RobotModel) -> np.ndarray:
-    """Tendon lengths (P, N, 3) of safe poses that make the camera pose observable: straight
+    """Tendon lengths (P, N, T) of safe poses that make the camera pose observable: straight
     at two lengths, each section bent about 25 degrees in four directions, and S-shapes. Poses
-    outside the stops or with a marker outside the image (by the configured camera) are left
-    out."""
+    outside the stops (or a section's length range) or with a marker outside the image (by
+    the configured camera) are left out."""
     n = model.sections
-    lo, hi = model.limits.length_min_m, model.limits.length_max_m
+    lo, hi = model.length_min_m, model.length_max_m             # (N,) each section's range
     mid = lo + 0.35 * (hi - lo)
-    arcs = [[(lo + 0.15 * (hi - lo), 0.0, 0.0)] * n, [(lo + 0.6 * (hi - lo), 0.0, 0.0)] * n]
+    arcs = [[(lo[k] + 0.15 * (hi[k] - lo[k]), 0.0, 0.0) for k in range(n)],
+            [(lo[k] + 0.6 * (hi[k] - lo[k]), 0.0, 0.0) for k in range(n)]]
     for k in range(n):
         for direction in (0.0, 90.0, 180.0, 270.0):
-            pose = [(mid, 0.0, 0.0)] * n
-            pose[k] = (mid, 0.45 / mid, direction)
+            pose = [(mid[j], 0.0, 0.0) for j in range(n)]
+            pose[k] = (mid[k], 0.45 / mid[k], direction)
             arcs.append(pose)
     for direction in (0.0, 90.0):
-        arcs.append([(mid, 0.4 / mid, direction + 180.0 * (k % 2)) for k in range(n)])
+        arcs.append([(mid[k], 0.4 / mid[k], direction + 180.0 * (k % 2)) for k in range(n)])
+    low, high = model.stops_m()
     poses = []
     for pose in arcs:
         a = np.array(pose)
-        lengths = lengths_from_arc(a[:, 0], a[:, 1], np.deg2rad(a[:, 2]), model.tendon_radius_m)
-        if np.any(lengths < lo) or np.any(lengths > hi):
+        bend = bend_from_arc(a[:, 0], a[:, 1], np.deg2rad(a[:, 2]))
+        lengths = model.lengths_from_bend(bend)
+        if np.any(lengths < low) or np.any(lengths > high) or model.part_problems(bend):
             continue
         points = model.feature_points_camera(lengths)
         feats = model.features_of_lengths(lengths)
@@ -144,7 +147,7 @@ class PoseObservation:
             time_s=self.clock.now(), frame_time_s=frame.timestamp_s, mode=Mode.IDLE,
             message=self.label, features=obs.features, visible=obs.visible, reference=None,
             estimated_lengths_m=pose,
-            estimated_bend=bend_from_lengths(pose, self.model.tendon_radius_m),
+            estimated_bend=self.model.bend_from_lengths(pose),
             setpoint_m=accepted, commanded=False, color_bgr=frame.color_bgr,
             depth_raw=frame.depth_raw, depth_scale_m=frame.depth_scale_m,
             marker_corners=obs.corners, measured_m=self.actuator.measured())
@@ -233,6 +236,12 @@ def calibrate_camera_command(cfg: Config, out: Path, settle_s: float, progress=p
     return written
 
 
+def _radii_mm(radii_m) -> str:
+    """One radius, or each section's, in mm."""
+    mm = np.asarray(radii_m, float) * 1e3
+    return f"{mm[0]:.2f} mm" if np.ptp(mm) == 0 else "/".join(f"{r:.2f}" for r in mm) + " mm"
+
+
 def _fit_and_write(seen: Observations, poses: np.ndarray, out: Path, progress) -> int:
     model = seen.model
 
@@ -243,14 +252,14 @@ def _fit_and_write(seen: Observations, poses: np.ndarray, out: Path, progress) -
 
     try:
         result = calibrate_camera(poses, seen.features, seen.visible, model.intrinsics,
-                                  model.tendon_radius_m, model.marker_offset_m)
+                                  model.tendons, model.marker_offset_m)
     except ValueError as exc:
         say(f"calibration failed: {exc}", error=True)
         return 1
     say(f"fit over {result.markers} markers: reprojection {result.residual_px_rms:.2f} px "
         f"rms ({result.residual_px_max:.2f} max), 3-D {result.residual_mm_rms:.2f} mm rms; "
-        f"effective tendon radius {result.tendon_radius_m * 1e3:.2f} mm "
-        f"(configured {model.tendon_radius_m * 1e3:.2f})")
+        f"effective tendon radius {_radii_mm(model.tendon_radius_m * result.radius_scale)} "
+        f"(configured {_radii_mm(model.tendon_radius_m)})")
     if result.residual_px_rms > MAX_RESIDUAL_PX or result.residual_mm_rms > MAX_RESIDUAL_MM:
         say(f"refused: the fit is poor (limits {MAX_RESIDUAL_PX:g} px, "
             f"{MAX_RESIDUAL_MM:g} mm rms); nothing written", error=True)
@@ -268,7 +277,9 @@ def _fit_and_write(seen: Observations, poses: np.ndarray, out: Path, progress) -
         f"markers = {result.markers}\n"
         f"residual_px_rms = {result.residual_px_rms:.3f}\n"
         f"residual_mm_rms = {result.residual_mm_rms:.3f}\n"
-        f"tendon_radius_m = {result.tendon_radius_m:.6f}\n")
+        + (f"tendon_radius_m = {model.tendon_radius_m[0] * result.radius_scale:.6f}\n"
+           if np.ptp(model.tendon_radius_m) == 0 else "")
+        + f"tendon_radius_scale = {result.radius_scale:.6f}\n")
     say(f"wrote {out}: base_position_m {np.round(position, 4).tolist()}, base_wxyz "
         f"{np.round(wxyz, 5).tolist()}")
     return 0

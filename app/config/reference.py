@@ -70,33 +70,44 @@ def validate_goal(ref: ReferenceConfig) -> None:
 
 
 def check_lengths(lengths, robot, key: str) -> np.ndarray:
-    """lengths as an (N, 3) array; ConfigError naming key when a length is outside robot's
-    stops or the shape is wrong. robot: a RobotConfig."""
+    """lengths as an (N, T) array; ConfigError naming key when a length is outside its
+    tendon's stops (with tendons routed from the base, a shape whose parts leave a section's
+    range) or the shape is wrong. robot: a RobotConfig (validated)."""
+    from app.config.robot_model import robot_geometry
+
     r = robot
+    model = robot_geometry(r)
+    t = model.tendons_per_section
+    names = "[" + ", ".join(f"l{j + 1}" for j in range(t)) + "]"
     _require(len(lengths) == r.sections, key,
              f"needs one entry per section ({r.sections}), got {len(lengths)}")
     # Each entry's length first: numpy refuses a ragged list ([[], [0.1]]) with a ValueError.
-    _require(all(isinstance(row, list | tuple) and len(row) == 3 for row in lengths), key,
-             "each entry must be [l1, l2, l3]")
+    _require(all(isinstance(row, list | tuple) and len(row) == t for row in lengths), key,
+             f"each entry must be {names}")
     try:
         arr = np.array(lengths, float)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{key}: every length must be a number ({exc})") from exc
-    _require(arr.shape == (r.sections, 3), key, "each entry must be [l1, l2, l3]")
+    _require(arr.shape == model.lengths_shape, key, f"each entry must be {names}")
     _require(bool(np.all(np.isfinite(arr))), key, "every length must be a finite number")
     tol = 1e-9
-    bad = np.argwhere((arr < r.length_min_m - tol) | (arr > r.length_max_m + tol))
+    low, high = model.stops_m()
+    bad = np.argwhere((arr < low - tol) | (arr > high + tol))
     if len(bad):
         i, j = bad[0]
         raise ConfigError(
             f"{key}: section {i + 1} tendon {j + 1} length {arr[i, j]:.4f} m is outside the limits "
-            f"[{r.length_min_m}, {r.length_max_m}] m")
+            f"[{low[i, j]:g}, {high[i, j]:g}] m")
+    if r.routing != "per_section":
+        problems = model.part_problems(model.bend_from_lengths(arr), tol)
+        _require(not problems, key, "; ".join(problems))
     return arr
 
 
 def reference_lengths_m(cfg) -> np.ndarray:
-    """The reference as tendon lengths (N, 3) by the model's tendon radius, validated."""
-    from core.tendons import lengths_from_arc
+    """The reference as tendon lengths (N, T) by the model's tendon map, validated."""
+    from app.config.robot_model import robot_geometry
+    from core.pcc import bend_from_arc
 
     ref = cfg.reference
     if ref is None:
@@ -114,8 +125,8 @@ def reference_lengths_m(cfg) -> np.ndarray:
     for i, a in enumerate(arcs):
         _require(a.length_m > 0, f"reference.arcs[{i}].length_m", "must be > 0")
         _require(a.curvature_per_m >= 0, f"reference.arcs[{i}].curvature_per_m", "must be >= 0")
-    lengths = lengths_from_arc(
+    bend = bend_from_arc(
         np.array([a.length_m for a in arcs]), np.array([a.curvature_per_m for a in arcs]),
-        np.deg2rad([a.direction_deg for a in arcs]), cfg.robot.tendon_radius_m)
+        np.deg2rad([a.direction_deg for a in arcs]))
+    lengths = robot_geometry(cfg.robot).lengths_from_bend(bend)
     return check_lengths(lengths.tolist(), cfg.robot, "reference.arcs")
-

@@ -1,4 +1,8 @@
-"""[robot]: the robot's geometry, its markers and what its tendons can hold."""
+"""[robot]: the robot's geometry, its markers, its tendons and what they can hold.
+
+A section's geometry is [robot]'s scalar keys unless a `[[robot.section]]` table (one a
+section, base first) gives its own: a tapered robot gives each section its radius and length
+range. Every section has as many tendons (`tendons`, 3 or 4)."""
 
 from __future__ import annotations
 
@@ -22,6 +26,25 @@ class ExtraMarker:
     normal: list[float] | None = None
 
 
+# The keys a [[robot.section]] table may give (each defaults to [robot]'s own).
+SECTION_KEYS = ("tendon_radius_m", "length_min_m", "length_max_m", "body_radius_m",
+                "marker_offset_m", "tendons", "tendon_angles_deg")
+ROUTINGS = ("per_section", "from_base")
+
+
+@dataclass
+class SectionConfig:
+    """One section's own geometry, `[[robot.section]]`; a key left out is [robot]'s."""
+
+    tendon_radius_m: float | None = None
+    length_min_m: float | None = None
+    length_max_m: float | None = None
+    body_radius_m: float | None = None
+    marker_offset_m: list[float] | None = None
+    tendons: int | None = None
+    tendon_angles_deg: list[float] | None = None
+
+
 @dataclass
 class RobotConfig:
     sections: int = 2
@@ -41,20 +64,93 @@ class RobotConfig:
     reach_bend_coupling: float | None = None
     reach_gravity_coupling_m_per_nm: float = 0.0   # d L0 / EI: what the weight carried costs
     section_mass_kg: float = 0.0         # one section, weighed (for gravity's part of the reach)
+    # Tendons a section (3 or 4) and their angles about its axis (deg, from the section base's
+    # x axis); None: evenly spaced from 90 (3: 90, 210, 330; 4: 90, 180, 270, 0).
+    tendons: int = 3
+    tendon_angles_deg: list[float] | None = None
+    # "per_section": each tendon anchored at its own section's base (a motor per section, the
+    # paper's modules); "from_base": every tendon runs from its motor at the robot's base
+    # through the sections below its own (its length is the sum of its parts).
+    routing: str = "per_section"
+    section: list[SectionConfig] = field(default_factory=list)
+
+    def value(self, k: int, name: str):
+        """Section k's (0-based) `name`, its own or [robot]'s."""
+        own = getattr(self.section[k], name) if self.section else None
+        if name == "tendon_angles_deg" and own is None and self.section \
+                and self.section[k].tendons is not None:
+            return None          # its own tendon count, evenly spaced
+        return getattr(self, name) if own is None else own
+
+    def values(self, name: str) -> list:
+        """Every section's `name`, base first."""
+        return [self.value(k, name) for k in range(self.sections)]
+
+    def key_of(self, k: int, name: str) -> str:
+        """The key that gives section k's `name` (for messages)."""
+        if self.section and getattr(self.section[k], name) is not None:
+            return f"robot.section[{k}].{name}"
+        return f"robot.{name}"
+
+    def tendon_angles(self) -> list[list[float]]:
+        """Every section's tendon angles in deg."""
+        out = []
+        for k in range(self.sections):
+            angles = self.value(k, "tendon_angles_deg")
+            t = self.value(k, "tendons")
+            out.append(list(angles) if angles is not None
+                       else [90.0 + 360.0 * j / t for j in range(t)])
+        return out
+
+    @property
+    def is_uniform(self) -> bool:
+        """Every section has [robot]'s geometry and the paper's three tendons a section."""
+        return (not self.section and self.tendons == 3 and self.tendon_angles_deg is None
+                and self.routing == "per_section")
 
 
 
 def validate_robot(r: RobotConfig) -> None:
     _require(1 <= r.sections <= 8, "robot.sections", "must be between 1 and 8")
-    _require(0 < r.tendon_radius_m <= 0.2, "robot.tendon_radius_m", "must be in (0, 0.2] m")
-    _require(0 < r.length_min_m < r.length_max_m, "robot.length_min_m",
-             "must be > 0 and below robot.length_max_m")
-    _require(r.length_max_m <= 1.0, "robot.length_max_m", "must be at most 1 m")
-    _require(r.body_radius_m > 0, "robot.body_radius_m", "must be > 0")
     _require(r.marker_size_m > 0, "robot.marker_size_m", "must be > 0")
-    _require(len(r.marker_offset_m) == 3, "robot.marker_offset_m", "must have 3 numbers")
+    _require(r.routing in ROUTINGS, "robot.routing", f"must be one of {', '.join(ROUTINGS)}")
+    _require(not r.section or len(r.section) == r.sections, "robot.section",
+             f"give one [[robot.section]] table a section ({r.sections}), or none; "
+             f"{len(r.section)} given")
+    for k in range(r.sections):
+        _validate_section(r, k)
+    counts = r.values("tendons")
+    _require(len(set(counts)) == 1, r.key_of(counts.index(max(counts)), "tendons"),
+             f"every section needs as many tendons (here {', '.join(map(str, counts))}): the "
+             "tendon lengths are one row of T a section")
     _validate_extra_markers(r)
     _validate_reach(r)
+
+
+def _validate_section(r: RobotConfig, k: int) -> None:
+    def key(name):
+        return r.key_of(k, name)
+
+    radius, low, high = (r.value(k, n) for n in ("tendon_radius_m", "length_min_m",
+                                                 "length_max_m"))
+    _require(0 < radius <= 0.2, key("tendon_radius_m"), "must be in (0, 0.2] m")
+    _require(0 < low < high, key("length_min_m"),
+             f"must be > 0 and below the length_max_m ({high}) of section {k + 1}")
+    _require(high <= 1.0, key("length_max_m"), "must be at most 1 m")
+    _require(r.value(k, "body_radius_m") > 0, key("body_radius_m"), "must be > 0")
+    offset = r.value(k, "marker_offset_m")
+    _require(len(offset) == 3, key("marker_offset_m"), "must have 3 numbers")
+    tendons = r.value(k, "tendons")
+    _require(tendons in (3, 4), key("tendons"), "must be 3 or 4")
+    angles = r.value(k, "tendon_angles_deg")
+    if angles is not None:
+        _require(len(angles) == tendons, key("tendon_angles_deg"),
+                 f"needs one angle a tendon ({tendons})")
+        spread = np.sort(np.mod(angles, 360.0))
+        gaps = np.diff(np.concatenate([spread, [spread[0] + 360.0]]))
+        _require(np.min(gaps) > 1.0 and np.max(gaps) < 180.0, key("tendon_angles_deg"),
+                 "the tendons must be distinct and surround the axis (every gap between "
+                 "neighbours under 180 deg), or some bend could not be pulled")
 
 
 def _validate_extra_markers(r: RobotConfig) -> None:
@@ -79,6 +175,10 @@ def _validate_reach(r: RobotConfig) -> None:
              "robot.reach_bend_coupling", "give both reach_rest_length_m and reach_bend_coupling, "
              "or neither")
     if r.reach_bend_coupling is not None:
+        _require(r.routing == "per_section" and all(a == [90.0, 210.0, 330.0]
+                                                    for a in r.tendon_angles()),
+                 "robot.reach_bend_coupling", "the reach model holds for three tendons a "
+                 "section at 90, 210 and 330 deg, routed per section")
         _require(0 < r.reach_bend_coupling <= 2, "robot.reach_bend_coupling", "must be in (0, 2]")
         _require(r.length_min_m < r.reach_rest_length_m <= 2 * r.length_max_m,
                  "robot.reach_rest_length_m", "must be above robot.length_min_m and at most "

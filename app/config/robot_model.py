@@ -2,29 +2,49 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from app.config import Config
+from app.config.controller import MAX_TENDON_SPEED_MPS
+from app.config.robot import RobotConfig
 from core.camera_model import Intrinsics
 from core.reach import Reach
 from core.robot_model import RobotModel
 from core.rotations import make_transform, wxyz_to_matrix
 
-__all__ = ["model_from_config"]
+__all__ = ["model_from_config", "robot_geometry"]
+
+# The camera robot_geometry's model carries: the robot's geometry needs none.
+_NO_CAMERA = Intrinsics(2, 2, 1.0, 1.0, 1.0, 1.0)
+
+
+def robot_geometry(r: RobotConfig) -> RobotModel:
+    """The model of a [robot] table alone (its tendon map, stops and sections), for checks
+    made before the camera is known; its camera is a placeholder."""
+    return _model(r, _NO_CAMERA, np.eye(4), MAX_TENDON_SPEED_MPS)
 
 
 def model_from_config(cfg: Config) -> RobotModel:
-    r, c = cfg.robot, cfg.camera
+    c = cfg.camera
     position, wxyz = c.pose()
+    return _model(cfg.robot, Intrinsics(c.width, c.height, c.fx, c.fy, c.cx, c.cy),
+                  make_transform(wxyz_to_matrix(wxyz), position),
+                  cfg.controller.max_tendon_speed_mps)
+
+
+def _model(r: RobotConfig, intrinsics: Intrinsics, cam_T_base, max_tendon_speed_mps: float
+           ) -> RobotModel:
     return RobotModel(
-        sections=r.sections, tendon_radius_m=r.tendon_radius_m,
-        length_min_m=r.length_min_m, length_max_m=r.length_max_m,
-        marker_offset_m=r.marker_offset_m,
+        sections=r.sections, tendon_radius_m=r.values("tendon_radius_m"),
+        length_min_m=r.values("length_min_m"), length_max_m=r.values("length_max_m"),
+        marker_offset_m=r.values("marker_offset_m"),
+        tendon_angles_deg=tuple(tuple(a) for a in r.tendon_angles()), routing=r.routing,
         extra_markers=tuple((m.section - 1, tuple(m.offset_m),
                              tuple(m.offset_m if m.normal is None else m.normal))
                             for m in r.extra_markers),
-        intrinsics=Intrinsics(c.width, c.height, c.fx, c.fy, c.cx, c.cy),
-        cam_T_base=make_transform(wxyz_to_matrix(wxyz), position),
-        body_radius_m=r.body_radius_m,
-        max_tendon_speed_mps=cfg.controller.max_tendon_speed_mps,
+        intrinsics=intrinsics, cam_T_base=cam_T_base,
+        body_radius_m=r.values("body_radius_m"),
+        max_tendon_speed_mps=max_tendon_speed_mps,
         reach=(None if r.reach_bend_coupling is None
                else Reach(r.reach_rest_length_m, r.reach_bend_coupling,
                           r.reach_gravity_coupling_m_per_nm, r.section_mass_kg)))

@@ -22,16 +22,18 @@ FLUSH_PERIOD_S = 1.0
 nan = float("nan")
 
 
-def header(sections: int, measured: bool, truth: bool) -> list[str]:
+def header(sections: int, measured: bool, truth: bool, tendons: int = 3) -> list[str]:
+    """log.csv's columns; tendons: a section's (its lengths are l{k}1 .. l{k}T)."""
     cols = ["time_s", "mode", "commanded", "detect_ms", "estimate_ms", "control_ms", "read_ms",
             "sim_ms"]
     for k in range(1, sections + 1):
         cols += [f"u{k}_px", f"v{k}_px", f"z{k}_m", f"visible{k}", f"ref_u{k}_px",
                  f"ref_v{k}_px", f"ref_z{k}_m", f"err{k}_px", f"err{k}_mm"]
-        cols += [f"est_l{k}{i}_m" for i in (1, 2, 3)]
-        cols += [f"cmd_l{k}{i}_m" for i in (1, 2, 3)]
+        tendon = range(1, tendons + 1)
+        cols += [f"est_l{k}{i}_m" for i in tendon]
+        cols += [f"cmd_l{k}{i}_m" for i in tendon]
         if measured:
-            cols += [f"meas_l{k}{i}_m" for i in (1, 2, 3)]
+            cols += [f"meas_l{k}{i}_m" for i in tendon]
         if truth:
             cols += [f"true_tip_err{k}_mm"]
     return cols
@@ -67,7 +69,7 @@ def row(rec: CycleRecord, read_ms: float | None, truth_err_mm, measured: bool,
         out += [f"{v:.6f}" for v in rec.setpoint_m[k]]
         if measured:
             out += ([f"{v:.6f}" for v in rec.measured_m[k]] if rec.measured_m is not None
-                    else ["nan"] * 3)
+                    else ["nan"] * len(rec.setpoint_m[k]))
         if truth:
             out += [f"{truth_err_mm[k]:.3f}" if truth_err_mm is not None else "nan"]
     return out
@@ -76,7 +78,8 @@ def row(rec: CycleRecord, read_ms: float | None, truth_err_mm, measured: bool,
 class CycleLog:
     """Not thread-safe: one writer (the control thread, or the runner)."""
 
-    def __init__(self, path: str | Path, sections: int, *, measured: bool, truth: bool):
+    def __init__(self, path: str | Path, sections: int, *, measured: bool, truth: bool,
+                 tendons: int = 3):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.measured, self.truth = measured, truth
@@ -84,7 +87,7 @@ class CycleLog:
         # leaves no half row); fsync once a second covers a power cut.
         self._fh = self.path.open("w", newline="", buffering=1)
         self._writer = csv.writer(self._fh)
-        self._writer.writerow(header(sections, measured, truth))
+        self._writer.writerow(header(sections, measured, truth, tendons))
         self._flushed = time.monotonic()
         self.rows = 0
 

@@ -36,7 +36,6 @@ from core.robot_model import RobotModel
 from core.servo.laws import LawContext, make_law
 from core.stall_watch import StallSettings, StallWatch, stall_cause, stuck_section
 from core.state_estimation import estimate_shape
-from core.tendons import bend_from_lengths, lengths_from_bend
 from drivers.interfaces import Camera, Frame, TendonActuator
 
 __all__ = ["COMMANDS", "UNKNOWN_STATE", "ControlLoop", "CycleRecord", "LoopSettings", "Mode"]
@@ -70,7 +69,7 @@ class ControlLoop:
         self._pixel_shift: np.ndarray | None = None   # (N, 2) predicted by the last command
         self._full_frame_search: bool | None = None
         self._speed_bound: tuple | None = None     # (lengths, marker speed bound) J_shape gave
-        self.bend = bend_from_lengths(model.retracted_lengths(), model.tendon_radius_m)
+        self.bend = model.retracted_bend()
         self._last_seen_s = np.full(n, -np.inf)
         self._last_command_s: float | None = None
         self._stop_flag = threading.Event()
@@ -84,9 +83,7 @@ class ControlLoop:
         self._frame_age_s: float | None = None
         self._missed_frames = 0
         self._law = make_law(settings.law)
-        self._law_context = LawContext(
-            model.intrinsics, model.cam_R_base, model.tendon_radius_m, model.marker_offset_m,
-            settings.gain, model.limits)
+        self._law_context = LawContext.of(model, settings.gain)
         self._stall = StallWatch(StallSettings(settings.stall_timeout_s,
                                                settle_px=settings.settle_px,
                                                settle_mm=settings.settle_mm))
@@ -258,7 +255,7 @@ class ControlLoop:
         t1 = time.perf_counter()
         est = estimate_shape(obs.features, obs.visible, self.bend,
                              intrinsics=self.model.intrinsics, base_T_cam=self.model.base_T_cam,
-                             tendon_radius_m=self.model.tendon_radius_m, marker_offset_m=offsets)
+                             tendons=self.model.tendons, marker_offset_m=offsets)
         self.bend = est.bend
         obs = self._markers.as_own(obs, est)
         t2 = time.perf_counter()
@@ -302,11 +299,11 @@ class ControlLoop:
         s, m = self.settings, self.model
         previous, step = None, None
         if self.mode is Mode.RUNNING:
-            lengths = lengths_from_bend(self.bend, m.tendon_radius_m)
+            lengths = m.lengths_from_bend(self.bend)
             if self._speed_bound is not None and np.array_equal(self._speed_bound[0], lengths):
                 speed = self._speed_bound[1]      # the servo step of last cycle had it
             else:
-                speed = max_marker_speed_mps(lengths, m.tendon_radius_m, self._gate_offset,
+                speed = max_marker_speed_mps(m.shape_jacobian(lengths, self._gate_offset),
                                              m.max_tendon_speed_mps)
             elapsed = np.clip(frame_time_s - self._accepted_time, 0.0, 10.0)
             previous, step = self._accepted_points, speed * elapsed + s.jump_margin_m
@@ -364,8 +361,8 @@ class ControlLoop:
         and what the motors and the image show there."""
         m = self.model
         accepted = self.actuator.accepted()
-        causes = [stall_cause(k, accepted, est.lengths_m, m.length_min_m, m.length_max_m)
-                  for k in range(m.sections)]
+        low, high = m.stops_m()
+        causes = [stall_cause(k, accepted, est.lengths_m, low, high) for k in range(m.sections)]
         unsettled = np.zeros(m.sections, bool)
         unsettled[watched] = self._stall.unsettled(obs.features[watched],
                                                    self.reference[watched])
@@ -385,7 +382,7 @@ class ControlLoop:
             mode=self.mode, message=self.message,
             features=np.full((n, 3), np.nan) if features is None else features,
             visible=visible, reference=None if self.reference is None else self.reference.copy(),
-            estimated_lengths_m=(lengths_from_bend(self.bend, self.model.tendon_radius_m)
+            estimated_lengths_m=(self.model.lengths_from_bend(self.bend)
                                  if lengths is None else lengths),
             estimated_bend=self.bend.copy(), setpoint_m=self.actuator.accepted(),
             commanded=commanded, timings_ms=timings,

@@ -57,21 +57,25 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
     servo_driven: the plant's motors follow servos outside it (app.devices.twin), not the
     simulated motor model."""
     r, s = cfg.robot, cfg.sim
+    low, high = model.stops_m()
     params = SimRobotParams(
-        sections=r.sections, model_tendon_radius_m=r.tendon_radius_m,
+        sections=r.sections, model_tendon_radius_m=r.tendon_radius_m, tendons=model.tendons,
         tendon_radius_error=s.tendon_radius_error,
         actuator_time_constant_s=0.0 if servo_driven else s.actuator_time_constant_s,
         max_tendon_speed_mps=(SERVO_DRIVEN_MOTOR_SPEED_MPS if servo_driven
                               else cfg.controller.max_tendon_speed_mps),
-        length_min_m=r.length_min_m, length_max_m=r.length_max_m, gravity_sag=s.gravity_sag,
+        length_min_m=low, length_max_m=high, gravity_sag=s.gravity_sag,
         motor_deadband_m=0.0 if servo_driven else s.motor_deadband_m,
         tendon_backlash_m=s.tendon_backlash_m)
     plant = (_cosserat_plant(params, s.cosserat, start_lengths_m, objects)
              if s.plant == "cosserat" else PccPlant(params, start_lengths_m, objects))
     renderer = SceneRenderer(model.intrinsics, true_cam_T_base(cfg), r.sections,
                              RenderParams(
-        body_radius_m=r.body_radius_m, marker_size_m=r.marker_size_m,
-        marker_offset_m=tuple(r.marker_offset_m), extra_markers=model.extra_markers,
+        body_radius_m=(float(model.body_radius_m[0]) if np.ptp(model.body_radius_m) == 0
+                       else tuple(model.body_radius_m.tolist())),
+        marker_size_m=r.marker_size_m,
+        marker_offset_m=tuple(map(tuple, model.marker_offset_m.tolist())),
+        extra_markers=model.extra_markers,
         image_noise_std=s.image_noise_std,
         depth_subpixel_std=s.depth_subpixel_std, depth_dropout=s.depth_dropout, seed=s.seed,
         marker_occlusion_rate=s.marker_occlusion_rate,

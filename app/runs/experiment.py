@@ -34,7 +34,6 @@ from core.backbone_error import mean_backbone_distance_m
 from core.camera_model import transform_points
 from core.pcc import backbone_points
 from core.robot_model import RobotModel
-from core.tendons import bend_from_lengths
 
 
 def reference_features(cfg: Config, model: RobotModel, lengths=None) -> np.ndarray:
@@ -91,12 +90,12 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         truth = devices.sim is not None
         log = None if log_path is None else CycleLog(
             log_path, model.sections, measured=devices.actuator.measured() is not None,
-            truth=truth)
+            truth=truth, tendons=model.tendons_per_section)
         recording = None if mcap_path is None and foxglove_port is None else RunMcap.for_loop(
             mcap_path, model, cfg.record, clock, live_port=foxglove_port)
         if recording is not None:
             goal_base, obstacles = goal_and_obstacles_base(cfg, model)
-            recording.set_scene(bend_from_lengths(ref_lengths, model.tendon_radius_m),
+            recording.set_scene(model.bend_from_lengths(ref_lengths),
                                 goal_base, obstacles)
 
         cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1

@@ -31,7 +31,6 @@ from app.config import Config, ConfigError, config_from_dict, to_dict
 from core.reach import Reach, fit_reach
 from core.rotations import invert_transform
 from core.state_estimation import bend_from_tip_point
-from core.tendons import lengths_from_bend
 
 SETTLE_S = 4.0
 PULLS_M = (0.17, 0.15, 0.13, 0.11)
@@ -71,7 +70,7 @@ def edge_run(params: dict, _folder: Path) -> dict:
     bases = np.concatenate([np.eye(4)[None], tips[:-1]])
     q = np.array([bend_from_tip_point((invert_transform(b) @ t)[:3, 3])
                   for b, t in zip(bases, tips, strict=True)])
-    return {"lengths_m": lengths_from_bend(q, model.tendon_radius_m).tolist(),
+    return {"lengths_m": model.lengths_from_bend(q).tolist(),
             "slack": [j for j in range(3) if j not in pulled]}
 
 

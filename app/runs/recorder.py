@@ -51,7 +51,8 @@ class RunRecorder:
         self._wall0 = time.perf_counter()
         (self.folder / "config.json").write_text(json.dumps(to_dict(cfg), indent=2) + "\n")
         self._log = CycleLog(self.folder / "log.csv", sections or cfg.robot.sections,
-                             measured=measured, truth=truth)
+                             measured=measured, truth=truth,
+                             tendons=cfg.robot.values("tendons")[0])
         self._halt = threading.Event()
         self._writer = threading.Thread(target=self._write_loop, name="recorder-log",
                                         daemon=True)

@@ -116,7 +116,8 @@ def write_outputs(cfg: Config, result: ExperimentResult, out_dir: Path, title: s
 def write_log_csv(path: Path, result: ExperimentResult) -> None:
     """log.csv of a finished run (app.control.cycle_log's columns)."""
     log = CycleLog(path, result.reference.shape[0], truth=result.metrics.get("truth") is not None,
-                   measured=any(r.measured_m is not None for r in result.records))
+                   measured=any(r.measured_m is not None for r in result.records),
+                   tendons=result.records[0].setpoint_m.shape[1] if result.records else 3)
     try:
         for i, rec in enumerate(result.records):
             log.add(rec, result.read_ms[i], result.true_tip_error_mm[i])

@@ -31,8 +31,8 @@ from app.tasks.task_file import Task, WaypointSpec, task_from_json, task_to_json
 from core.amorph import Goal, SolverOptions, solve
 from core.amorph.goal import resolve_goal
 from core.camera_model import transform_points
+from core.pcc import bend_from_arc
 from core.robot_model import RobotModel
-from core.tendons import bend_from_lengths, lengths_from_arc
 
 
 @dataclass
@@ -80,7 +80,7 @@ def waypoint_scene(wp: WaypointSpec, model: RobotModel) -> tuple:
     (N, 3)) of one given as arcs or tendon lengths, or the goal (3,) m in the base frame of a
     goal waypoint (whose solved shape the sequencer does not keep)."""
     if wp.arcs is not None or wp.tendon_lengths_m is not None:
-        return bend_from_lengths(waypoint_lengths(wp, model), model.tendon_radius_m), None
+        return model.bend_from_lengths(waypoint_lengths(wp, model)), None
     try:
         goal_camera = resolve_goal(waypoint_goal(wp, model), model)
     except ValueError:
@@ -89,11 +89,11 @@ def waypoint_scene(wp: WaypointSpec, model: RobotModel) -> tuple:
 
 
 def waypoint_lengths(wp: WaypointSpec, model: RobotModel) -> np.ndarray:
-    """Tendon lengths (N, 3) of a waypoint given as arcs or tendon lengths."""
+    """Tendon lengths (N, T) of a waypoint given as arcs or tendon lengths."""
     if wp.arcs is not None:
         a = np.array([[x.length_m, x.curvature_per_m, np.deg2rad(x.direction_deg)]
                       for x in wp.arcs])
-        return lengths_from_arc(*a.T, model.tendon_radius_m)
+        return model.lengths_from_bend(bend_from_arc(*a.T))
     return np.array(wp.tendon_lengths_m, float)
 
 
@@ -201,15 +201,20 @@ def check_waypoints(task: Task, model: RobotModel | None = None) -> list[np.ndar
     ConfigError naming the waypoint. Goals are solved here, from the straight robot, once: the
     sequencer servoes to these answers, so that nothing is solved on the control thread."""
     model = model_from_config(task.config) if model is None else model
-    bend = bend_from_lengths(model.retracted_lengths(), model.tendon_radius_m)
-    r = task.config.robot
+    bend = model.retracted_bend()
+    low, high = model.stops_m()
     references = []
     for wp in task.spec.waypoint:
         if wp.arcs is not None or wp.tendon_lengths_m is not None:
             lengths = waypoint_lengths(wp, model)
-            if np.any(lengths < r.length_min_m - 1e-9) or np.any(lengths > r.length_max_m + 1e-9):
+            if lengths.shape != model.lengths_shape:
+                raise ConfigError(f"waypoint {wp.name!r}: tendon lengths need one row of "
+                                  f"{model.tendons_per_section} a section ({model.sections})")
+            if np.any(lengths < low - 1e-9) or np.any(lengths > high + 1e-9):
+                i, j = np.argwhere((lengths < low - 1e-9) | (lengths > high + 1e-9))[0]
                 raise ConfigError(f"waypoint {wp.name!r}: a tendon length is outside the stops "
-                                  f"[{r.length_min_m}, {r.length_max_m}] m")
+                                  f"(section {i + 1} tendon {j + 1}: {lengths[i, j]:.4f} m, "
+                                  f"stops [{low[i, j]:g}, {high[i, j]:g}] m)")
             problems = model.shape_problems(lengths)
             if problems:
                 raise ConfigError(f"waypoint {wp.name!r}: " + "; ".join(problems))

@@ -16,7 +16,6 @@ from core.shape_jacobian import (
     end_effector_angular_jacobian_bend,
     tip_position_jacobian_bend,
 )
-from core.tendons import lengths_from_bend_matrix
 
 _S_SCALE = 0.1          # m: variable scaling so that SLSQP sees unknowns of order one
 _KAPPA_SCALE = 5.0      # 1/m
@@ -87,8 +86,11 @@ class _Problem:
             self.goal_rows = np.stack([e3, [0.0, 0.0, 1.0]])  # in-plane components only
         else:
             self.goal_rows = np.eye(3)
-        c = lengths_from_bend_matrix(robot.tendon_radius_m)   # l = C q per section
-        self.L = _block_diag([c] * n) @ self.P                # l = L x
+        # Every tendon's part in every section it runs through (its own section's length
+        # when routed per section) is bounded by that section's length range: l = L x.
+        parts, where = robot.tendons.parts()
+        self.L = parts @ self.P
+        self._part_min, self._part_max = robot.length_min_m[where], robot.length_max_m[where]
         if robot.reach is not None:     # what the tendons can hold: linear in l (core.reach)
             g, h = robot.reach.linear_rows(n)
             self._reach_rows, self._reach_offset = g @ self.L, h - opts.length_margin_m
@@ -237,12 +239,11 @@ class _Problem:
         return (np.cross(z, self.tangent) @ self._ang_jac)[None, :]
 
     def limits(self, x):
-        r = self.robot
         m = self.opts.length_margin_m
         l = self.L @ x
         q = self.q(x)
         bend = self.opts.max_bend_rad**2 - np.sum(q[:, 1:] ** 2, axis=1)
-        return np.concatenate([l - (r.length_min_m + m), (r.length_max_m - m) - l, bend,
+        return np.concatenate([l - (self._part_min + m), (self._part_max - m) - l, bend,
                                self._reach_rows @ x + self._reach_offset + self._gravity(x)])
 
     def limits_jac(self, x):

@@ -31,7 +31,6 @@ from core.obstacles import min_clearance
 from core.pcc import backbone_points, chain_transforms
 from core.robot_model import RobotModel
 from core.state_estimation import bend_from_tip_point
-from core.tendons import lengths_from_bend
 
 
 def _starts(problem: _Problem, goal_base: np.ndarray) -> list[np.ndarray]:
@@ -42,9 +41,9 @@ def _starts(problem: _Problem, goal_base: np.ndarray) -> list[np.ndarray]:
         starts.append(problem.x_of(np.tile(arc / n, (n, 1))))
     if problem.opts.warm_start_bend is not None:
         starts.append(problem.x_of(problem.opts.warm_start_bend))
-    mid = 0.5 * (robot.length_min_m + robot.length_max_m)
+    mid = 0.5 * (robot.length_min_m + robot.length_max_m)         # (N,)
     direction = goal_base[:2] / max(np.linalg.norm(goal_base[:2]), 1e-9)
-    starts.append(problem.x_of(np.tile([mid, *(0.3 * direction)], (n, 1))))
+    starts.append(problem.x_of(np.column_stack([mid, np.tile(0.3 * direction, (n, 1))])))
     return starts
 
 
@@ -248,7 +247,7 @@ def _plain_reason(problem: _Problem, goal_base) -> str | None:
     """Why the goal cannot be reached, when a glance shows it (no program to run), else None."""
     r = problem.robot
     opts = problem.opts
-    reach = r.sections * (r.length_max_m - opts.length_margin_m)
+    reach = float(np.sum(r.length_max_m - opts.length_margin_m))
     dist = float(np.linalg.norm(goal_base))
     if dist > reach:
         return (f"the goal is {dist * 1e3:.0f} mm from the robot's base, beyond its reach of "
@@ -291,11 +290,10 @@ def _why_unreachable(problem: _Problem, goal_base, hard: bool) -> str:
 def _finish(problem: _Problem, x, goal_cam, reachable: bool, reason) -> Solution:
     robot, opts = problem.robot, problem.opts
     q = problem.q(x)
-    lengths = lengths_from_bend(q, robot.tendon_radius_m)
+    lengths = robot.lengths_from_bend(q)
     poses = robot.cam_T_base @ chain_transforms(q)
     tips = poses[:, :3, 3]
-    m = np.asarray(robot.marker_offset_m, float)
-    markers = tips + poses[:, :3, :3] @ m
+    markers = tips + np.einsum("nij,nj->ni", poses[:, :3, :3], robot.marker_offset_m)
     feats = features_from_points(markers, robot.intrinsics)
     residual = float(np.linalg.norm(tips[-1] - goal_cam))
     px = float(np.linalg.norm(project(tips[-1], robot.intrinsics) - project(goal_cam,

@@ -22,6 +22,12 @@ input holds.
   it is bounded. Far from the reference it is the paper's law, so the transient is the
   paper's.
 
+Four tendons a section (or any more than three) leave tendon motions that change no shape
+(core.tendon_routing's null space). Every law's velocity is the minimum-norm one, which has no
+part there; the setpoint's own part there (left by a length stop that clipped one tendon and
+not its antagonist) is brought back to zero at the law's gain: each tendon is then as long as
+its path in the model, none longer (slack) and none shorter (pulling against the others).
+
 Every law is an object with state (reset at every start and reference) and no I/O.
 """
 
@@ -33,6 +39,7 @@ import numpy as np
 
 from core.camera_model import Intrinsics, points_from_features
 from core.image_jacobian import image_jacobian_blocks, solve_blocks
+from core.robot_model import RobotModel
 from core.servo.limits import (
     Damping,
     ServoStep,
@@ -41,22 +48,42 @@ from core.servo.limits import (
     finish_step,
     held_step,
 )
-from core.shape_jacobian import shape_jacobian
+from core.tendon_routing import TendonRouting
 
 LAWS = ("paper", "end_effector", "broyden", "integral")
 
 
 @dataclass(frozen=True)
 class LawContext:
-    """What every law is given: the camera, the model's robot, the gain and the limits."""
+    """What every law is given: the camera, the model's tendon map and markers, the gain and
+    the limits."""
 
     intrinsics: Intrinsics
     cam_R_base: np.ndarray
-    tendon_radius_m: float
-    marker_offset_m: np.ndarray
+    tendons: TendonRouting
+    marker_offset_m: np.ndarray      # (3,) or (N, 3)
     gain: float
     limits: TendonLimits
     damping: Damping = field(default_factory=Damping)
+
+    @classmethod
+    def of(cls, model: RobotModel, gain: float, **kwargs) -> LawContext:
+        """The context of a model's robot and camera, with its limits and marker offsets."""
+        return cls(model.intrinsics, model.cam_R_base, model.tendons, model.marker_offset_m,
+                   gain, model.limits, **kwargs)
+
+    def shape_jacobian(self, lengths_m) -> np.ndarray:
+        """J_shape (3N, N T) at the shape the tendon lengths (N, T) hold."""
+        return self.tendons.shape_jacobian(lengths_m, self.marker_offset_m)
+
+    def taut(self, raw_mps: np.ndarray, previous_m: np.ndarray) -> np.ndarray:
+        """raw plus the motion that takes the setpoint's part in the null space (pretension,
+        four tendons a section) back to zero at the gain (the module's docstring)."""
+        null = self.tendons.null_space_basis
+        if not null.shape[1]:
+            return raw_mps
+        drift = null @ (null.T @ np.asarray(previous_m, float).ravel())
+        return raw_mps - self.gain * drift.reshape(raw_mps.shape)
 
 
 def _inputs(ctx: LawContext, features, reference, lengths_m, previous_m, dt_s: float):
@@ -91,10 +118,10 @@ class PaperLaw:
             return held_step(previous_m, ctx.limits)
         f, f_ref, lengths, prev = inputs
         blocks = image_jacobian_blocks(f, ctx.intrinsics, ctx.cam_R_base)
-        j_shape = shape_jacobian(lengths, ctx.tendon_radius_m, ctx.marker_offset_m)
+        j_shape = ctx.shape_jacobian(lengths)
         j_pinv, singular = dls_pinv_with_singular_values(j_shape, ctx.damping)
         error = solve_blocks(blocks, f - f_ref)
-        raw = self.shape_velocity(ctx, j_pinv, error, dt_s).reshape(prev.shape)
+        raw = ctx.taut(self.shape_velocity(ctx, j_pinv, error, dt_s).reshape(prev.shape), prev)
         step = finish_step(raw, prev, dt_s, ctx.limits, blocks, j_shape, singular)
         self.after(step, error, dt_s)
         return step
@@ -155,17 +182,17 @@ class EndEffectorLaw:
             return held_step(previous_m, ctx.limits)
         f, f_ref, lengths, prev = inputs
         blocks = image_jacobian_blocks(f, ctx.intrinsics, ctx.cam_R_base)
-        j_shape = shape_jacobian(lengths, ctx.tendon_radius_m, ctx.marker_offset_m)
+        j_shape = ctx.shape_jacobian(lengths)
         singular = np.linalg.svd(j_shape, compute_uv=False)
-        j_tip = j_shape[-3:]                                   # (3, 3N): the tip's point
+        j_tip = j_shape[-3:]                                   # (3, N T): the tip's point
         j_pinv, _ = dls_pinv_with_singular_values(j_tip, ctx.damping)
         error = solve_blocks(blocks[-1:], (f - f_ref)[-1:])
-        raw = (-ctx.gain * (j_pinv @ error)).reshape(prev.shape)
+        raw = ctx.taut((-ctx.gain * (j_pinv @ error)).reshape(prev.shape), prev)
         return finish_step(raw, prev, dt_s, ctx.limits, blocks, j_shape, singular)
 
 
 class BroydenLaw:
-    """Model-free: J_est (3N, 3N) from tendon velocities to camera-frame point velocities,
+    """Model-free: J_est (3N, N T) from tendon velocities to camera-frame point velocities,
     corrected after every command by Broyden's update
         J += alpha (dp - J dl) dl^T / (dl^T dl),
     dl the change of the setpoint in force, dp the change of the points the image shows."""
@@ -192,7 +219,7 @@ class BroydenLaw:
         target = points_from_features(f_ref, ctx.intrinsics).reshape(-1)
         # The jump gate and the window tracker need the model's marker speed bound: computed,
         # but never used for the command.
-        j_model = shape_jacobian(lengths, ctx.tendon_radius_m, ctx.marker_offset_m)
+        j_model = ctx.shape_jacobian(lengths)
         singular = np.linalg.svd(j_model, compute_uv=False)
         n = len(f)
         rot = np.kron(np.eye(n), ctx.cam_R_base)               # base -> camera, per point
@@ -208,7 +235,7 @@ class BroydenLaw:
             self.reset()
             return held_step(prev, ctx.limits)
         j_pinv, _ = dls_pinv_with_singular_values(self.jacobian, ctx.damping)
-        raw = (-ctx.gain * (j_pinv @ (points - target))).reshape(prev.shape)
+        raw = ctx.taut((-ctx.gain * (j_pinv @ (points - target))).reshape(prev.shape), prev)
         blocks = image_jacobian_blocks(f, ctx.intrinsics, ctx.cam_R_base)
         # Its own prediction, in base-frame point velocities for finish_step's J_img'.
         predict = rot.T @ self.jacobian

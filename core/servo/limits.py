@@ -25,8 +25,11 @@ import numpy as np
 
 @dataclass(frozen=True)
 class TendonLimits:
-    length_min_m: float = 0.08
-    length_max_m: float = 0.20
+    """The stops, one number for every tendon or an (N, T) array one a tendon (routed from
+    the base, a motor's stops are the sums along its path: core.robot_model)."""
+
+    length_min_m: float | np.ndarray = 0.08
+    length_max_m: float | np.ndarray = 0.20
     max_speed_mps: float = 0.02
 
 
@@ -41,9 +44,9 @@ class Damping:
 
 @dataclass(frozen=True)
 class ServoStep:
-    setpoint_m: np.ndarray        # (N, 3) next tendon length setpoint
-    velocity_mps: np.ndarray      # (N, 3) (setpoint - previous setpoint) / dt
-    raw_velocity_mps: np.ndarray  # (N, 3) the law's velocity before limits (zeros if held)
+    setpoint_m: np.ndarray        # (N, T) next tendon length setpoint
+    velocity_mps: np.ndarray      # (N, T) (setpoint - previous setpoint) / dt
+    raw_velocity_mps: np.ndarray  # (N, T) the law's velocity before limits (zeros if held)
     speed_scale: float            # <= 1: uniform scaling applied for the speed limit
     at_length_limit: bool         # some tendon was clipped at a length stop
     sigma_min: float              # smallest singular value of J_shape
@@ -84,7 +87,7 @@ def held_step(previous_setpoint_m, limits: TendonLimits) -> ServoStep:
     """Hold: the previous setpoint, clipped into the limits (NaN: the retracted stop, the one
     length every tendon can take)."""
     prev = np.asarray(previous_setpoint_m, float)
-    hold = np.clip(np.nan_to_num(prev, nan=limits.length_min_m), limits.length_min_m,
+    hold = np.clip(np.where(np.isnan(prev), limits.length_min_m, prev), limits.length_min_m,
                    limits.length_max_m)
     zeros = np.zeros_like(hold)
     return ServoStep(hold, zeros, zeros, 0.0, False, float("nan"), True)
@@ -92,8 +95,8 @@ def held_step(previous_setpoint_m, limits: TendonLimits) -> ServoStep:
 
 def finish_step(raw_mps, previous_m, dt_s: float, limits: TendonLimits, blocks, predict,
                 singular) -> ServoStep:
-    """A law's raw tendon velocity (N, 3) through the speed and length limits, with what the
-    law predicts the features will do: predict (3N, 3N) maps tendon velocities to base-frame
+    """A law's raw tendon velocity (N, T) through the speed and length limits, with what the
+    law predicts the features will do: predict (3N, N T) maps tendon velocities to base-frame
     point velocities (J_shape, or a law's own estimate), blocks are J_img'. singular: J_shape's
     singular values (the loop's jump gate bounds marker speed by the largest)."""
     prev = np.asarray(previous_m, float)

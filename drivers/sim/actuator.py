@@ -26,9 +26,9 @@ class SimTendonActuator(DeviceLifecycle):
     def command(self, setpoint_m: np.ndarray) -> ActuatorReport:
         p = self._world.params
         req = np.asarray(setpoint_m, float)
-        if req.shape != (p.sections, 3) or not np.all(np.isfinite(req)):
+        if req.shape != p.lengths_shape or not np.all(np.isfinite(req)):
             return ActuatorReport(self.accepted(), False, True,
-                                  f"setpoint must be finite with shape ({p.sections}, 3)")
+                                  f"setpoint must be finite with shape {p.lengths_shape}")
         clipped = np.clip(req, p.length_min_m, p.length_max_m)
         with self._world.lock:
             if self._stopped:

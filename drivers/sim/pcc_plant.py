@@ -1,9 +1,10 @@
 """The simulated robot: the truth that only the simulation knows.
 
 It is deliberately not the controller's model: the true tendon radius differs from the model's
-(tendon_radius_error), each tendon follows its setpoint with a first-order lag (time constant
-tau) under the motor's speed limit and the section's length stops, and an optional gravity sag
-straightens bent sections in proportion to the load they carry.
+(tendon_radius_error: every eyelet radius of the tendon map, core.tendon_routing, is off by it),
+each tendon follows its setpoint with a first-order lag (time constant tau) under the motor's
+speed limit and its length stops, and an optional gravity sag straightens bent sections in
+proportion to the load they carry.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 
 from core.backbone import Backbone, pcc_backbone
 from core.pcc import chain_transforms
-from core.tendons import bend_from_lengths
+from core.tendon_routing import TendonRouting
 from drivers.sim.motors import motor_step, play
 
 
@@ -26,15 +27,35 @@ class SimRobotParams:
     tendon_radius_error: float = 0.10      # true radius = model radius * (1 + error)
     actuator_time_constant_s: float = 0.3
     max_tendon_speed_mps: float = 0.02     # the motors' own limit
-    length_min_m: float = 0.08
-    length_max_m: float = 0.20
+    # The tendons' stops: one number, or (N, T) one a tendon (routed from the base, a motor's
+    # stops are the sums of the sections' ranges along its path).
+    length_min_m: float | np.ndarray = 0.08
+    length_max_m: float | np.ndarray = 0.20
     gravity_sag: float = 0.0               # fraction of bending lost at the most loaded section
     motor_deadband_m: float = 0.0          # friction: a motor stops this close to its setpoint
     tendon_backlash_m: float = 0.0         # play between a motor and its tendon
+    # The model's tendon map; None: three tendons a section at model_tendon_radius_m, routed
+    # per section (the paper's robot).
+    tendons: TendonRouting | None = None
 
     @property
     def true_tendon_radius_m(self) -> float:
         return self.model_tendon_radius_m * (1.0 + self.tendon_radius_error)
+
+    @property
+    def model_tendons(self) -> TendonRouting:
+        return (TendonRouting.uniform(self.sections, self.model_tendon_radius_m)
+                if self.tendons is None else self.tendons)
+
+    @property
+    def true_tendons(self) -> TendonRouting:
+        """The tendon map of the simulated robot (its radii off the model's)."""
+        return self.model_tendons.scaled(1.0 + self.tendon_radius_error)
+
+    @property
+    def lengths_shape(self) -> tuple[int, int]:
+        """(N, T): the shape of a tendon-length array."""
+        return self.sections, self.model_tendons.tendons[0]
 
 
 class PccPlant:
@@ -49,6 +70,7 @@ class PccPlant:
     def __init__(self, params: SimRobotParams, start_lengths_m: np.ndarray | None = None,
                  objects=None):
         self.params = params
+        self._true_tendons = params.true_tendons
         self.objects = objects          # drivers.sim.objects.TaskObjects, or None
         self.lock = threading.RLock()
         self.time_s = 0.0
@@ -60,8 +82,8 @@ class PccPlant:
 
     def _reset(self, lengths_m) -> None:
         p = self.params
-        start = (np.full((p.sections, 3), p.length_min_m) if lengths_m is None
-                 else np.array(lengths_m, float).reshape(p.sections, 3))
+        start = (np.broadcast_to(p.length_min_m, p.lengths_shape) if lengths_m is None
+                 else np.array(lengths_m, float).reshape(p.lengths_shape))
         self.lengths_m = np.clip(start, p.length_min_m, p.length_max_m)
         self.motor_m = self.lengths_m.copy()
         self.setpoint_m = self.lengths_m.copy()
@@ -93,7 +115,7 @@ class PccPlant:
         """True bend coordinates (N, 3) of every section, sag included."""
         p = self.params
         with self.lock:
-            q = bend_from_lengths(self.lengths_m, p.true_tendon_radius_m)
+            q = self._true_tendons.bend_from_lengths(self.lengths_m)
         if p.gravity_sag:
             load = (p.sections - np.arange(p.sections)) / p.sections
             q = q.copy()

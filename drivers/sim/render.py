@@ -38,9 +38,9 @@ _BACKGROUND_BANK = 4       # noisy renderings of the static scene, one picked pe
 
 @dataclass(frozen=True)
 class RenderParams:
-    body_radius_m: float = 0.025
+    body_radius_m: float | tuple = 0.025             # one, or one a section (a tapered robot)
     marker_size_m: float = 0.03                      # side of the black square
-    marker_offset_m: tuple = (0.0, 0.035, 0.0)       # marker centre in the tip frame
+    marker_offset_m: tuple = (0.0, 0.035, 0.0)       # in the tip frame: (3,), or (N, 3)
     extra_markers: tuple = ()          # ((section, offset (3,), normal (3,)), ...): ids N, N+1..
     image_noise_std: float = 2.0                     # colour noise, grey levels
     depth_subpixel_std: float = 0.08                 # disparity noise (px): sigma_Z = Z^2 s/(f b)
@@ -211,9 +211,22 @@ class SceneRenderer(TaskObjectsDrawing):
 
     # ------------------------------------------------------------------ rasterising
 
+    def _radii(self, backbone: Backbone, arc_m: np.ndarray):
+        """The body's radius at every backbone point: one number, or each point its section's
+        (the sections end where the backbone passes nearest their tips)."""
+        radius = self.params.body_radius_m
+        if np.ndim(radius) == 0:
+            return radius
+        tips = backbone.tip_poses[:, :3, 3]
+        ends = arc_m[np.argmin(np.linalg.norm(backbone.points_m[None] - tips[:, None], axis=2),
+                               axis=1)]
+        section = np.minimum(np.searchsorted(ends, arc_m), len(ends) - 1)
+        return np.asarray(radius, float)[section]
+
     def _draw_spheres(self, color, depth, centres_cam, radius_m, rgb, ring_phase=None):
-        """Z-buffered shaded spheres. centres_cam (M, 3); rgb: base colour (3,) float; ring_phase
-        (M,) bool: darker crease rings. Returns the box [x0, y0, x1, y1] drawn into.
+        """Z-buffered shaded spheres. centres_cam (M, 3); radius_m: one or (M,); rgb: base
+        colour (3,) float; ring_phase (M,) bool: darker crease rings. Returns the box
+        [x0, y0, x1, y1] drawn into.
 
         The depth test runs sphere by sphere; the shade of the front-most sphere is kept per
         pixel and turned into colour once, at the end."""
@@ -225,8 +238,9 @@ class SceneRenderer(TaskObjectsDrawing):
         if not front.any():
             return empty
         z = c[front, 2]
+        radii = np.broadcast_to(np.asarray(radius_m, float), (len(c),))[front]
         ui, vi = np.rint(project(c[front], intr)).astype(int).T
-        r_px = np.rint(intr.fx * radius_m / z).astype(int)
+        r_px = np.rint(intr.fx * radii / z).astype(int)
         x0, x1 = np.maximum(ui - r_px, 0), np.minimum(ui + r_px + 1, w)
         y0, y1 = np.maximum(vi - r_px, 0), np.minimum(vi + r_px + 1, h)
         keep = (r_px >= 1) & (x0 < x1) & (y0 < y1)
@@ -239,7 +253,7 @@ class SceneRenderer(TaskObjectsDrawing):
         bx1, by1 = int(x1[keep].max()), int(y1[keep].max())
         shade_box = np.zeros((by1 - by0, bx1 - bx0), np.float32)    # 0: no sphere here
         for i in np.flatnonzero(keep):
-            shade, relief = self._scaled_sprite(int(r_px[i]), float(radius_m), float(tones[i]))
+            shade, relief = self._scaled_sprite(int(r_px[i]), float(radii[i]), float(tones[i]))
             sx, sy = x0[i] - (ui[i] - r_px[i]), y0[i] - (vi[i] - r_px[i])
             sl = (slice(sy, sy + y1[i] - y0[i]), slice(sx, sx + x1[i] - x0[i]))
             cand = float(z[i]) - relief[sl]
@@ -333,8 +347,9 @@ class SceneRenderer(TaskObjectsDrawing):
         objects (drivers.sim.objects.TaskObjects) are drawn too, if given. The arrays are new
         each frame: callers may keep them."""
         p = self.params
+        spacing = min(p.sphere_spacing_m, float(np.min(p.body_radius_m)) / 3)
         backbone = (shape if isinstance(shape, Backbone)
-                    else pcc_backbone(shape, p.sphere_spacing_m)).resampled(p.sphere_spacing_m)
+                    else pcc_backbone(shape, spacing)).resampled(spacing)
         color, depth = self._color_work, self._depth_work
         x0, y0, x1, y1 = self._last_dirty      # what last frame drew over the background
         color[y0:y1, x0:x1] = self._background_color[y0:y1, x0:x1]
@@ -342,8 +357,9 @@ class SceneRenderer(TaskObjectsDrawing):
         boxes = [] if objects is None else self._draw_objects(color, depth, objects)
         centres = transform_points(self.cam_T_base, backbone.points_m)
         # Yoshimura-like crease rings, every ~12 mm of arc, so the body reads as origami.
-        rings = (np.floor(backbone.arc_length_m() / 0.012).astype(int) % 2) == 1
-        boxes.append(self._draw_spheres(color, depth, centres, p.body_radius_m,
+        arc = backbone.arc_length_m()
+        rings = (np.floor(arc / 0.012).astype(int) % 2) == 1
+        boxes.append(self._draw_spheres(color, depth, centres, self._radii(backbone, arc),
                                         np.array([205, 222, 232], np.float32), rings))
         markers = []
         for m, k in enumerate(self._layout.sections):

@@ -82,9 +82,9 @@ def baseline(robot: RobotModel, goal_cam):
     ms = (time.perf_counter() - t0) * 1e3
     a = res.x.reshape(n, 3)
     residual = np.linalg.norm(tip_positions(bend_from_arc(*a.T))[-1] - goal)
-    lengths = lengths_from_arc(*a.T, robot.tendon_radius_m)
-    ok = residual < 0.5e-3 and np.all(lengths >= robot.length_min_m - 1e-9) and \
-        np.all(lengths <= robot.length_max_m + 1e-9)
+    lengths = lengths_from_arc(*a.T, robot.tendon_radius_m[:, None])
+    ok = residual < 0.5e-3 and np.all(lengths >= robot.length_min_m[:, None] - 1e-9) and \
+        np.all(lengths <= robot.length_max_m[:, None] + 1e-9)
     return ms, bool(ok)
 
 

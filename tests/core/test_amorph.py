@@ -41,7 +41,8 @@ def check_solution(sol, r: RobotModel, goal_cam, opts=None):
     assert np.linalg.norm(tip_cam - goal_cam) < 0.5e-3
     assert np.linalg.norm(project(tip_cam, INTR) - project(goal_cam, INTR)) < 0.5
     lengths = lengths_from_arc(*arcs.T, r.tendon_radius_m)
-    assert np.all(lengths >= r.length_min_m - 1e-12) and np.all(lengths <= r.length_max_m + 1e-12)
+    assert np.all(lengths >= r.length_min_m[:, None] - 1e-12)
+    assert np.all(lengths <= r.length_max_m[:, None] + 1e-12)
     assert np.all(arcs[:, 0] * arcs[:, 1] <= opts.max_bend_rad + 1e-9)
     np.testing.assert_allclose(sol.tips_camera_m[-1], tip_cam, atol=1e-9)
 

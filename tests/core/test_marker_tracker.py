@@ -7,7 +7,6 @@ from app.config import load_config
 from app.config.robot_model import model_from_config
 from core.marker_tracker import MarkerTracker, TrackerSettings
 from core.perception import make_detector, observe
-from core.tendons import bend_from_lengths
 from drivers.sim.render import RenderParams, SceneRenderer
 
 # Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
@@ -42,7 +41,7 @@ def same_as_full_frame(obs, color, depth, model):
 
 
 def render(renderer, model, lengths_m):
-    return renderer.render(bend_from_lengths(lengths_m, model.tendon_radius_m))
+    return renderer.render(model.bend_from_lengths(lengths_m))
 
 
 def test_windows_equal_full_frame_along_a_motion(scene):

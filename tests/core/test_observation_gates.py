@@ -7,6 +7,7 @@ from hypothesis import strategies as st
 
 from core.observation_gates import max_marker_speed_mps
 from core.pcc import feature_points
+from core.shape_jacobian import shape_jacobian
 from core.tendons import bend_from_lengths
 
 # Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
@@ -27,7 +28,7 @@ def markers(lengths):
 def test_no_marker_moves_faster_than_the_bound(lengths, direction):
     lengths = np.array(lengths).reshape(2, 3)
     velocity = SPEED * np.array(direction).reshape(2, 3)    # every tendon within the limit
-    bound = max_marker_speed_mps(lengths, RADIUS, OFFSET, SPEED)
+    bound = max_marker_speed_mps(shape_jacobian(lengths, RADIUS, OFFSET), SPEED)
     dt = 1e-4
     moved = np.linalg.norm(markers(lengths + velocity * dt) - markers(lengths), axis=1) / dt
     assert np.all(moved <= bound * (1 + 1e-3) + 1e-9)
@@ -35,7 +36,7 @@ def test_no_marker_moves_faster_than_the_bound(lengths, direction):
 
 def test_the_bound_is_not_wildly_loose():
     lengths = np.array([[0.12, 0.14, 0.13], [0.16, 0.12, 0.14]])
-    bound = max_marker_speed_mps(lengths, RADIUS, OFFSET, SPEED)
+    bound = max_marker_speed_mps(shape_jacobian(lengths, RADIUS, OFFSET), SPEED)
     rng = np.random.default_rng(1)
     fastest = 0.0
     for _ in range(2000):

@@ -7,6 +7,7 @@ from core.camera_model import Intrinsics, features_from_points, transform_points
 from core.pcc import bend_from_arc, feature_points
 from core.rotations import invert_transform, make_transform, wxyz_to_matrix
 from core.state_estimation import bend_from_tip_point, estimate_shape
+from core.tendon_routing import TendonRouting
 from core.tendons import lengths_from_bend
 from tests.conftest import RADIUS, arcs_strategy
 
@@ -32,7 +33,8 @@ def test_estimate_recovers_the_shape_from_exact_features(arcs, offset):
     pts = transform_points(CAM_T_BASE, feature_points(q, offset))
     feats = features_from_points(pts, INTR)
     est = estimate_shape(feats, np.ones(len(q), bool), np.zeros_like(q), intrinsics=INTR,
-                         base_T_cam=invert_transform(CAM_T_BASE), tendon_radius_m=RADIUS,
+                         base_T_cam=invert_transform(CAM_T_BASE),
+                         tendons=TendonRouting.uniform(len(q), RADIUS),
                          marker_offset_m=offset)
     np.testing.assert_allclose(est.bend, q, atol=1e-8)
     np.testing.assert_allclose(est.lengths_m, lengths_from_bend(q, RADIUS), atol=1e-9)
@@ -46,7 +48,8 @@ def test_missing_marker_keeps_previous_and_flags():
     feats[0] = np.nan
     previous = q + np.array([[0.001, 0.01, 0.0], [0.0, 0.0, 0.0]])
     est = estimate_shape(feats, np.array([False, True]), previous, intrinsics=INTR,
-                         base_T_cam=invert_transform(CAM_T_BASE), tendon_radius_m=RADIUS,
+                         base_T_cam=invert_transform(CAM_T_BASE),
+                         tendons=TendonRouting.uniform(len(q), RADIUS),
                          marker_offset_m=offset)
     np.testing.assert_array_equal(est.bend[0], previous[0])
     assert est.stale.tolist() == [True, False]

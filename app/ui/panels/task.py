@@ -22,7 +22,6 @@ from app.tasks.runner import (
 from app.tasks.sequencer import Step, TaskSequencer, TaskState
 from app.tasks.task_file import ACTIONS, load_task
 from app.ui.operator_guard import operator_only
-from core.tendons import bend_from_lengths
 
 
 class TaskPanel:
@@ -188,7 +187,7 @@ class TaskPanel:
         if step.payload is None:
             return None, None
         if isinstance(step.payload, dict):
-            return bend_from_lengths(step.payload["lengths"], model.tendon_radius_m), None
+            return model.bend_from_lengths(step.payload["lengths"]), None
         return waypoint_scene(step.payload, model)
 
     def _in_loop(self, fn) -> None:

@@ -94,13 +94,12 @@ def record_faulting_run(path, running_cycles: int = 30, covered_cycles: int = 13
 
     from app.config.record import RecordConfig
     from app.runs.run_mcap import RunMcap
-    from core.tendons import bend_from_lengths
     from tests.app.control.conftest import make_loop
 
     loop, clock, dev, ref = make_loop()
     recording = RunMcap.for_loop(path, loop.model, RecordConfig(), clock)
-    recording.set_scene(bend_from_lengths(
-        np.array([[0.12, 0.16, 0.15], [0.16, 0.12, 0.14]]), loop.model.tendon_radius_m))
+    recording.set_scene(loop.model.bend_from_lengths(
+        np.array([[0.12, 0.16, 0.15], [0.16, 0.12, 0.14]])))
     real_read = dev.camera.read
     covered = {"on": False}
 

@@ -43,6 +43,33 @@ def test_cli_experiment_writes_metrics_log_and_plot(tmp_path):
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 50_000
 
 
+def test_a_tapered_robot_with_four_tendons_routed_from_the_base_converges(tmp_path):
+    """static/scenarios/tapered_three_sections.toml through rendered images: three sections of
+    their own radius and length range, four tendons a section, twelve motors at the base."""
+    scenario = tmp_path / "tapered.toml"
+    scenario.write_text((ROOT / "static/scenarios/tapered_three_sections.toml").read_text()
+                        + "\n[run]\nduration_s = 15.0\n")
+    out = tmp_path / "out"
+    proc = subprocess.run(experiment_command(scenario, out), cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["converged"] and m["steady_state"]["task_px"] < 1.0, m["steady_state"]
+    assert m["truth"]["tip_error_mm"] < 2.0 and m["truth"]["estimate_backbone_mm"] < 1.5
+    header = (out / "log.csv").read_text().splitlines()[0].split(",")
+    assert {"cmd_l14_m", "est_l34_m"} <= set(header) and "cmd_l35_m" not in header
+    cfg = load_config(scenario, need_reference=True)
+    model = model_from_config(cfg)
+    rows = np.genfromtxt(out / "log.csv", delimiter=",", names=True, dtype=None,
+                         encoding=None)
+    commands = np.column_stack([rows[f"cmd_l{k}{i}_m"] for k in range(1, 4)
+                                for i in range(1, 5)])             # (cycles, 12) motor order
+    low, high = model.stops_m()
+    assert np.all(commands >= low.ravel() - 1e-9) and np.all(commands <= high.ravel() + 1e-9)
+    # Every command is a shape's tendon lengths: nothing in the null space (no tendon slack).
+    assert np.abs(commands @ model.tendons.null_space()).max() < 1e-5
+
+
 def test_cli_refuses_unknown_key_with_status_2_and_runs_nothing(tmp_path):
     scenario = tmp_path / "bad.toml"
     scenario.write_text("[controller]\ngian = 0.5\n[reference]\n"

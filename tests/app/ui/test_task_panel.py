@@ -52,7 +52,6 @@ def test_abort_holds_at_once_and_ends_the_task(tmp_path):
     """... and a recording has the task's account: the waypoint begun, its shape in
     /robot/shape, who aborted."""
     from core.pcc import backbone_points
-    from core.tendons import bend_from_lengths
     from tests.app.runs.conftest import read_run_mcap
 
     app = app_with_two_waypoints(tmp_path)
@@ -75,7 +74,7 @@ def test_abort_holds_at_once_and_ends_the_task(tmp_path):
     assert "task: waypoint 1 of 2, 'waypoint 1'" in said
     assert "task: aborted by the operator" in said, said
     first = panel.steps[0].payload["lengths"]
-    wanted = bend_from_lengths(first, app.runtime.model.tendon_radius_m)
+    wanted = app.runtime.model.bend_from_lengths(first)
     shapes = [e for _, _, scene in run["/robot/shape"] for e in scene.entities
               if e.id == "reference"]
     assert shapes, "no reference shape in /robot/shape"

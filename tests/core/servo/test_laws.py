@@ -7,10 +7,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from core.camera_model import Intrinsics, features_from_points, transform_points
-from core.pcc import feature_points
+from core.pcc import bend_from_arc, feature_points
 from core.rotations import make_transform, wxyz_to_matrix
 from core.servo.laws import LAWS, BroydenLaw, IntegralLaw, LawContext, make_law
 from core.servo.limits import TendonLimits
+from core.tendon_routing import TendonRouting
 from core.tendons import bend_from_lengths, lengths_from_arc
 
 # Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
@@ -22,7 +23,7 @@ CAM_T_BASE = make_transform(wxyz_to_matrix([0.7071068, -0.7071068, 0, 0]), [0, -
 OFFSET = np.array([0.0, 0.035, 0.0])
 RADIUS = 0.02
 LIMITS = TendonLimits()
-CTX = LawContext(INTR, CAM_T_BASE[:3, :3], RADIUS, OFFSET, 0.5, LIMITS)
+CTX = LawContext(INTR, CAM_T_BASE[:3, :3], TendonRouting.uniform(2, RADIUS), OFFSET, 0.5, LIMITS)
 
 
 def features_of(lengths):
@@ -137,3 +138,66 @@ def test_the_integral_winds_up_neither_far_away_nor_at_a_limit():
     before = law.integral.copy()
     law.step(CTX, near, features_of(GOAL), GOAL, GOAL, 0.1)
     np.testing.assert_array_equal(law.integral, before)
+
+
+# A tapered robot with four tendons a section routed from the base (tests/core's
+# test_tendon_routing robot), its stops the sums of the sections' ranges along each path.
+TAPERED = TendonRouting(radii_m=(0.014, 0.011, 0.008),
+                        angles_rad=tuple(np.deg2rad([90.0, 180.0, 270.0, 0.0]) + 0.5 * k
+                                         for k in range(3)), routing="from_base")
+SECTION_MIN, SECTION_MAX = np.array([0.09, 0.08, 0.07]), np.array([0.16, 0.14, 0.12])
+TAPERED_LIMITS = TendonLimits(np.repeat(np.cumsum(SECTION_MIN)[:, None], 4, axis=1),
+                              np.repeat(np.cumsum(SECTION_MAX)[:, None], 4, axis=1), 0.02)
+CAM3_T_BASE = make_transform(wxyz_to_matrix([0.7071068, -0.7071068, 0, 0]), [0, -0.3, 0.95])
+TAPERED_CTX = LawContext(INTR, CAM3_T_BASE[:3, :3], TAPERED, OFFSET, 0.5, TAPERED_LIMITS)
+
+
+def tapered_features(bend):
+    """The camera's view of a shape (bend coordinates, the plant's truth)."""
+    return features_from_points(transform_points(CAM3_T_BASE, feature_points(bend, OFFSET)),
+                                INTR)
+
+
+def tapered_lengths(s, kappa, phi):
+    return TAPERED.lengths(bend_from_arc(np.array(s), np.array(kappa), np.array(phi))
+                           ).reshape(3, 4)
+
+
+T_START = tapered_lengths([0.12, 0.11, 0.10], [2.0, 3.0, 3.0], [0.3, 2.0, 4.0])
+T_GOAL = tapered_lengths([0.13, 0.10, 0.09], [3.0, 4.0, 4.5], [0.4, 3.5, 1.6])
+
+
+@pytest.mark.parametrize("name", ["paper", "broyden", "integral"])
+def test_four_tendons_routed_from_the_base_bring_a_tapered_robot_to_its_reference(name):
+    """A plant with radii 10 % off the model's (its shape the least-squares one of the motor
+    lengths: tendon routing of its own), seen by a perfect camera."""
+    plant = TAPERED.scaled(1.1)
+    law, setpoint, ref = make_law(name), T_START.copy(), tapered_features(
+        TAPERED.bend_from_lengths(T_GOAL))
+    for _ in range(200):
+        q = plant.bend_from_lengths(setpoint)
+        f = tapered_features(q)
+        est = TAPERED.lengths(q).reshape(3, 4)      # what the image shows, by the model
+        out = law.step(TAPERED_CTX, f, ref, est, setpoint, 0.1)
+        assert np.all(out.setpoint_m >= TAPERED_LIMITS.length_min_m - 1e-12)
+        assert np.all(out.setpoint_m <= TAPERED_LIMITS.length_max_m + 1e-12)
+        setpoint = out.setpoint_m
+    assert np.all(np.linalg.norm(f[:, :2] - ref[:, :2], axis=1) < 0.5)
+
+
+@pytest.mark.parametrize("name", LAWS)
+def test_a_pretension_left_in_the_setpoint_is_taken_out(name):
+    """At the reference, a setpoint with a part in the null space (a stop clipped one tendon
+    and not its antagonist) comes back to lengths a shape has (every tendon as long as its
+    path): the part falls by (1 - gain dt) a cycle and the shape does not move."""
+    null = TAPERED.null_space()
+    drift = (null @ np.array([0.002, -0.001, 0.0015])).reshape(3, 4)
+    setpoint = T_GOAL + drift
+    ref = tapered_features(TAPERED.bend_from_lengths(T_GOAL))
+    law = make_law(name)
+    for _ in range(30):
+        setpoint = law.step(TAPERED_CTX, ref, ref, T_GOAL, setpoint, 0.1).setpoint_m
+    left = np.linalg.norm(null.T @ setpoint.ravel()) / np.linalg.norm(null.T @ drift.ravel())
+    np.testing.assert_allclose(left, 0.95 ** 30, rtol=1e-6)
+    np.testing.assert_allclose(TAPERED.bend_from_lengths(setpoint),
+                               TAPERED.bend_from_lengths(T_GOAL), atol=1e-12)

@@ -9,6 +9,7 @@ from core.rotations import make_transform, wxyz_to_matrix
 from core.servo.laws import LawContext, PaperLaw
 from core.servo.limits import Damping, ServoStep, TendonLimits, dls_pinv, limit_setpoint
 from core.shape_jacobian import shape_jacobian
+from core.tendon_routing import TendonRouting
 from core.tendons import bend_from_lengths, lengths_from_arc
 from tests.conftest import RADIUS, arcs_strategy
 
@@ -26,8 +27,10 @@ def servo_step(features, reference, estimated_lengths_m, previous_setpoint_m, *,
                damping: Damping | None = None) -> ServoStep:
     """The loop's paper law (PaperLaw, fresh) as one call: features, reference (N, 3) rows
     [u, v, log Z]; lengths (N, 3) in m."""
-    ctx = LawContext(intrinsics, cam_R_base, tendon_radius_m, np.asarray(marker_offset_m, float),
-                     gain, limits, Damping() if damping is None else damping)
+    n = np.shape(estimated_lengths_m)[0]
+    ctx = LawContext(intrinsics, cam_R_base, TendonRouting.uniform(n, tendon_radius_m),
+                     np.asarray(marker_offset_m, float), gain, limits,
+                     Damping() if damping is None else damping)
     return PaperLaw().step(ctx, features, reference, estimated_lengths_m, previous_setpoint_m,
                            dt_s)
 
