@@ -52,13 +52,15 @@ def ray_to_pixel(ray_origin_world, ray_direction_world, world_T_cam: np.ndarray,
     return np.clip(uv, 0.0, [intr.width - 1.0, intr.height - 1.0])
 
 
-def tube_mesh(frames: np.ndarray, radius_m: float, sides: int = 16):
+def tube_mesh(frames: np.ndarray, radius_m, sides: int = 16):
     """Vertices (M * sides, 3) and faces of a tube around backbone frames (M, 4, 4): rings in each
-    frame's x-y plane, so the tube follows the arc's twist-free frames."""
-    angles = np.linspace(0, 2 * np.pi, sides, endpoint=False)
-    ring = np.stack([np.cos(angles), np.sin(angles), np.zeros(sides)], axis=1) * radius_m
-    verts = np.einsum("mij,kj->mki", frames[:, :3, :3], ring) + frames[:, None, :3, 3]
+    frame's x-y plane, so the tube follows the arc's twist-free frames. radius_m: one, or (M,)
+    one a frame (a tapered robot)."""
     m = len(frames)
+    angles = np.linspace(0, 2 * np.pi, sides, endpoint=False)
+    ring = np.stack([np.cos(angles), np.sin(angles), np.zeros(sides)], axis=1)
+    rings = ring[None] * np.broadcast_to(np.asarray(radius_m, float), (m,))[:, None, None]
+    verts = np.einsum("mij,mkj->mki", frames[:, :3, :3], rings) + frames[:, None, :3, 3]
     i, k = np.meshgrid(np.arange(m - 1), np.arange(sides), indexing="ij")
     a = i * sides + k
     b = i * sides + (k + 1) % sides

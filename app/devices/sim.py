@@ -57,7 +57,9 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
     servo_driven: the plant's motors follow servos outside it (app.devices.twin), not the
     simulated motor model."""
     r, s = cfg.robot, cfg.sim
-    low, high = model.stops_m()
+    # One number for the paper's robot (the Cosserat plant's rod is built from it), else a
+    # motor's own stops (N, T).
+    low, high = (r.length_min_m, r.length_max_m) if r.is_uniform else model.stops_m()
     params = SimRobotParams(
         sections=r.sections, model_tendon_radius_m=r.tendon_radius_m, tendons=model.tendons,
         tendon_radius_error=s.tendon_radius_error,

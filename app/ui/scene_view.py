@@ -68,7 +68,10 @@ class SceneView:
 
     def tube(self, name, bend, color, opacity=None):
         frames = WORLD_T_BASE @ frames_along_backbone(bend, 16)
-        verts, faces = tube_mesh(frames, self.model.body_radius_m, 18)
+        # Each frame at its section's radius (frame 0, the base, is section 1's).
+        section = np.minimum(np.maximum(np.arange(len(frames)) - 1, 0) // 16,
+                             self.model.sections - 1)
+        verts, faces = tube_mesh(frames, self.model.body_radius_m[section], 18)
         return self.server.scene.add_mesh_simple(name, verts, faces, color=color,
                                                  opacity=opacity,
                                                  side="double" if opacity else "front")

@@ -49,7 +49,7 @@ def test_the_tilt_agrees_with_a_second_kinematic_model():
     """The tilt against the PUP (modified Denavit-Hartenberg) chain, an independent model."""
     model = model_from_config(loads_config(""))
     rng = np.random.default_rng(4)
-    m = model.marker_offset_m
+    m = model.marker_offset_m[0]           # every section the same
     for _ in range(50):
         arcs = np.stack([rng.uniform(0.08, 0.2, 2), rng.uniform(0.0, 10.0, 2),
                          rng.uniform(-np.pi, np.pi, 2)], axis=1)

@@ -1,0 +1,91 @@
+"""Benchmark: the tapered three-section robot with four tendons a section routed from the base
+(static/scenarios/tapered_three_sections.toml) on the PCC plant, on sampled references (issue
+21's "converges on at least 90 % of sampled references, within the paper's hardware figures").
+
+The references are drawn by the paper protocol's sampler (core.reference_sampler) for this
+robot: every tendon part inside its section's range, every marker in view. Each run starts
+retracted and lasts --duration-s, through rendered images and marker detection, a run a
+process (app.runs.sweep). Prints the convergence count, the steady state against the paper's
+three-section Table 1 (hardware), the settling time and the true tip error.
+Run: `make bench` (or `python tests/benchmarks/bench_tapered.py [--references N]`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from app.config import load_config  # noqa: E402
+from app.config.robot_model import model_from_config  # noqa: E402
+from app.runs.paper_protocol import PAPER_TABLE1, protocol_config, protocol_run  # noqa: E402
+from app.runs.sweep import RunSpec, SweepOptions, run_sweep  # noqa: E402
+from core.reference_sampler import ReferenceSpace, sample_reference  # noqa: E402
+
+SCENARIO = ROOT / "static" / "scenarios" / "tapered_three_sections.toml"
+
+
+def run_one(params: dict, folder: Path) -> dict:
+    """One reference (app.runs.sweep's run_one): its metrics."""
+    base = load_config(SCENARIO, need_reference=True)
+    base = dataclasses.replace(base, run=dataclasses.replace(base.run,
+                                                             duration_s=params["duration_s"]))
+    cfg = protocol_config(base, params["lengths"], params["seed"])
+    return protocol_run(cfg, folder, f"tapered, reference {params['seed']}", False)
+
+
+def specs(count: int, duration_s: float) -> list[RunSpec]:
+    model = model_from_config(load_config(SCENARIO, need_reference=True))
+    rng = np.random.default_rng(2100)
+    space = ReferenceSpace(model)
+    return [RunSpec({"lengths": sample_reference(rng, space)[0].tolist(), "seed": i,
+                     "duration_s": duration_s}, f"ref_{i}", f"reference {i}")
+            for i in range(count)]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--references", type=int, default=20)
+    ap.add_argument("--duration-s", type=float, default=20.0)
+    args = ap.parse_args()
+    # Imported by name, not as __main__: the sweep's workers import the run's module.
+    from tests.benchmarks.bench_tapered import run_one as worker_run
+
+    print(f"tapered 3 sections, 4 tendons a section routed from the base, PCC plant: "
+          f"{args.references} references of {args.duration_s:g} s")
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        result = run_sweep(specs(args.references, args.duration_s), worker_run, Path(tmp),
+                           SweepOptions(), title="tapered",
+                           progress_stream=open(os.devnull, "w"))   # noqa: SIM115
+    wall = time.perf_counter() - t0
+    assert not result.failed, [o.error for o in result.failed]
+    metrics = [o.result for o in result.finished]
+    converged = [m for m in metrics if m["converged"]]
+    print(f"  converged {len(converged)}/{len(metrics)} "
+          f"({100 * len(converged) / len(metrics):.0f} %; target at least 90 %)")
+    paper = PAPER_TABLE1[3]
+    for key in ("task_px", "task_mm", "config_px", "config_mm"):
+        values = np.array([m["steady_state"][key] for m in converged])
+        print(f"  steady state {key:>9}: {values.mean():5.2f} +- {values.std():4.2f} "
+              f"(paper's hardware, 3 sections: {paper[key][0]} +- {paper[key][1]})")
+    settle = np.array([m["settling_time_s"]["relaxed"] for m in converged
+                       if m["settling_time_s"]["relaxed"] is not None])
+    tips = np.array([m["truth"]["tip_error_mm"] for m in converged])
+    print(f"  settling (relaxed) {settle.mean():.1f} +- {settle.std():.1f} s; true tip error "
+          f"{tips.mean():.2f} mean, {tips.max():.2f} max mm; state estimate's backbone "
+          f"{np.mean([m['truth']['estimate_backbone_mm'] for m in metrics]):.2f} mm")
+    print(f"  wall {wall:.1f} s on {os.cpu_count()} cores")
+
+
+if __name__ == "__main__":
+    main()
