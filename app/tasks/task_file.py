@@ -138,7 +138,7 @@ def parse_task(data: dict, source: Path | None = None) -> Task:
         resolve_paths(cfg, source.parent)
     cfg = validate(cfg, need_reference=False)
     spec = build(TaskFile, task_part)
-    _check(spec, cfg.robot.sections)
+    _check(spec, cfg.robot.sections, cfg.robot.values("tendons")[0])
     return Task(spec, cfg, source)
 
 
@@ -164,7 +164,7 @@ def loads_task(text: str) -> Task:
         raise ConfigError(f"not valid TOML ({exc})") from exc
 
 
-def _check(spec: TaskFile, sections: int) -> None:
+def _check(spec: TaskFile, sections: int, tendons: int = 3) -> None:
     w = spec.world
     names = [c.name for c in w.cup + w.measuring_cup + w.pot] + [d.name for d in w.drawer]
     _require(len(names) == len(set(names)), "world", "object names must be unique")
@@ -184,7 +184,7 @@ def _check(spec: TaskFile, sections: int) -> None:
     s = spec.success
     if s is None:
         _require(len(spec.waypoint) > 0, "waypoint", "a task needs at least one [[waypoint]]")
-        _check_waypoints(spec, sections)
+        _check_waypoints(spec, sections, tendons)
         return
     _require(s.kind in SUCCESS_KINDS, "success.kind", f"must be one of {', '.join(SUCCESS_KINDS)}")
     if s.kind == "stacked":
@@ -199,13 +199,13 @@ def _check(spec: TaskFile, sections: int) -> None:
         _require(len(w.drawer) == 1, "world", "a drawer task needs one drawer")
     _require(0 < s.min_fraction <= 1, "success.min_fraction", "must be in (0, 1]")
     _require(len(spec.waypoint) > 0, "waypoint", "a task needs at least one [[waypoint]]")
-    _check_waypoints(spec, sections)
+    _check_waypoints(spec, sections, tendons)
 
 
-def _check_waypoints(spec: TaskFile, sections: int) -> None:
+def _check_waypoints(spec: TaskFile, sections: int, tendons: int = 3) -> None:
     for i, wp in enumerate(spec.waypoint):
         key = f"waypoint[{i}]"
-        _check_waypoint_shapes(wp, key, sections)
+        _check_waypoint_shapes(wp, key, sections, tendons)
         goals = [g for g in ("goal_point_base_m", "goal_point_m", "goal_pixel", "arcs",
                              "tendon_lengths_m") if getattr(wp, g) is not None]
         _require(len(goals) == 1, key, "needs exactly one goal: goal_point_base_m, goal_point_m, "
@@ -224,7 +224,8 @@ def _check_waypoints(spec: TaskFile, sections: int) -> None:
         _require(0 <= wp.wait_s <= 60, f"{key}.wait_s", "must be in [0, 60] s")
 
 
-def _check_waypoint_shapes(wp: WaypointSpec, key: str, sections: int) -> None:
+def _check_waypoint_shapes(wp: WaypointSpec, key: str, sections: int, tendons: int = 3
+                           ) -> None:
     """Every vector of the right length, every number finite: the solver and the model take
     them as they are."""
     for name, size in (("goal_point_base_m", 3), ("goal_point_m", 3), ("goal_pixel", 2),
@@ -242,9 +243,9 @@ def _check_waypoint_shapes(wp: WaypointSpec, key: str, sections: int) -> None:
         _require(wp.tangent_weight >= 0, f"{key}.tangent_weight", "must be >= 0")
     if wp.tendon_lengths_m is not None:
         _require(len(wp.tendon_lengths_m) == sections
-                 and all(len(row) == 3 for row in wp.tendon_lengths_m),
-                 f"{key}.tendon_lengths_m", f"needs {sections} lists of 3 lengths (one per "
-                 "tendon of each section)")
+                 and all(len(row) == tendons for row in wp.tendon_lengths_m),
+                 f"{key}.tendon_lengths_m", f"needs {sections} lists of {tendons} lengths (one "
+                 "per tendon of each section)")
     if wp.arcs is not None:
         _require(len(wp.arcs) == sections, f"{key}.arcs", f"needs one arc per section "
                  f"({sections})")

@@ -63,6 +63,19 @@ def test_invalid_task_files_name_the_key(change, key):
         loads_task(MINIMAL.replace(*change))
 
 
+def test_a_four_tendon_robots_waypoints_have_four_lengths_a_section():
+    four = MINIMAL.replace(
+        "goal_point_base_m = [0.0, 0.0, 0.3]",
+        "tendon_lengths_m = [[0.12, 0.13, 0.12, 0.11], [0.12, 0.12, 0.12, 0.12]]"
+    ) + "[robot]\ntendons = 4\n"
+    task = loads_task(four)
+    references = check_waypoints(task)
+    assert references[0].shape == (2, 3)          # the features of its two sections
+    with pytest.raises(ConfigError, match=r"waypoint\[0\].tendon_lengths_m: needs 2 lists of "
+                                          "4 lengths"):
+        loads_task(four.replace("0.12, 0.13, 0.12, 0.11", "0.12, 0.13, 0.12"))
+
+
 @pytest.mark.parametrize("name", ["cup_stacking", "pouring", "drawer_pulling"])
 def test_one_trial_of_each_shipped_task_succeeds(name):
     result = run_trial(load_task(TASKS / f"{name}.toml"), seed=3)
