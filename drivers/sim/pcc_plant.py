@@ -70,7 +70,7 @@ class PccPlant:
     def __init__(self, params: SimRobotParams, start_lengths_m: np.ndarray | None = None,
                  objects=None):
         self.params = params
-        self._true_tendons = params.true_tendons
+        self._true_tendons = (None, None)   # (the params it is of, the true tendon map)
         self.objects = objects          # drivers.sim.objects.TaskObjects, or None
         self.lock = threading.RLock()
         self.time_s = 0.0
@@ -115,12 +115,21 @@ class PccPlant:
         """True bend coordinates (N, 3) of every section, sag included."""
         p = self.params
         with self.lock:
-            q = self._true_tendons.bend_from_lengths(self.lengths_m)
+            q = self._true_map().bend_from_lengths(self.lengths_m)
         if p.gravity_sag:
             load = (p.sections - np.arange(p.sections)) / p.sections
             q = q.copy()
             q[:, 1:] *= (1.0 - p.gravity_sag * load)[:, None]
         return q
+
+    def _true_map(self) -> TendonRouting:
+        """params.true_tendons, made again only when the params change (the simulation panel
+        replaces them while the robot runs): its pseudo-inverse is computed once a map."""
+        of, routing = self._true_tendons
+        if of is not self.params:
+            routing = self.params.true_tendons
+            self._true_tendons = (self.params, routing)
+        return routing
 
     def true_tip_poses(self) -> np.ndarray:
         """base_T_tip (N, 4, 4) of the true shape."""

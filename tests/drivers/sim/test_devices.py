@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -39,6 +41,16 @@ def test_actuator_lag_speed_limit_and_stops():
     assert np.all(world.lengths_m - before <= 0.02 * 1.0 + 1e-12)
     world.advance_to(20.0)
     np.testing.assert_allclose(world.lengths_m, 0.2)   # the stop, not the setpoint
+
+
+def test_the_true_bend_follows_a_radius_error_changed_while_it_runs():
+    """The simulation panel replaces the plant's params mid-run (app.ui.simulation_controls):
+    the true tendon map must follow, whatever the plant keeps of it."""
+    world = PccPlant(SimRobotParams(sections=1, tendon_radius_error=0.0,
+                                    actuator_time_constant_s=0.0), np.array([[0.1, 0.12, 0.14]]))
+    bent = world.true_bend()[0, 1:]
+    world.params = dataclasses.replace(world.params, tendon_radius_error=0.25)
+    np.testing.assert_allclose(world.true_bend()[0, 1:], bent / 1.25)   # w = (const) / d
 
 
 def test_actuator_refuses_nan_and_clips_and_holds():
