@@ -125,7 +125,9 @@ class TendonRouting:
         (..., N, T) (least squares: exact for lengths a shape has, whatever their pretension)."""
         lengths = np.asarray(lengths_m, float)
         total = sum(self.tendons)
-        if lengths.shape[-1] != total:                 # (..., N, T): one row a section
+        # (..., N, T), one row a section, whenever it has that shape (a one-section robot's
+        # (1, T) too), else (..., sum T_i).
+        if self.is_uniform and lengths.shape[-2:] == (self.sections, self.tendons[0]):
             lengths = lengths.reshape(*lengths.shape[:-2], total)
         return (lengths @ self.pinv.T).reshape(*lengths.shape[:-1], self.sections, 3)
 

@@ -141,3 +141,17 @@ def test_the_routed_shape_jacobian_is_the_feature_points_finite_differences(q, d
     # A pretension moves no feature point.
     np.testing.assert_allclose(TAPERED.shape_jacobian(lengths, offset) @ TAPERED.null_space(),
                                0.0, atol=1e-9)
+
+
+def test_lengths_come_back_as_shapes_one_row_a_section_a_one_section_robot_too():
+    """(N, T) lengths give (N, 3) bends, a batch (P, N, T) gives (P, N, 3), a flat (sum T) gives
+    (N, 3): for one section (1, T) is a section's row, not a batch of one flat vector."""
+    one, two = TendonRouting.uniform(1, 0.02), TendonRouting.uniform(2, 0.02, tendons=4)
+    q1 = np.array([[0.12, 0.5, -0.3]])
+    assert one.bend_from_lengths(one.lengths(q1)[None]).shape == (1, 3)
+    np.testing.assert_allclose(one.bend_from_lengths(one.lengths(q1).reshape(1, 3)), q1)
+    q2 = np.array([[0.12, 0.5, -0.3], [0.1, -0.2, 0.4]])
+    l2 = two.lengths(q2)
+    np.testing.assert_allclose(two.bend_from_lengths(l2), q2)
+    np.testing.assert_allclose(two.bend_from_lengths(l2.reshape(2, 4)), q2)
+    assert two.bend_from_lengths(np.stack([l2.reshape(2, 4)] * 5)).shape == (5, 2, 3)
