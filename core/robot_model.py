@@ -26,9 +26,11 @@ from core.tendon_routing import TendonRouting, evenly_spaced_angles_rad
 MAX_MARKER_TILT_DEG = 55.0
 
 def per_section(value, sections: int, name: str) -> np.ndarray:
-    """(N,) floats of a value given for every section (a number) or one a section."""
-    out = np.broadcast_to(np.asarray(value, float), (sections,)).copy() if np.ndim(value) == 0 \
-        else np.asarray(value, float)
+    """(N,) floats of a value given for every section (a number) or one a section: a copy of
+    its own, read-only."""
+    out = np.array(value, float)
+    if out.ndim == 0:
+        out = np.full(sections, out)
     if out.shape != (sections,):
         raise ValueError(f"{name}: one value, or one a section ({sections}), not {out.shape}")
     out.flags.writeable = False

@@ -82,17 +82,30 @@ class TendonRouting:
         return len(set(self.tendons)) == 1
 
     @cached_property
-    def _matrix(self) -> np.ndarray:
+    def _parts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(rows (K, 3N), section (K,), tendon (K,)): every part of every tendon's path, the
+        section it is in and the tendon (matrix()'s row) it belongs to; read-only."""
         n = self.sections
-        rows = []
-        for i, angles in enumerate(self.angles_rad):
+        rows, where, tendon = [], [], []
+        paths = [(i, psi) for i, angles in enumerate(self.angles_rad) for psi in angles]
+        for j, (i, psi) in enumerate(paths):
             first = 0 if self.routing == "from_base" else i
-            for psi in angles:
+            for k in range(first, i + 1):
                 row = np.zeros(3 * n)
-                for k in range(first, i + 1):
-                    row[3 * k:3 * k + 3] = self.part_row(k, psi)
+                row[3 * k:3 * k + 3] = self.part_row(k, psi)
                 rows.append(row)
-        out = np.array(rows)
+                where.append(k)
+                tendon.append(j)
+        out = (np.array(rows), np.array(where, int), np.array(tendon, int))
+        for a in out:
+            a.flags.writeable = False
+        return out
+
+    @cached_property
+    def _matrix(self) -> np.ndarray:
+        rows, _, tendon = self._parts
+        out = np.zeros((sum(self.tendons), rows.shape[1]))
+        np.add.at(out, tendon, rows)        # a tendon's length is the sum of its parts
         out.flags.writeable = False
         return out
 
@@ -133,27 +146,16 @@ class TendonRouting:
 
     def parts(self) -> tuple[np.ndarray, np.ndarray]:
         """(P (K, 3N), sections (K,)): every tendon's part in every section it passes through,
-        as rows in the bend coordinates, and the section each part is in. A section's length
-        range bounds every part in it (the section is the length of its own tendons)."""
-        rows, where = [], []
-        n = self.sections
-        for i, angles in enumerate(self.angles_rad):
-            first = 0 if self.routing == "from_base" else i
-            for k in range(first, i + 1):
-                for psi in angles:
-                    row = np.zeros(3 * n)
-                    row[3 * k:3 * k + 3] = self.part_row(k, psi)
-                    rows.append(row)
-                    where.append(k)
-        return np.array(rows), np.array(where, int)
+        as rows in the bend coordinates, and the section each part is in (read-only). A
+        section's length range bounds every part in it (the section is the length of its own
+        tendons). Routed per section, the parts are matrix()'s rows in its order."""
+        rows, where, _ = self._parts
+        return rows, where
 
     def path_sections(self) -> list[np.ndarray]:
         """For each tendon (in matrix()'s order), the sections its path runs through."""
-        out = []
-        for i, t in enumerate(self.tendons):
-            first = 0 if self.routing == "from_base" else i
-            out += [np.arange(first, i + 1)] * t
-        return out
+        _, where, tendon = self._parts
+        return [where[tendon == j] for j in range(sum(self.tendons))]
 
     def scaled(self, factor: float) -> TendonRouting:
         """The same map with every eyelet radius times factor (a calibration's effective

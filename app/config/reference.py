@@ -69,14 +69,15 @@ def validate_goal(ref: ReferenceConfig) -> None:
     _require(0 < ref.max_bend_deg < 180, "reference.max_bend_deg", "must be in (0, 180)")
 
 
-def check_lengths(lengths, robot, key: str) -> np.ndarray:
+def check_lengths(lengths, robot, key: str, model=None) -> np.ndarray:
     """lengths as an (N, T) array; ConfigError naming key when a length is outside its
     tendon's stops (with tendons routed from the base, a shape whose parts leave a section's
-    range) or the shape is wrong. robot: a RobotConfig (validated)."""
+    range) or the shape is wrong. robot: a RobotConfig (validated); model: its
+    robot_geometry, when the caller has it already."""
     from app.config.robot_model import robot_geometry
 
     r = robot
-    model = robot_geometry(r)
+    model = robot_geometry(r) if model is None else model
     t = model.tendons_per_section
     names = "[" + ", ".join(f"l{j + 1}" for j in range(t)) + "]"
     _require(len(lengths) == r.sections, key,
@@ -128,5 +129,6 @@ def reference_lengths_m(cfg) -> np.ndarray:
     bend = bend_from_arc(
         np.array([a.length_m for a in arcs]), np.array([a.curvature_per_m for a in arcs]),
         np.deg2rad([a.direction_deg for a in arcs]))
-    lengths = robot_geometry(cfg.robot).lengths_from_bend(bend)
-    return check_lengths(lengths.tolist(), cfg.robot, "reference.arcs")
+    model = robot_geometry(cfg.robot)
+    return check_lengths(model.lengths_from_bend(bend).tolist(), cfg.robot, "reference.arcs",
+                         model)

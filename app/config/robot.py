@@ -26,9 +26,6 @@ class ExtraMarker:
     normal: list[float] | None = None
 
 
-# The keys a [[robot.section]] table may give (each defaults to [robot]'s own).
-SECTION_KEYS = ("tendon_radius_m", "length_min_m", "length_max_m", "body_radius_m",
-                "marker_offset_m", "tendons", "tendon_angles_deg")
 ROUTINGS = ("per_section", "from_base")
 
 
