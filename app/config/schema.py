@@ -49,10 +49,6 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
              "devices.actuator.type", "the Dynamixel actuator drives a robot of [robot]'s one "
              "geometry with three tendons a section routed per section, for now (no "
              "[[robot.section]], tendons = 4, tendon_angles_deg or routing = \"from_base\")")
-    _require(cfg.sim.plant != "cosserat" or cfg.robot.is_uniform, "sim.plant",
-             "the Cosserat plant simulates a robot of [robot]'s one geometry with three "
-             "tendons a section routed per section, for now (no [[robot.section]], "
-             "tendons = 4, tendon_angles_deg or routing = \"from_base\")")
     validate_app(cfg.app)
     validate_record(cfg.record)
     if need_reference:

@@ -50,6 +50,35 @@ def true_cam_T_base(cfg: Config) -> np.ndarray:
 SERVO_DRIVEN_MOTOR_SPEED_MPS = 10.0
 
 
+def sim_robot_params(cfg: Config, model: RobotModel, servo_driven: bool = False
+                     ) -> SimRobotParams:
+    """The simulated robot of a configuration (drivers.sim.pcc_plant): the model's geometry,
+    [sim]'s departures from it."""
+    r, s = cfg.robot, cfg.sim
+    # One number for the paper's robot, else a motor's own stops (N, T).
+    low, high = (r.length_min_m, r.length_max_m) if r.is_uniform else model.stops_m()
+    return SimRobotParams(
+        sections=r.sections, model_tendon_radius_m=r.tendon_radius_m, tendons=model.tendons,
+        tendon_radius_error=s.tendon_radius_error,
+        actuator_time_constant_s=0.0 if servo_driven else s.actuator_time_constant_s,
+        max_tendon_speed_mps=(SERVO_DRIVEN_MOTOR_SPEED_MPS if servo_driven
+                              else cfg.controller.max_tendon_speed_mps),
+        length_min_m=low, length_max_m=high,
+        section_length_max_m=tuple(model.length_max_m.tolist()),
+        section_body_radius_m=tuple(model.body_radius_m.tolist()), gravity_sag=s.gravity_sag,
+        motor_deadband_m=0.0 if servo_driven else s.motor_deadband_m,
+        tendon_backlash_m=s.tendon_backlash_m)
+
+
+def make_sim_plant(cfg: Config, model: RobotModel, start_lengths_m: np.ndarray | None = None,
+                   objects=None, servo_driven: bool = False) -> SimPlant:
+    """[sim] plant's plant (PCC or Cosserat) of the configuration's simulated robot."""
+    params = sim_robot_params(cfg, model, servo_driven)
+    if cfg.sim.plant == "cosserat":
+        return _cosserat_plant(params, cfg.sim.cosserat, start_lengths_m, objects)
+    return PccPlant(params, start_lengths_m, objects)
+
+
 def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
                      start_lengths_m: np.ndarray | None = None, objects=None,
                      servo_driven: bool = False) -> SimDevices:
@@ -57,20 +86,7 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
     servo_driven: the plant's motors follow servos outside it (app.devices.twin), not the
     simulated motor model."""
     r, s = cfg.robot, cfg.sim
-    # One number for the paper's robot (the Cosserat plant's rod is built from it), else a
-    # motor's own stops (N, T).
-    low, high = (r.length_min_m, r.length_max_m) if r.is_uniform else model.stops_m()
-    params = SimRobotParams(
-        sections=r.sections, model_tendon_radius_m=r.tendon_radius_m, tendons=model.tendons,
-        tendon_radius_error=s.tendon_radius_error,
-        actuator_time_constant_s=0.0 if servo_driven else s.actuator_time_constant_s,
-        max_tendon_speed_mps=(SERVO_DRIVEN_MOTOR_SPEED_MPS if servo_driven
-                              else cfg.controller.max_tendon_speed_mps),
-        length_min_m=low, length_max_m=high, gravity_sag=s.gravity_sag,
-        motor_deadband_m=0.0 if servo_driven else s.motor_deadband_m,
-        tendon_backlash_m=s.tendon_backlash_m)
-    plant = (_cosserat_plant(params, s.cosserat, start_lengths_m, objects)
-             if s.plant == "cosserat" else PccPlant(params, start_lengths_m, objects))
+    plant = make_sim_plant(cfg, model, start_lengths_m, objects, servo_driven)
     renderer = SceneRenderer(model.intrinsics, true_cam_T_base(cfg), r.sections,
                              RenderParams(
         body_radius_m=(float(model.body_radius_m[0]) if np.ptp(model.body_radius_m) == 0

@@ -11,8 +11,11 @@ class CosseratParams:
     """The rod's physics. The defaults are an origami module of the paper's size: 20 g, 5 N of
     tendon tension to halve its length, 2 N more on one tendon to bend it 90 deg at 0.1 m.
 
-    Tendons are routed per section: anchored at the section's base, ending at its tip, at the
-    true tendon radius. 20 elements per section put the tips within 1 mm of a continuous rod's;
+    The stiffnesses are those of a section of the paper's 25 mm body radius; a section of
+    another body radius r has its stretch and shear stiffness times r / 25 mm and its bending
+    and torsion stiffness times (r / 25 mm)^3 (a thin-walled module), its mass the same.
+    Tendons are routed as the robot's tendon map says (drivers.sim.cosserat_plant), at the
+    true tendon radii. 20 elements per section put the tips within 1 mm of a continuous rod's;
     the step's cost is mostly PyElastica's Python, so more elements cost little."""
 
     elements_per_section: int = 20

@@ -1,12 +1,16 @@
 """A plant the controller was not built on: the robot as a soft, extensible Cosserat rod
-(PyElastica 1.0), hanging from its base, each section bent and compressed by three tendons that
+(PyElastica 1.0), hanging from its base, each section bent and compressed by the tendons that
 length-controlled motors pull.
 
-- One rod, `elements_per_section` elements per section, its rest length the sections' longest
-  (an origami module springs open when its tendons go slack).
-- Three tendons per section, anchored at the section's base and ending at its tip, through an
-  eyelet on every element (drivers.sim.tendon_loads), at the true tendon radius (the model's radius
-  x (1 + [sim] tendon_radius_error)).
+- One rod, `elements_per_section` elements per section, each section's rest length its longest
+  (an origami module springs open when its tendons go slack), its radius the section's body
+  radius and its stiffness scaled with it (drivers.sim.cosserat_params).
+- The tendons are routed as the model's tendon map says (core.tendon_routing: three or four a
+  section, at each section's own angles and eyelet radius, anchored at their own section's base
+  or run from the robot's base through every section below), through an eyelet on every element
+  (drivers.sim.tendon_loads), at the true radii (the model's x (1 + [sim] tendon_radius_error)).
+  A tendon routed from the base loads every section it passes through: the proximal sections
+  carry the distal sections' tensions, as on a real bench.
 - Each motor is a length servo on its tendon: T = max(0, k (l_path - l_motor) + c dl_path/dt).
   Tendons cannot push. The motor itself follows its setpoint as the PCC plant's motors do
   (drivers.sim.motors): lag, speed limit, length stops.
@@ -30,11 +34,47 @@ import numpy as np
 
 from core.backbone import Backbone
 from core.pcc import frames_along_backbone
-from core.tendons import TENDON_ANGLES_RAD, bend_from_lengths
+from core.tendon_routing import TendonRouting
 from drivers.sim.cosserat_params import CosseratParams
 from drivers.sim.motors import motor_step, play
-from drivers.sim.pcc_plant import SimRobotParams
+from drivers.sim.pcc_plant import PAPER_BODY_RADIUS_M, SimRobotParams
 from drivers.sim.tendon_loads import apply_tendon_loads, path_lengths
+
+
+def eyelet_chains(routing: TendonRouting, elements_per_section: int):
+    """Every tendon's eyelets on the rod, as drivers.sim.tendon_loads takes them: (first (T+1,),
+    nodes (E,), elements (E,), offsets (E, 2) m, steps_m (T,)), the tendons in the map's order.
+    A tendon's eyelets run from its anchor (its own section's base, or the robot's base) to its
+    section's tip, one a node, each on the element that starts there (the last one on the
+    element that ends there) at that element's section's radius; at a junction between
+    sections of other radii, a second eyelet on the element that ends there, at its radius.
+    steps_m: the radial steps' length in each tendon's path (the sections' radii differences at
+    its junctions), which the tendon map does not count."""
+    e = elements_per_section
+    first, nodes, elements, offsets, steps = [0], [], [], [], []
+    angles = [psi for section_angles in routing.angles_rad for psi in section_angles]
+    for psi, sections in zip(angles, routing.path_sections(), strict=True):
+        direction = np.array([np.cos(psi), np.sin(psi)])
+        step = 0.0
+        for k in sections:
+            d = routing.radii_m[k]
+            if k > sections[0] and routing.radii_m[k - 1] != d:
+                nodes.append(k * e)
+                elements.append(k * e - 1)
+                offsets.append(routing.radii_m[k - 1] * direction)
+                step += abs(routing.radii_m[k - 1] - d)
+            for j in range(k * e, (k + 1) * e):
+                nodes.append(j)
+                elements.append(j)
+                offsets.append(d * direction)
+        end = (sections[-1] + 1) * e
+        nodes.append(end)
+        elements.append(end - 1)
+        offsets.append(routing.radii_m[sections[-1]] * direction)
+        first.append(len(nodes))
+        steps.append(step)
+    return (np.array(first, np.int64), np.array(nodes, np.int64), np.array(elements, np.int64),
+            np.ascontiguousarray(np.array(offsets, float).reshape(-1, 2)), np.array(steps))
 
 
 @numba.njit(cache=True)
@@ -65,15 +105,17 @@ class _Loads(ea.NoForces):
         w = self.world
         _rescale(w.shear0, w.bend0, system.dilatation, system.voronoi_dilatation,
                  system.shear_matrix, system.bend_matrix)
-        path_lengths(system.position_collection, system.director_collection, w.start_nodes,
-                     w.end_nodes, w.offsets, w.path_m)
+        first, nodes, elements, offsets, steps = w.eyelets
+        path_lengths(system.position_collection, system.director_collection, first, nodes,
+                     elements, offsets, w.path_m)
+        w.path_m -= steps
         rate = (w.path_m - w.last_path_m) / w.rod.time_step_s
         w.last_path_m[:] = w.path_m
         stretch = w.path_m - w.tendon_m.reshape(-1)
         w.tension_n[:] = np.maximum(0.0, w.rod.servo_stiffness_n_per_m * stretch
                                     + w.rod.servo_damping_ns_per_m * rate)
-        apply_tendon_loads(system.position_collection, system.director_collection, w.start_nodes,
-                           w.end_nodes, w.offsets, w.tension_n, system.external_forces,
+        apply_tendon_loads(system.position_collection, system.director_collection, first, nodes,
+                           elements, offsets, w.tension_n, system.external_forces,
                            system.external_torques)
 
 
@@ -93,41 +135,46 @@ class CosseratPlant:
         self.rod = CosseratParams() if rod is None else rod
         self.objects = objects
         self.lock = threading.RLock()
-        n, e = params.sections, self.rod.elements_per_section
-        self.start_nodes = np.repeat(np.arange(n) * e, 3).astype(np.int64)
-        self.end_nodes = np.repeat(np.arange(1, n + 1) * e, 3).astype(np.int64)
-        self.path_m = np.zeros(3 * n)
-        self.last_path_m = np.zeros(3 * n)
-        self.tension_n = np.zeros(3 * n)
+        self._eyelets = (None, None)        # (the params they are of, eyelet_chains(...))
+        tendons = sum(params.true_tendons.tendons)
+        self.path_m = np.zeros(tendons)
+        self.last_path_m = np.zeros(tendons)
+        self.tension_n = np.zeros(tendons)
         self.time_s = 0.0
         self._reset(start_lengths_m)
 
     # ------------------------------------------------------------------ the rod
 
     @property
-    def offsets(self) -> np.ndarray:
-        """(3N, 2) eyelet offsets in the material frame (read every step: the simulation panel
-        may change the tendon radius error)."""
-        r = self.params.true_tendon_radius_m
-        if getattr(self, "_offsets_for", None) != r:
-            angles = np.tile(TENDON_ANGLES_RAD, self.params.sections)
-            self._offsets = np.ascontiguousarray(
-                np.stack([r * np.cos(angles), r * np.sin(angles)], axis=1))
-            self._offsets_for = r
-        return self._offsets
+    def eyelets(self) -> tuple:
+        """eyelet_chains of the true tendon map, made again when the params change (the
+        simulation panel may replace them, and the tendon radius error with them)."""
+        of, chains = self._eyelets
+        if of is not self.params:
+            chains = eyelet_chains(self.params.true_tendons, self.rod.elements_per_section)
+            self._eyelets = (self.params, chains)
+        return chains
 
     def _build(self, start_lengths_m: np.ndarray) -> None:
         p, c = self.params, self.rod
         n, e = p.sections, c.elements_per_section
-        rest = p.length_max_m
+        rest = np.repeat(p.rest_lengths_m, e) / e        # (n e,) each element's rest length
+        radius = np.repeat(p.body_radii_m, e)
+        nodes = np.zeros((3, n * e + 1))
+        nodes[2, 1:] = np.cumsum(rest)
         rod = ea.CosseratRod.straight_rod(
             n * e, np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]),
-            n * rest, 0.025, c.mass_per_section_kg / (np.pi * 0.025**2 * rest),
-            youngs_modulus=1.0, shear_modulus=1.0)
-        rod.shear_matrix[0, 0, :] = rod.shear_matrix[1, 1, :] = c.shear_stiffness_n
-        rod.shear_matrix[2, 2, :] = c.axial_stiffness_n
-        rod.bend_matrix[0, 0, :] = rod.bend_matrix[1, 1, :] = c.bending_stiffness_nm2
-        rod.bend_matrix[2, 2, :] = c.torsional_stiffness_nm2
+            float(nodes[2, -1]), radius, c.mass_per_section_kg / (np.pi * radius**2 * rest * e),
+            youngs_modulus=1.0, shear_modulus=1.0, position=nodes)
+        # A thin-walled module: a section's stretch and shear stiffness grow with its radius,
+        # its bending and torsion stiffness with the radius cubed (the defaults are the paper's
+        # 25 mm module's); on the joints between elements, the mean of the two.
+        scale = radius / PAPER_BODY_RADIUS_M
+        joint = (scale[1:] ** 3 + scale[:-1] ** 3) / 2
+        rod.shear_matrix[0, 0, :] = rod.shear_matrix[1, 1, :] = c.shear_stiffness_n * scale
+        rod.shear_matrix[2, 2, :] = c.axial_stiffness_n * scale
+        rod.bend_matrix[0, 0, :] = rod.bend_matrix[1, 1, :] = c.bending_stiffness_nm2 * joint
+        rod.bend_matrix[2, 2, :] = c.torsional_stiffness_nm2 * joint
         self.shear0, self.bend0 = rod.shear_matrix.copy(), rod.bend_matrix.copy()
         self._place(rod, start_lengths_m)
         sim = _Simulator()
@@ -148,7 +195,7 @@ class CosseratPlant:
     def _place(self, rod, lengths_m: np.ndarray) -> None:
         """Put the rod on the PCC shape of the tendon lengths, at rest: a start near equilibrium."""
         e = self.rod.elements_per_section
-        q = bend_from_lengths(lengths_m, self.params.true_tendon_radius_m)
+        q = self.params.true_tendons.bend_from_lengths(lengths_m)
         frames = frames_along_backbone(q, 2 * e)            # nodes at even, elements at odd
         rod.position_collection[:] = frames[::2, :3, 3].T
         rod.director_collection[:] = np.transpose(frames[1::2, :3, :3], (2, 1, 0))
@@ -157,14 +204,16 @@ class CosseratPlant:
 
     def _reset(self, lengths_m) -> None:
         p = self.params
-        start = (np.full((p.sections, 3), p.length_min_m) if lengths_m is None
-                 else np.array(lengths_m, float).reshape(p.sections, 3))
+        start = (np.broadcast_to(p.length_min_m, p.lengths_shape) if lengths_m is None
+                 else np.array(lengths_m, float).reshape(p.lengths_shape))
         self.motor_m = np.clip(start, p.length_min_m, p.length_max_m)
         self.tendon_m = self.motor_m.copy()     # the motor's end of the tendon, after backlash
         self.setpoint_m = self.motor_m.copy()
         self._build(self.motor_m)
-        path_lengths(self._rod.position_collection, self._rod.director_collection,
-                     self.start_nodes, self.end_nodes, self.offsets, self.last_path_m)
+        first, nodes, elements, offsets, steps = self.eyelets
+        path_lengths(self._rod.position_collection, self._rod.director_collection, first, nodes,
+                     elements, offsets, self.last_path_m)
+        self.last_path_m -= steps
         for _ in range(int(round(self.rod.settle_s / self.rod.time_step_s))):
             self._sim_time = self._stepper.step(self._sim, self._sim_time, self.rod.time_step_s)
 
@@ -172,7 +221,7 @@ class CosseratPlant:
 
     @property
     def lengths_m(self) -> np.ndarray:
-        """(N, 3) the tendon lengths the motors hold (paid out by the motor, after backlash);
+        """(N, T) the tendon lengths the motors hold (paid out by the motor, after backlash);
         the path through the eyelets is longer by the tendon's stretch, or shorter if slack."""
         return self.tendon_m
 
@@ -205,12 +254,13 @@ class CosseratPlant:
                 self.objects.step(self.true_tip_poses()[-1], self.time_s - start)
 
     def tendon_path_m(self) -> np.ndarray:
-        """(N, 3) the tendons' path lengths through their eyelets now."""
-        return self.last_path_m.reshape(self.params.sections, 3).copy()
+        """(N, T) the tendons' path lengths through their eyelets now (less the radial steps at
+        the junctions of sections of other radii, which no tendon length counts)."""
+        return self.last_path_m.reshape(self.params.lengths_shape).copy()
 
     def tensions_n(self) -> np.ndarray:
-        """(N, 3) tendon tensions at the last step."""
-        return self.tension_n.reshape(self.params.sections, 3).copy()
+        """(N, T) tendon tensions at the last step."""
+        return self.tension_n.reshape(self.params.lengths_shape).copy()
 
     def true_tip_poses(self) -> np.ndarray:
         """base_T_tip (N, 4, 4): each section's last node, in its last element's frame."""

@@ -19,6 +19,8 @@ from core.pcc import chain_transforms
 from core.tendon_routing import TendonRouting
 from drivers.sim.motors import motor_step, play
 
+PAPER_BODY_RADIUS_M = 0.025
+
 
 @dataclass(frozen=True)
 class SimRobotParams:
@@ -37,6 +39,28 @@ class SimRobotParams:
     # The model's tendon map; None: three tendons a section at model_tendon_radius_m, routed
     # per section (the paper's robot).
     tendons: TendonRouting | None = None
+    # Each section's longest (N,) m, where the stops are a motor's own (the Cosserat plant's
+    # rod springs open to it); None: length_max_m, one number for every section.
+    section_length_max_m: tuple | None = None
+    # Each section's body radius (N,) m (the Cosserat plant scales its stiffness with it);
+    # None: the paper's 0.025 m.
+    section_body_radius_m: tuple | None = None
+
+    @property
+    def rest_lengths_m(self) -> np.ndarray:
+        """(N,) each section's longest length."""
+        if self.section_length_max_m is not None:
+            return np.asarray(self.section_length_max_m, float)
+        if np.ndim(self.length_max_m) != 0:
+            raise ValueError("SimRobotParams: give section_length_max_m with a motor's own stops")
+        return np.full(self.sections, float(self.length_max_m))
+
+    @property
+    def body_radii_m(self) -> np.ndarray:
+        """(N,) each section's body radius."""
+        if self.section_body_radius_m is None:
+            return np.full(self.sections, PAPER_BODY_RADIUS_M)
+        return np.asarray(self.section_body_radius_m, float)
 
     @property
     def true_tendon_radius_m(self) -> float:

@@ -1,14 +1,20 @@
 """Tendons routed through eyelets on a Cosserat rod: their path lengths and the loads they put on
 the rod. numba, because the rod's time step is 1e-4 s and this runs at every step.
 
-A tendon t runs from node a_t to node b_t of the rod through one eyelet per node, at the offset
-d (cos psi_t, sin psi_t, 0) in the material frame of the element the eyelet is fixed to (the
-element that starts at the node; the last node uses the element that ends there). Pulled with
-tension T >= 0 it pulls each eyelet along the two tendon segments that meet there:
-    f_j = T (t_j - t_{j-1}),   t_j = unit(P_{j+1} - P_j),
-with f_a = T t_a at the anchor and f_b = -T t_{b-1} at the termination, and the torque o_j x f_j
-about the node (o_j the eyelet's offset). Without gravity this gives the rod a moment T d about
-its cross-section, the same in every element: a constant-curvature section, as PCC assumes.
+A tendon is a chain of eyelets, from its anchor to its termination. Eyelet e sits at node n_e of
+the rod, at the offset o_e = (ox_e, oy_e, 0) in the material frame of the element q_e it is
+fixed to: P_e = x_{n_e} + Q_{q_e}^T o_e. A tendon of one section has an eyelet on every node of
+it (on the element that starts at the node; the last node uses the element that ends there). A
+tendon routed through sections of other radii has two eyelets at each junction node, one on
+each side's element at each side's radius: a radial step, as the eyelet plates at a joint make.
+Pulled with tension T >= 0 the tendon pulls each eyelet along the two segments that meet there:
+    f_e = T (t_e - t_{e-1}),   t_e = unit(P_{e+1} - P_e),
+with f = T t at the anchor and -T t at the termination, and the torque o_e x f_e about the node,
+on the eyelet's element. Without gravity this gives the rod a moment T d about its cross-section,
+the same in every element: a constant-curvature section, as PCC assumes.
+
+Eyelets come as flat arrays of all tendons' (node, element, offset), tendon t's being
+first[t]:first[t + 1] (drivers.sim.cosserat_plant.eyelet_chains builds them).
 """
 
 from __future__ import annotations
@@ -25,60 +31,54 @@ def _eyelet(positions, directors, node, element, ox, oy, out):
 
 
 @numba.njit(cache=True)
-def path_lengths(positions, directors, start_nodes, end_nodes, offsets, out):
+def path_lengths(positions, directors, first, nodes, elements, offsets, out):
     """Path length (m) of every tendon into out (T,).
 
     positions (3, n+1) and directors (3, 3, n) as PyElastica stores them (directors[k] is d_k in
-    lab coordinates), start_nodes / end_nodes (T,) int, offsets (T, 2) material x, y of the eyelets.
+    lab coordinates); first (T+1,) int, tendon t's eyelets are first[t]:first[t+1] of nodes (E,)
+    int, elements (E,) int and offsets (E, 2) material x, y.
     """
     p0 = np.empty(3)
     p1 = np.empty(3)
-    n_elements = directors.shape[2]
-    for t in range(start_nodes.shape[0]):
-        a, b = start_nodes[t], end_nodes[t]
-        ox, oy = offsets[t, 0], offsets[t, 1]
-        _eyelet(positions, directors, a, min(a, n_elements - 1), ox, oy, p0)
+    for t in range(first.shape[0] - 1):
+        a, b = first[t], first[t + 1]
+        _eyelet(positions, directors, nodes[a], elements[a], offsets[a, 0], offsets[a, 1], p0)
         total = 0.0
-        for j in range(a + 1, b + 1):
-            _eyelet(positions, directors, j, min(j, n_elements - 1) if j < b else j - 1,
-                    ox, oy, p1)
+        for e in range(a + 1, b):
+            _eyelet(positions, directors, nodes[e], elements[e], offsets[e, 0], offsets[e, 1], p1)
             total += np.sqrt((p1[0] - p0[0]) ** 2 + (p1[1] - p0[1]) ** 2 + (p1[2] - p0[2]) ** 2)
             p0[:] = p1
         out[t] = total
 
 
 @numba.njit(cache=True)
-def apply_tendon_loads(positions, directors, start_nodes, end_nodes, offsets, tensions,
+def apply_tendon_loads(positions, directors, first, nodes, elements, offsets, tensions,
                        external_forces, external_torques):
     """Add every tendon's eyelet forces (lab frame) to external_forces (3, n+1) and their
     torques (material frame, as PyElastica wants them) to external_torques (3, n)."""
-    n_elements = directors.shape[2]
-    prev = np.empty(3)
     here = np.empty(3)
     nxt = np.empty(3)
     t_in = np.zeros(3)
     t_out = np.zeros(3)
     f = np.empty(3)
-    for t in range(start_nodes.shape[0]):
+    for t in range(first.shape[0] - 1):
         tension = tensions[t]
         if tension <= 0.0:
             continue
-        a, b = start_nodes[t], end_nodes[t]
-        ox, oy = offsets[t, 0], offsets[t, 1]
-        for j in range(a, b + 1):
-            element = min(j, n_elements - 1) if j < b else j - 1
-            _eyelet(positions, directors, j, element, ox, oy, here)
-            if j < b:
-                next_element = min(j + 1, n_elements - 1) if j + 1 < b else j
-                _eyelet(positions, directors, j + 1, next_element, ox, oy, nxt)
+        a, b = first[t], first[t + 1]
+        t_in[:] = 0.0
+        _eyelet(positions, directors, nodes[a], elements[a], offsets[a, 0], offsets[a, 1], here)
+        for e in range(a, b):
+            j, element = nodes[e], elements[e]
+            if e + 1 < b:
+                _eyelet(positions, directors, nodes[e + 1], elements[e + 1], offsets[e + 1, 0],
+                        offsets[e + 1, 1], nxt)
                 norm = np.sqrt((nxt[0] - here[0]) ** 2 + (nxt[1] - here[1]) ** 2
                                + (nxt[2] - here[2]) ** 2) + 1e-15
                 for i in range(3):
                     t_out[i] = (nxt[i] - here[i]) / norm
             else:
                 t_out[:] = 0.0
-            if j == a:
-                t_in[:] = 0.0
             for i in range(3):
                 f[i] = tension * (t_out[i] - t_in[i])
                 external_forces[i, j] += f[i]
@@ -94,4 +94,4 @@ def apply_tendon_loads(positions, directors, start_nodes, end_nodes, offsets, te
                                                  + directors[k, 1, element] * c1
                                                  + directors[k, 2, element] * c2)
             t_in[:] = t_out
-            prev[:] = here
+            here[:] = nxt

@@ -1,13 +1,18 @@
-"""Benchmark: the tapered three-section robot with four tendons a section routed from the base
-(static/scenarios/tapered_three_sections.toml) on the PCC plant, on sampled references (issue
-21's "converges on at least 90 % of sampled references, within the paper's hardware figures").
+"""Benchmark: the tapered three-section robot with four tendons a section routed from the base,
+on sampled references (issue 21's "converges on at least 90 % of sampled references, within
+the paper's hardware figures"): --profile pcc, static/scenarios/tapered_three_sections.toml on
+the PCC plant; --profile realistic, realistic_tapered_three_sections.toml on the Cosserat plant
+under gravity, with its friction, backlash, late and miscalibrated camera.
 
 The references are drawn by the paper protocol's sampler (core.reference_sampler) for this
-robot: every tendon part inside its section's range, every marker in view. Each run starts
+robot: every tendon part inside its section's range, every marker in view. On the realistic
+profile they are taught (app.runs.taught_reference): the motors go to a drawn reference's
+lengths, the rod comes to rest, and the reference is the shape it rests in (there is no reach
+model for this robot; many drawn shapes are ones its tendons cannot hold). Each run starts
 retracted and lasts --duration-s, through rendered images and marker detection, a run a
 process (app.runs.sweep). Prints the convergence count, the steady state against the paper's
 three-section Table 1 (hardware), the settling time and the true tip error.
-Run: `make bench` (or `python tests/benchmarks/bench_tapered.py [--references N]`).
+Run: `make bench` (or `python tests/benchmarks/bench_tapered.py [--profile P] [--references N]`).
 """
 
 from __future__ import annotations
@@ -29,42 +34,56 @@ from app.config import load_config  # noqa: E402
 from app.config.robot_model import model_from_config  # noqa: E402
 from app.runs.paper_protocol import PAPER_TABLE1, protocol_config, protocol_run  # noqa: E402
 from app.runs.sweep import RunSpec, SweepOptions, run_sweep  # noqa: E402
+from app.runs.taught_reference import sample_taught_reference  # noqa: E402
 from core.reference_sampler import ReferenceSpace, sample_reference  # noqa: E402
 
-SCENARIO = ROOT / "static" / "scenarios" / "tapered_three_sections.toml"
+SCENARIOS = {"pcc": ROOT / "static" / "scenarios" / "tapered_three_sections.toml",
+             "realistic": ROOT / "static" / "scenarios" / "realistic_tapered_three_sections.toml"}
 
 
 def run_one(params: dict, folder: Path) -> dict:
-    """One reference (app.runs.sweep's run_one): its metrics."""
-    base = load_config(SCENARIO, need_reference=True)
+    """One reference (app.runs.sweep's run_one): its metrics. A taught one is taught here, in
+    the worker (3 s of the Cosserat rod a reference)."""
+    base = load_config(SCENARIOS[params["profile"]], need_reference=True)
     base = dataclasses.replace(base, run=dataclasses.replace(base.run,
                                                              duration_s=params["duration_s"]))
-    cfg = protocol_config(base, params["lengths"], params["seed"])
-    return protocol_run(cfg, folder, f"tapered, reference {params['seed']}", False)
+    lengths = params["lengths"]
+    if lengths is None:
+        lengths = sample_taught_reference(np.random.default_rng([2100, params["seed"]]),
+                                          base)[0].tolist()
+    cfg = protocol_config(base, lengths, params["seed"])
+    metrics = protocol_run(cfg, folder, f"tapered, reference {params['seed']}", False)
+    return {**metrics, "reference_lengths_m": lengths}
 
 
-def specs(count: int, duration_s: float) -> list[RunSpec]:
-    model = model_from_config(load_config(SCENARIO, need_reference=True))
+def specs(profile: str, count: int, duration_s: float) -> list[RunSpec]:
+    model = model_from_config(load_config(SCENARIOS[profile], need_reference=True))
     rng = np.random.default_rng(2100)
     space = ReferenceSpace(model)
-    return [RunSpec({"lengths": sample_reference(rng, space)[0].tolist(), "seed": i,
-                     "duration_s": duration_s}, f"ref_{i}", f"reference {i}")
+    return [RunSpec({"profile": profile, "seed": i, "duration_s": duration_s,
+                     "lengths": (None if profile == "realistic"
+                                 else sample_reference(rng, space)[0].tolist())},
+                    f"ref_{i}", f"reference {i}")
             for i in range(count)]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--profile", choices=sorted(SCENARIOS), default="pcc")
     ap.add_argument("--references", type=int, default=20)
     ap.add_argument("--duration-s", type=float, default=20.0)
     args = ap.parse_args()
     # Imported by name, not as __main__: the sweep's workers import the run's module.
     from tests.benchmarks.bench_tapered import run_one as worker_run
 
-    print(f"tapered 3 sections, 4 tendons a section routed from the base, PCC plant: "
+    plant = {"pcc": "PCC plant, sampled references",
+             "realistic": "realistic Cosserat profile, taught references"}[args.profile]
+    print(f"tapered 3 sections, 4 tendons a section routed from the base, {plant}: "
           f"{args.references} references of {args.duration_s:g} s")
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        result = run_sweep(specs(args.references, args.duration_s), worker_run, Path(tmp),
+        result = run_sweep(specs(args.profile, args.references, args.duration_s), worker_run,
+                           Path(tmp),
                            SweepOptions(), title="tapered",
                            progress_stream=open(os.devnull, "w"))   # noqa: SIM115
     wall = time.perf_counter() - t0
@@ -73,6 +92,12 @@ def main() -> None:
     converged = [m for m in metrics if m["converged"]]
     print(f"  converged {len(converged)}/{len(metrics)} "
           f"({100 * len(converged) / len(metrics):.0f} %; target at least 90 %)")
+    for o in result.finished:
+        if not o.result["converged"]:
+            st = o.result["steady_state"]
+            print(f"    {o.spec.label}: not converged, task {st['task_px']:.1f} px / "
+                  f"{st['task_mm']:.1f} mm, config {st['config_px']:.1f} px / "
+                  f"{st['config_mm']:.1f} mm; {o.result.get('fault') or 'no fault'}")
     paper = PAPER_TABLE1[3]
     for key in ("task_px", "task_mm", "config_px", "config_mm"):
         values = np.array([m["steady_state"][key] for m in converged])

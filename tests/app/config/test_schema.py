@@ -133,7 +133,8 @@ def test_limits_without_bounds_are_refused(text, key):
         loads_config(text + REF2, need_reference=True)
 
 
-@pytest.mark.parametrize("name", ["realistic_two_sections.toml", "realistic_three_sections.toml"])
+@pytest.mark.parametrize("name", ["realistic_two_sections.toml", "realistic_three_sections.toml",
+                                  "realistic_tapered_three_sections.toml"])
 def test_the_realistic_profiles_turn_on_what_a_lab_meets(name):
     cfg = load_config(ROOT / "static" / "scenarios" / name, need_reference=True)
     s = cfg.sim

@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 
 from core.backbone import Backbone
-from core.pcc import chain_transforms
+from core.pcc import bend_from_arc, chain_transforms
+from core.tendon_routing import TendonRouting
 from core.tendons import bend_from_lengths, lengths_from_arc
 
 pytest.importorskip("elastica")
 
 from drivers.sim.cosserat_params import CosseratParams  # noqa: E402
-from drivers.sim.cosserat_plant import CosseratPlant  # noqa: E402
+from drivers.sim.cosserat_plant import CosseratPlant, eyelet_chains  # noqa: E402
 from drivers.sim.pcc_plant import SimRobotParams  # noqa: E402
 
 # Nothing here depends on the wall clock: the suite runs it beside the timed tests, at a low
@@ -109,3 +110,83 @@ def test_the_plant_interface_motors_hold_and_backbone():
 def test_the_default_physics_is_used_when_none_is_given():
     world = CosseratPlant(dataclasses.replace(IDEAL, sections=1))
     assert world.rod == CosseratParams() and world.true_tip_poses().shape == (1, 4, 4)
+
+
+# The tapered robot of static/robots/tapered_three_sections.toml: four tendons a section, every
+# one routed from the base, each section of its own eyelet radius, length range and body.
+TAPERED_ROUTING = TendonRouting(
+    (0.014, 0.011, 0.008),
+    tuple(np.deg2rad(a) for a in ([90, 180, 270, 0], [120, 210, 300, 30], [150, 240, 330, 60])),
+    "from_base")
+
+
+def tapered_params() -> SimRobotParams:
+    low, high = np.array([0.09, 0.08, 0.07]), np.array([0.16, 0.14, 0.12])
+    paths = TAPERED_ROUTING.path_sections()
+    return SimRobotParams(
+        sections=3, tendon_radius_error=0.0, actuator_time_constant_s=0.1, tendons=TAPERED_ROUTING,
+        length_min_m=np.array([low[p].sum() for p in paths]).reshape(3, 4),
+        length_max_m=np.array([high[p].sum() for p in paths]).reshape(3, 4),
+        section_length_max_m=tuple(high), section_body_radius_m=(0.022, 0.018, 0.014))
+
+
+def tapered_lengths(arcs):
+    q = np.array([bend_from_arc(s, k, np.deg2rad(phi)) for s, k, phi in arcs])
+    return q, TAPERED_ROUTING.lengths(q).reshape(3, 4)
+
+
+def test_a_tendon_from_the_base_has_an_eyelet_on_every_node_below_its_tip_and_a_step_at_joints():
+    e = 4
+    first, nodes, elements, offsets, steps = eyelet_chains(TAPERED_ROUTING, e)
+    assert len(first) == 13
+    for t, sections in enumerate(TAPERED_ROUTING.path_sections()):
+        a, b = first[t], first[t + 1]
+        tip = (sections[-1] + 1) * e
+        joints = len(sections) - 1                     # every joint's radii differ here
+        assert b - a == tip + 1 + joints
+        assert list(np.unique(nodes[a:b])) == list(range(tip + 1))
+        assert elements[b - 1] == tip - 1 and np.all(elements[a:b] <= nodes[a:b])
+        radii = np.linalg.norm(offsets[a:b], axis=1)
+        np.testing.assert_allclose(radii[-1], TAPERED_ROUTING.radii_m[sections[-1]])
+        np.testing.assert_allclose(steps[t], 0.003 * joints)
+    # Routed per section, one eyelet a node of the tendon's own section, no steps.
+    first, nodes, _, _, steps = eyelet_chains(TendonRouting.uniform(2, 0.02), e)
+    assert list(nodes[first[4]:first[5]]) == list(range(e, 2 * e + 1)) and not steps.any()
+
+
+@pytest.mark.parametrize("arcs", [
+    [(0.15, 4.0, 30.0), (0.10, 6.0, 200.0), (0.09, 9.0, 300.0)],
+    [(0.10, 0.0, 0.0), (0.13, 7.0, 90.0), (0.115, 3.0, 10.0)],
+])
+def test_placed_on_a_pcc_shape_the_tendons_paths_are_the_routed_tendon_map(arcs):
+    """Through every section below their own and the radial steps at the joints (less the
+    steps), the paths are the tendon map's lengths, to the eyelets' discretization: an eyelet
+    turns with the element it is fixed to, half an element ahead of its node (the last one half
+    an element behind), which costs a tendon d theta / e in each section it passes."""
+    q, lengths = tapered_lengths(arcs)
+    rod = dataclasses.replace(NO_GRAVITY, settle_s=0.0)
+    world = CosseratPlant(tapered_params(), rod, start_lengths_m=lengths)
+    turn = np.array(TAPERED_ROUTING.radii_m) * np.array([s * k for s, k, _ in arcs])
+    tolerance = np.array([turn[p].sum() for p in TAPERED_ROUTING.path_sections()])
+    tolerance = tolerance / rod.elements_per_section + 0.1e-3
+    assert np.all(np.abs(world.tendon_path_m() - lengths).ravel() < tolerance)
+
+
+@pytest.mark.parametrize("arcs", [
+    [(0.11, 2.0, 60.0), (0.105, 2.5, 100.0), (0.10, 3.0, 140.0)],   # a twisting C
+    [(0.11, 3.0, 90.0), (0.10, 3.0, 90.0), (0.09, 3.0, 90.0)],      # a plain C, fully short
+])
+def test_without_gravity_a_tapered_robot_routed_from_the_base_settles_on_pcc(arcs):
+    """Driven there from the retracted start by twelve motors at the base, the rod takes the PCC
+    shape of the routed tendon map: its tips within 2.5 mm (the joints' steps and the thinner
+    tip add to test_without_gravity_the_tips_agree_with_pcc_within_2_mm's), every tendon
+    pulling."""
+    q, lengths = tapered_lengths(arcs)
+    world = CosseratPlant(tapered_params(), NO_GRAVITY)
+    world.set_setpoint(lengths)
+    world.advance_to(5.0)
+    np.testing.assert_allclose(world.lengths_m, lengths, atol=1e-6)     # the motors are there
+    assert np.all(world.tensions_n() > 0.05), world.tensions_n()
+    err_mm = np.linalg.norm(world.true_tip_poses()[:, :3, 3] - chain_transforms(q)[:, :3, 3],
+                            axis=1) * 1e3
+    assert np.all(err_mm < 2.5), err_mm
