@@ -19,13 +19,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from app.config import ReferenceConfig, load_config, validate
+from app.config import ReferenceConfig, apply_camera_calibration, load_config, validate
 from app.config.robot_model import model_from_config
 from app.runs.paper_protocol import (
     PAPER_TABLE1,
     PAPER_TABLE2,
     PROFILES,
     SCENARIOS,
+    calibrate_profile,
     protocol_run,
 )
 from app.runs.plot import _nice_ticks
@@ -46,8 +47,11 @@ def references(sections: int, count: int, seed: int = 0) -> list[np.ndarray]:
 
 
 def run_config(profile: str, sections: int, law: str, lengths: np.ndarray, index: int,
-               duration_s: float):
+               duration_s: float, calibration: str | None = None):
+    """calibration: a camera calibration file to servo with (None: the configured camera)."""
     base = load_config(SCENARIOS / PROFILES[profile][sections])
+    if calibration:
+        base = apply_camera_calibration(base, Path(calibration))
     cfg = dataclasses.replace(
         base, reference=ReferenceConfig(tendon_lengths_m=np.asarray(lengths).tolist()),
         controller=dataclasses.replace(base.controller, law=law),
@@ -61,7 +65,7 @@ def run_one(params: dict, folder: Path) -> dict:
     from. params: profile, sections, law, index, lengths (N x 3 list), duration_s, record."""
     p = params
     cfg = run_config(p["profile"], p["sections"], p["law"], p["lengths"], p["index"],
-                     p["duration_s"])
+                     p["duration_s"], p.get("calibration"))
     metrics = protocol_run(cfg, folder, f"{p['profile']}, {p['sections']} sections, "
                                         f"{p['law']}, reference {p['index']}", p["record"])
     # metrics.json has the fault of a run that ended in one (as rows_from_runs reads it).
@@ -69,19 +73,23 @@ def run_one(params: dict, folder: Path) -> dict:
             "index": p["index"], "metrics": metrics, "fault": metrics.get("fault")}
 
 
-def sweep_specs(count: int, duration_s: float, laws, profiles, sections, record: bool):
-    """The comparison's runs (app.runs.sweep.RunSpec), robot by robot, profile, law, reference."""
+def sweep_specs(count: int, duration_s: float, laws, profiles, sections, record: bool,
+                calibrations: dict | None = None):
+    """The comparison's runs (app.runs.sweep.RunSpec), robot by robot, profile, law, reference;
+    calibrations: {sections: camera calibration file} the realistic profile's runs use."""
     from app.runs.sweep import RunSpec
 
     specs = []
     for n in sections:
         refs = references(n, count)
         for profile in profiles:
+            calibration = (calibrations or {}).get(n) if profile == "realistic" else None
             for law in laws:
                 specs += [RunSpec(
                     {"profile": profile, "sections": n, "law": law, "index": i,
                      "lengths": np.asarray(refs[i]).tolist(), "duration_s": duration_s,
-                     "record": record},
+                     "record": record,
+                     "calibration": None if calibration is None else str(calibration)},
                     f"runs/{profile}_{n}_sections/{law}/ref_{i:02d}",
                     f"{profile} {n} sections {law} ref {i}") for i in range(count)]
     return specs
@@ -247,7 +255,11 @@ def main(out_dir: Path, count: int = 20, duration_s: float = 20.0, options=None,
             raise FileNotFoundError(f"no runs under {out_dir / 'runs'}")
         write_summary(out_dir, rows)
         return 0
-    specs = sweep_specs(count, duration_s, laws, profiles, sections, record)
+    # The lab's protocol: the realistic camera is not where its configuration says, so it is
+    # calibrated first (app.runs.paper_protocol.calibrate_profile), and its runs use that.
+    calibrations = (calibrate_profile("realistic", out_dir, sections)
+                    if "realistic" in profiles else {})
+    specs = sweep_specs(count, duration_s, laws, profiles, sections, record, calibrations)
     sweep = run_sweep(specs, run_one, out_dir, options or SweepOptions(), title="compare")
     failed = [{**o.spec.params, "error": o.error} for o in sweep.failed]
     if sweep.results or failed:

@@ -3,7 +3,10 @@ each starting fully retracted, with the default mismatch and noise; prints the p
 (steady-state errors) and Table 2 (transient response) beside ours.
 
 `python -m app paper --out DIR [--profile ideal|realistic]` (`make bench-paper` runs both).
-Writes DIR/summary.json and one experiment folder per run.
+Writes DIR/summary.json and one experiment folder per run. On the realistic profile, whose
+camera is not where its configuration says, the lab's protocol: `calibrate camera` first on
+each robot (DIR/calibration/), every reference then run with the calibration and without it,
+Tables 1 and 2 from the calibrated runs, Table 3 the true errors before and after.
 """
 
 from __future__ import annotations
@@ -91,27 +94,61 @@ def protocol_run(cfg: Config, folder: Path, label: str, record: bool) -> dict:
     return result.metrics
 
 
-def sweep_specs(trials: int, profile: str, record: bool) -> list:
-    """The protocol's runs (app.runs.sweep.RunSpec): trials references for 2, then 3 sections."""
+def sweep_specs(trials: int, profile: str, record: bool, calibrations: dict | None = None
+                ) -> list:
+    """The protocol's runs (app.runs.sweep.RunSpec): trials references for 2, then 3 sections.
+    calibrations: {sections: camera calibration file}; each reference then runs with it and,
+    as before, without it (its folder and label end in "uncalibrated")."""
     from app.runs.sweep import RunSpec
 
     specs = []
     for sections in (2, 3):
+        calibration = (calibrations or {}).get(sections)
         for i, cfg in enumerate(protocol_configs(sections, trials, profile=profile)):
-            specs.append(RunSpec(
-                {"profile": profile, "sections": sections, "index": i,
-                 "lengths": cfg.reference.tendon_lengths_m, "seed": cfg.sim.seed,
-                 "record": record},
-                f"{sections}_sections_{i}", f"{sections} sections, reference {i}"))
+            params = {"profile": profile, "sections": sections, "index": i,
+                      "lengths": cfg.reference.tendon_lengths_m, "seed": cfg.sim.seed,
+                      "record": record, "calibration": None}
+            label = f"{sections} sections, reference {i}"
+            if calibration is not None:
+                specs.append(RunSpec({**params, "calibration": str(calibration)},
+                                     f"{sections}_sections_{i}", label))
+                specs.append(RunSpec(params, f"{sections}_sections_{i}_uncalibrated",
+                                     f"{label}, uncalibrated"))
+            else:
+                specs.append(RunSpec(params, f"{sections}_sections_{i}", label))
     return specs
 
 
 def run_one(params: dict, folder: Path) -> dict:
     """One run of the protocol (app.runs.sweep's run_one): its metrics."""
+    from app.config import apply_camera_calibration
+
     base = load_config(SCENARIOS / PROFILES[params["profile"]][params["sections"]])
+    if params.get("calibration"):
+        base = apply_camera_calibration(base, Path(params["calibration"]))
     cfg = protocol_config(base, params["lengths"], params["seed"])
     return protocol_run(cfg, folder, f"{params['sections']} sections, reference "
                                      f"{params['index']}", params["record"])
+
+
+def calibrate_profile(profile: str, out_dir: Path, sections=(2, 3), progress=print) -> dict:
+    """The lab's first step on a profile whose camera is not where its configuration says
+    (the realistic one): `calibrate camera` on each robot, into out_dir/calibration/
+    {2,3}_sections/camera_cal.toml (its run.mcap beside it). Returns {sections: file} of the
+    fits that were not refused."""
+    from app.runs.camera_calibration_run import calibrate_camera_command
+
+    files = {}
+    for n in sections:
+        cfg = load_config(SCENARIOS / PROFILES[profile][n])
+        out = out_dir / "calibration" / f"{n}_sections" / "camera_cal.toml"
+        progress(f"calibrate camera, {n} sections:")
+        if calibrate_camera_command(cfg, out, settle_s=1.0,
+                                    progress=lambda text: progress(f"  {text}")) == 0:
+            files[n] = out
+        else:
+            progress(f"  {n} sections: the calibration was refused; its runs go uncalibrated")
+    return files
 
 
 def main(out_dir: Path, trials: int = 6, profile: str = "ideal", record: bool = True,
@@ -123,17 +160,21 @@ def main(out_dir: Path, trials: int = 6, profile: str = "ideal", record: bool = 
 
     record = record and mcap_available() is None
     print(f"profile: {profile} ({', '.join(PROFILES[profile].values())})")
-    specs = sweep_specs(trials, profile, record)
+    calibrations = calibrate_profile(profile, out_dir) if profile == "realistic" else {}
+    specs = sweep_specs(trials, profile, record, calibrations)
     sweep = run_sweep(specs, run_one, out_dir, options or SweepOptions(), title="paper")
     if sweep.interrupted:
         return sweep.exit_status
     runs: dict = {2: [], 3: []}
+    uncalibrated: dict = {2: [], 3: []}
     for outcome in sweep.outcomes:
         if not outcome.ok:
             print(f"  {outcome.spec.label}: FAILED: {outcome.error}")
             continue
         m = outcome.result
-        runs[outcome.spec.params["sections"]].append(m)
+        p = outcome.spec.params
+        before = p["sections"] in calibrations and not p.get("calibration")
+        (uncalibrated if before else runs)[p["sections"]].append(m)
         print(f"  {outcome.spec.label}: converged={m['converged']} "
               f"task {m['steady_state']['task_px']:.2f} px / "
               f"{m['steady_state']['task_mm']:.2f} mm, settling (5 %) "
@@ -181,6 +222,28 @@ def main(out_dir: Path, trials: int = 6, profile: str = "ideal", record: bool = 
         s = summary[f"{sections}_sections"]
         print(f"\n{sections} sections: {s['converged']}/{s['trials']} converged; "
               f"true end-effector error {_fmt(s['truth_tip_error_mm'])} mm")
+    if calibrations:
+        print("\nTable 3: true errors (mm, mean +- std), the camera calibrated first "
+              "(`calibrate camera`) and not")
+        print(f"{'sections':>9} | {'end effector, before':>22} | {'after':>15} | "
+              f"{'shape, before':>15} | {'after':>15}")
+        for sections, metrics in runs.items():
+            if not uncalibrated[sections]:
+                continue
+            s = summary[f"{sections}_sections"]
+            s["truth_shape_error_mm"] = _mean_std([m["truth"]["shape_error_mm"]
+                                                   for m in metrics])
+            s["uncalibrated"] = {
+                "converged": sum(m["converged"] for m in uncalibrated[sections]),
+                "truth_tip_error_mm": _mean_std([m["truth"]["tip_error_mm"]
+                                                 for m in uncalibrated[sections]]),
+                "truth_shape_error_mm": _mean_std([m["truth"]["shape_error_mm"]
+                                                   for m in uncalibrated[sections]])}
+            b = s["uncalibrated"]
+            print(f"{sections:>9} | {_fmt(b['truth_tip_error_mm']):>22} | "
+                  f"{_fmt(s['truth_tip_error_mm']):>15} | "
+                  f"{_fmt(b['truth_shape_error_mm']):>15} | "
+                  f"{_fmt(s['truth_shape_error_mm']):>15}")
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     ok = all(summary[f"{n}_sections"]["converged"] == trials for n in (2, 3))

@@ -71,7 +71,7 @@ def test_the_calibration_leaves_run_mcap_with_every_frame_it_observed(calibrated
         assert servo[5 * p]["message"] == f"calibration: pose {p + 1} of {len(poses)}"
         np.testing.assert_allclose(servo[5 * p]["estimated_lengths_m"], poses[p])
     events = [m.message for _, _, m in run["/events"]]
-    assert [e for e in events if "pose" in e] == [
+    assert [e for e in events if "calibration: pose" in e] == [
         f"idle: calibration: pose {p + 1} of {len(poses)}" for p in range(len(poses))]
     assert events[-2].startswith("fit over") and events[-1].startswith(f"wrote {out}")
     image = cv2.imdecode(np.frombuffer(run["/camera/color"][0][2].data, np.uint8),

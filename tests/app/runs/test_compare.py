@@ -142,3 +142,27 @@ def test_a_run_that_failed_is_in_the_table_with_its_reason():
     table = table_markdown(summary)
     assert "| ideal | 2 | paper | 1/1 | 0 (+1 failed) |" in table
     assert "- ideal, 2 sections, paper, ref 1: RuntimeError: the plant diverged" in table
+
+
+def test_on_the_realistic_profile_every_reference_runs_calibrated_and_not(tmp_path):
+    """The lab's protocol (app.runs.paper_protocol.sweep_specs with calibrations): each
+    reference once with the camera calibration and once without, and a run's configuration
+    servoes through the calibrated camera."""
+    from app.config.robot_model import model_from_config
+    from app.runs.compare import run_config
+    from app.runs.paper_protocol import sweep_specs
+
+    cal = tmp_path / "cal.toml"
+    cal.write_text("[camera]\nbase_position_m = [0.01, -0.25, 0.7]\n"
+                   "base_wxyz = [0.7071068, -0.7071068, 0.0, 0.0]\n")
+    specs = sweep_specs(2, "realistic", False, {2: cal})
+    two = [s for s in specs if s.params["sections"] == 2]
+    assert [s.folder for s in two] == ["2_sections_0", "2_sections_0_uncalibrated",
+                                       "2_sections_1", "2_sections_1_uncalibrated"]
+    assert [s.params["calibration"] for s in two] == [str(cal), None] * 2
+    assert all(s.params["calibration"] is None for s in specs if s.params["sections"] == 3)
+    ref = two[0].params["lengths"]
+    calibrated = model_from_config(run_config("realistic", 2, "paper", ref, 0, 1.0, str(cal)))
+    configured = model_from_config(run_config("realistic", 2, "paper", ref, 0, 1.0))
+    assert calibrated.cam_T_base[0, 3] == pytest.approx(0.01)
+    assert configured.cam_T_base[0, 3] != pytest.approx(0.01)
