@@ -4,9 +4,10 @@ camera: app.runs.camera_calibration_run (the robot through a few safe poses, the
 fitted, a poor fit refused); FILE holds [camera] base_position_m and base_wxyz, which
 `--calibration FILE` or `[camera] calibration = FILE` applies.
 
-tendons: with the robot held straight at a known length (--length-m, default the shortest),
-records every tendon servo's present position as its zero and writes the tendons file
-(length_at_zero_m, zero_ticks) that `[devices.actuator] calibration` names.
+tendons: with the robot held straight, every section at a known length (--length-m, default
+each section's shortest), records every tendon servo's present position as its zero and writes
+the tendons file (length_at_zero_m, or lengths_at_zero_m one a spool where the tendons differ,
+as tendons routed from the base do; zero_ticks) that `[devices.actuator] calibration` names.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from __future__ import annotations
 import dataclasses
 import time
 from pathlib import Path
+
+import numpy as np
 
 from app.config import Config, ConfigError
 from app.config.robot_model import model_from_config
@@ -27,19 +30,24 @@ __all__ = ["calibrate_camera_command", "calibrate_tendons_command", "calibration
 
 def calibrate_tendons_command(cfg: Config, out: Path, length_m: float | None,
                               progress=print) -> int:
-    act, r = cfg.devices.actuator, cfg.robot
+    act = cfg.devices.actuator
     if act.type != "dynamixel":
         raise ConfigError("devices.actuator.type: the tendon calibration is for the Dynamixel "
                           "actuator (the simulated robot needs none)")
-    length = r.length_min_m if length_m is None else length_m
-    if not r.length_min_m <= length <= r.length_max_m:
-        raise ConfigError(f"--length-m: must be within the length stops [{r.length_min_m}, "
-                          f"{r.length_max_m}] m")
+    model = model_from_config(cfg)
+    # The robot straight: each section at --length-m, or at its own shortest.
+    sections_m = model.length_min_m if length_m is None else np.full(model.sections, length_m)
+    if np.any(sections_m < model.length_min_m) or np.any(sections_m > model.length_max_m):
+        raise ConfigError(f"--length-m: must be within every section's length range "
+                          f"[{model.length_min_m.max()}, {model.length_max_m.min()}] m")
+    straight = np.zeros((model.sections, 3))
+    straight[:, 0] = sections_m
+    zero_m = model.lengths_from_bend(straight)        # (N, T): routed from the base, the sums
     from app.devices.factory import open_servo_bus
     from drivers.dynamixel.bus import PRESENT_POSITION
     from drivers.dynamixel.turns import save_turns, turns_path
 
-    with open_servo_bus(cfg, model_from_config(cfg), WallClock().now) as bus:
+    with open_servo_bus(cfg, model, WallClock().now) as bus:
         ids = [i for row in act.ids for i in row]
         for servo in ids:
             try:
@@ -51,12 +59,14 @@ def calibrate_tendons_command(cfg: Config, out: Path, length_m: float | None,
     out.parent.mkdir(parents=True, exist_ok=True)
     # The turns the actuator will trust from now on are the ones just calibrated.
     save_turns(turns_path(out), {i: present[i] for row in act.ids for i in row})
+    # One number where every tendon is as long (the paper's robot), else one a spool.
+    lengths = (f"length_at_zero_m = {zero_m.flat[0]:.6f}\n" if np.ptp(zero_m) < 1e-12 else
+               f"lengths_at_zero_m = {np.round(zero_m, 6).tolist()}\n")
     out.write_text(
         f"# Tendon calibration by `python -m app calibrate tendons`, "
         f"{time.strftime('%Y-%m-%d %H:%M')}:\n"
-        f"# the robot straight with every tendon {length:g} m long.\n"
-        f"length_at_zero_m = {length:.6f}\n"
-        f"zero_ticks = {ticks}\n")
+        f"# the robot straight, its sections {', '.join(f'{v:g}' for v in sections_m)} m "
+        f"long.\n" + lengths + f"zero_ticks = {ticks}\n")
     progress(f"zero positions: {ticks}; wrote {out} and {turns_path(out).name}")
     return 0
 

@@ -259,8 +259,8 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--settle-s", type=float, default=1.5,
                      help="camera: wait this long at each pose before looking (default 1.5)")
     cal.add_argument("--length-m", type=float,
-                     help="tendons: the length every tendon has now, the robot straight "
-                          "(default: robot.length_min_m)")
+                     help="tendons: the length every section has now, the robot straight "
+                          "(default: each section's shortest)")
     add_sweep_arguments(cal)
     cal.set_defaults(func=_calibrate)
     cmp = sub.add_parser("compare", help="every servo law on the same references, on the "

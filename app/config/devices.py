@@ -109,9 +109,9 @@ class DevicesConfig:
 
 
 
-def validate_devices(d: DevicesConfig, sections: int, rate_hz: float) -> None:
-    """sections: the robot's (one servo row each); rate_hz: the control rate (the servos'
-    watchdog must outlast three periods)."""
+def validate_devices(d: DevicesConfig, sections: int, rate_hz: float, tendons: int = 3) -> None:
+    """sections: the robot's (one servo row each), tendons: a section's (one servo each);
+    rate_hz: the control rate (the servos' watchdog must outlast three periods)."""
     cam, act, grip = d.camera, d.actuator, d.gripper
     _require(cam.type in CAMERA_TYPES, "devices.camera.type",
              f"must be one of {', '.join(CAMERA_TYPES)}")
@@ -134,7 +134,7 @@ def validate_devices(d: DevicesConfig, sections: int, rate_hz: float) -> None:
     _require(grip.type != "dynamixel" or act.type == "dynamixel", "devices.gripper.type",
              '"dynamixel" sits on the tendon bus: devices.actuator.type must be "dynamixel"')
     _validate_camera_device(cam)
-    _validate_actuator(act, grip, sections, rate_hz)
+    _validate_actuator(act, grip, sections, tendons, rate_hz)
     _validate_twin(d.twin)
     _require(0 <= grip.id <= 252, "devices.gripper.id", "servo ids are 0 to 252")
 
@@ -153,11 +153,12 @@ def _validate_camera_device(cam: CameraDeviceConfig) -> None:
 
 
 def _validate_actuator(act: ActuatorDeviceConfig, grip: GripperDeviceConfig, sections: int,
-                       rate_hz: float) -> None:
+                       tendons: int, rate_hz: float) -> None:
     if act.type == "dynamixel":
-        _require(len(act.ids) == sections and all(len(r) == 3 for r in act.ids),
+        _require(len(act.ids) == sections and all(len(r) == tendons for r in act.ids),
                  "devices.actuator.ids",
-                 f"needs {sections} lists of 3 servo ids (one per tendon)")
+                 f"needs {sections} lists of {tendons} servo ids (one per tendon, in the order "
+                 "of the section's tendon angles)")
         flat = [i for row in act.ids for i in row]
         _require(all(0 <= i <= 252 for i in flat), "devices.actuator.ids",
                  "servo ids are 0 to 252")
@@ -173,7 +174,7 @@ def _validate_actuator(act: ActuatorDeviceConfig, grip: GripperDeviceConfig, sec
     _require(0.001 <= act.spool_radius_m <= 0.1, "devices.actuator.spool_radius_m",
              "must be in [0.001, 0.1] m")
     if act.directions is not None:
-        _require(np.array(act.directions).shape == (sections, 3)
+        _require(np.array(act.directions).shape == (sections, tendons)
                  and all(v in (-1, 1) for row in act.directions for v in row),
                  "devices.actuator.directions", "needs one +1 or -1 per servo, shaped as ids")
     _require(0.02 <= act.watchdog_s <= 2.5, "devices.actuator.watchdog_s",

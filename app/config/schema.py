@@ -43,12 +43,8 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
     validate_sim(cfg.sim, cfg.controller.rate_hz)
     validate_controller(cfg.controller)
     validate_run(cfg.run, cfg.robot)
-    validate_devices(cfg.devices, cfg.robot.sections, cfg.controller.rate_hz)
-    # Not yet: one zero length for every spool, three ids a section (issue 21's next step).
-    _require(cfg.devices.actuator.type != "dynamixel" or cfg.robot.is_uniform,
-             "devices.actuator.type", "the Dynamixel actuator drives a robot of [robot]'s one "
-             "geometry with three tendons a section routed per section, for now (no "
-             "[[robot.section]], tendons = 4, tendon_angles_deg or routing = \"from_base\")")
+    validate_devices(cfg.devices, cfg.robot.sections, cfg.controller.rate_hz,
+                     cfg.robot.value(0, "tendons"))
     validate_app(cfg.app)
     validate_record(cfg.record)
     if need_reference:

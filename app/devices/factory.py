@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.config import Config, ConfigError
+from app.config.robot_model import model_from_config
 from app.devices.deadline_camera import DeadlineCamera
 from app.devices.sim import SimDevices, make_sim_devices
 from app.devices.tendon_calibration import (  # noqa: F401 - the seam names it
@@ -132,9 +133,12 @@ def build_actuator(cfg: Config, bus) -> TendonActuator:
     from drivers.dynamixel.turns import turns_path
 
     act, r = cfg.devices.actuator, cfg.robot
+    # One number for the paper's robot, else each motor's own stops (N, T).
+    low, high = ((r.length_min_m, r.length_max_m) if r.is_uniform
+                 else model_from_config(cfg).stops_m())
     return DynamixelTendonActuator(bus, DynamixelTendonSettings(
         ids=np.array(act.ids, int), calibration=load_tendon_calibration(cfg),
-        length_min_m=r.length_min_m, length_max_m=r.length_max_m,
+        length_min_m=low, length_max_m=high,
         max_speed_mps=cfg.controller.max_tendon_speed_mps, watchdog_s=act.watchdog_s,
         error_poll_s=act.error_poll_s,
         profile_velocity=act.profile_velocity or None,

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from app.config import Config, ConfigError
+from app.config.robot_model import model_from_config
 from app.devices.sim import SimDevices, make_sim_devices
 from app.devices.tendon_calibration import load_tendon_calibration
 from core.robot_model import RobotModel
@@ -72,14 +73,17 @@ def new_bench_spools(cfg: Config) -> SpoolCalibration:
     """How a new bench's spools wind its tendons: as the tendons calibration says (the bench
     arrives calibrated), or, with none yet, every servo at 2048 with the robot straight halfway
     between the stops (a first `calibrate tendons --length-m` there matches it)."""
-    d, r = cfg.devices, cfg.robot
+    d = cfg.devices
     try:
         return load_tendon_calibration(cfg)
     except ConfigError:
-        shape = (r.sections, 3)
+        model = model_from_config(cfg)
+        shape = model.lengths_shape
         directions = (np.ones(shape) if d.actuator.directions is None
                       else np.array(d.actuator.directions, float))
-        return SpoolCalibration((r.length_min_m + r.length_max_m) / 2,
+        straight = np.zeros((model.sections, 3))
+        straight[:, 0] = (model.length_min_m + model.length_max_m) / 2
+        return SpoolCalibration(model.lengths_from_bend(straight),
                                 np.full(shape, 2048, np.int64), d.actuator.spool_radius_m,
                                 directions)
 
@@ -88,17 +92,18 @@ def make_twin(cfg: Config, model: RobotModel, now: Callable[[], float],
               start_lengths_m: np.ndarray | None = None, objects=None) -> TwinWorld:
     """Start the bench and the world that follows it. The horns start where the bench left
     them (its state file), else at start_lengths_m (None: the new bench's straight robot)."""
-    d, r = cfg.devices, cfg.robot
+    d = cfg.devices
     spools = new_bench_spools(cfg)
     t = d.twin
     ids = np.array(d.actuator.ids, int)
-    start = (np.full(ids.shape, spools.length_at_zero_m) if start_lengths_m is None
+    start = (np.broadcast_to(spools.length_at_zero_m, ids.shape) if start_lengths_m is None
              else np.asarray(start_lengths_m, float))
+    low, high = model.stops_m()
     g = d.gripper
     gripper = (TwinGripper(g.id, g.open_position, g.closed_position) if g.type == "dynamixel"
                else None)
     bench = DynamixelTwin(
-        ids, spools, r.length_min_m, r.length_max_m,
+        ids, spools, low, high,
         Bench(baudrate=d.actuator.baudrate, latency_timer_ms=t.latency_timer_ms,
               return_delay_us=t.return_delay_us, garble_rate=t.garble_rate,
               loss_rate=t.loss_rate, seed=t.seed),

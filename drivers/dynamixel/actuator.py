@@ -379,7 +379,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
     def accepted(self) -> np.ndarray:
         with self._lock:
             if self._accepted is None:
-                return np.full(self._ids.shape, self.settings.length_min_m)
+                return np.broadcast_to(self.settings.length_min_m, self._ids.shape).copy()
             return self._accepted.copy()
 
     def measured(self) -> np.ndarray | None:

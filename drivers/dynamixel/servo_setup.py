@@ -44,16 +44,18 @@ def ensure_extended_position_mode(bus: DynamixelBus, servos: list[int]) -> None:
             bus.write(servo, OPERATING_MODE, EXTENDED_POSITION_MODE)
 
 
-def check_within_stops(lengths_m: np.ndarray, ids: np.ndarray, length_min_m: float,
-                       length_max_m: float, tolerance_m: float, name_of) -> None:
-    """A tendon outside the length stops at connect: the calibration (or a turn) is wrong."""
-    outside = np.argwhere((lengths_m < length_min_m - tolerance_m)
-                          | (lengths_m > length_max_m + tolerance_m))
+def check_within_stops(lengths_m: np.ndarray, ids: np.ndarray, length_min_m, length_max_m,
+                       tolerance_m: float, name_of) -> None:
+    """A tendon outside the length stops (one number, or (N, T) one a tendon) at connect: the
+    calibration (or a turn) is wrong."""
+    low = np.broadcast_to(length_min_m, np.shape(lengths_m))
+    high = np.broadcast_to(length_max_m, np.shape(lengths_m))
+    outside = np.argwhere((lengths_m < low - tolerance_m) | (lengths_m > high + tolerance_m))
     if len(outside):
         k, j = outside[0]
         raise DeviceError(
             f"{name_of(int(ids[k, j]))} is at a tendon length of {lengths_m[k, j]:.4f} m, "
-            f"outside the stops [{length_min_m}, {length_max_m}] m: check the tendon "
+            f"outside the stops [{low[k, j]:g}, {high[k, j]:g}] m: check the tendon "
             "calibration (calibrate tendons)")
 
 

@@ -15,10 +15,12 @@ RPM_PER_PROFILE_UNIT = 0.229
 
 @dataclass(frozen=True)
 class DynamixelTendonSettings:
-    ids: np.ndarray                 # (N, 3) servo ids, tendons at 90 / 210 / 330 deg
+    ids: np.ndarray                 # (N, T) servo ids, in the order of the model's tendons
     calibration: SpoolCalibration
-    length_min_m: float
-    length_max_m: float
+    # The tendons' stops: one number, or (N, T) one a motor (routed from the base, the sums of
+    # the sections' ranges along its path).
+    length_min_m: float | np.ndarray
+    length_max_m: float | np.ndarray
     max_speed_mps: float            # the tendon speed limit: the servos' profile velocity
     watchdog_s: float = 0.5
     error_poll_s: float = 0.25

@@ -33,14 +33,14 @@ class PowerCut:
 
 
 class DynamixelTwin:
-    """The bench. ids (N, 3) are the tendon servos; spools, how each horn winds its tendon on a
+    """The bench. ids (N, T) are the tendon servos; spools, how each horn winds its tendon on a
     new bench (the truth, kept in the state from then on: the driver's calibration may come to
     differ from it, as a lab's does from its robot); the horns' physical stops lie at the
-    length stops [length_min_m, length_max_m]; extra: {id: start position} of the servos on the
-    same bus that wind no tendon (a gripper's)."""
+    length stops [length_min_m, length_max_m] (numbers, or (N, T)); extra: {id: start position}
+    of the servos on the same bus that wind no tendon (a gripper's)."""
 
-    def __init__(self, ids: np.ndarray, spools: SpoolCalibration, length_min_m: float,
-                 length_max_m: float, bench: Bench, start_lengths_m: np.ndarray,
+    def __init__(self, ids: np.ndarray, spools: SpoolCalibration, length_min_m,
+                 length_max_m, bench: Bench, start_lengths_m: np.ndarray,
                  state_path: Path | None = None, extra: dict[int, int] | None = None,
                  power_cut: PowerCut | None = None):
         self.ids = np.asarray(ids, int)
@@ -48,11 +48,12 @@ class DynamixelTwin:
         self.power_cut = power_cut
         state = self._load_state()
         self.spools = spools if state is None or "spools" not in state else SpoolCalibration(
-            state["spools"]["length_at_zero_m"], np.array(state["spools"]["zero_ticks"]),
+            np.asarray(state["spools"]["length_at_zero_m"], float),
+            np.array(state["spools"]["zero_ticks"]),
             state["spools"]["spool_radius_m"], np.array(state["spools"]["directions"], float))
         spools = self.spools
-        ends = spools.ticks(np.stack([np.full(self.ids.shape, length_min_m),
-                                      np.full(self.ids.shape, length_max_m)]))
+        ends = spools.ticks(np.stack([np.broadcast_to(length_min_m, self.ids.shape),
+                                      np.broadcast_to(length_max_m, self.ids.shape)]))
         stops = {int(i): (int(min(a, b)), int(max(a, b))) for i, a, b in
                  zip(self.ids.ravel(), ends[0].ravel(), ends[1].ravel(), strict=True)}
         horns = None if state is None else self._horns_of(state)
@@ -137,7 +138,8 @@ class DynamixelTwin:
         with open(tmp, "w") as f:
             sp = self.spools
             json.dump({"horn_ticks": horns,
-                       "spools": {"length_at_zero_m": float(sp.length_at_zero_m),
+                       "spools": {"length_at_zero_m": np.asarray(sp.length_at_zero_m,
+                                                                 float).tolist(),
                                   "zero_ticks": np.asarray(sp.zero_ticks).tolist(),
                                   "spool_radius_m": float(sp.spool_radius_m),
                                   "directions": np.asarray(sp.directions).tolist()},

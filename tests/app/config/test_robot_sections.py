@@ -70,7 +70,7 @@ FOUR = "[robot]\ntendons = 4\n"
     ("[[robot.section]]\nlength_min_m = 0.3\n[[robot.section]]\n" + REF2,
      "robot.section[0].length_min_m", "below the length_max_m"),
     (FOUR + "[devices.actuator]\ntype = 'dynamixel'\nport = 'twin'\n" + REF2,
-     "devices.actuator.type", "for now"),
+     "devices.actuator.ids", "needs 2 lists of 4 servo ids"),
     (FOUR + "reach_rest_length_m = 0.25\nreach_bend_coupling = 0.5\n" + REF2,
      "robot.reach_bend_coupling", "three tendons a section"),
     # A four-tendon robot's reference lengths have four a section.

@@ -4,6 +4,7 @@ clock through rendered images, marker detection and the bus."""
 
 import dataclasses
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -287,3 +288,47 @@ def test_a_turn_that_contradicts_the_camera_is_refused_before_anything_moves(tmp
         thread.run(cycles=3)
         assert loop.mode is Mode.IDLE and loop.message.startswith("Start refused: servo 1")
     assert json.loads(state.read_text())["violations_last_run"] == {}
+
+
+TWIN_TAPERED = ROOT / "static/robots/twin_tapered_three_sections.toml"
+
+
+def test_a_tapered_robot_with_twelve_servos_at_its_base_converges_on_the_twin(tmp_path):
+    """Four tendons a section routed from the base, each servo's own zero length (the file's
+    lengths_at_zero_m) and stops (the sums of the sections' ranges along its path)."""
+    cfg = twin_config(tmp_path, twin=TWIN_TAPERED)
+    spools = load_tendon_calibration(cfg)
+    np.testing.assert_allclose(spools.length_at_zero_m[:, 0], [0.125, 0.235, 0.33])
+    result = run_experiment(cfg)
+    assert_converged_without_fault(
+        result, json.loads((tmp_path / "twin_tapered_tendons.twin.json").read_text()))
+    assert result.metrics["devices"]["replies missed"] == 0
+    # The robot held straight with every section at its shortest: twelve zeros, one length a
+    # spool (a distal tendon is as long as the sections it runs through).
+    from app.cli.calibrate import calibrate_tendons_command
+
+    out = tmp_path / "recalibrated.toml"
+    assert calibrate_tendons_command(cfg, out, None, progress=lambda _m: None) == 0
+    written = read_toml(out)
+    np.testing.assert_allclose(np.array(written["lengths_at_zero_m"])[:, 0], [0.09, 0.17, 0.24])
+    assert np.array(written["zero_ticks"]).shape == (3, 4) and "length_at_zero_m" not in written
+
+
+@pytest.mark.parametrize("text, words", [
+    ("length_at_zero_m = 0.1\n", None),
+    ("length_at_zero_m = 0.13\n", "within every section's length range [0.09, 0.12] m"),
+    ("length_at_zero_m = 0.1\nlengths_at_zero_m = [[0.1, 0.1, 0.1, 0.1]]\n", "not both"),
+    ("lengths_at_zero_m = [[0.1, 0.1, 0.1, 0.1]]\n", "needs 3 lists of 4 lengths"),
+])
+def test_a_tendons_file_gives_one_length_for_the_straight_robot_or_one_a_spool(tmp_path, text,
+                                                                               words):
+    cfg = twin_config(tmp_path, twin=TWIN_TAPERED)
+    ticks = "zero_ticks = [[2048, 2048, 2048, 2048], [2048, 2048, 2048, 2048], " \
+            "[2048, 2048, 2048, 2048]]\n"
+    (tmp_path / "twin_tapered_tendons.toml").write_text(text + ticks)
+    if words is None:       # every section straight at 0.1 m: each tendon the sum to its tip
+        np.testing.assert_allclose(load_tendon_calibration(cfg).length_at_zero_m,
+                                   np.repeat([[0.1], [0.2], [0.3]], 4, axis=1))
+    else:
+        with pytest.raises(ConfigError, match=re.escape(words)):
+            load_tendon_calibration(cfg)
