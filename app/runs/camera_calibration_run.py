@@ -177,7 +177,7 @@ def observe_poses(cfg: Config, model: RobotModel, poses: np.ndarray, settle_s: f
     detector = make_detector()
     speed = cfg.controller.max_tendon_speed_mps
     period = 1.0 / cfg.controller.rate_hz
-    features = np.full(poses.shape, np.nan)
+    features = np.full((*poses.shape[:2], 3), np.nan)     # (P, N, [u, v, log Z])
     visible = np.zeros(poses.shape[:2], bool)
     recording = (None if mcap_path is None else
                  RunMcap.for_loop(mcap_path, model, cfg.record, clock))

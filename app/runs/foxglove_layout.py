@@ -11,6 +11,8 @@ from __future__ import annotations
 import sys
 
 MAX_SECTIONS_PLOTTED = 3
+# Four a section: a robot of three tendons a section leaves the fourth series empty.
+MAX_TENDONS_PLOTTED = 4
 
 
 def layout_json(sections: int = MAX_SECTIONS_PLOTTED) -> str:
@@ -34,7 +36,8 @@ def layout_json(sections: int = MAX_SECTIONS_PLOTTED) -> str:
         show_legend=True))
     lengths = L.PlotPanel(title="commanded tendon lengths (m)", config=L.PlotConfig(
         paths=[series(f"/servo.setpoint_m[{k}][{j}]", f"section {k + 1}, tendon {j + 1}")
-               for k in range(sections) for j in range(3)], show_legend=False))
+               for k in range(sections) for j in range(MAX_TENDONS_PLOTTED)],
+        show_legend=False))
     events = L.LogPanel(title="events", config=L.LogConfig(topic_to_render="/events"))
 
     def column(*panels, weights=None):

@@ -8,7 +8,9 @@ The references are drawn by the paper protocol's sampler (core.reference_sampler
 robot: every tendon part inside its section's range, every marker in view. On the realistic
 profile they are taught (app.runs.taught_reference): the motors go to a drawn reference's
 lengths, the rod comes to rest, and the reference is the shape it rests in (there is no reach
-model for this robot; many drawn shapes are ones its tendons cannot hold). Each run starts
+model for this robot; many drawn shapes are ones its tendons cannot hold), and the camera is
+calibrated first (`calibrate camera`), as a lab does: a taught shape is on the edge of what
+the robot holds, and the camera's 4 mm / 0.4 deg error put most of them past it. Each run starts
 retracted and lasts --duration-s, through rendered images and marker detection, a run a
 process (app.runs.sweep). Prints the convergence count, the steady state against the paper's
 three-section Table 1 (hardware), the settling time and the true tip error.
@@ -30,8 +32,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from app.config import load_config  # noqa: E402
+from app.config import apply_camera_calibration, load_config  # noqa: E402
 from app.config.robot_model import model_from_config  # noqa: E402
+from app.runs.camera_calibration_run import calibrate_camera_command  # noqa: E402
 from app.runs.paper_protocol import PAPER_TABLE1, protocol_config, protocol_run  # noqa: E402
 from app.runs.sweep import RunSpec, SweepOptions, run_sweep  # noqa: E402
 from app.runs.taught_reference import sample_taught_reference  # noqa: E402
@@ -47,6 +50,8 @@ def run_one(params: dict, folder: Path) -> dict:
     base = load_config(SCENARIOS[params["profile"]], need_reference=True)
     base = dataclasses.replace(base, run=dataclasses.replace(base.run,
                                                              duration_s=params["duration_s"]))
+    if params.get("calibration"):
+        base = apply_camera_calibration(base, Path(params["calibration"]))
     lengths = params["lengths"]
     if lengths is None:
         lengths = sample_taught_reference(np.random.default_rng([2100, params["seed"]]),
@@ -56,15 +61,30 @@ def run_one(params: dict, folder: Path) -> dict:
     return {**metrics, "reference_lengths_m": lengths}
 
 
-def specs(profile: str, count: int, duration_s: float) -> list[RunSpec]:
+def specs(profile: str, count: int, duration_s: float, calibration: Path | None = None
+          ) -> list[RunSpec]:
     model = model_from_config(load_config(SCENARIOS[profile], need_reference=True))
     rng = np.random.default_rng(2100)
     space = ReferenceSpace(model)
     return [RunSpec({"profile": profile, "seed": i, "duration_s": duration_s,
                      "lengths": (None if profile == "realistic"
-                                 else sample_reference(rng, space)[0].tolist())},
+                                 else sample_reference(rng, space)[0].tolist()),
+                     "calibration": None if calibration is None else str(calibration)},
                     f"ref_{i}", f"reference {i}")
             for i in range(count)]
+
+
+def calibrate(profile: str, folder: Path) -> Path | None:
+    """The lab's first step on the realistic profile, whose camera is not where its
+    configuration says: `calibrate camera` (app.runs.camera_calibration_run)."""
+    if profile != "realistic":
+        return None
+    out = folder / "calibration" / "camera_cal.toml"
+    lines = []
+    status = calibrate_camera_command(load_config(SCENARIOS[profile]), out, settle_s=1.0,
+                                      progress=lines.append)
+    print(f"  calibrate camera: {[line for line in lines if line.startswith('fit')][0]}")
+    return out if status == 0 else None
 
 
 def main() -> None:
@@ -82,8 +102,9 @@ def main() -> None:
           f"{args.references} references of {args.duration_s:g} s")
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
-        result = run_sweep(specs(args.profile, args.references, args.duration_s), worker_run,
-                           Path(tmp),
+        calibration = calibrate(args.profile, Path(tmp))
+        result = run_sweep(specs(args.profile, args.references, args.duration_s, calibration),
+                           worker_run, Path(tmp),
                            SweepOptions(), title="tapered",
                            progress_stream=open(os.devnull, "w"))   # noqa: SIM115
     wall = time.perf_counter() - t0

@@ -138,3 +138,17 @@ def test_a_camera_that_drops_frames_still_calibrates(tmp_path):
     out = tmp_path / "cam.toml"
     assert main(["calibrate", "camera", "--config", str(scenario), "--out", str(out)]) == 0
     assert tomllib.loads(out.read_text())["calibration"]["residual_px_rms"] < 1.0
+
+
+def test_a_tapered_four_tendon_robot_routed_from_the_base_calibrates(tmp_path):
+    """Its poses are (P, N, 4) tendon lengths; the markers it sees are (P, N, 3) features."""
+    scenario = tmp_path / "tapered.toml"
+    scenario.write_text((ROOT / "static/scenarios/tapered_three_sections.toml").read_text()
+                        + POSE_ERROR)
+    out = tmp_path / "camera_cal.toml"
+    assert main(["calibrate", "camera", "--config", str(scenario), "--out", str(out)]) == 0
+    cfg = load_config(scenario, need_reference=True)
+    truth = true_cam_T_base(cfg)
+    apply_camera_calibration(cfg, out)
+    after_m, after_deg = pose_difference(model_from_config(cfg).cam_T_base, truth)
+    assert after_m < 0.002 and after_deg < 0.5
