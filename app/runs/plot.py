@@ -117,6 +117,11 @@ def experiment_figure(t, norms: dict, features, reference, last_image_bgr,
         "end effector (mm)": (norms["task_mm"], (40, 40, 220)),
     }, "depth error", "mm")
     right = draw_trajectories(last_image_bgr, features, reference)
-    cv2.putText(right, title, (12, h - 14), _FONT, 0.6, (255, 255, 255), 3, cv2.LINE_AA)
+    # A white halo of thin copies one pixel around: a thicker stroke would not do, because
+    # OpenCV widens each glyph's advance with the thickness and the two texts would drift apart.
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            cv2.putText(right, title, (12 + dx, h - 14 + dy), _FONT, 0.6, (255, 255, 255), 1,
+                        cv2.LINE_AA)
     cv2.putText(right, title, (12, h - 14), _FONT, 0.6, (20, 20, 20), 1, cv2.LINE_AA)
     return np.hstack([np.vstack([top, bottom]), right])
