@@ -36,6 +36,9 @@ class SimConfig:
     camera_jitter_s: float = 0.0         # a further delay, uniform in [0, jitter], per frame
     camera_drop_rate: float = 0.0        # fraction of reads that get no frame
     marker_occlusion_rate: float = 0.0   # fraction of frames in which a cable crosses a marker
+    # False: the simulated robot carries no markers (for markerless tracking, issue 22: a run
+    # then sees no marker and holds, as with every marker lost).
+    draw_markers: bool = True
 
 
 

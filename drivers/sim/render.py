@@ -53,6 +53,7 @@ class RenderParams:
     wall_distance_m: float = 1.6
     table_height_below_base_m: float = 0.58    # the task worlds set their own table
     marker_occlusion_rate: float = 0.0         # frames in which a cable crosses one marker
+    draw_markers: bool = True                  # False: the body alone (markerless tracking)
     seed: int = 0
 
 
@@ -362,7 +363,7 @@ class SceneRenderer(TaskObjectsDrawing):
         boxes.append(self._draw_spheres(color, depth, centres, self._radii(backbone, arc),
                                         np.array([205, 222, 232], np.float32), rings))
         markers = []
-        for m, k in enumerate(self._layout.sections):
+        for m, k in enumerate(self._layout.sections if p.draw_markers else ()):
             box = self._draw_marker(color, depth, backbone.tip_poses[k], m)
             if box is not None:
                 markers.append((box, self._black_corners))

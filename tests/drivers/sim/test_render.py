@@ -67,3 +67,19 @@ def test_the_depth_field_of_a_box_is_that_box_of_cv2_resize():
     for x0, y0, x1, y1 in ((0, 0, 1280, 720), (517, 33, 790, 401)):
         got = interpolate(interpolate(coarse.T, rows, y0, y1).T, cols, x0, x1)
         np.testing.assert_allclose(got, expected[y0:y1, x0:x1], atol=1e-5)
+
+
+def test_without_markers_the_body_is_drawn_and_no_marker_is_found():
+    """[sim] draw_markers = false (markerless tracking): the same body in depth, no marker."""
+    import dataclasses
+
+    from core.perception import make_detector, observe
+
+    model = model_from_config(load_config(None))
+    with_markers = renderer(NOISELESS).render(B)
+    without = renderer(dataclasses.replace(NOISELESS, draw_markers=False)).render(B)
+    seen = [observe(color, depth, 0.001, 2, make_detector(), model.intrinsics).visible
+            for color, depth in (with_markers, without)]
+    assert seen[0].all() and not seen[1].any()
+    body = (without[1] > 0) & (without[1] < 1500)          # nearer than the wall: the robot
+    assert body.sum() > 2000
