@@ -48,9 +48,11 @@ def taught_reference(cfg: Config, motor_lengths_m: np.ndarray, settle_s: float =
     three in every section pull at least pretension_n; None if that takes more than
     TAKE_UP_ROUNDS rounds.
 
-    Why take up the slack: held by fewer tendons, the robot rests on the edge of what it can hold,
-    and the camera's and the model's errors put the servo's goal just past it (on the realistic
-    tapered profile 15 of 20 such references ended with a tendon slack or at its stop)."""
+    Why take up the slack: held by fewer tendons than its degrees of freedom, a section rests on
+    the edge of what it can hold, and the camera's and the model's errors put the servo's goal
+    past it. (Measured on the realistic tapered profile without a camera calibration: 5 of 20
+    references taught without the take-up converged, 1 of 10 with it; with the calibration, 19
+    of 20 with it. Its own share of that was not measured apart.)"""
     model = model_from_config(cfg)
     motors = np.array(motor_lengths_m, float)
     plant = make_sim_plant(cfg, model, start_lengths_m=motors)
