@@ -1,6 +1,7 @@
 """How far the points a depth camera sees on a robot's body are from its tube, and how that
-changes with the arcs: the residuals of markerless tracking's fit (issue 22; nothing uses them
-yet: the loop still tracks markers, and the fit is not written).
+changes with the arcs: the residuals of markerless tracking's fit (issue 22; core.markerless_fit
+is the fit, with the silhouette term the paragraph below asks for; the loop still tracks
+markers).
 
 A soft continuum robot is a tube of radius body_radius_m about its backbone, so a point p the
 depth camera sees on its body should lie at that distance from the backbone c(q):
