@@ -41,10 +41,12 @@ def backbone_polyline(qs, samples: int = SAMPLES_PER_SECTION) -> tuple[np.ndarra
             np.concatenate([np.zeros((1, 3, 3 * len(qs))), jac]))
 
 
-def tube_residuals(qs, points, body_radius_m: float, samples: int = SAMPLES_PER_SECTION):
+def tube_residuals(qs, points, body_radius_m: float, samples: int = SAMPLES_PER_SECTION,
+                   polyline=None):
     """r (P,) m: each point's distance to the backbone less the body's radius; J (P, 3N):
-    dr/dq. points (P, 3) in the base frame."""
-    vertices, vertex_jac = backbone_polyline(qs, samples)
+    dr/dq. points (P, 3) in the base frame; polyline: backbone_polyline(qs, samples) if the
+    caller has it already."""
+    vertices, vertex_jac = backbone_polyline(qs, samples) if polyline is None else polyline
     p = np.asarray(points, float)
     a, ab = vertices[:-1], vertices[1:] - vertices[:-1]
     length2 = np.maximum(np.einsum("sk,sk->s", ab, ab), 1e-30)

@@ -35,9 +35,8 @@ def fitted_errors_mm(scenario: str, count: int, seed: int = 0):
         _, depth = renderer.render(truth)
         prior = truth.copy()
         prior[:, 1:] *= 1.1
-        points, mask = body_points(depth * 0.001, prior, model.intrinsics, model.cam_T_base,
-                                   radius)
-        fit = fit_arcs(points, mask, prior, prior, model.intrinsics, model.cam_T_base, radius)
+        points = body_points(depth * 0.001, prior, model.intrinsics, model.cam_T_base, radius)
+        fit = fit_arcs(points, prior, prior, radius)
         true_backbone = backbone_points(truth, 20)
         out.append([mean_backbone_distance_m(backbone_points(q, 20), true_backbone) * 1e3
                     for q in (prior, fit.bend)])
@@ -55,30 +54,13 @@ def test_the_fitted_backbone_is_within_issue_22s_bound_of_the_true_one(scenario,
     assert errors[:, 1].mean() < errors[:, 0].mean(), errors
 
 
-def test_without_the_silhouette_a_prior_too_long_stays_too_long():
-    """The surface term alone holds every point on a tube that runs on past the body's end;
-    the silhouette is what pulls the tip back."""
-    import dataclasses
-
-    from core.markerless_fit import MarkerlessSettings
-
+def test_a_frame_without_depth_gives_no_points_and_the_fit_says_so():
+    """Every pixel a hole (a depth stream that stopped): nothing to fit, and a clear error
+    rather than arcs made up from the prior."""
     model = model_from_config(load_config(SCENARIOS / "two_sections.toml"))
     radius = float(model.body_radius_m[0])
-    renderer = SceneRenderer(model.intrinsics, model.cam_T_base, 2,
-                             RenderParams(body_radius_m=radius, draw_markers=False, seed=1))
-    _, truth = sample_reference(np.random.default_rng(7), ReferenceSpace(model))
-    _, depth = renderer.render(truth)
-    long = truth.copy()
-    long[-1] *= 1.25                     # the last section a quarter too long, bent alike
-    errors = []
-    for weight in (0.0, MarkerlessSettings().silhouette_weight):
-        settings = dataclasses.replace(MarkerlessSettings(), silhouette_weight=weight,
-                                       prior_weight=0.0)
-        points, mask = body_points(depth * 0.001, truth, model.intrinsics, model.cam_T_base,
-                                   radius, settings)
-        fit = fit_arcs(points, mask, long, long, model.intrinsics, model.cam_T_base, radius,
-                       settings)
-        tips = backbone_points(fit.bend, 20)[-1], backbone_points(truth, 20)[-1]
-        errors.append(np.linalg.norm(tips[0] - tips[1]) * 1e3)
-    # Measured: 100.4 mm without, 1.0 mm with.
-    assert errors[1] < 0.5 * errors[0], errors
+    _, truth = sample_reference(np.random.default_rng(3), ReferenceSpace(model))
+    points = body_points(np.zeros((720, 1280)), truth, model.intrinsics, model.cam_T_base, radius)
+    assert len(points) == 0
+    with pytest.raises(ValueError, match="no body points"):
+        fit_arcs(points, truth, truth, radius)
