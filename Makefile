@@ -49,6 +49,7 @@ bench: $(STAMP)
 	$(PY) tests/benchmarks/bench_sweep.py
 	$(PY) tests/benchmarks/bench_tapered.py
 	$(PY) tests/benchmarks/bench_tapered.py --profile realistic
+	$(PY) tests/benchmarks/bench_markerless.py
 	$(PY) tests/benchmarks/bench_app.py --split-cores
 	$(PY) tests/benchmarks/bench_app.py --realtime-priority 0
 

@@ -19,11 +19,12 @@ Measured on the simulated camera (1280x720, D435 depth noise, no markers drawn),
 references at rest each, from a prior that bends 10 % too much (tests/core/
 test_markerless_fit.py has the property test): the mean distance to the true backbone 1.18 mm
 mean (0.52-2.66) for 2 sections and 1.19 mm (0.72-1.70) for 3, from a prior's 0.4-9.8 and
-3.9-15.6 mm, in 33 and 53 ms (p50). Tracking a robot that moves at the tendon speed limit, 30
-frames a second, from the last fit: 1.24 and 1.62 mm mean, 24 and 42 ms p50, 82 and 73 ms
-p99. Not yet good enough for the loop: the tip, 0.4-8.6 mm off for 2 sections and once 34 mm
-for 3 (a tip running along the camera's line of sight, which the surface hardly constrains),
-and the time (issue 22 asks for 33 ms p99).
+3.9-15.6 mm, in 34 and 52 ms (p50). Tracking a robot that moves at the tendon speed limit, 30
+frames a second, from the last fit: 1.04 and 1.13 mm mean, 25 and 47 ms p50, 47 and 82 ms
+p99 (`python tests/benchmarks/bench_markerless.py`, in `make bench`). Not yet good enough for
+the loop: the tip, 0.4-8.6 mm off for 2 sections and once 34 mm for 3 (a tip running along
+the camera's line of sight, which the surface hardly constrains), and the time (issue 22 asks
+for 33 ms p99).
 """
 
 from __future__ import annotations

@@ -1,0 +1,91 @@
+"""Benchmark: core.markerless_fit on the simulated camera with no markers drawn (issue 22).
+
+For 2 and 3 sections (static/scenarios/{two,three}_sections.toml): on --references sampled
+references at rest, the fit from a prior that bends 10 % too much (the motors' lengths through
+an eyelet radius 10 % off): the mean distance to the true backbone, the tip's error and the
+time a frame; then --frames frames of a robot moving at the tendon speed limit, 30 a second,
+each fitted from the last fit: the same figures, p50 and p99 of the time.
+Run: `make bench` (or `python tests/benchmarks/bench_markerless.py`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from app.config import load_config  # noqa: E402
+from app.config.robot_model import model_from_config  # noqa: E402
+from core.backbone_error import mean_backbone_distance_m  # noqa: E402
+from core.markerless_fit import body_points, fit_arcs  # noqa: E402
+from core.pcc import backbone_points  # noqa: E402
+from core.reference_sampler import ReferenceSpace, sample_reference  # noqa: E402
+from drivers.sim.render import RenderParams, SceneRenderer  # noqa: E402
+
+
+def errors_mm(estimate, truth) -> tuple[float, float]:
+    """(mean backbone distance, tip distance) in mm."""
+    a, b = backbone_points(estimate, 20), backbone_points(truth, 20)
+    return mean_backbone_distance_m(a, b) * 1e3, float(np.linalg.norm(a[-1] - b[-1])) * 1e3
+
+
+def bench(scenario: str, references: int, frames: int) -> None:
+    model = model_from_config(load_config(ROOT / "static" / "scenarios" / scenario))
+    radius = float(model.body_radius_m[0])
+    renderer = SceneRenderer(model.intrinsics, model.cam_T_base, model.sections,
+                             RenderParams(body_radius_m=radius, draw_markers=False, seed=1))
+    rng = np.random.default_rng(0)
+    space = ReferenceSpace(model)
+
+    def fit(truth, start):
+        _, depth = renderer.render(truth)
+        prior = truth.copy()
+        prior[:, 1:] *= 1.1
+        t0 = time.perf_counter()
+        points = body_points(depth * 0.001, start if start is not None else prior,
+                             model.intrinsics, model.cam_T_base, radius)
+        bend = fit_arcs(points, prior, prior if start is None else start, radius).bend
+        return bend, (time.perf_counter() - t0) * 1e3
+
+    rest = []
+    for _ in range(references):
+        _, truth = sample_reference(rng, space)
+        bend, ms = fit(truth, None)
+        rest.append((*errors_mm(bend, truth), ms))
+    rest = np.array(rest)
+    print(f"{scenario}, {references} references at rest: backbone {rest[:, 0].mean():.2f} mm "
+          f"mean ({rest[:, 0].min():.2f}-{rest[:, 0].max():.2f}; issue 22: <= "
+          f"{1.5 if model.sections == 2 else 2.5}), tip {np.median(rest[:, 1]):.2f} mm median "
+          f"({rest[:, 1].max():.2f} max), {np.median(rest[:, 2]):.0f} ms p50")
+    lengths, _ = sample_reference(rng, space)
+    goal, _ = sample_reference(rng, space)
+    estimate, moving = None, []
+    for _ in range(frames):
+        lengths = lengths + np.clip(goal - lengths, -0.02 / 30, 0.02 / 30)
+        truth = model.bend_from_lengths(lengths)
+        estimate, ms = fit(truth, estimate)
+        moving.append((*errors_mm(estimate, truth), ms))
+    moving = np.array(moving[1:])                   # the first frame starts from the prior
+    print(f"{scenario}, {frames} frames moving at 30 fps: backbone {moving[:, 0].mean():.2f} mm "
+          f"mean ({moving[:, 0].max():.2f} max), tip {np.median(moving[:, 1]):.2f} mm median, "
+          f"{np.percentile(moving[:, 2], 50):.0f} ms p50, {np.percentile(moving[:, 2], 99):.0f} "
+          f"ms p99 (issue 22: 33 ms p99)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--references", type=int, default=8)
+    ap.add_argument("--frames", type=int, default=60)
+    args = ap.parse_args()
+    for scenario in ("two_sections.toml", "three_sections.toml"):
+        bench(scenario, args.references, args.frames)
+
+
+if __name__ == "__main__":
+    main()
