@@ -9,22 +9,22 @@ the fit; the loop does not use it yet).
    camera from start-up, so no frame shows the scene without it, and the wall, the table and
    the mounting bar are all far from the tube (10 cm and more) where the robot is near it.
 2. The fit (scipy.optimize.least_squares, soft-L1 so that a cable or a hole does not pull):
-   every point's distance to the tube surface (core.tube_fit), in m, and a weak prior on the
-   bend coordinates (the motors' tendon lengths through the model), for what the surface does
-   not see: where one section ends on a tube of one curvature. (A silhouette term, the
-   backbone's vertices on the robot's pixels, changed no figure below to 0.01 mm once the
-   points were gated by the prediction, and went.)
+   every point's distance to the tube surface (core.tube_fit), in m, and a prior from the
+   motors' tendon lengths through the model, for what the surface does not see (where one
+   section ends on a tube of one curvature; how far a tip runs along the camera's line of
+   sight): weak on the bend, strong on each section's length (the mean of its tendons' lengths
+   whatever the eyelet radius). (A silhouette term, the backbone's vertices on the robot's
+   pixels, changed no figure below to 0.01 mm once the points were gated by the prediction, and
+   went.)
 
-Measured on the simulated camera (1280x720, D435 depth noise, no markers drawn), 8 sampled
-references at rest each, from a prior that bends 10 % too much (tests/core/
-test_markerless_fit.py has the property test): the mean distance to the true backbone 1.18 mm
-mean (0.52-2.66) for 2 sections and 1.19 mm (0.72-1.70) for 3, from a prior's 0.4-9.8 and
-3.9-15.6 mm, in 34 and 52 ms (p50). Tracking a robot that moves at the tendon speed limit, 30
-frames a second, from the last fit: 1.04 and 1.13 mm mean, 25 and 47 ms p50, 47 and 82 ms
-p99 (`python tests/benchmarks/bench_markerless.py`, in `make bench`). Not yet good enough for
-the loop: the tip, 0.4-8.6 mm off for 2 sections and once 34 mm for 3 (a tip running along
-the camera's line of sight, which the surface hardly constrains), and the time (issue 22 asks
-for 33 ms p99).
+Measured on the simulated camera (1280x720, D435 depth noise, no markers drawn) by
+tests/benchmarks/bench_markerless.py (in `make bench`), the prior bending 10 % too much and its
+sections 1.5 mm (1 sigma) off in length: on 8 sampled references at rest, the mean distance to
+the true backbone 1.07 mm mean (0.60-1.47) for 2 sections and 1.29 mm (0.98-1.89) for 3, the
+tip 2.3 and 3.6 mm median (6.3 and 7.1 max), 38 and 57 ms p50; tracking a robot that moves at
+the tendon speed limit, 30 frames a second, from the last fit: 0.48 and 0.92 mm, 26 and 48 ms
+p50, about 40 and 70 ms p99 (two runs). Not yet good enough for the loop: the tip, and the time
+(issue 22 asks for 33 ms p99).
 """
 
 from __future__ import annotations
@@ -46,6 +46,10 @@ class MarkerlessSettings:
     max_points: int = 800
     tube_samples: int = 12           # backbone vertices a section, for the surface distance
     prior_weight: float = 0.2        # on the bend coordinates (m, and m rad)
+    # On each section's length s: the mean of its tendons' lengths is its length whatever the
+    # eyelet radius, so the motors know it far better than its bend. With 0.2 (the bend's
+    # weight) a tip running along the line of sight came out 34 mm off; with 3.0, 7 mm.
+    length_prior_weight: float = 3.0
     loss_scale_m: float = 0.003      # soft-L1's knee
     max_evaluations: int = 30
 
@@ -99,6 +103,7 @@ def fit_arcs(points, prior_bend, start_bend, body_radius_m: float,
         points = points[rng.choice(len(points), s.max_points, replace=False)]
     prior = np.asarray(prior_bend, float)
     n = len(prior)
+    weights = np.tile([s.length_prior_weight, s.prior_weight, s.prior_weight], n)
     last: dict = {}
 
     def both(x):
@@ -106,8 +111,8 @@ def fit_arcs(points, prior_bend, start_bend, body_radius_m: float,
         if last.get("x") is None or not np.array_equal(last["x"], x):
             r, j = tube_residuals(x.reshape(n, 3), points, body_radius_m, s.tube_samples)
             last.update(x=x.copy(), out=(
-                np.concatenate([r, s.prior_weight * (x - prior.ravel())]),
-                np.vstack([j, s.prior_weight * np.eye(3 * n)])))
+                np.concatenate([r, weights * (x - prior.ravel())]),
+                np.vstack([j, np.diag(weights)])))
         return last["out"]
 
     result = least_squares(lambda x: both(x)[0], np.asarray(start_bend, float).ravel(),

@@ -2,7 +2,8 @@
 
 For 2 and 3 sections (static/scenarios/{two,three}_sections.toml): on --references sampled
 references at rest, the fit from a prior that bends 10 % too much (the motors' lengths through
-an eyelet radius 10 % off): the mean distance to the true backbone, the tip's error and the
+an eyelet radius 10 % off) and whose sections are 1.5 mm (1 sigma) off in length: the mean
+distance to the true backbone, the tip's error and the
 time a frame; then --frames frames of a robot moving at the tendon speed limit, 30 a second,
 each fitted from the last fit: the same figures, p50 and p99 of the time.
 Run: `make bench` (or `python tests/benchmarks/bench_markerless.py`).
@@ -28,6 +29,11 @@ from core.pcc import backbone_points  # noqa: E402
 from core.reference_sampler import ReferenceSpace, sample_reference  # noqa: E402
 from drivers.sim.render import RenderParams, SceneRenderer  # noqa: E402
 
+# The prior's section lengths: the motors' mean tendon length is a section's length whatever the
+# eyelet radius, but a real section is not quite as long as its tendons (their stretch, the
+# body's shear): 1.5 mm of error, drawn a section.
+LENGTH_PRIOR_ERROR_M = 0.0015
+
 
 def errors_mm(estimate, truth) -> tuple[float, float]:
     """(mean backbone distance, tip distance) in mm."""
@@ -47,6 +53,7 @@ def bench(scenario: str, references: int, frames: int) -> None:
         _, depth = renderer.render(truth)
         prior = truth.copy()
         prior[:, 1:] *= 1.1
+        prior[:, 0] += rng.normal(0.0, LENGTH_PRIOR_ERROR_M, len(prior))
         t0 = time.perf_counter()
         points = body_points(depth * 0.001, start if start is not None else prior,
                              model.intrinsics, model.cam_T_base, radius)

@@ -1,6 +1,7 @@
 """core.markerless_fit: a backbone rendered from sampled arcs, with no markers drawn and the
 simulated camera's depth noise, is fitted back from a prior that bends 10 % too much (the
-motors' lengths through an eyelet radius 10 % off)."""
+motors' lengths through an eyelet radius 10 % off) and whose sections are 1.5 mm (1 sigma) off
+in length."""
 
 from pathlib import Path
 
@@ -35,6 +36,7 @@ def fitted_errors_mm(scenario: str, count: int, seed: int = 0):
         _, depth = renderer.render(truth)
         prior = truth.copy()
         prior[:, 1:] *= 1.1
+        prior[:, 0] += rng.normal(0.0, 0.0015, len(prior))     # a section's length, 1.5 mm off
         points = body_points(depth * 0.001, prior, model.intrinsics, model.cam_T_base, radius)
         fit = fit_arcs(points, prior, prior, radius)
         true_backbone = backbone_points(truth, 20)
