@@ -83,7 +83,9 @@ def calibrate(profile: str, folder: Path) -> Path | None:
     lines = []
     status = calibrate_camera_command(load_config(SCENARIOS[profile]), out, settle_s=1.0,
                                       progress=lines.append)
-    print(f"  calibrate camera: {[line for line in lines if line.startswith('fit')][0]}")
+    fits = [line for line in lines if line.startswith(("fit", "calibration failed"))]
+    print(f"  calibrate camera: {fits[0] if fits else lines[-1]}"
+          + ("" if status == 0 else " (refused: the runs use the configured camera)"))
     return out if status == 0 else None
 
 
