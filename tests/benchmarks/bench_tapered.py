@@ -121,6 +121,9 @@ def main() -> None:
             print(f"    {o.spec.label}: not converged, task {st['task_px']:.1f} px / "
                   f"{st['task_mm']:.1f} mm, config {st['config_px']:.1f} px / "
                   f"{st['config_mm']:.1f} mm; {o.result.get('fault') or 'no fault'}")
+    if not converged:
+        print(f"  no reference converged: no steady state to give; wall {wall:.1f} s")
+        return
     paper = PAPER_TABLE1[3]
     for key in ("task_px", "task_mm", "config_px", "config_mm"):
         values = np.array([m["steady_state"][key] for m in converged])
