@@ -124,14 +124,23 @@ class RobotModel:
         low, high = self.stops_m()
         return TendonLimits(low, high, self.max_tendon_speed_mps)
 
-    def retracted_bend(self) -> np.ndarray:
-        """(N, 3) every section straight at its shortest."""
+    def straight_bend(self, section_lengths_m) -> np.ndarray:
+        """(N, 3) every section straight, at section_lengths_m (one number, or (N,))."""
         q = np.zeros((self.sections, 3))
-        q[:, 0] = self.length_min_m
+        q[:, 0] = section_lengths_m
         return q
 
+    def straight_lengths(self, section_lengths_m) -> np.ndarray:
+        """(N, T) the tendon lengths of the straight robot at section_lengths_m (routed from
+        the base, a tendon is as long as the sections it runs through)."""
+        return self.lengths_from_bend(self.straight_bend(section_lengths_m))
+
+    def retracted_bend(self) -> np.ndarray:
+        """(N, 3) every section straight at its shortest."""
+        return self.straight_bend(self.length_min_m)
+
     def retracted_lengths(self) -> np.ndarray:
-        return self.lengths_from_bend(self.retracted_bend())
+        return self.straight_lengths(self.length_min_m)
 
     def part_problems(self, bend, tolerance_m: float = 1e-9) -> list[str]:
         """Why the tendons could not take the shape bend (N, 3): one sentence per section where

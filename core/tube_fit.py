@@ -1,7 +1,6 @@
 """How far the points a depth camera sees on a robot's body are from its tube, and how that
 changes with the arcs: the residuals of markerless tracking's fit (issue 22; core.markerless_fit
-is the fit, with the silhouette term the paragraph below asks for; the loop still tracks
-markers).
+is the fit; the loop still tracks markers).
 
 A soft continuum robot is a tube of radius body_radius_m about its backbone, so a point p the
 depth camera sees on its body should lie at that distance from the backbone c(q):
@@ -12,14 +11,13 @@ The backbone is the polyline through points sampled along each arc, with their J
 (core.shape_jacobian.backbone_point_jacobians_bend); c* is the closest point of that polyline
 and its Jacobian the linear blend of its segment's ends.
 
-These are the residuals and their Jacobian for the least-squares fit that comes next (not here
-yet): the surface distance alone cannot see a backbone too long (a longer tube still holds
-every point), nor where one section ends on a tube of one curvature. A first try at the fit,
-with a term pulling every backbone point towards the points (its "coverage") also pulls the
-parts the camera cannot see (a stretch along its line of sight, a cable's shadow), and with a
-prior from the tendon lengths 2 mm off the tips came within 1.8-5 mm, short of issue 22's
-1.5 mm. The fit wants the model's predicted silhouette (what the camera would see of the
-estimate) to say which parts must be covered.
+These are the residuals and their Jacobian for the least-squares fit: the surface distance
+alone cannot see where one section ends on a tube of one curvature, nor (where the end is
+hidden) how long a backbone is. A first try at the fit, with a term pulling every backbone
+point towards the points (its "coverage"), also pulled the parts the camera cannot see (a
+stretch along its line of sight, a cable's shadow) and came within 1.8-5 mm of the tips;
+core.markerless_fit takes only the points near the predicted tube and leans on the motors'
+section lengths instead.
 """
 
 from __future__ import annotations

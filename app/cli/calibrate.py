@@ -40,9 +40,7 @@ def calibrate_tendons_command(cfg: Config, out: Path, length_m: float | None,
     if np.any(sections_m < model.length_min_m) or np.any(sections_m > model.length_max_m):
         raise ConfigError(f"--length-m: must be within every section's length range "
                           f"[{model.length_min_m.max()}, {model.length_max_m.min()}] m")
-    straight = np.zeros((model.sections, 3))
-    straight[:, 0] = sections_m
-    zero_m = model.lengths_from_bend(straight)        # (N, T): routed from the base, the sums
+    zero_m = model.straight_lengths(sections_m)       # (N, T): routed from the base, the sums
     from app.devices.factory import open_servo_bus
     from drivers.dynamixel.bus import PRESENT_POSITION
     from drivers.dynamixel.turns import save_turns, turns_path

@@ -12,7 +12,7 @@ from core.reach import Reach
 from core.robot_model import RobotModel
 from core.rotations import make_transform, wxyz_to_matrix
 
-__all__ = ["model_from_config", "robot_geometry"]
+__all__ = ["model_from_config", "motor_stops_m", "robot_geometry"]
 
 # The camera robot_geometry's model carries: the robot's geometry needs none.
 _NO_CAMERA = Intrinsics(2, 2, 1.0, 1.0, 1.0, 1.0)
@@ -22,6 +22,13 @@ def robot_geometry(r: RobotConfig) -> RobotModel:
     """The model of a [robot] table alone (its tendon map, stops and sections), for checks
     made before the camera is known; its camera is a placeholder."""
     return _model(r, _NO_CAMERA, np.eye(4), MAX_TENDON_SPEED_MPS)
+
+
+def motor_stops_m(r: RobotConfig, model: RobotModel):
+    """(low, high): the motors' length stops as the plants and the actuator take them, one
+    number each for a robot of [robot]'s one geometry (the paper's), else each motor's own
+    (N, T) (routed from the base, the sums of the sections' ranges along its path)."""
+    return (r.length_min_m, r.length_max_m) if r.is_uniform else model.stops_m()
 
 
 def model_from_config(cfg: Config) -> RobotModel:

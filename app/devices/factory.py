@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.config import Config, ConfigError
-from app.config.robot_model import model_from_config
+from app.config.robot_model import model_from_config, motor_stops_m
 from app.devices.deadline_camera import DeadlineCamera
 from app.devices.sim import SimDevices, make_sim_devices
 from app.devices.tendon_calibration import (  # noqa: F401 - the seam names it
@@ -132,10 +132,8 @@ def build_actuator(cfg: Config, bus) -> TendonActuator:
     from drivers.dynamixel.actuator import DynamixelTendonActuator, DynamixelTendonSettings
     from drivers.dynamixel.turns import turns_path
 
-    act, r = cfg.devices.actuator, cfg.robot
-    # One number for the paper's robot, else each motor's own stops (N, T).
-    low, high = ((r.length_min_m, r.length_max_m) if r.is_uniform
-                 else model_from_config(cfg).stops_m())
+    act = cfg.devices.actuator
+    low, high = motor_stops_m(cfg.robot, model_from_config(cfg))
     return DynamixelTendonActuator(bus, DynamixelTendonSettings(
         ids=np.array(act.ids, int), calibration=load_tendon_calibration(cfg),
         length_min_m=low, length_max_m=high,

@@ -9,6 +9,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from app.config import Config, ConfigError
+from app.config.robot_model import motor_stops_m
 from core.robot_model import RobotModel
 from core.rotations import make_transform, wxyz_to_matrix
 from drivers.sim.actuator import SimTendonActuator
@@ -55,8 +56,7 @@ def sim_robot_params(cfg: Config, model: RobotModel, servo_driven: bool = False
     """The simulated robot of a configuration (drivers.sim.pcc_plant): the model's geometry,
     [sim]'s departures from it."""
     r, s = cfg.robot, cfg.sim
-    # One number for the paper's robot, else a motor's own stops (N, T).
-    low, high = (r.length_min_m, r.length_max_m) if r.is_uniform else model.stops_m()
+    low, high = motor_stops_m(r, model)
     return SimRobotParams(
         sections=r.sections, model_tendon_radius_m=r.tendon_radius_m, tendons=model.tendons,
         tendon_radius_error=s.tendon_radius_error,

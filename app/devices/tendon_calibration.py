@@ -47,9 +47,7 @@ def load_tendon_calibration(cfg: Config) -> SpoolCalibration:
             raise ConfigError(f"{act.calibration}: length_at_zero_m must be within every "
                               f"section's length range [{model.length_min_m.max()}, "
                               f"{model.length_max_m.min()}] m")
-        straight = np.zeros((model.sections, 3))
-        straight[:, 0] = length
-        zero_m = model.lengths_from_bend(straight)
+        zero_m = model.straight_lengths(length)
     else:
         zero_m = np.array(cal.lengths_at_zero_m, float)
         low, high = model.stops_m()

@@ -81,9 +81,8 @@ def new_bench_spools(cfg: Config) -> SpoolCalibration:
         shape = model.lengths_shape
         directions = (np.ones(shape) if d.actuator.directions is None
                       else np.array(d.actuator.directions, float))
-        straight = np.zeros((model.sections, 3))
-        straight[:, 0] = (model.length_min_m + model.length_max_m) / 2
-        return SpoolCalibration(model.lengths_from_bend(straight),
+        return SpoolCalibration(model.straight_lengths((model.length_min_m
+                                                        + model.length_max_m) / 2),
                                 np.full(shape, 2048, np.int64), d.actuator.spool_radius_m,
                                 directions)
 

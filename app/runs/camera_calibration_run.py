@@ -233,6 +233,18 @@ def calibrate_camera_command(cfg: Config, out: Path, settle_s: float, progress=p
     return written
 
 
+
+# A simulated robot is at rest a second after a move; a run calibrating first (the lab's
+# protocol, app.runs.paper_protocol) waits that long at each pose.
+PROTOCOL_SETTLE_S = 1.0
+
+
+def calibrate_first(cfg: Config, out: Path, progress=print) -> Path | None:
+    """The lab's first step where the camera is not where its configuration says: `calibrate
+    camera` into out; out, or None when the fit was refused (the runs then servo through the
+    configured camera)."""
+    return out if calibrate_camera_command(cfg, out, PROTOCOL_SETTLE_S, progress) == 0 else None
+
 def _radii_mm(radii_m) -> str:
     """One radius, or each section's, in mm."""
     mm = np.asarray(radii_m, float) * 1e3

@@ -136,18 +136,18 @@ def calibrate_profile(profile: str, out_dir: Path, sections=(2, 3), progress=pri
     (the realistic one): `calibrate camera` on each robot, into out_dir/calibration/
     {2,3}_sections/camera_cal.toml (its run.mcap beside it). Returns {sections: file} of the
     fits that were not refused."""
-    from app.runs.camera_calibration_run import calibrate_camera_command
+    from app.runs.camera_calibration_run import calibrate_first
 
     files = {}
     for n in sections:
-        cfg = load_config(SCENARIOS / PROFILES[profile][n])
-        out = out_dir / "calibration" / f"{n}_sections" / "camera_cal.toml"
         progress(f"calibrate camera, {n} sections:")
-        if calibrate_camera_command(cfg, out, settle_s=1.0,
-                                    progress=lambda text: progress(f"  {text}")) == 0:
-            files[n] = out
-        else:
+        found = calibrate_first(load_config(SCENARIOS / PROFILES[profile][n]),
+                                out_dir / "calibration" / f"{n}_sections" / "camera_cal.toml",
+                                progress=lambda text: progress(f"  {text}"))
+        if found is None:
             progress(f"  {n} sections: the calibration was refused; its runs go uncalibrated")
+        else:
+            files[n] = found
     return files
 
 

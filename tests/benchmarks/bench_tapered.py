@@ -34,7 +34,7 @@ sys.path.insert(0, str(ROOT))
 
 from app.config import apply_camera_calibration, load_config  # noqa: E402
 from app.config.robot_model import model_from_config  # noqa: E402
-from app.runs.camera_calibration_run import calibrate_camera_command  # noqa: E402
+from app.runs.camera_calibration_run import calibrate_first  # noqa: E402
 from app.runs.paper_protocol import PAPER_TABLE1, protocol_config, protocol_run  # noqa: E402
 from app.runs.sweep import RunSpec, SweepOptions, run_sweep  # noqa: E402
 from app.runs.taught_reference import sample_taught_reference  # noqa: E402
@@ -79,14 +79,13 @@ def calibrate(profile: str, folder: Path) -> Path | None:
     configuration says: `calibrate camera` (app.runs.camera_calibration_run)."""
     if profile != "realistic":
         return None
-    out = folder / "calibration" / "camera_cal.toml"
     lines = []
-    status = calibrate_camera_command(load_config(SCENARIOS[profile]), out, settle_s=1.0,
-                                      progress=lines.append)
+    found = calibrate_first(load_config(SCENARIOS[profile]),
+                            folder / "calibration" / "camera_cal.toml", progress=lines.append)
     fits = [line for line in lines if line.startswith(("fit", "calibration failed"))]
     print(f"  calibrate camera: {fits[0] if fits else lines[-1]}"
-          + ("" if status == 0 else " (refused: the runs use the configured camera)"))
-    return out if status == 0 else None
+          + ("" if found else " (refused: the runs use the configured camera)"))
+    return found
 
 
 def main() -> None:
