@@ -25,6 +25,7 @@ from drivers.dynamixel.emulator import (
     unstuff,
 )
 from drivers.dynamixel.gripper import DynamixelGripper
+from drivers.dynamixel.spool import SpoolCalibration
 from drivers.interfaces import DeviceError
 from tests.drivers.dynamixel.conftest import CAL, FLAT, IDS, ZERO, settings
 
@@ -237,3 +238,41 @@ def test_a_late_reply_to_another_request_is_not_read_as_this_ones(emulator, actu
     emulator.stale = (4 + 2048).to_bytes(4, "little")      # its first byte would read as 4
     assert actuator.bus.read(1, HARDWARE_ERROR_STATUS) == 0  # refused, retried, read right
     assert actuator.bus.errors >= 1
+
+
+# Routed from the base (two sections): a section-2 tendon runs through section 1 too, so its
+# motor's stops are the sums of both sections' ranges, and its zero length is the sum too.
+ROUTED_LOW = np.array([[0.08] * 3, [0.16] * 3])
+ROUTED_HIGH = np.array([[0.20] * 3, [0.40] * 3])
+ROUTED_CAL = SpoolCalibration(np.array([[0.08] * 3, [0.16] * 3]), np.full((2, 3), ZERO), 0.01,
+                              np.ones((2, 3)))
+
+
+def test_each_motors_own_stops_bound_its_goals_on_the_wire(emulator):
+    act = DynamixelTendonActuator(DynamixelBus(emulator.port, 57600), settings(
+        calibration=ROUTED_CAL, length_min_m=ROUTED_LOW, length_max_m=ROUTED_HIGH))
+    act.connect()
+    try:
+        np.testing.assert_allclose(act.accepted(), ROUTED_LOW)
+        report = act.command(np.full((2, 3), 0.3))
+        assert report.clipped
+        np.testing.assert_allclose(report.accepted_m, [[0.20] * 3, [0.30] * 3])
+        goals = {servo: g[-1][1] for servo, g in emulator.all_goals().items() if servo != 7}
+        for k, row in enumerate(IDS):
+            for servo, length in zip(row, report.accepted_m[k], strict=True):
+                # The spool formula written out, each motor from its own zero length.
+                turns = (ROUTED_CAL.length_at_zero_m[k, 0] - length) / 0.01
+                assert abs(goals[servo] - (ZERO + turns * 4096 / (2 * np.pi))) <= 1
+    finally:
+        act.close()
+
+
+def test_a_servo_outside_its_own_stops_refuses_to_start_naming_them():
+    positions = dict.fromkeys(FLAT, ZERO)
+    positions[5] = ZERO + 2000             # section 2's tendon 2 at 0.129 m, below its 0.16
+    with DynamixelEmulator(FLAT, positions=positions, operating_mode=4) as emu:
+        act = DynamixelTendonActuator(DynamixelBus(emu.port, 57600), settings(
+            calibration=ROUTED_CAL, length_min_m=ROUTED_LOW, length_max_m=ROUTED_HIGH))
+        with pytest.raises(DeviceError, match=r"servo 5 .* outside the stops \[0.16, 0.4\] m"):
+            act.connect()
+        act.close()
