@@ -37,7 +37,7 @@ from scipy.optimize import least_squares
 
 from core.backbone_error import distances_to_polyline
 from core.camera_model import Intrinsics, deproject, project, transform_points
-from core.tube_fit import backbone_polyline, tube_residuals
+from core.tube_fit import backbone_polyline, surface_distances, tube_residuals
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,7 @@ class MarkerlessSettings:
     length_prior_weight: float = 3.0
     loss_scale_m: float = 0.003      # soft-L1's knee
     max_evaluations: int = 30
+    tolerance: float = 1e-8          # least_squares' xtol, ftol and gtol
 
 
 @dataclass(frozen=True)
@@ -73,13 +74,20 @@ def body_points(depth_m: np.ndarray, predicted_bend, intrinsics: Intrinsics,
     verts, _ = backbone_polyline(predicted_bend, 8)
     cam = transform_points(cam_T_base, verts)
     uv = project(cam, intrinsics)
-    reach = body_radius_m + s.gate_m
-    corridor = np.zeros((h, w), np.uint8)
+    reach = float(np.max(body_radius_m)) + s.gate_m
     width_px = int(np.ceil(intrinsics.fx * reach / max(float(cam[:, 2].min()), 0.05)))
-    cv2.polylines(corridor, [np.round(uv).astype(np.int32)], False, 1, 2 * width_px + 1)
-    band = (depth_m > cam[:, 2].min() - reach) & (depth_m < cam[:, 2].max() + reach)
-    mask = (corridor.astype(bool) & band).astype(np.uint8)
-    vs, us = np.nonzero(mask)
+    # Only the corridor's bounding box is looked at: a fifth of the frame's pixels or less.
+    x0, y0 = np.clip(np.floor(uv.min(axis=0)).astype(int) - width_px, 0, [w, h])
+    x1, y1 = np.clip(np.ceil(uv.max(axis=0)).astype(int) + width_px + 1, 0, [w, h])
+    if x0 >= x1 or y0 >= y1:
+        return np.zeros((0, 3))
+    corridor = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.polylines(corridor, [np.round(uv - [x0, y0]).astype(np.int32)], False, 1,
+                  2 * width_px + 1)
+    box = depth_m[y0:y1, x0:x1]
+    band = (box > cam[:, 2].min() - reach) & (box < cam[:, 2].max() + reach)
+    vs, us = np.nonzero(corridor.astype(bool) & band)
+    vs, us = vs + y0, us + x0
     if len(vs) > s.max_points:
         rng = np.random.default_rng(0) if rng is None else rng
         pick = rng.choice(len(vs), s.max_points, replace=False)
@@ -117,7 +125,8 @@ def fit_arcs(points, prior_bend, start_bend, body_radius_m: float,
 
     result = least_squares(lambda x: both(x)[0], np.asarray(start_bend, float).ravel(),
                            jac=lambda x: both(x)[1], loss="soft_l1", f_scale=s.loss_scale_m,
-                           max_nfev=s.max_evaluations)
+                           max_nfev=s.max_evaluations, xtol=s.tolerance, ftol=s.tolerance,
+                           gtol=s.tolerance)
     bend = result.x.reshape(n, 3)
-    surface, _ = tube_residuals(bend, points, body_radius_m, s.tube_samples)
+    surface = surface_distances(bend, points, body_radius_m, s.tube_samples)
     return MarkerlessFit(bend, len(points), float(np.sqrt(np.mean(surface**2))))

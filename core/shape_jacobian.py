@@ -99,14 +99,16 @@ def backbone_point_jacobians_bend(qs, fractions) -> tuple[np.ndarray, np.ndarray
     bases = np.concatenate([np.eye(4)[None], poses[:-1]])
     points = np.empty((n * m, 3))
     jac = np.zeros((n * m, 3, 3 * n))
+    # Every section's cuts in one call (the markerless fit evaluates this ten times a frame).
+    cut = (qs[:, None, :] * fr[None, :, None]).reshape(n * m, 3)
+    r_b = np.repeat(bases[:, :3, :3], m, axis=0)                     # (N m, 3, 3)
+    points[:] = np.einsum("mij,mj->mi", r_b, section_tip_position(cut)) \
+        + np.repeat(bases[:, :3, 3], m, axis=0)
+    # d p(f q) / dq = f Jp(f q)
+    local = np.einsum("mij,mjl->mil", r_b,
+                      np.tile(fr, n)[:, None, None] * section_position_jacobians(cut))
     for k in range(n):
-        r_b, o_b = bases[k, :3, :3], bases[k, :3, 3]
-        cut = qs[k][None, :] * fr[:, None]
-        rows = slice(k * m, (k + 1) * m)
-        points[rows] = section_tip_position(cut) @ r_b.T + o_b
-        # d p(f q) / dq = f Jp(f q)
-        jac[rows, :, 3 * k:3 * k + 3] = np.einsum(
-            "ij,mjl->mil", r_b, fr[:, None, None] * section_position_jacobians(cut))
+        jac[k * m:(k + 1) * m, :, 3 * k:3 * k + 3] = local[k * m:(k + 1) * m]
     for j in range(n - 1):
         rj = bases[j, :3, :3]
         ang = section_angular_jacobian(qs[j])

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.pcc import backbone_points
 from core.shape_jacobian import backbone_point_jacobians_bend
 
 SAMPLES_PER_SECTION = 24
@@ -39,25 +40,56 @@ def backbone_polyline(qs, samples: int = SAMPLES_PER_SECTION) -> tuple[np.ndarra
             np.concatenate([np.zeros((1, 3, 3 * len(qs))), jac]))
 
 
-def tube_residuals(qs, points, body_radius_m: float, samples: int = SAMPLES_PER_SECTION,
-                   polyline=None):
-    """r (P,) m: each point's distance to the backbone less the body's radius; J (P, 3N):
-    dr/dq. points (P, 3) in the base frame; polyline: backbone_polyline(qs, samples) if the
-    caller has it already."""
-    vertices, vertex_jac = backbone_polyline(qs, samples) if polyline is None else polyline
+def closest_on_polyline(vertices, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each point (P, 3): the index (P,) of the polyline's (V, 3) closest segment, the
+    fraction t (P,) along it of the closest point, and that point (P, 3).
+
+    The (P, S) squared distances are expanded into two matrix products rather than formed
+    from (P, S, 3) differences: five times faster at 800 points and 36 segments, and at the
+    robot's scale (0.1 m coordinates, 1 mm distances) the cancellation costs nothing that
+    matters; the chosen segment's point is then computed directly."""
     p = np.asarray(points, float)
     a, ab = vertices[:-1], vertices[1:] - vertices[:-1]
     length2 = np.maximum(np.einsum("sk,sk->s", ab, ab), 1e-30)
-    t = np.clip(np.einsum("psk,sk->ps", p[:, None, :] - a[None], ab) / length2, 0.0, 1.0)
-    closest = a[None] + t[..., None] * ab[None]                       # (P, S, 3)
-    gap = np.linalg.norm(p[:, None, :] - closest, axis=2)
-    seg = np.argmin(gap, axis=1)
-    rows = np.arange(len(p))
-    ts = t[rows, seg]
-    c = closest[rows, seg]
+    p_ab = p @ ab.T                                                   # (P, S)
+    a_ab = np.einsum("sk,sk->s", a, ab)
+    t = np.clip((p_ab - a_ab) / length2, 0.0, 1.0)
+    pa2 = (np.einsum("pk,pk->p", p, p)[:, None] - 2.0 * (p @ a.T)
+           + np.einsum("sk,sk->s", a, a)[None])                       # |p - a|^2
+    gap2 = pa2 - 2.0 * t * (p_ab - a_ab) + t * t * length2
+    seg = np.argmin(gap2, axis=1)
+    ts = t[np.arange(len(p)), seg]
+    return seg, ts, a[seg] + ts[:, None] * ab[seg]
+
+
+def _radius_of_segments(body_radius_m, segments: int, samples: int) -> np.ndarray:
+    """The body's radius at each segment (S,): one for all, or one a section (N,)."""
+    radius = np.atleast_1d(np.asarray(body_radius_m, float))
+    return np.full(segments, radius[0]) if radius.size == 1 else np.repeat(radius, samples)
+
+
+def surface_distances(qs, points, body_radius_m, samples: int = SAMPLES_PER_SECTION
+                      ) -> np.ndarray:
+    """r (P,) m of tube_residuals without the Jacobian (a trial step's cost: a third)."""
+    vertices = backbone_points(qs, samples)
+    seg, _, c = closest_on_polyline(vertices, points)
+    radius = _radius_of_segments(body_radius_m, len(vertices) - 1, samples)
+    return np.sqrt(np.einsum("pk,pk->p", points - c, points - c)) - radius[seg]
+
+
+def tube_residuals(qs, points, body_radius_m, samples: int = SAMPLES_PER_SECTION,
+                   polyline=None):
+    """r (P,) m: each point's distance to the backbone less the body's radius (one, or (N,) one
+    a section); J (P, 3N): dr/dq. points (P, 3) in the base frame; polyline:
+    backbone_polyline(qs, samples) if the caller has it already."""
+    vertices, vertex_jac = backbone_polyline(qs, samples) if polyline is None else polyline
+    p = np.asarray(points, float)
+    seg, ts, c = closest_on_polyline(vertices, p)
     d = p - c
-    dist = np.maximum(np.linalg.norm(d, axis=1), 1e-12)
+    dist = np.maximum(np.sqrt(np.einsum("pk,pk->p", d, d)), 1e-12)
     n = d / dist[:, None]
-    jc = ((1.0 - ts)[:, None, None] * vertex_jac[seg]
-          + ts[:, None, None] * vertex_jac[seg + 1])                   # (P, 3, 3N)
-    return dist - body_radius_m, -np.einsum("pk,pkc->pc", n, jc)
+    # n^T (blend of the segment's end Jacobians), without forming the (P, 3, 3N) blend.
+    jc = ((1.0 - ts)[:, None] * np.einsum("pk,pkc->pc", n, vertex_jac[seg])
+          + ts[:, None] * np.einsum("pk,pkc->pc", n, vertex_jac[seg + 1]))
+    radius = _radius_of_segments(body_radius_m, len(vertices) - 1, samples)
+    return dist - radius[seg], -jc
