@@ -35,9 +35,14 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
-from core.backbone_error import distances_to_polyline
 from core.camera_model import Intrinsics, deproject, project, transform_points
-from core.tube_fit import backbone_polyline, surface_distances, tube_residuals
+from core.pcc import backbone_points, feature_points
+from core.shape_jacobian import feature_point_jacobian_bend
+from core.tube_fit import closest_on_polyline, surface_distances, tube_residuals
+
+# A found marker's quad grown about its centre by this much: its white quiet zone (a cell each
+# side of six) and the plate's edge, which stand off the body's surface too.
+MARKER_EXCLUSION_SCALE = 1.8
 
 
 @dataclass(frozen=True)
@@ -52,6 +57,9 @@ class MarkerlessSettings:
     length_prior_weight: float = 3.0
     loss_scale_m: float = 0.003      # soft-L1's knee
     max_evaluations: int = 30
+    # On a marker seen (hybrid tracking): its point against the fitted arcs', m for m against
+    # the points' surface distances; 800 points weigh as 800, one marker as this squared.
+    anchor_weight: float = 10.0
     tolerance: float = 1e-8          # least_squares' xtol, ftol and gtol
 
 
@@ -63,15 +71,18 @@ class MarkerlessFit:
 
 
 def body_points(depth_m: np.ndarray, predicted_bend, intrinsics: Intrinsics,
-                cam_T_base: np.ndarray, body_radius_m: float,
-                settings: MarkerlessSettings = MarkerlessSettings(), rng=None):
+                cam_T_base: np.ndarray, body_radius_m,
+                settings: MarkerlessSettings = MarkerlessSettings(), rng=None,
+                exclude_quads=None):
     """(P, 3) points in the base frame, from a depth image (H, W) in m (0: no depth), near the
     predicted shape (N, 3): the pixels within the predicted tube's corridor in the image (its
     backbone drawn gate_m + radius thick) whose depth is within its depth range, up to
-    max_points of them, deprojected and kept within gate_m of the predicted tube."""
+    max_points of them, deprojected and kept within gate_m of the predicted tube.
+    exclude_quads: (K, 4, 2) pixel quads (markers found; NaN rows ignored) whose pixels, and
+    their white border's, are not the body (a marker's plate stands off its surface)."""
     s = settings
     h, w = depth_m.shape
-    verts, _ = backbone_polyline(predicted_bend, 8)
+    verts = backbone_points(predicted_bend, 8)
     cam = transform_points(cam_T_base, verts)
     uv = project(cam, intrinsics)
     reach = float(np.max(body_radius_m)) + s.gate_m
@@ -84,6 +95,11 @@ def body_points(depth_m: np.ndarray, predicted_bend, intrinsics: Intrinsics,
     corridor = np.zeros((y1 - y0, x1 - x0), np.uint8)
     cv2.polylines(corridor, [np.round(uv - [x0, y0]).astype(np.int32)], False, 1,
                   2 * width_px + 1)
+    for quad in () if exclude_quads is None else np.asarray(exclude_quads, float):
+        if np.all(np.isfinite(quad)):
+            centre = quad.mean(axis=0)
+            grown = centre + MARKER_EXCLUSION_SCALE * (quad - centre) - [x0, y0]
+            cv2.fillConvexPoly(corridor, np.round(grown).astype(np.int32), 0)
     box = depth_m[y0:y1, x0:x1]
     band = (box > cam[:, 2].min() - reach) & (box < cam[:, 2].max() + reach)
     vs, us = np.nonzero(corridor.astype(bool) & band)
@@ -95,16 +111,25 @@ def body_points(depth_m: np.ndarray, predicted_bend, intrinsics: Intrinsics,
     pixels = np.stack([us, vs], axis=1).astype(float)
     base = transform_points(np.linalg.inv(cam_T_base),
                             deproject(pixels, depth_m[vs, us], intrinsics))
-    return base[distances_to_polyline(base, verts) < reach]
+    seg, t, closest = closest_on_polyline(verts, base)
+    near = np.linalg.norm(base - closest, axis=1) < reach
+    # A point nearest the base itself (before the first segment starts) is on what holds the
+    # robot (its mounting bar, plate or clamp), not on the robot.
+    return base[near & ~((seg == 0) & (t <= 0.0))]
 
 
-def fit_arcs(points, prior_bend, start_bend, body_radius_m: float,
-             settings: MarkerlessSettings = MarkerlessSettings(), rng=None) -> MarkerlessFit:
+def fit_arcs(points, prior_bend, start_bend, body_radius_m,
+             settings: MarkerlessSettings = MarkerlessSettings(), rng=None, anchors=None,
+             marker_offset_m=(0.0, 0.0, 0.0)) -> MarkerlessFit:
     """The arcs (N, 3) whose tube best holds the body points (P, 3, base frame), near
-    prior_bend, from start_bend."""
+    prior_bend, from start_bend. anchors: (N, 3) base-frame points of the markers seen (NaN
+    rows: none), each at marker_offset_m ((3,) or (N, 3)) in its section's tip frame: a strong
+    term each."""
     s = settings
     points = np.asarray(points, float)
-    if len(points) == 0:
+    anchored = np.zeros(len(prior_bend), bool) if anchors is None else \
+        np.all(np.isfinite(anchors), axis=1)
+    if len(points) == 0 and not np.any(anchored):
         raise ValueError("no body points near the predicted shape")
     if len(points) > s.max_points:
         rng = np.random.default_rng(0) if rng is None else rng
@@ -112,15 +137,23 @@ def fit_arcs(points, prior_bend, start_bend, body_radius_m: float,
     prior = np.asarray(prior_bend, float)
     n = len(prior)
     weights = np.tile([s.length_prior_weight, s.prior_weight, s.prior_weight], n)
+    rows = np.flatnonzero(np.repeat(anchored, 3))          # the anchored sections' x, y, z
+    targets = np.zeros((0, 3)) if anchors is None else np.asarray(anchors, float)
     last: dict = {}
 
     def both(x):
         # least_squares asks for the residuals and then the Jacobian at the same x: one pass.
         if last.get("x") is None or not np.array_equal(last["x"], x):
-            r, j = tube_residuals(x.reshape(n, 3), points, body_radius_m, s.tube_samples)
-            last.update(x=x.copy(), out=(
-                np.concatenate([r, weights * (x - prior.ravel())]),
-                np.vstack([j, np.diag(weights)])))
+            q = x.reshape(n, 3)
+            r, j = tube_residuals(q, points, body_radius_m, s.tube_samples)
+            parts = [r, weights * (x - prior.ravel())]
+            jacs = [j, np.diag(weights)]
+            if len(rows):
+                gap = feature_points(q, marker_offset_m) - targets
+                parts.append(s.anchor_weight * gap[anchored].ravel())
+                jacs.append(s.anchor_weight * feature_point_jacobian_bend(
+                    q, marker_offset_m)[rows])
+            last.update(x=x.copy(), out=(np.concatenate(parts), np.vstack(jacs)))
         return last["out"]
 
     result = least_squares(lambda x: both(x)[0], np.asarray(start_bend, float).ravel(),

@@ -9,7 +9,7 @@ import numpy as np
 
 from app.config.errors import require as _require
 
-TRACKING_MODES = ("windows", "full_frame")
+TRACKING_MODES = ("windows", "full_frame", "markerless")
 MAX_WIDTH_PX, MAX_HEIGHT_PX = 3840, 2160     # 4K: beyond every RGB-D camera sold
 
 
@@ -27,7 +27,9 @@ class CameraConfig:
     base_position_m: list[float] = field(default_factory=lambda: [0.0, -0.25, 0.7])
     base_wxyz: list[float] = field(default_factory=lambda: [0.7071068, -0.7071068, 0.0, 0.0])
     # Markers searched in windows around where they are predicted (core.marker_tracker), the
-    # whole frame every full_frame_every frames and whenever one is missing; "full_frame": always.
+    # whole frame every full_frame_every frames and whenever one is missing; "full_frame": always;
+    # "markerless": no markers, each section's arc fitted to the body's depth points
+    # (core.markerless_tracker).
     tracking: str = "windows"
     full_frame_every: int = 150
     # Set from the calibration file, never from TOML: (base_position_m, base_wxyz) that the

@@ -36,6 +36,7 @@ class SimConfig:
     camera_jitter_s: float = 0.0         # a further delay, uniform in [0, jitter], per frame
     camera_drop_rate: float = 0.0        # fraction of reads that get no frame
     marker_occlusion_rate: float = 0.0   # fraction of frames in which a cable crosses a marker
+    body_occlusion_rate: float = 0.0     # ... in which a cable crosses the body (markerless)
     # False: the simulated robot carries no markers (for markerless tracking, issue 22: a run
     # then sees no marker and holds, as with every marker lost).
     draw_markers: bool = True
@@ -62,6 +63,7 @@ def validate_sim(s: SimConfig, rate_hz: float) -> None:
              "latency + jitter must be below one control period (the simulated camera cannot "
              "capture before the last command)")
     _require(0 <= s.camera_drop_rate < 0.5, "sim.camera_drop_rate", "must be in [0, 0.5)")
+    _require(0 <= s.body_occlusion_rate <= 1.0, "sim.body_occlusion_rate", "must be in [0, 1]")
     _require(0 <= s.marker_occlusion_rate < 0.5, "sim.marker_occlusion_rate",
              "must be in [0, 0.5)")
     _require(len(s.camera_position_error_m) == 3, "sim.camera_position_error_m",

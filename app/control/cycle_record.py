@@ -28,6 +28,7 @@ class LoopSettings:
     depth_range_m: tuple[float, float] = (0.1, 3.0)   # the camera's working range
     jump_margin_m: float = 0.01            # sensor noise allowed beyond the robot's own motion
     track_in_windows: bool = True          # markers searched near their predicted position
+    markerless: bool = False               # the tips from arcs fitted to the body's depth
     full_frame_every: int = 150            # ... and in the whole frame this often
     missed_frames_limit: int = 3           # reads in a row with no frame before a fault
     stall_timeout_s: float = 4.0           # the error has not fallen this long: out of reach
@@ -49,6 +50,7 @@ class LoopSettings:
                    frame_timeout_s=cam.read_timeout_s, max_frame_age_s=cam.max_frame_age_s,
                    depth_range_m=(cam.min_depth_m, cam.max_depth_m),
                    track_in_windows=cfg.camera.tracking == "windows",
+                   markerless=cfg.camera.tracking == "markerless",
                    full_frame_every=cfg.camera.full_frame_every,
                    missed_frames_limit=cam.missed_frames_limit,
                    stall_timeout_s=cfg.controller.stall_timeout_s, law=cfg.controller.law,

@@ -27,11 +27,10 @@ import numpy as np
 
 from app.control.cycle_record import CycleRecord, LoopSettings, Mode, with_stop
 from app.control.marker_choice import MarkerChoice
+from app.control.markerless_observer import MarkerlessObserver
+from app.control.observation_gate import ObservationGate
 from app.control.turn_check import TurnCheck
-from core.camera_model import points_from_features
 from core.marker_tracker import MarkerTracker, TrackerSettings
-from core.observation_gates import REASONS as GATE_REASONS
-from core.observation_gates import gate_observation, max_marker_speed_mps, speed_bound_mps
 from core.robot_model import RobotModel
 from core.servo.laws import LawContext, make_law
 from core.stall_watch import StallSettings, StallWatch, stall_cause, stuck_section
@@ -61,23 +60,19 @@ class ControlLoop:
         self._layout = model.markers               # every marker: the sections' own, extras
         m_count = self._layout.count
         self._markers = MarkerChoice(model)        # which marker each section is read from
-        # The jump gate's marker speed bound, for the marker furthest from its tip.
-        self._gate_offset = self._layout.offsets[np.argmax(
-            np.linalg.norm(self._layout.offsets, axis=1))]
+        # Markerless tracking: each section's tip from the arcs fitted to the body's depth.
+        self._markerless = MarkerlessObserver(model) if settings.markerless else None
+        self._gates = ObservationGate(model, n if settings.markerless else m_count,
+                                      settings.depth_range_m, settings.jump_margin_m)
         self._tracker = MarkerTracker(m_count, TrackerSettings(
             full_frame_every=settings.full_frame_every if settings.track_in_windows else 1))
         self._pixel_shift: np.ndarray | None = None   # (N, 2) predicted by the last command
         self._full_frame_search: bool | None = None
-        self._speed_bound: tuple | None = None     # (lengths, marker speed bound) J_shape gave
         self.bend = model.retracted_bend()
         self._last_seen_s = np.full(n, -np.inf)
         self._last_command_s: float | None = None
         self._stop_flag = threading.Event()
         self.stops = 0                       # operator Stops applied so far
-        self.rejections = dict.fromkeys(GATE_REASONS, 0)
-        self._rejected: tuple = (None,) * m_count
-        self._accepted_points = np.full((m_count, 3), np.nan)   # last accepted points (camera)
-        self._accepted_time = np.full(m_count, -np.inf)
         self._last_frame_s: float | None = None     # capture time of the last frame used
         self._measured: np.ndarray | None = None
         self._frame_age_s: float | None = None
@@ -246,21 +241,18 @@ class ControlLoop:
 
         self._last_frame_s = frame.timestamp_s
         t0 = time.perf_counter()
-        found, report = self._tracker.observe(frame.color_bgr, frame.depth_raw,
-                                              frame.depth_scale_m, self.model.intrinsics,
-                                              self._pixel_shift, self._markers.wanted())
-        self._pixel_shift = None
-        self._full_frame_search = report.full_frame
-        obs, offsets = self._markers.per_section(self._gate(found, frame.timestamp_s))
-        t1 = time.perf_counter()
-        est = estimate_shape(obs.features, obs.visible, self.bend,
-                             intrinsics=self.model.intrinsics, base_T_cam=self.model.base_T_cam,
-                             tendons=self.model.tendons, marker_offset_m=offsets)
+        if self._markerless is None:
+            obs, est = self._observe_markers(frame, timings)
+        else:
+            obs = self._markerless.observe(frame, self._measured if self._measured is not None
+                                           else self.actuator.accepted(), timings,
+                                           self._marker_anchors(frame))
+            timings["detect"] = (time.perf_counter() - t0) * 1e3    # the markers' search too
+            obs = self._gates.apply(obs, frame.timestamp_s, self.bend, self.mode is Mode.RUNNING)
+            est = self._markerless.estimate(obs, self.bend)
         self.bend = est.bend
-        obs = self._markers.as_own(obs, est)
         t2 = time.perf_counter()
-        timings["detect"] = (t1 - t0) * 1e3
-        timings["estimate"] = (t2 - t1) * 1e3
+        timings["estimate"] = (t2 - t0) * 1e3 - timings["detect"]
         self._last_seen_s[obs.visible] = frame.timestamp_s
         turns_wrong = self.turn_check.check(self.actuator, est.lengths_m, bool(np.all(obs.visible)))
 
@@ -269,14 +261,11 @@ class ControlLoop:
             lost = ~obs.visible
             lost_for = frame.timestamp_s - self._last_seen_s
             if np.any(lost & (lost_for > self.settings.marker_loss_timeout_s)):
-                ids = ", ".join(str(i) for i in np.flatnonzero(lost))
-                self._hold(Mode.FAULT, f"marker {ids} lost for more than "
+                self._hold(Mode.FAULT, f"{self._lost_what(lost)} lost for more than "
                                        f"{self.settings.marker_loss_timeout_s:g} s")
             elif np.any(lost):
                 self._note_report(self.actuator.hold())
-                self.message = "marker " + ", ".join(
-                    str(i) + (f" rejected ({self._rejected[i]})" if self._rejected[i] else "")
-                    for i in np.flatnonzero(lost)) + " not seen: holding this cycle"
+                self.message = f"{self._lost_what(lost)} not seen: holding this cycle"
             elif turns_wrong:
                 self._hold(Mode.FAULT, turns_wrong)
             else:
@@ -293,32 +282,43 @@ class ControlLoop:
         return self._record(now, frame, obs.visible, commanded, timings, obs.features,
                             est.lengths_m, obs.corners)
 
-    def _gate(self, obs, frame_time_s: float):
-        """Plausibility gates (core.observation_gates); counts what they reject. The jump gate
-        acts only while servoing, so that tracking starts from wherever the robot is."""
-        s, m = self.settings, self.model
-        previous, step = None, None
-        if self.mode is Mode.RUNNING:
-            lengths = m.lengths_from_bend(self.bend)
-            if self._speed_bound is not None and np.array_equal(self._speed_bound[0], lengths):
-                speed = self._speed_bound[1]      # the servo step of last cycle had it
-            else:
-                speed = max_marker_speed_mps(m.shape_jacobian(lengths, self._gate_offset),
-                                             m.max_tendon_speed_mps)
-            elapsed = np.clip(frame_time_s - self._accepted_time, 0.0, 10.0)
-            previous, step = self._accepted_points, speed * elapsed + s.jump_margin_m
-        gated, reasons = gate_observation(obs, m.intrinsics, depth_range_m=s.depth_range_m,
-                                          previous_points_m=previous, max_step_m=step)
-        for reason in reasons:
-            if reason is not None:
-                self.rejections[reason] += 1
-        self._rejected = tuple(reasons)
-        seen = gated.visible
-        if np.any(seen):
-            self._accepted_points[seen] = points_from_features(gated.features[seen],
-                                                               m.intrinsics)
-            self._accepted_time[seen] = frame_time_s
-        return gated
+    def _observe_markers(self, frame: Frame, timings: dict):
+        """The sections' features from the tip markers, and the arcs fitted to them."""
+        t0 = time.perf_counter()
+        found, report = self._tracker.observe(frame.color_bgr, frame.depth_raw,
+                                              frame.depth_scale_m, self.model.intrinsics,
+                                              self._pixel_shift, self._markers.wanted())
+        self._pixel_shift = None
+        self._full_frame_search = report.full_frame
+        gated = self._gates.apply(found, frame.timestamp_s, self.bend, self.mode is Mode.RUNNING)
+        obs, offsets = self._markers.per_section(gated)
+        timings["detect"] = (time.perf_counter() - t0) * 1e3
+        est = estimate_shape(obs.features, obs.visible, self.bend,
+                             intrinsics=self.model.intrinsics, base_T_cam=self.model.base_T_cam,
+                             tendons=self.model.tendons, marker_offset_m=offsets)
+        return self._markers.as_own(obs, est), est
+
+    def _marker_anchors(self, frame: Frame):
+        """The markers seen, for markerless tracking to anchor the tips on: (features (N, 3) of
+        the marker each section is read from, NaN rows where none; their offsets; every found
+        marker's quad (M, 4, 2))."""
+        found, report = self._tracker.observe(frame.color_bgr, frame.depth_raw,
+                                              frame.depth_scale_m, self.model.intrinsics,
+                                              None, self._markers.wanted())
+        self._full_frame_search = report.full_frame
+        obs, offsets = self._markers.per_section(found)
+        features = np.where(obs.visible[:, None], obs.features, np.nan)
+        return features, offsets, found.corners
+
+    def _lost_what(self, lost) -> str:
+        """'marker 1, 2 rejected (jump)' or 'section 2 (has 12 depth points ...)'."""
+        why = self._gates.rejected
+        if self._markerless is not None:
+            told = self._markerless.why
+            return "section " + ", ".join(
+                f"{i + 1} ({why[i] or told[i] or 'not trusted'})" for i in np.flatnonzero(lost))
+        return "marker " + ", ".join(str(i) + (f" rejected ({why[i]})" if why[i] else "")
+                                     for i in np.flatnonzero(lost))
 
     def _servo(self, obs, est) -> bool:
         """One servo-law command; True if it was sent."""
@@ -333,9 +333,7 @@ class ControlLoop:
             return False
         step = self._law.step(self._law_context, obs.features, self.reference, est.lengths_m,
                               self.actuator.accepted(), dt)
-        if np.isfinite(step.sigma_max):   # the next cycle's jump gate needs it at this shape
-            self._speed_bound = (est.lengths_m.copy(), speed_bound_mps(
-                step.sigma_max, est.lengths_m.size, self.model.max_tendon_speed_mps))
+        self._gates.note_step(est.lengths_m, step.sigma_max)
         if step.held:
             self._note_report(self.actuator.hold())
             self.message = "servo law inputs not finite: holding this cycle"
@@ -390,6 +388,6 @@ class ControlLoop:
             depth_raw=None if frame is None else frame.depth_raw,
             depth_scale_m=None if frame is None else frame.depth_scale_m,
             measured_m=None if self._measured is None else self._measured.copy(),
-            frame_age_s=self._frame_age_s, stops=self.stops, rejected=self._rejected,
-            rejections=dict(self.rejections),
+            frame_age_s=self._frame_age_s, stops=self.stops, rejected=self._gates.rejected,
+            rejections=dict(self._gates.rejections),
             full_frame_search=None if frame is None else self._full_frame_search)

@@ -97,6 +97,7 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
         image_noise_std=s.image_noise_std,
         depth_subpixel_std=s.depth_subpixel_std, depth_dropout=s.depth_dropout, seed=s.seed,
         marker_occlusion_rate=s.marker_occlusion_rate, draw_markers=s.draw_markers,
+        body_occlusion_rate=s.body_occlusion_rate,
         **({} if objects is None else {"table_height_below_base_m": objects.params.table_z_m})))
     timing = CameraTiming(s.camera_latency_s, s.camera_jitter_s, s.camera_drop_rate, s.seed)
     return SimDevices(plant, SimCamera(plant, renderer, now, timing=timing),

@@ -27,6 +27,7 @@ from core.backbone import Backbone, pcc_backbone
 from core.camera_model import Intrinsics, project, transform_points
 from core.markers import MarkerLayout
 from core.perception import ARUCO_DICTIONARY  # print the markers the detector reads
+from drivers.sim.render_cable import draw_cable_across
 from drivers.sim.render_objects import TaskObjectsDrawing
 from drivers.sim.sensor_noise import NoiseSettings, SensorNoise
 
@@ -54,6 +55,7 @@ class RenderParams:
     table_height_below_base_m: float = 0.58    # the task worlds set their own table
     marker_occlusion_rate: float = 0.0         # frames in which a cable crosses one marker
     draw_markers: bool = True                  # False: the body alone (markerless tracking)
+    body_occlusion_rate: float = 0.0           # frames in which a cable crosses the body
     seed: int = 0
 
 
@@ -87,8 +89,7 @@ class SceneRenderer(TaskObjectsDrawing):
         # Unit-Z ray for every pixel (x/z, y/z), used for plane depths.
         self._ray_x = ((np.arange(w) - intrinsics.cx) / intrinsics.fx).astype(np.float32)
         self._ray_y = ((np.arange(h) - intrinsics.cy) / intrinsics.fy).astype(np.float32)
-        self._sprites: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._scaled_sprites: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+        self._ray_a = 1.0 + self._ray_x[None, :] ** 2 + self._ray_y[:, None] ** 2   # |ray|^2
         self._layout = MarkerLayout.of(sections, params.marker_offset_m, params.extra_markers)
         self._textures = [self._marker_texture(i) for i in range(self._layout.count)]
         self._background_color, self._background_depth = self._render_background()
@@ -142,33 +143,6 @@ class SceneRenderer(TaskObjectsDrawing):
         marker = cv2.aruco.generateImageMarker(dictionary, marker_id, px)
         q = _QUIET_CELLS * _TEXTURE_PX_PER_CELL
         return cv2.copyMakeBorder(marker, q, q, q, q, cv2.BORDER_CONSTANT, value=255)
-
-    def _sprite(self, radius_px: int):
-        """Shading and depth fraction nz of a sphere of the given pixel radius; nz is -inf outside
-        the disk, so that a depth test against it never hits there."""
-        if radius_px not in self._sprites:
-            r = radius_px
-            yy, xx = np.mgrid[-r:r + 1, -r:r + 1].astype(np.float32)
-            d2 = (xx**2 + yy**2) / max(r, 1) ** 2
-            mask = d2 <= 1.0
-            nz = np.sqrt(np.clip(1.0 - d2, 0.0, 1.0))
-            light = np.array([-0.35, -0.55, -0.76], np.float32)
-            light /= np.linalg.norm(light)
-            # Surface normal points back at the camera: (x, y, -nz).
-            lambert = np.clip(xx / max(r, 1) * light[0] + yy / max(r, 1) * light[1]
-                              - nz * light[2], 0.0, 1.0)
-            shade = (0.35 + 0.65 * lambert).astype(np.float32)
-            self._sprites[radius_px] = (shade, np.where(mask, nz, -np.inf).astype(np.float32))
-        return self._sprites[radius_px]
-
-    def _scaled_sprite(self, radius_px: int, radius_m: float, tone: float):
-        """(shade x tone, radius_m x nz): the sprite as one sphere of the tube draws it."""
-        key = (radius_px, radius_m, tone)
-        if key not in self._scaled_sprites:
-            shade, nz = self._sprite(radius_px)
-            self._scaled_sprites[key] = ((shade * np.float32(tone)).astype(np.float32),
-                                         (nz * np.float32(radius_m)).astype(np.float32))
-        return self._scaled_sprites[key]
 
     def _render_background(self):
         p, intr = self.params, self.intr
@@ -229,8 +203,11 @@ class SceneRenderer(TaskObjectsDrawing):
         colour (3,) float; ring_phase (M,) bool: darker crease rings. Returns the box
         [x0, y0, x1, y1] drawn into.
 
-        The depth test runs sphere by sphere; the shade of the front-most sphere is kept per
-        pixel and turned into colour once, at the end."""
+        Each pixel's depth is where its ray meets the sphere, in perspective: a flat sprite
+        (the sphere's relief along the optical axis, its disk of rounded pixel radius) put the
+        body's surface up to 3 mm off, which the markerless fit read as shape. The depth test
+        runs sphere by sphere and remembers which sphere is in front; the shade is computed
+        once at the end, from that sphere's normal."""
         intr = self.intr
         h, w = depth.shape
         c = np.asarray(centres_cam, float)
@@ -238,33 +215,52 @@ class SceneRenderer(TaskObjectsDrawing):
         empty = [w, h, 0, 0]
         if not front.any():
             return empty
+        index = np.flatnonzero(front)
         z = c[front, 2]
         radii = np.broadcast_to(np.asarray(radius_m, float), (len(c),))[front]
-        ui, vi = np.rint(project(c[front], intr)).astype(int).T
-        r_px = np.rint(intr.fx * radii / z).astype(int)
-        x0, x1 = np.maximum(ui - r_px, 0), np.minimum(ui + r_px + 1, w)
-        y0, y1 = np.maximum(vi - r_px, 0), np.minimum(vi + r_px + 1, h)
-        keep = (r_px >= 1) & (x0 < x1) & (y0 < y1)
+        ui, vi = project(c[front], intr).T
+        # The box holds the perspective silhouette, a little wider than r f / z off the axis.
+        r_px = np.ceil(intr.fx * radii / np.sqrt(np.maximum(z * z - radii * radii, 1e-12))
+                       * (1.0 + np.hypot(ui - intr.cx, vi - intr.cy) / intr.fx * 0.5)) + 1
+        x0 = np.maximum(np.floor(ui - r_px), 0).astype(int)
+        x1 = np.minimum(np.ceil(ui + r_px) + 1, w).astype(int)
+        y0 = np.maximum(np.floor(vi - r_px), 0).astype(int)
+        y1 = np.minimum(np.ceil(vi + r_px) + 1, h).astype(int)
+        keep = (intr.fx * radii / z >= 1) & (x0 < x1) & (y0 < y1)
         if not keep.any():
             return empty
-        tones = np.ones(len(c), np.float32) if ring_phase is None else \
-            np.where(np.asarray(ring_phase, bool), np.float32(0.9), np.float32(1.0))
-        tones = tones[front]
         bx0, by0 = int(x0[keep].min()), int(y0[keep].min())
         bx1, by1 = int(x1[keep].max()), int(y1[keep].max())
-        shade_box = np.zeros((by1 - by0, bx1 - bx0), np.float32)    # 0: no sphere here
+        winner = np.full((by1 - by0, bx1 - bx0), -1, np.int32)      # the sphere in front
+        cf = c[front].astype(np.float32)
         for i in np.flatnonzero(keep):
-            shade, relief = self._scaled_sprite(int(r_px[i]), float(radii[i]), float(tones[i]))
-            sx, sy = x0[i] - (ui[i] - r_px[i]), y0[i] - (vi[i] - r_px[i])
-            sl = (slice(sy, sy + y1[i] - y0[i]), slice(sx, sx + x1[i] - x0[i]))
-            cand = float(z[i]) - relief[sl]
+            rx = self._ray_x[x0[i]:x1[i]][None, :]
+            ry = self._ray_y[y0[i]:y1[i]][:, None]
+            cx, cy, cz = cf[i]
+            # The ray Z (rx, ry, 1) meets |p - c| = r where a Z^2 - 2 b Z + (|c|^2 - r^2) = 0.
+            a = self._ray_a[y0[i]:y1[i], x0[i]:x1[i]]
+            b = rx * cx + ry * cy + cz
+            disc = b * b - a * np.float32(cx * cx + cy * cy + cz * cz - radii[i] ** 2)
+            with np.errstate(invalid="ignore"):
+                cand = (b - np.sqrt(disc)) / a
             region = depth[y0[i]:y1[i], x0[i]:x1[i]]
-            hit = cand < region
+            hit = cand < region              # NaN (the ray misses) compares False
             np.copyto(region, cand, where=hit)
-            np.copyto(shade_box[y0[i] - by0:y1[i] - by0, x0[i] - bx0:x1[i] - bx0], shade[sl],
-                      where=hit)
-        drawn = shade_box > 0
-        color[by0:by1, bx0:bx1][drawn] = (shade_box[drawn][:, None] * rgb).astype(np.uint8)
+            np.copyto(winner[y0[i] - by0:y1[i] - by0, x0[i] - bx0:x1[i] - bx0], i, where=hit)
+        drawn = winner >= 0
+        if np.any(drawn):
+            k = winner[drawn]
+            vs, us = np.nonzero(drawn)
+            zs = depth[by0:by1, bx0:bx1][drawn]
+            points = np.stack([self._ray_x[us + bx0] * zs, self._ray_y[vs + by0] * zs, zs], 1)
+            normal = (points - cf[k]) / radii[k, None].astype(np.float32)
+            light = np.array([-0.35, -0.55, -0.76], np.float32)
+            light /= np.linalg.norm(light)
+            lambert = np.clip(normal @ light, 0.0, 1.0)
+            tones = np.float32(1.0) if ring_phase is None else np.where(
+                np.asarray(ring_phase, bool)[index][k], np.float32(0.9), np.float32(1.0))
+            shade = (0.35 + 0.65 * lambert) * tones
+            color[by0:by1, bx0:bx1][drawn] = (shade[:, None] * rgb).astype(np.uint8)
         return [bx0, by0, bx1, by1]
 
     def _draw_marker(self, color, depth, base_T_tip, marker_id):
@@ -362,6 +358,10 @@ class SceneRenderer(TaskObjectsDrawing):
         rings = (np.floor(arc / 0.012).astype(int) % 2) == 1
         boxes.append(self._draw_spheres(color, depth, centres, self._radii(backbone, arc),
                                         np.array([205, 222, 232], np.float32), rings))
+        if p.body_occlusion_rate and self._rng.random() < p.body_occlusion_rate:
+            box = draw_cable_across(color, depth, centres, self._radii(backbone, arc),
+                                    self.intr, self._rng)
+            boxes += [] if box is None else [box]
         markers = []
         for m, k in enumerate(self._layout.sections if p.draw_markers else ()):
             box = self._draw_marker(color, depth, backbone.tip_poses[k], m)
