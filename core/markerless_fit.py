@@ -56,7 +56,11 @@ class MarkerlessSettings:
     # weight) a tip running along the line of sight came out 34 mm off; with 3.0, 7 mm.
     length_prior_weight: float = 3.0
     loss_scale_m: float = 0.003      # soft-L1's knee
-    max_evaluations: int = 30
+    max_evaluations: int = 30        # from the motors' shape (the first frame, a section lost)
+    # From the last frame's fit moved by the motors (tracking): it starts close, and a frame's
+    # time is bounded (issue 22: 33 ms p99); a fit this leaves short goes on from there the
+    # next frame. Measured in the loop (3 sections): p99 28 -> 18 ms, the true tip unchanged.
+    warm_evaluations: int = 8
     # On a marker seen (hybrid tracking): its point against the fitted arcs', m for m against
     # the points' surface distances; 800 points weigh as 800, one marker as this squared.
     anchor_weight: float = 10.0

@@ -14,6 +14,7 @@ Stateful, one per camera stream; not thread-safe (the control loop's thread owns
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,10 +90,11 @@ class MarkerlessTracker:
             start[:, 0] = np.maximum(start[:, 0], 1e-3)
         self._markers = None if markers is None else self._anchors(start, *markers)
         depth_m = np.asarray(depth_raw, float) * depth_scale_m
-        obs = self._fit(depth_m, prior, start)
-        if not np.all(obs.trusted) and self._last is not None:
+        warm = self._last is not None
+        obs = self._fit(depth_m, prior, start, warm)
+        if not np.all(obs.trusted) and warm:
             # The last estimate may have gone to the wrong side of a bend: from the motors'.
-            again = self._fit(depth_m, prior, prior)
+            again = self._fit(depth_m, prior, prior, False)
             if (again.trusted.sum(), -np.sum(again.median_m)) > \
                     (obs.trusted.sum(), -np.sum(obs.median_m)):
                 obs = again
@@ -123,7 +125,7 @@ class MarkerlessTracker:
         moved = self._quads + (at - self._quad_at)[:, None, :]
         return anchors, np.asarray(offsets, float), np.where(found[:, None, None], quads, moved)
 
-    def _fit(self, depth_m, prior, start) -> MarkerlessObservation:
+    def _fit(self, depth_m, prior, start, warm: bool) -> MarkerlessObservation:
         m = self.model
         radius = m.body_radius_m
         anchors, offsets, quads = self._markers or (None, m.marker_offset_m, None)
@@ -132,7 +134,9 @@ class MarkerlessTracker:
         anchored = anchors is not None and np.any(np.isfinite(anchors))
         if len(points) == 0 and not anchored:
             return self._untrusted(start, "has no depth points near where it should be")
-        bend = fit_arcs(points, prior, start, radius, self.settings, self._rng, anchors,
+        settings = dataclasses.replace(self.settings, max_evaluations=(
+            self.settings.warm_evaluations if warm else self.settings.max_evaluations))
+        bend = fit_arcs(points, prior, start, radius, settings, self._rng, anchors,
                         offsets).bend
         return self._judge(bend, prior, points, anchors, offsets)
 

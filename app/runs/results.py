@@ -64,9 +64,14 @@ def summarize(records: list[CycleRecord], reference: np.ndarray, *, wall_s: floa
     if np.any(np.isfinite(sim_ms)):
         metrics["sim_ms"] = {"p50": float(np.nanpercentile(sim_ms, 50)),
                              "p99": float(np.nanpercentile(sim_ms, 99))}
+    # The tracking's own time (markers found, or the markerless fit): issue 22's figure.
+    detect_ms = np.array([r.timings_ms.get("detect", np.nan) for r in records])
     metrics.update({
         "cycle_ms": {"p50": float(np.percentile(cycle_ms, 50)),
                      "p99": float(np.percentile(cycle_ms, 99))},
+        "detect_ms": ({"p50": float(np.nanpercentile(detect_ms, 50)),
+                       "p99": float(np.nanpercentile(detect_ms, 99))}
+                      if np.any(np.isfinite(detect_ms)) else None),
         "cycles": len(records),
         "markers_lost": int(sum(int(np.sum(~r.visible)) for r in records)),
         "markers_rejected": dict(records[-1].rejections),

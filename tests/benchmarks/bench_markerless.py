@@ -1,11 +1,13 @@
-"""Benchmark: core.markerless_fit on the simulated camera with no markers drawn (issue 22).
+"""Benchmark: markerless tracking in bare detections (core.markerless_tracker, what the loop runs
+a frame) on the simulated camera at 1280x720 with no markers drawn (issue 22).
 
 For 2 and 3 sections (static/scenarios/{two,three}_sections.toml): on --references sampled
-references at rest, the fit from a prior that bends 10 % too much (the motors' lengths through
-an eyelet radius 10 % off) and whose sections are 1.5 mm (1 sigma) off in length: the mean
-distance to the true backbone, the tip's error and the
-time a frame; then --frames frames of a robot moving at the tendon speed limit, 30 a second,
-each fitted from the last fit: the same figures, p50 and p99 of the time.
+references at rest, a fresh tracker (the fit from the motors' shape) given a prior that bends
+10 % too much (the motors' lengths through an eyelet radius 10 % off) and whose sections are
+1.5 mm (1 sigma) off in length: the mean distance to the true backbone, the tip's error, the
+time a frame and the frames with every section trusted; then --frames frames of a robot moving
+at the tendon speed limit, 30 a second, one tracker (each frame from the last fit): the same
+figures, p50 and p99 of the time.
 Run: `make bench` (or `python tests/benchmarks/bench_markerless.py`).
 """
 
@@ -24,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 from app.config import load_config  # noqa: E402
 from app.config.robot_model import model_from_config  # noqa: E402
 from core.backbone_error import mean_backbone_distance_m  # noqa: E402
-from core.markerless_fit import body_points, fit_arcs  # noqa: E402
+from core.markerless_tracker import MarkerlessTracker  # noqa: E402
 from core.pcc import backbone_points  # noqa: E402
 from core.reference_sampler import ReferenceSpace, sample_reference  # noqa: E402
 from drivers.sim.render import RenderParams, SceneRenderer  # noqa: E402
@@ -49,41 +51,40 @@ def bench(scenario: str, references: int, frames: int) -> None:
     rng = np.random.default_rng(0)
     space = ReferenceSpace(model)
 
-    def fit(truth, start):
+    def fit(tracker, truth):
         _, depth = renderer.render(truth)
         prior = truth.copy()
         prior[:, 1:] *= 1.1
         prior[:, 0] += rng.normal(0.0, LENGTH_PRIOR_ERROR_M, len(prior))
         t0 = time.perf_counter()
-        points = body_points(depth * 0.001, start if start is not None else prior,
-                             model.intrinsics, model.cam_T_base, radius)
-        bend = fit_arcs(points, prior, prior if start is None else start, radius).bend
-        return bend, (time.perf_counter() - t0) * 1e3
+        obs = tracker.observe(depth, 0.001, model.lengths_from_bend(prior))
+        return obs.bend, (time.perf_counter() - t0) * 1e3, obs.trusted.all()
 
     rest = []
     for _ in range(references):
         _, truth = sample_reference(rng, space)
-        bend, ms = fit(truth, None)
-        rest.append((*errors_mm(bend, truth), ms))
+        bend, ms, trusted = fit(MarkerlessTracker(model), truth)   # from the motors' shape
+        rest.append((*errors_mm(bend, truth), ms, trusted))
     rest = np.array(rest)
     print(f"{scenario}, {references} references at rest: backbone {rest[:, 0].mean():.2f} mm "
           f"mean ({rest[:, 0].min():.2f}-{rest[:, 0].max():.2f}; issue 22: <= "
           f"{1.5 if model.sections == 2 else 2.5}), tip {np.median(rest[:, 1]):.2f} mm median "
-          f"({rest[:, 1].max():.2f} max), {np.median(rest[:, 2]):.0f} ms p50")
+          f"({rest[:, 1].max():.2f} max), {np.median(rest[:, 2]):.0f} ms p50, every section "
+          f"trusted in {int(rest[:, 3].sum())}/{len(rest)}")
     lengths, _ = sample_reference(rng, space)
     goal, _ = sample_reference(rng, space)
-    estimate, moving = None, []
+    tracker, moving = MarkerlessTracker(model), []
     for _ in range(frames):
         lengths = lengths + np.clip(goal - lengths, -0.02 / 30, 0.02 / 30)
         truth = model.bend_from_lengths(lengths)
-        estimate, ms = fit(truth, estimate)
-        moving.append((*errors_mm(estimate, truth), ms))
+        estimate, ms, trusted = fit(tracker, truth)
+        moving.append((*errors_mm(estimate, truth), ms, trusted))
     moving = np.array(moving[1:])                   # the first frame starts from the prior
     print(f"{scenario}, {frames} frames moving at 30 fps: backbone {moving[:, 0].mean():.2f} mm "
           f"mean ({moving[:, 0].max():.2f} max), tip {np.median(moving[:, 1]):.2f} mm median, "
           f"{np.percentile(moving[:, 2], 50):.0f} ms p50, {np.percentile(moving[:, 2], 99):.0f} "
-          f"ms p99 (issue 22: 33 ms p99)")
-
+          f"ms p99 (issue 22: 33 ms p99), every section trusted in "
+          f"{int(moving[:, 3].sum())}/{len(moving)}")
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

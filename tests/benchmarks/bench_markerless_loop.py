@@ -1,0 +1,146 @@
+"""Benchmark: the servo loop tracking markers, markerless, and hybrid, on the same sampled
+references (issue 22's accuracy table and its "converges on at least 95 % (PCC) / 90 %
+(realistic Cosserat) of the sampled references, with a true tip error within 2 mm of the
+marker-based runs").
+
+Modes: "markers" (the shipped scenario: ArUco markers on every tip, tracked in windows);
+"markerless" (`[camera] tracking = "markerless"`, `[sim] draw_markers = false`: the body alone,
+its arcs fitted to the depth); "hybrid" (markers drawn and tracking = "markerless": a marker
+seen anchors its tip). Profiles: "ideal", the paper protocol's robots (static/scenarios/
+{two,three}_sections.toml) on the PCC plant; "realistic", realistic_*.toml on the Cosserat
+plant under gravity with friction, backlash and a late, miscalibrated camera, calibrated first
+as a lab does (`calibrate camera` needs markers: they are stuck on for it, then the markerless
+runs use its file too). The references are the paper protocol's (app.runs.paper_protocol), a run
+a process (app.runs.sweep), through rendered images.
+
+Prints, per profile, size and mode: convergence, the true tip error and the state estimate's
+true backbone error (mm and % of the robot's length), the steady state, the tracking's own time
+a frame (p50 / worst run's p99) and the cycle's p99.
+Run: `make bench` (or `python tests/benchmarks/bench_markerless_loop.py [--profile P]
+[--references N] [--duration-s S]`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from app.config import apply_camera_calibration, load_config  # noqa: E402
+from app.runs.camera_calibration_run import calibrate_first  # noqa: E402
+from app.runs.paper_protocol import PROFILES, SCENARIOS, protocol_configs, protocol_run  # noqa: E402
+from app.runs.sweep import RunSpec, SweepOptions, run_sweep  # noqa: E402
+
+MODES = ("markers", "markerless", "hybrid")
+
+
+def with_mode(cfg, mode: str):
+    """The scenario tracked in this mode."""
+    if mode == "markers":
+        return cfg
+    cfg = dataclasses.replace(cfg, camera=dataclasses.replace(cfg.camera, tracking="markerless"))
+    if mode == "markerless":
+        cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, draw_markers=False))
+    return cfg
+
+
+def run_one(params: dict, folder: Path) -> dict:
+    """One reference in one mode (app.runs.sweep's run_one): its metrics."""
+    cfg = protocol_configs(params["sections"], params["index"] + 1,
+                           profile=params["profile"])[params["index"]]
+    cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run,
+                                                           duration_s=params["duration_s"]))
+    if params.get("calibration"):
+        cfg = apply_camera_calibration(cfg, Path(params["calibration"]))
+    metrics = protocol_run(with_mode(cfg, params["mode"]), folder,
+                           f"{params['mode']}, reference {params['index']}", False)
+    lengths = np.asarray(cfg.reference.tendon_lengths_m, float)
+    # The robot's length at the reference (the mean of each section's tendons, PCC).
+    metrics["robot_length_m"] = float(np.sum(lengths.mean(axis=1)))
+    return metrics
+
+
+def calibrations(profile: str, folder: Path) -> dict:
+    """{sections: camera calibration file} for the realistic profile (None where refused)."""
+    if profile != "realistic":
+        return {}
+    out = {}
+    for sections, name in PROFILES[profile].items():
+        lines: list[str] = []
+        out[sections] = calibrate_first(load_config(SCENARIOS / name),
+                                        folder / f"calibration_{sections}" / "camera_cal.toml",
+                                        progress=lines.append)
+        fits = [line for line in lines if line.startswith(("fit", "calibration failed"))]
+        print(f"  {sections} sections, calibrate camera: {fits[0] if fits else lines[-1]}")
+    return out
+
+
+def report(profile: str, sections: int, mode: str, metrics: list[dict]) -> None:
+    converged = [m for m in metrics if m["converged"]]
+    tips = np.array([m["truth"]["tip_error_mm"] for m in converged]) if converged else \
+        np.array([np.nan])
+    backbone = np.array([m["truth"]["estimate_backbone_mm"] for m in metrics])
+    percent = backbone / (1e3 * np.array([m["robot_length_m"] for m in metrics])) * 100
+    detect = [m["detect_ms"] for m in metrics if m.get("detect_ms")]
+    task = np.array([m["steady_state"]["task_px"] for m in converged]) if converged else \
+        np.array([np.nan])
+    print(f"  {profile:9} {sections} sect {mode:10}: converged {len(converged):2}/{len(metrics)}"
+          f" ({100 * len(converged) / len(metrics):3.0f} %), true tip {np.mean(tips):5.2f} mm "
+          f"mean ({np.max(tips):5.2f} max), estimate's backbone {np.mean(backbone):4.2f} mm "
+          f"({np.mean(percent):4.2f} % of the length), task {np.mean(task):4.2f} px, tracking "
+          f"{np.median([d['p50'] for d in detect]):4.1f} ms p50 / "
+          f"{np.max([d['p99'] for d in detect]):4.1f} ms worst p99, cycle "
+          f"{np.max([m['cycle_ms']['p99'] for m in metrics]):4.1f} ms worst p99")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--profile", choices=sorted(PROFILES), default="ideal")
+    ap.add_argument("--references", type=int, default=20)
+    ap.add_argument("--duration-s", type=float, default=20.0)
+    ap.add_argument("--modes", default=",".join(MODES))
+    args = ap.parse_args()
+    # Imported by name, not as __main__: the sweep's workers import the run's module.
+    from tests.benchmarks.bench_markerless_loop import run_one as worker_run
+
+    modes = args.modes.split(",")
+    print(f"markers / markerless / hybrid, {args.profile} profile: {args.references} "
+          f"references a size of {args.duration_s:g} s")
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        cal = calibrations(args.profile, Path(tmp))
+        specs = [RunSpec({"profile": args.profile, "sections": sections, "index": i,
+                          "mode": mode, "duration_s": args.duration_s,
+                          "calibration": None if cal.get(sections) is None
+                          else str(cal[sections])},
+                         f"{sections}_{mode}_{i}", f"{sections} sections {mode} {i}")
+                 for sections in (2, 3) for mode in modes for i in range(args.references)]
+        result = run_sweep(specs, worker_run, Path(tmp), SweepOptions(), title="markerless",
+                           progress_stream=open(os.devnull, "w"))   # noqa: SIM115
+    assert not result.failed, [o.error for o in result.failed]
+    by = {}
+    for o in result.finished:
+        by.setdefault((o.spec.params["sections"], o.spec.params["mode"]), []).append(o)
+    for sections in (2, 3):
+        for mode in modes:
+            runs = by[(sections, mode)]
+            report(args.profile, sections, mode, [o.result for o in runs])
+            for o in runs:
+                if not o.result["converged"]:
+                    st = o.result["steady_state"]
+                    print(f"      {o.spec.label}: not converged, task {st['task_px']:.1f} px; "
+                          f"{o.result.get('fault') or 'no fault'}")
+    print(f"  wall {time.perf_counter() - t0:.0f} s on {os.cpu_count()} cores")
+
+
+if __name__ == "__main__":
+    main()
