@@ -50,6 +50,8 @@ bench: $(STAMP)
 	$(PY) tests/benchmarks/bench_tapered.py
 	$(PY) tests/benchmarks/bench_tapered.py --profile realistic
 	$(PY) tests/benchmarks/bench_markerless.py
+	$(PY) tests/benchmarks/bench_markerless_loop.py
+	$(PY) tests/benchmarks/bench_markerless_loop.py --profile realistic --references 10
 	$(PY) tests/benchmarks/bench_app.py --split-cores
 	$(PY) tests/benchmarks/bench_app.py --realtime-priority 0
 

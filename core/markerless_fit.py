@@ -1,10 +1,11 @@
-"""The robot's arcs fitted to what the depth camera sees of its body, without markers (issue 22:
-the fit; the loop does not use it yet).
+"""The robot's arcs fitted to what the depth camera sees of its body, without markers (issue 22;
+core.markerless_tracker runs it frame after frame and judges it).
 
 1. Points: the aligned depth image's pixels near the predicted shape, in the image (within its
    backbone's corridor) and in depth (within its depth range), deprojected into the base frame
    (max_points of them, drawn at random) and kept when they lie within `gate_m` of the
-   predicted tube.
+   predicted tube, leaving out the markers found (their plates stand off the body) and what is
+   nearest the base itself (the mount).
    Segmenting by the prediction, not by a background image: the robot hangs in front of the
    camera from start-up, so no frame shows the scene without it, and the wall, the table and
    the mounting bar are all far from the tube (10 cm and more) where the robot is near it.
@@ -13,18 +14,12 @@ the fit; the loop does not use it yet).
    motors' tendon lengths through the model, for what the surface does not see (where one
    section ends on a tube of one curvature; how far a tip runs along the camera's line of
    sight): weak on the bend, strong on each section's length (the mean of its tendons' lengths
-   whatever the eyelet radius). (A silhouette term, the backbone's vertices on the robot's
-   pixels, changed no figure below to 0.01 mm once the points were gated by the prediction, and
-   went.)
+   whatever the eyelet radius); and, hybrid, each marker seen as a strong anchor on its tip.
+   (A silhouette term, the backbone's vertices on the robot's pixels, changed no figure to
+   0.01 mm once the points were gated by the prediction, and went.)
 
 Measured on the simulated camera (1280x720, D435 depth noise, no markers drawn) by
-tests/benchmarks/bench_markerless.py (in `make bench`), the prior bending 10 % too much and its
-sections 1.5 mm (1 sigma) off in length: on 8 sampled references at rest, the mean distance to
-the true backbone 1.07 mm mean (0.60-1.47) for 2 sections and 1.29 mm (0.98-1.89) for 3, the
-tip 2.3 and 3.6 mm median (6.3 and 7.1 max), 38 and 57 ms p50; tracking a robot that moves at
-the tendon speed limit, 30 frames a second, from the last fit: 0.48 and 0.92 mm, 26 and 48 ms
-p50, about 40 and 70 ms p99 (two runs). Not yet good enough for the loop: the tip, and the time
-(issue 22 asks for 33 ms p99).
+tests/benchmarks/bench_markerless.py (in `make bench`; README "Markerless tracking").
 """
 
 from __future__ import annotations

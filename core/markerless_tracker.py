@@ -115,6 +115,12 @@ class MarkerlessTracker:
         if np.any(seen):
             anchors[seen] = transform_points(m.base_T_cam, points_from_features(
                 features[seen], m.intrinsics))
+        # A marker far from where its section should be (a second tag with its id, a wild
+        # depth) anchors nothing: the points judge that section alone.
+        predicted = feature_points(start, offsets)
+        with np.errstate(invalid="ignore"):
+            far = np.linalg.norm(anchors - predicted, axis=1) > self.settings.gate_m
+        anchors[far] = np.nan
         quads = np.asarray(quads, float)
         centres, _ = m.marker_view(start, m.markers)
         at = project(centres, m.intrinsics)

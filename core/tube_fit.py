@@ -1,6 +1,6 @@
 """How far the points a depth camera sees on a robot's body are from its tube, and how that
 changes with the arcs: the residuals of markerless tracking's fit (issue 22; core.markerless_fit
-is the fit; the loop still tracks markers).
+is the fit).
 
 A soft continuum robot is a tube of radius body_radius_m about its backbone, so a point p the
 depth camera sees on its body should lie at that distance from the backbone c(q):

@@ -30,6 +30,7 @@ from core.markerless_tracker import MarkerlessTracker  # noqa: E402
 from core.pcc import backbone_points  # noqa: E402
 from core.reference_sampler import ReferenceSpace, sample_reference  # noqa: E402
 from drivers.sim.render import RenderParams, SceneRenderer  # noqa: E402
+from tests.benchmarks.machine_unit import BareDetection, Units  # noqa: E402
 
 # The prior's section lengths: the motors' mean tendon length is a section's length whatever the
 # eyelet radius, but a real section is not quite as long as its tendons (their stretch, the
@@ -43,7 +44,7 @@ def errors_mm(estimate, truth) -> tuple[float, float]:
     return mean_backbone_distance_m(a, b) * 1e3, float(np.linalg.norm(a[-1] - b[-1])) * 1e3
 
 
-def bench(scenario: str, references: int, frames: int) -> None:
+def bench(scenario: str, references: int, frames: int, bare: BareDetection) -> None:
     model = model_from_config(load_config(ROOT / "static" / "scenarios" / scenario))
     radius = float(model.body_radius_m[0])
     renderer = SceneRenderer(model.intrinsics, model.cam_T_base, model.sections,
@@ -82,17 +83,21 @@ def bench(scenario: str, references: int, frames: int) -> None:
     moving = np.array(moving[1:])                   # the first frame starts from the prior
     print(f"{scenario}, {frames} frames moving at 30 fps: backbone {moving[:, 0].mean():.2f} mm "
           f"mean ({moving[:, 0].max():.2f} max), tip {np.median(moving[:, 1]):.2f} mm median, "
-          f"{np.percentile(moving[:, 2], 50):.0f} ms p50, {np.percentile(moving[:, 2], 99):.0f} "
-          f"ms p99 (issue 22: 33 ms p99), every section trusted in "
-          f"{int(moving[:, 3].sum())}/{len(moving)}")
+          f"every section trusted in {int(moving[:, 3].sum())}/{len(moving)}")
+    unit = Units(bare.measure())         # the unit now, after the frames: the machine drifts
+    print(f"  a frame: p50 {unit(np.percentile(moving[:, 2], 50))}, p99 "
+          f"{unit(np.percentile(moving[:, 2], 99))} (issue 22: 33 ms p99); at rest, from the "
+          f"motors' shape: p50 {unit(np.median(rest[:, 2]))}")
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--references", type=int, default=8)
     ap.add_argument("--frames", type=int, default=60)
     args = ap.parse_args()
+    bare = BareDetection()
+    print(f"  {Units(bare.measure()).header()}")
     for scenario in ("two_sections.toml", "three_sections.toml"):
-        bench(scenario, args.references, args.frames)
+        bench(scenario, args.references, args.frames, bare)
 
 
 if __name__ == "__main__":

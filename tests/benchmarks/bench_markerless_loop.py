@@ -88,6 +88,8 @@ def report(profile: str, sections: int, mode: str, metrics: list[dict]) -> None:
     converged = [m for m in metrics if m["converged"]]
     tips = np.array([m["truth"]["tip_error_mm"] for m in converged]) if converged else \
         np.array([np.nan])
+    tip_percent = np.mean([m["truth"]["tip_error_mm"] / (1e3 * m["robot_length_m"]) * 100
+                           for m in converged]) if converged else np.nan
     backbone = np.array([m["truth"]["estimate_backbone_mm"] for m in metrics])
     percent = backbone / (1e3 * np.array([m["robot_length_m"] for m in metrics])) * 100
     detect = [m["detect_ms"] for m in metrics if m.get("detect_ms")]
@@ -95,7 +97,8 @@ def report(profile: str, sections: int, mode: str, metrics: list[dict]) -> None:
         np.array([np.nan])
     print(f"  {profile:9} {sections} sect {mode:10}: converged {len(converged):2}/{len(metrics)}"
           f" ({100 * len(converged) / len(metrics):3.0f} %), true tip {np.mean(tips):5.2f} mm "
-          f"mean ({np.max(tips):5.2f} max), estimate's backbone {np.mean(backbone):4.2f} mm "
+          f"mean ({np.max(tips):5.2f} max, {tip_percent:4.2f} % of the length), estimate's "
+          f"backbone {np.mean(backbone):4.2f} mm "
           f"({np.mean(percent):4.2f} % of the length), task {np.mean(task):4.2f} px, tracking "
           f"{np.median([d['p50'] for d in detect]):4.1f} ms p50 / "
           f"{np.max([d['p99'] for d in detect]):4.1f} ms worst p99, cycle "

@@ -105,3 +105,34 @@ def test_a_fit_on_the_wrong_side_of_a_bend_is_caught():
                 assert tip < 0.01, (k, theta, j, tip)
             caught += not obs.trusted[k]
     assert caught >= 2       # the setup does make mirrored fits, and they are said
+
+
+def test_hybrid_markers_anchor_their_tips_and_a_wild_one_is_ignored():
+    """Markers drawn: the markers seen anchor their tips (the fit as good as the markers'),
+    their plates are left out of the body; a marker 5 cm from where its section should be
+    anchors nothing."""
+    from core.perception import make_detector, observe
+
+    model = model_from_config(load_config(ROOT / "static" / "scenarios" / "two_sections.toml"))
+    renderer = SceneRenderer(model.intrinsics, model.cam_T_base, model.sections, RenderParams(
+        body_radius_m=0.025, marker_offset_m=tuple(model.marker_offset_m[0]), seed=4))
+    rng = np.random.default_rng(8)
+    detector = make_detector()
+    for _ in range(3):
+        lengths, truth = sample_reference(rng, ReferenceSpace(model))
+        color, depth = renderer.render(truth)
+        seen = observe(color, depth, 0.001, model.sections, detector, model.intrinsics)
+        assert seen.visible.all()
+        features = np.where(seen.visible[:, None], seen.features, np.nan)
+        markers = (features, model.marker_offset_m, seen.corners)
+        obs = MarkerlessTracker(model).observe(depth, 0.001, lengths, markers)
+        assert obs.trusted.all(), obs.summary()
+        tips_mm = np.linalg.norm(tip_positions(obs.bend) - tip_positions(truth), axis=1) * 1e3
+        assert tips_mm.max() < 1.5
+        wild = features.copy()
+        wild[1, 0] += 0.05 * model.intrinsics.fx / np.exp(wild[1, 2])       # 5 cm sideways
+        held = MarkerlessTracker(model).observe(depth, 0.001, lengths,
+                                                (wild, model.marker_offset_m, seen.corners))
+        assert held.trusted.all(), held.summary()
+        error = np.linalg.norm(tip_positions(held.bend) - tip_positions(truth), axis=1)
+        assert error[1] < 0.005           # the points', not the wild marker's, 5 cm away

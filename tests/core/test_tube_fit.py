@@ -59,3 +59,25 @@ def test_the_residuals_jacobian_is_their_central_differences(q, seed):
 def test_points_on_the_tube_are_on_it(q):
     r, _ = tube_residuals(q, surface_points(q, np.random.default_rng(0), 300), RHO)
     assert np.abs(r).max() < 3e-4           # the polyline's chords against the arcs
+
+
+@settings(max_examples=10, deadline=None)
+@given(robots(2))
+def test_each_section_its_own_radius(q):
+    """A tapered body: points on section k's tube of radius rho_k are on it, with rho_k given
+    one a section; the fast residuals (surface_distances) are tube_residuals' own."""
+    from core.tube_fit import surface_distances
+
+    rng = np.random.default_rng(1)
+    thin = surface_points(q, rng, 300)                    # on the tube of radius RHO
+    radii = np.array([RHO, 0.7 * RHO])
+    backbone = frames_along_backbone(q, 400)[:, :3, 3]
+    nearest = np.argmin(np.linalg.norm(thin[:, None] - backbone[None], axis=2), axis=1)
+    section = (nearest > 400).astype(int)                 # samples 1..400: section 1
+    centre = backbone[nearest]
+    tapered = centre + (thin - centre) * (radii[section] / RHO)[:, None]
+    inner = (nearest > 20) & (np.abs(nearest - 400) > 20) & (nearest < 780)   # off the joints
+    r, _ = tube_residuals(q, tapered[inner], radii)
+    assert np.abs(r).max() < 3e-4
+    np.testing.assert_allclose(surface_distances(q, tapered, radii), tube_residuals(
+        q, tapered, radii)[0], atol=1e-12)

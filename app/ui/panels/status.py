@@ -44,7 +44,9 @@ class StatusPanel:
                  f"control thread: {rt.thread.scheduling}",
                  "operator: " + ("nobody (press Take control)" if rt.operator is None
                                  else f"client {rt.operator}"),
-                 f"markers seen: {int(np.sum(rec.visible))} / {n}"]
+                 (f"sections tracked from the depth: {int(np.sum(rec.visible))} / {n}"
+                  if rt.cfg.camera.tracking == "markerless"
+                  else f"markers seen: {int(np.sum(rec.visible))} / {n}")]
         if any(rec.rejections.values()):
             lines.append("markers rejected: " + ", ".join(
                 f"{reason} {count}" for reason, count in rec.rejections.items()))

@@ -159,3 +159,11 @@ def test_tracking_settings_reach_the_loop():
     cfg = loads_config("[camera]\ntracking = 'full_frame'\nfull_frame_every = 7\n" + REF2)
     settings = LoopSettings.from_config(cfg)
     assert not settings.track_in_windows and settings.full_frame_every == 7
+    assert not settings.markerless
+    cfg = loads_config("[camera]\ntracking = 'markerless'\n[sim]\ndraw_markers = false\n"
+                       "body_occlusion_rate = 0.5\n" + REF2)
+    assert LoopSettings.from_config(cfg).markerless and cfg.sim.body_occlusion_rate == 0.5
+    with pytest.raises(ConfigError, match="camera.tracking.*markerless"):
+        loads_config("[camera]\ntracking = 'depth'\n" + REF2)
+    with pytest.raises(ConfigError, match="sim.body_occlusion_rate"):
+        loads_config("[sim]\nbody_occlusion_rate = 2.0\n" + REF2)
