@@ -45,9 +45,14 @@ class MarkerlessSettings:
     gate_m: float = 0.03             # a point this far beyond the predicted tube is not the robot
     max_points: int = 800
     tube_samples: int = 12           # backbone vertices a section, for the surface distance
-    prior_weight: float = 0.2        # on the bend coordinates (m, and m rad)
+    # On the bend coordinates (m, and m rad). Weak: the motors' bend is off by the eyelet
+    # radius's error (10 % in the simulation); with 0.2 a section bent along the line of sight,
+    # where the depth sees its curvature least, kept 6 % of that error (a 2.5 mm tip). With 0.1,
+    # on the paper protocol's 20 references at rest (that prior, four frames each): tip max 3.1
+    # -> 1.6 mm (2 sections), 2.6 -> 2.8 (3); in the loop, README "Markerless tracking".
+    prior_weight: float = 0.1
     # On each section's length s: the mean of its tendons' lengths is its length whatever the
-    # eyelet radius, so the motors know it far better than its bend. With 0.2 (the bend's
+    # eyelet radius, so the motors know it far better than its bend. With 0.2 (the bend's old
     # weight) a tip running along the line of sight came out 34 mm off; with 3.0, 7 mm.
     length_prior_weight: float = 3.0
     loss_scale_m: float = 0.003      # soft-L1's knee

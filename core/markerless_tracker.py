@@ -21,8 +21,10 @@ import numpy as np
 
 from core.camera_model import features_from_points, points_from_features, project, transform_points
 from core.markerless_fit import MarkerlessSettings, body_points, fit_arcs
-from core.pcc import backbone_points, feature_points
+from core.pcc import backbone_points, feature_points, section_transform
 from core.robot_model import RobotModel
+from core.rotations import invert_transform
+from core.state_estimation import bend_from_feature_point
 from core.tube_fit import closest_on_polyline
 
 
@@ -53,6 +55,22 @@ class MarkerlessObservation:
     def summary(self) -> str:
         """Why the sections not trusted are not, one clause each ('' when all are)."""
         return "; ".join(f"section {k + 1} {w}" for k, w in enumerate(self.why) if w)
+
+
+def anchored_start(start, anchors, offsets) -> np.ndarray:
+    """start (N, 3) with each anchored section's arc put through its marker (the closed form of
+    core.state_estimation, base first, each in the frame of the arcs below it): the fit then
+    starts where the strong anchor terms already hold, and takes fewer steps."""
+    out = np.array(start, float, copy=True)
+    base = np.eye(4)
+    for k in range(len(out)):
+        if np.all(np.isfinite(anchors[k])):
+            local = transform_points(invert_transform(base), anchors[k])
+            q, _ = bend_from_feature_point(local, offsets[k])
+            if np.all(np.isfinite(q)):
+                out[k] = q
+        base = base @ section_transform(out[k])
+    return out
 
 
 class MarkerlessTracker:
@@ -135,6 +153,8 @@ class MarkerlessTracker:
         m = self.model
         radius = m.body_radius_m
         anchors, offsets, quads = self._markers or (None, m.marker_offset_m, None)
+        if anchors is not None:
+            start = anchored_start(start, anchors, offsets)
         points = body_points(depth_m, start, m.intrinsics, m.cam_T_base, radius, self.settings,
                              self._rng, quads)
         anchored = anchors is not None and np.any(np.isfinite(anchors))

@@ -105,6 +105,19 @@ def report(profile: str, sections: int, mode: str, metrics: list[dict]) -> None:
           f"{np.max([m['cycle_ms']['p99'] for m in metrics]):4.1f} ms worst p99")
 
 
+def tip_differences(markers: list, runs: list) -> str:
+    """The true tip error's excess over the marker-based run's on the same reference, over the
+    references both converged on (issue 22: within 2 mm)."""
+    theirs = {o.spec.params["index"]: o.result for o in markers}
+    excess = [o.result["truth"]["tip_error_mm"] - theirs[i]["truth"]["tip_error_mm"]
+              for o in runs if (i := o.spec.params["index"]) in theirs
+              and o.result["converged"] and theirs[i]["converged"]]
+    if not excess:
+        return "no reference converged in both"
+    return (f"{np.mean(excess):+.2f} mm mean, {np.max(excess):+.2f} mm worst, within 2 mm on "
+            f"{sum(e <= 2.0 for e in excess)}/{len(excess)}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--profile", choices=sorted(PROFILES), default="ideal")
@@ -137,6 +150,9 @@ def main() -> None:
         for mode in modes:
             runs = by[(sections, mode)]
             report(args.profile, sections, mode, [o.result for o in runs])
+            if mode != "markers" and "markers" in modes:
+                print(f"      {mode} against markers, reference by reference: "
+                      f"{tip_differences(by[(sections, 'markers')], runs)}")
             for o in runs:
                 if not o.result["converged"]:
                     st = o.result["steady_state"]

@@ -136,3 +136,20 @@ def test_hybrid_markers_anchor_their_tips_and_a_wild_one_is_ignored():
         assert held.trusted.all(), held.summary()
         error = np.linalg.norm(tip_positions(held.bend) - tip_positions(truth), axis=1)
         assert error[1] < 0.005           # the points', not the wild marker's, 5 cm away
+
+
+def test_an_anchored_start_puts_each_arc_through_its_marker():
+    from core.markerless_tracker import anchored_start
+    from core.pcc import feature_points
+
+    rng = np.random.default_rng(3)
+    offsets = np.array([[0.0, 0.035, 0.0], [0.01, 0.03, 0.0], [0.0, 0.035, 0.005]])
+    for _ in range(20):
+        truth = np.column_stack([rng.uniform(0.08, 0.2, 3), rng.uniform(-1.0, 1.0, (3, 2))])
+        anchors = feature_points(truth, offsets)
+        start = truth + rng.normal(0.0, 0.05, truth.shape)
+        np.testing.assert_allclose(anchored_start(start, anchors, offsets), truth, atol=1e-8)
+        anchors[1] = np.nan                      # no marker on section 2: its start stays
+        out = anchored_start(start, anchors, offsets)
+        np.testing.assert_array_equal(out[1], start[1])
+        np.testing.assert_allclose(feature_points(out, offsets)[2], anchors[2], atol=1e-8)
