@@ -100,6 +100,8 @@ class MarkerlessTracker:
         quad (M, 4, 2), NaN where not found), or None."""
         m = self.model
         prior = m.bend_from_lengths(np.asarray(prior_lengths_m, float))
+        if not np.all(np.isfinite(prior)):
+            return self._untrusted(m.retracted_bend(), "has no motor lengths to fit from")
         if self._last is None:
             start = prior
         else:

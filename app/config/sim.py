@@ -37,8 +37,8 @@ class SimConfig:
     camera_drop_rate: float = 0.0        # fraction of reads that get no frame
     marker_occlusion_rate: float = 0.0   # fraction of frames in which a cable crosses a marker
     body_occlusion_rate: float = 0.0     # ... in which a cable crosses the body (markerless)
-    # False: the simulated robot carries no markers (for markerless tracking, issue 22: a run
-    # then sees no marker and holds, as with every marker lost).
+    # False: the simulated robot carries no markers ([camera] tracking = "markerless" servoes on
+    # its depth; any other tracking then sees no marker and holds, as with every marker lost).
     draw_markers: bool = True
 
 

@@ -244,9 +244,10 @@ class ControlLoop:
         if self._markerless is None:
             obs, est = self._observe_markers(frame, timings)
         else:
-            obs = self._markerless.observe(frame, self._measured if self._measured is not None
-                                           else self.actuator.accepted(), timings,
-                                           self._marker_anchors(frame))
+            measured = self._measured
+            prior = measured if measured is not None and np.all(np.isfinite(measured)) \
+                else self.actuator.accepted()
+            obs = self._markerless.observe(frame, prior, timings, self._marker_anchors(frame))
             timings["detect"] = (time.perf_counter() - t0) * 1e3    # the markers' search too
             obs = self._gates.apply(obs, frame.timestamp_s, self.bend, self.mode is Mode.RUNNING)
             est = self._markerless.estimate(obs, self.bend)

@@ -190,13 +190,15 @@ class ReviewApp:
             if self._playing.is_set():
                 since = max(last, self._played_from)
                 t = self.slider.value + (now - since) * SPEEDS[self.speed.value]
-                if t >= self.run.duration_s:
-                    t = self.run.duration_s
-                    self.pause()
+                at_end = t >= self.run.duration_s
                 try:
-                    self.slider.value = round(t, 3)   # its update shows the cycle
+                    # its update shows the cycle
+                    self.slider.value = round(min(t, self.run.duration_s), 3)
                 except Exception as exc:  # noqa: BLE001 - the player must not die with a frame
                     self.status.content = f"**display error:** {exc}"
+                if at_end:
+                    # After the last cycle is on the slider: a Pause seen means the end shown.
+                    self.pause()
             last = now
 
     # ------------------------------------------------------------------ drawing

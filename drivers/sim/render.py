@@ -90,6 +90,7 @@ class SceneRenderer(TaskObjectsDrawing):
         self._ray_x = ((np.arange(w) - intrinsics.cx) / intrinsics.fx).astype(np.float32)
         self._ray_y = ((np.arange(h) - intrinsics.cy) / intrinsics.fy).astype(np.float32)
         self._ray_a = 1.0 + self._ray_x[None, :] ** 2 + self._ray_y[:, None] ** 2   # |ray|^2
+        self._ray_inv_a = 1.0 / self._ray_a
         self._layout = MarkerLayout.of(sections, params.marker_offset_m, params.extra_markers)
         self._textures = [self._marker_texture(i) for i in range(self._layout.count)]
         self._background_color, self._background_depth = self._render_background()
@@ -239,10 +240,14 @@ class SceneRenderer(TaskObjectsDrawing):
             cx, cy, cz = cf[i]
             # The ray Z (rx, ry, 1) meets |p - c| = r where a Z^2 - 2 b Z + (|c|^2 - r^2) = 0.
             a = self._ray_a[y0[i]:y1[i], x0[i]:x1[i]]
-            b = rx * cx + ry * cy + cz
-            disc = b * b - a * np.float32(cx * cx + cy * cy + cz * cz - radii[i] ** 2)
+            b = ry * cy + (rx * cx + cz)
+            # In place, a few box-sized passes: the body's spheres are most of a frame's render.
+            disc = np.multiply(a, -np.float32(cx * cx + cy * cy + cz * cz - radii[i] ** 2))
+            disc += b * b
             with np.errstate(invalid="ignore"):
-                cand = (b - np.sqrt(disc)) / a
+                np.sqrt(disc, out=disc)
+            np.subtract(b, disc, out=disc)
+            cand = np.multiply(disc, self._ray_inv_a[y0[i]:y1[i], x0[i]:x1[i]], out=disc)
             region = depth[y0[i]:y1[i], x0[i]:x1[i]]
             hit = cand < region              # NaN (the ray misses) compares False
             np.copyto(region, cand, where=hit)

@@ -53,6 +53,10 @@ def test_a_frame_without_depth_trusts_no_section_and_says_why():
                                            model.retracted_lengths())
     assert not np.any(obs.trusted) and np.all(np.isnan(obs.features))
     assert "section 1 has no depth points" in obs.summary()
+    lengths = model.retracted_lengths().copy()
+    lengths[1, 2] = np.nan                    # a servo whose position was not read
+    obs = MarkerlessTracker(model).observe(depth, 0.001, lengths)
+    assert not np.any(obs.trusted) and "no motor lengths" in obs.summary()
 
 
 @pytest.mark.parametrize("seen", [0.15, 0.3, 0.5, 0.8])
