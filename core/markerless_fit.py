@@ -33,7 +33,7 @@ from scipy.optimize import least_squares
 from core.camera_model import Intrinsics, deproject, project, transform_points
 from core.pcc import backbone_points, feature_points
 from core.shape_jacobian import feature_point_jacobian_bend
-from core.tube_fit import closest_on_polyline, surface_distances, tube_residuals
+from core.tube_fit import closest_on_polyline, tube_residuals
 
 # A found marker's quad grown about its centre by this much: its white quiet zone (a cell each
 # side of six) and the plate's edge, which stand off the body's surface too.
@@ -71,7 +71,6 @@ class MarkerlessSettings:
 class MarkerlessFit:
     bend: np.ndarray                 # (N, 3)
     points: int                      # body points used
-    surface_rms_m: float             # the points' rms distance to the fitted tube's surface
 
 
 def body_points(depth_m: np.ndarray, predicted_bend, intrinsics: Intrinsics,
@@ -164,6 +163,4 @@ def fit_arcs(points, prior_bend, start_bend, body_radius_m,
                            jac=lambda x: both(x)[1], loss="soft_l1", f_scale=s.loss_scale_m,
                            max_nfev=s.max_evaluations, xtol=s.tolerance, ftol=s.tolerance,
                            gtol=s.tolerance)
-    bend = result.x.reshape(n, 3)
-    surface = surface_distances(bend, points, body_radius_m, s.tube_samples)
-    return MarkerlessFit(bend, len(points), float(np.sqrt(np.mean(surface**2))))
+    return MarkerlessFit(result.x.reshape(n, 3), len(points))

@@ -21,11 +21,11 @@ import numpy as np
 
 from core.camera_model import features_from_points, points_from_features, project, transform_points
 from core.markerless_fit import MarkerlessSettings, body_points, fit_arcs
-from core.pcc import backbone_points, feature_points, section_transform
+from core.pcc import feature_points, section_transform
 from core.robot_model import RobotModel
 from core.rotations import invert_transform
 from core.state_estimation import bend_from_feature_point
-from core.tube_fit import closest_on_polyline
+from core.tube_fit import surface_distances
 
 
 @dataclass(frozen=True)
@@ -171,11 +171,9 @@ class MarkerlessTracker:
     def _judge(self, bend, prior, points, anchors=None, offsets=None) -> MarkerlessObservation:
         m, t, samples = self.model, self.trust, self.settings.tube_samples
         n = m.sections
-        vertices = backbone_points(bend, samples)
-        seg, _, closest = closest_on_polyline(vertices, points)
+        surface, seg = surface_distances(bend, points, m.body_radius_m, samples)
+        surface = np.abs(surface)
         section = seg // samples
-        radius = np.repeat(m.body_radius_m, samples)[seg]
-        surface = np.abs(np.linalg.norm(points - closest, axis=1) - radius)
         counts = np.bincount(section, minlength=n)[:n]
         used = np.zeros((n, samples), bool)
         used[section, seg % samples] = True

@@ -69,20 +69,19 @@ def _radius_of_segments(body_radius_m, segments: int, samples: int) -> np.ndarra
 
 
 def surface_distances(qs, points, body_radius_m, samples: int = SAMPLES_PER_SECTION
-                      ) -> np.ndarray:
-    """r (P,) m of tube_residuals without the Jacobian (a trial step's cost: a third)."""
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """r (P,) m of tube_residuals without the Jacobian (a trial step's cost: a third), and the
+    backbone segment (P,) each point is nearest (section k's are k*samples ... ), base first."""
     vertices = backbone_points(qs, samples)
     seg, _, c = closest_on_polyline(vertices, points)
     radius = _radius_of_segments(body_radius_m, len(vertices) - 1, samples)
-    return np.sqrt(np.einsum("pk,pk->p", points - c, points - c)) - radius[seg]
+    return np.sqrt(np.einsum("pk,pk->p", points - c, points - c)) - radius[seg], seg
 
 
-def tube_residuals(qs, points, body_radius_m, samples: int = SAMPLES_PER_SECTION,
-                   polyline=None):
+def tube_residuals(qs, points, body_radius_m, samples: int = SAMPLES_PER_SECTION):
     """r (P,) m: each point's distance to the backbone less the body's radius (one, or (N,) one
-    a section); J (P, 3N): dr/dq. points (P, 3) in the base frame; polyline:
-    backbone_polyline(qs, samples) if the caller has it already."""
-    vertices, vertex_jac = backbone_polyline(qs, samples) if polyline is None else polyline
+    a section); J (P, 3N): dr/dq. points (P, 3) in the base frame."""
+    vertices, vertex_jac = backbone_polyline(qs, samples)
     p = np.asarray(points, float)
     seg, ts, c = closest_on_polyline(vertices, p)
     d = p - c

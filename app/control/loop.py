@@ -283,14 +283,20 @@ class ControlLoop:
         return self._record(now, frame, obs.visible, commanded, timings, obs.features,
                             est.lengths_m, obs.corners)
 
+    def _find_markers(self, frame: Frame, shift_px):
+        """Every marker's observation (M): the tracker's windows moved by shift_px (N, 2, the
+        last command's predicted motion) or not (None)."""
+        found, report = self._tracker.observe(frame.color_bgr, frame.depth_raw,
+                                              frame.depth_scale_m, self.model.intrinsics,
+                                              shift_px, self._markers.wanted())
+        self._pixel_shift = None
+        self._full_frame_search = report.full_frame
+        return found
+
     def _observe_markers(self, frame: Frame, timings: dict):
         """The sections' features from the tip markers, and the arcs fitted to them."""
         t0 = time.perf_counter()
-        found, report = self._tracker.observe(frame.color_bgr, frame.depth_raw,
-                                              frame.depth_scale_m, self.model.intrinsics,
-                                              self._pixel_shift, self._markers.wanted())
-        self._pixel_shift = None
-        self._full_frame_search = report.full_frame
+        found = self._find_markers(frame, self._pixel_shift)
         gated = self._gates.apply(found, frame.timestamp_s, self.bend, self.mode is Mode.RUNNING)
         obs, offsets = self._markers.per_section(gated)
         timings["detect"] = (time.perf_counter() - t0) * 1e3
@@ -303,10 +309,7 @@ class ControlLoop:
         """The markers seen, for markerless tracking to anchor the tips on: (features (N, 3) of
         the marker each section is read from, NaN rows where none; their offsets; every found
         marker's quad (M, 4, 2))."""
-        found, report = self._tracker.observe(frame.color_bgr, frame.depth_raw,
-                                              frame.depth_scale_m, self.model.intrinsics,
-                                              None, self._markers.wanted())
-        self._full_frame_search = report.full_frame
+        found = self._find_markers(frame, None)
         obs, offsets = self._markers.per_section(found)
         features = np.where(obs.visible[:, None], obs.features, np.nan)
         return features, offsets, found.corners

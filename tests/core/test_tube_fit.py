@@ -79,5 +79,5 @@ def test_each_section_its_own_radius(q):
     inner = (nearest > 20) & (np.abs(nearest - 400) > 20) & (nearest < 780)   # off the joints
     r, _ = tube_residuals(q, tapered[inner], radii)
     assert np.abs(r).max() < 3e-4
-    np.testing.assert_allclose(surface_distances(q, tapered, radii), tube_residuals(
+    np.testing.assert_allclose(surface_distances(q, tapered, radii)[0], tube_residuals(
         q, tapered, radii)[0], atol=1e-12)
