@@ -44,6 +44,11 @@ class CameraConfig:
 
 
 
+# A focal length of a pixel is a field of view of about 180 deg at any size, one of 1e5 px a
+# hundredth of a degree: outside, no camera; a 1e-300 one overflowed the simulated depth.
+MIN_FOCAL_PX, MAX_FOCAL_PX = 1.0, 1e5
+
+
 def validate_camera(c: CameraConfig) -> None:
     # Every frame is held several times over (the simulated camera keeps four noisy
     # backgrounds): a size beyond any RGB-D camera's would exhaust the memory, not fail later.
@@ -52,11 +57,13 @@ def validate_camera(c: CameraConfig) -> None:
              f"must be in [1, {MAX_HEIGHT_PX}] px")
     _require(0 <= c.cx <= c.width and 0 <= c.cy <= c.height, "camera.cx",
              "the principal point (cx, cy) must lie inside the image")
-    _require(c.fx > 0, "camera.fx", "must be > 0")
+    _require(MIN_FOCAL_PX <= c.fx <= MAX_FOCAL_PX, "camera.fx",
+             f"must be in [{MIN_FOCAL_PX}, {MAX_FOCAL_PX}] px")
     _require(c.tracking in TRACKING_MODES, "camera.tracking",
              f"must be one of {', '.join(TRACKING_MODES)}")
     _require(1 <= c.full_frame_every <= 1000, "camera.full_frame_every", "must be in [1, 1000]")
-    _require(c.fy > 0, "camera.fy", "must be > 0")
+    _require(MIN_FOCAL_PX <= c.fy <= MAX_FOCAL_PX, "camera.fy",
+             f"must be in [{MIN_FOCAL_PX}, {MAX_FOCAL_PX}] px")
     _require(len(c.base_position_m) == 3, "camera.base_position_m", "must have 3 numbers")
     _require(c.base_position_m[2] > 0, "camera.base_position_m",
              "the robot base must be in front of the camera (z > 0)")

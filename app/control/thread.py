@@ -102,6 +102,16 @@ class ControlThread:
         as the simulated world), so that nothing else touches it mid-cycle."""
         self._calls.put(fn)
 
+    def flush_calls(self, timeout_s: float = 1.0) -> bool:
+        """Wait until the running thread has run every call queued so far (call_in_loop).
+        False if it did not within timeout_s (a stuck cycle), or no thread runs."""
+        if self._thread is None or not self._thread.is_alive() or \
+                threading.current_thread() is self._thread:
+            return False
+        done = threading.Event()
+        self.call_in_loop(done.set)
+        return done.wait(timeout_s)
+
     def add_listener(self, callback) -> None:
         """callback(record) runs on the control thread after every cycle: keep it short."""
         self._listeners.append(callback)

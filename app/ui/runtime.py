@@ -230,7 +230,11 @@ class OperatorRuntime:
         return self.recorder.start(self.writable_path(str(folder).strip() or "recording"))
 
     def stop_recording(self) -> tuple[Path | None, dict | None]:
-        """Write the recording; (its folder, its metrics or None)."""
+        """Write the recording; (its folder, its metrics or None). What the operator did just
+        before (an Abort queued for the loop, and the task's account of it) goes in first: the
+        loop runs its queue, for at most a second (a stuck loop does not keep the recording
+        from being written)."""
+        self.thread.flush_calls(timeout_s=1.0)
         return self.recorder.stop()
 
     def add_video_frame(self, image_bgr: np.ndarray) -> None:

@@ -198,9 +198,18 @@ class TaskPanel:
 
     def _with_sequencer(self, fn) -> None:
         with self._lock:
-            seq = self.sequencer
+            seq, account = self.sequencer, self._task_events
         if seq is not None:
-            self._in_loop(lambda: fn(seq))
+            self._in_loop(lambda: self._act(seq, fn, account))
+
+    def _act(self, seq: TaskSequencer, fn, account) -> None:
+        """On the control thread: the operator's action, and the task's account of it at once,
+        not after the next cycle (a recording stopped right after an Abort still says who
+        aborted)."""
+        fn(seq)
+        record = self.runtime.thread.latest().record
+        if record is not None:
+            account(record)
 
     def pause(self) -> None:
         """Hold at once, out of band (as Stop does), and pause the sequence."""

@@ -97,6 +97,7 @@ def names_the_key(message: str, key: tuple) -> bool:
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(CONFIG_KEYS), values)
 @example(("reference", "tendon_lengths_m"), [[], [0.0]])   # found by it: a ragged list
+@example(("camera", "fx"), 1e-300)   # found by it: overflowed the simulated depth's z16 cast
 def test_any_value_for_any_scenario_key_is_refused_by_name_or_runs(key, value):
     data = with_value(SCENARIO, key, value)
     try:

@@ -47,3 +47,19 @@ def test_a_failing_listener_does_not_stop_the_loop():
     finally:
         thread.shutdown()
     assert not thread._thread.is_alive()
+
+
+def test_flush_calls_returns_once_what_was_queued_has_run():
+    """What the operator queued before (an Abort) has run when flush_calls returns: a
+    recording stopped then has it. No thread, or a stuck one, is a False in bounded time."""
+    thread, _, _ = make_thread()
+    assert not thread.flush_calls(timeout_s=0.1)       # not started
+    ran = []
+    thread.start()
+    try:
+        thread.call_in_loop(lambda: ran.append("abort"))
+        assert thread.flush_calls(timeout_s=2.0)
+        assert ran == ["abort"]
+    finally:
+        thread.shutdown()
+    assert not thread.flush_calls(timeout_s=0.1)       # ended

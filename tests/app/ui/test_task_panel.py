@@ -66,7 +66,7 @@ def test_abort_holds_at_once_and_ends_the_task(tmp_path):
         assert app.devices.actuator.command(np.full((2, 3), 0.15)).held
         assert wait_for(lambda: panel.sequencer.state is TaskState.FAILED, 10)
         assert panel.sequencer.message == "aborted by the operator"
-        app.toggle_recording()
+        app.toggle_recording()        # at once: the account of the Abort is in it all the same
     finally:
         app.close()
     run = read_run_mcap(tmp_path / "task_run" / "run.mcap")
