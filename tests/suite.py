@@ -2,9 +2,10 @@
 
 The timed tests (browsers, the app on the wall clock, serial buses on a pty, the control thread)
 run in the foreground at normal priority; the tests marked `sim_clock` (math, simulated-clock runs:
-nothing in them depends on how long anything takes) run beside them at nice 15, so that they use
-the cores the timed tests leave idle (most of a browser test is waiting for Chromium) and yield at
-once when a timed test needs one. Serially the suite took 16-19 min on a 2-core machine.
+nothing in them depends on how long anything takes) run beside them at nice 15, one worker a core,
+so that they use the cores the timed tests leave idle (most of a browser test is waiting for
+Chromium) and yield at once when a timed test needs one. Serially the suite took 16-19 min on a
+2-core machine.
 
     python -m tests.suite [pytest arguments...]     # e.g. -x, -k stop
 
@@ -34,8 +35,12 @@ def main(argv: list[str]) -> int:
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     with open(tmp / "sim_clock.log", "w+") as log:
+        # One worker a core (pytest-xdist), a file each at a time (module fixtures, PyElastica's
+        # JIT compile once a worker): the timed tests leave cores idle in bits, and once they
+        # end the sim_clock tests have every core, where one process could use just one.
+        workers = ["-n", str(os.cpu_count() or 1), "--dist", "loadfile"]
         background = subprocess.Popen(
-            [*pytest, "-m", "sim_clock", f"--basetemp={tmp / 'sim_clock'}"], cwd=ROOT,
+            [*pytest, "-m", "sim_clock", *workers, f"--basetemp={tmp / 'sim_clock'}"], cwd=ROOT,
             stdout=log, stderr=subprocess.STDOUT, preexec_fn=lambda: os.nice(BACKGROUND_NICE))
         try:
             print("timed tests (foreground):", flush=True)
