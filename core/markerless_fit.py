@@ -4,8 +4,8 @@ core.markerless_tracker runs it frame after frame and judges it).
 1. Points: the aligned depth image's pixels near the predicted shape, in the image (within its
    backbone's corridor) and in depth (within its depth range), deprojected into the base frame
    (max_points of them, drawn at random) and kept when they lie within `gate_m` of the
-   predicted tube, leaving out the markers found (their plates stand off the body) and what is
-   nearest the base itself (the mount).
+   predicted tube, leaving out the markers found (their plates stand off the body), what is
+   nearest the base itself (the mount) and what lies past the end effector (what it holds).
    Segmenting by the prediction, not by a background image: the robot hangs in front of the
    camera from start-up, so no frame shows the scene without it, and the wall, the table and
    the mounting bar are all far from the tube (10 cm and more) where the robot is near it.
@@ -31,7 +31,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from core.camera_model import Intrinsics, deproject, project, transform_points
-from core.pcc import backbone_points, feature_points
+from core.pcc import backbone_points, chain_transforms, feature_points
 from core.shape_jacobian import feature_point_jacobian_bend
 from core.tube_fit import closest_on_polyline, tube_residuals
 
@@ -43,6 +43,11 @@ MARKER_EXCLUSION_SCALE = 1.8
 @dataclass(frozen=True)
 class MarkerlessSettings:
     gate_m: float = 0.03             # a point this far beyond the predicted tube is not the robot
+    # Past the predicted end effector (along its axis) the robot is its end cap, within its
+    # radius of the tip: a point there more than this beyond the cap is what the robot holds
+    # or reaches for (the gripper's load, a cup, a handle), not the robot. The prediction is
+    # within a millimetre or two of the tip (the last fit moved as the motors moved).
+    tip_margin_m: float = 0.003
     max_points: int = 800
     tube_samples: int = 12           # backbone vertices a section, for the surface distance
     # On the bend coordinates (m, and m rad). Weak: the motors' bend is off by the eyelet
@@ -117,8 +122,13 @@ def body_points(depth_m: np.ndarray, predicted_bend, intrinsics: Intrinsics,
     seg, t, closest = closest_on_polyline(verts, base)
     near = np.linalg.norm(base - closest, axis=1) < reach
     # A point nearest the base itself (before the first segment starts) is on what holds the
-    # robot (its mounting bar, plate or clamp), not on the robot.
-    return base[near & ~((seg == 0) & (t <= 0.0))]
+    # robot (its mounting bar, plate or clamp), not on the robot; one past the end effector
+    # is on what the robot holds (a gripper-held cup pulled the last section 11-33 mm long).
+    tip = chain_transforms(predicted_bend)[-1]
+    past = base - tip[:3, 3]
+    cap = float(np.atleast_1d(body_radius_m)[-1]) + s.tip_margin_m
+    held = (past @ tip[:3, 2] > 0.0) & (np.einsum("pk,pk->p", past, past) > cap * cap)
+    return base[near & ~((seg == 0) & (t <= 0.0)) & ~held]
 
 
 def fit_arcs(points, prior_bend, start_bend, body_radius_m,

@@ -66,3 +66,44 @@ def test_a_frame_without_depth_gives_no_points_and_the_fit_says_so():
     assert len(points) == 0
     with pytest.raises(ValueError, match="no body points"):
         fit_arcs(points, truth, truth, radius)
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 80.0])
+def test_a_cup_held_by_the_gripper_is_left_out_of_the_body(tilt_deg):
+    """A cup the gripper holds (30 mm past the tip, 30 mm wide: inside the 3 cm gate) and the
+    gripper's jaws are not the robot: the fit holds the bound with them in view, where taking
+    their points (no cut past the end cap) pulls the last section long. tilt_deg: the end
+    effector turned as when pouring."""
+    from core.markerless_fit import MarkerlessSettings
+    from core.pcc import bend_from_arc, chain_transforms
+    from drivers.sim.objects import Cup, TaskObjects, WorldParams
+
+    model = model_from_config(load_config(SCENARIOS / "two_sections.toml"))
+    radius = float(model.body_radius_m[0])
+    truth = np.array([bend_from_arc(0.15, 3.0, 0.0),
+                      bend_from_arc(0.14, np.radians(tilt_deg) / 0.14 + 1.0, 0.0)])
+    tip = chain_transforms(truth)[-1]
+    objects = TaskObjects(WorldParams(), cups=[Cup("cup", np.zeros(3), 0.03, 0.026, 0.05)])
+    objects.set_gripper_pose(tip)
+    cup = objects.cups[0]
+    cup.up_m = -tip[:3, 2]
+    cup.position_m = objects.gripper_point() - cup.up_m * cup.height_m   # its rim in the jaws
+    assert objects.grip(True) == "grasped cup"
+    objects.step(tip, 0.0)
+    renderer = SceneRenderer(model.intrinsics, model.cam_T_base, model.sections,
+                             RenderParams(body_radius_m=radius, draw_markers=False, seed=1))
+    _, depth = renderer.render(truth, objects)
+    prior = truth.copy()
+    prior[:, 1:] *= 1.1
+    true_backbone = backbone_points(truth, 20)
+
+    def error_mm(settings) -> float:
+        points = body_points(depth * 0.001, prior, model.intrinsics, model.cam_T_base, radius,
+                             settings)
+        fit = fit_arcs(points, prior, prior, radius, settings)
+        return mean_backbone_distance_m(backbone_points(fit.bend, 20), true_backbone) * 1e3
+
+    held_out, taken = error_mm(MarkerlessSettings()), error_mm(MarkerlessSettings(
+        tip_margin_m=1.0))
+    assert held_out <= 1.5, (held_out, taken)
+    assert taken > 2 * held_out, (held_out, taken)

@@ -83,6 +83,21 @@ def test_one_trial_of_each_shipped_task_succeeds(name):
     assert len(result.waypoint_errors_px) == len(load_task(TASKS / f"{name}.toml").spec.waypoint)
 
 
+@pytest.mark.parametrize("name", ["cup_stacking", "pouring"])
+def test_a_task_without_markers_tracks_the_robot_past_the_cup_it_holds(name):
+    """Markerless tracking, no marker drawn: the cup in the gripper (30 mm past the tip, in
+    the body's gate) stretched the last section 11-33 mm until it was lost at the grasp; left
+    out past the end cap, the task succeeds."""
+    import dataclasses
+
+    task = load_task(TASKS / f"{name}.toml")
+    cfg = task.config
+    cfg.camera = dataclasses.replace(cfg.camera, tracking="markerless")
+    cfg.sim = dataclasses.replace(cfg.sim, draw_markers=False)
+    result = run_trial(task, seed=3)
+    assert result.success, result.reason
+
+
 def test_an_unreachable_waypoint_fails_the_trial_with_its_reason():
     task = loads_task(MINIMAL.replace("goal_point_base_m = [0.0, 0.0, 0.3]",
                                       "goal_point_base_m = [0.0, 0.0, 0.9]"))
