@@ -43,6 +43,12 @@ class ReferenceConfig:
 
 
 
+# 1e300 broke the solver (a math domain error); 1e6 already holds the tangent as hard as no
+# weight does.
+MAX_TANGENT_WEIGHT = 1e6
+TANGENT_WEIGHT_RANGE = (f"must be in [0, {MAX_TANGENT_WEIGHT:g}] (leave it out for a hard "
+                        "tangent)")
+
 def validate_goal(ref: ReferenceConfig) -> None:
     kinds = [n for n in ("arcs", "tendon_lengths_m", "goal_point_m", "goal_pixel")
              if getattr(ref, n) is not None]
@@ -64,7 +70,8 @@ def validate_goal(ref: ReferenceConfig) -> None:
         _require(len(ref.tangent) == 3 and np.linalg.norm(ref.tangent) > 0, "reference.tangent",
                  "must be a non-zero 3-vector")
     if ref.tangent_weight is not None:
-        _require(ref.tangent_weight >= 0, "reference.tangent_weight", "must be >= 0")
+        _require(0 <= ref.tangent_weight <= MAX_TANGENT_WEIGHT, "reference.tangent_weight",
+                 TANGENT_WEIGHT_RANGE)
     _require(ref.clearance_m >= 0, "reference.clearance_m", "must be >= 0")
     _require(0 < ref.max_bend_deg < 180, "reference.max_bend_deg", "must be in (0, 180)")
 

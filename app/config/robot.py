@@ -27,6 +27,7 @@ class ExtraMarker:
 
 
 ROUTINGS = ("per_section", "from_base")
+MAX_MARKER_OFFSET_M = 0.2          # a marker on the body, from its section's tip
 
 
 @dataclass
@@ -134,9 +135,13 @@ def _validate_section(r: RobotConfig, k: int) -> None:
     _require(0 < low < high, key("length_min_m"),
              f"must be > 0 and below the length_max_m ({high}) of section {k + 1}")
     _require(high <= 1.0, key("length_max_m"), "must be at most 1 m")
-    _require(r.value(k, "body_radius_m") > 0, key("body_radius_m"), "must be > 0")
+    _require(0 < r.value(k, "body_radius_m") <= 0.2, key("body_radius_m"),
+             "must be in (0, 0.2] m")
     offset = r.value(k, "marker_offset_m")
     _require(len(offset) == 3, key("marker_offset_m"), "must have 3 numbers")
+    # On the body's surface: a 2 m offset put the marker behind the camera (a NaN feature).
+    _require(math.hypot(*offset) <= MAX_MARKER_OFFSET_M, key("marker_offset_m"),
+             f"must be within {MAX_MARKER_OFFSET_M} m of the section's tip (on its body)")
     tendons = r.value(k, "tendons")
     _require(tendons in (3, 4), key("tendons"), "must be 3 or 4")
     angles = r.value(k, "tendon_angles_deg")
@@ -159,7 +164,7 @@ def _validate_extra_markers(r: RobotConfig) -> None:
         _require(1 <= em.section <= r.sections, key + ".section",
                  f"must be between 1 and {r.sections}")
         _require(len(em.offset_m) == 3 and all(math.isfinite(v) for v in em.offset_m)
-                 and 0 < np.linalg.norm(em.offset_m) <= 0.2, key + ".offset_m",
+                 and 0 < np.linalg.norm(em.offset_m) <= MAX_MARKER_OFFSET_M, key + ".offset_m",
                  "must be 3 finite numbers, at most 0.2 m from the tip (and not at it)")
         if em.normal is not None:
             _require(len(em.normal) == 3 and all(math.isfinite(v) for v in em.normal)

@@ -48,6 +48,7 @@ from app.config import (
     validate,
 )
 from app.config.errors import require as _require
+from app.config.reference import MAX_TANGENT_WEIGHT, TANGENT_WEIGHT_RANGE
 from core.amorph import BALANCE_MODES
 
 ACTIONS = ("none", "close", "open", "wait")
@@ -240,7 +241,8 @@ def _check_waypoint_shapes(wp: WaypointSpec, key: str, sections: int, tendons: i
     if wp.goal_depth_m is not None:
         _require(wp.goal_depth_m > 0, f"{key}.goal_depth_m", "must be > 0")
     if wp.tangent_weight is not None:
-        _require(wp.tangent_weight >= 0, f"{key}.tangent_weight", "must be >= 0")
+        _require(0 <= wp.tangent_weight <= MAX_TANGENT_WEIGHT, f"{key}.tangent_weight",
+                 TANGENT_WEIGHT_RANGE)
     if wp.tendon_lengths_m is not None:
         _require(len(wp.tendon_lengths_m) == sections
                  and all(len(row) == tendons for row in wp.tendon_lengths_m),

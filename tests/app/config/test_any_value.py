@@ -115,13 +115,16 @@ def test_any_value_for_any_scenario_key_is_refused_by_name_or_runs(key, value):
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(TASK_KEYS), values)
 @example(("controller", "rate_hz"), 1)    # found by it: refused as record.depth_hz's fault
+@example(("robot", "marker_offset_m"), [2.0, 2.0, 2.0])   # found by it: a NaN reference
 def test_any_value_for_any_task_key_is_refused_by_name_or_loads(key, value):
     data = with_value(TASK, key, value)
     try:
         task = parse_task(data, ROOT / "static/tasks/pouring.toml")
-        check_waypoints(task)
+        references = check_waypoints(task)
     except ConfigError as exc:
         assert names_the_key(str(exc), key), (key, value, str(exc))
+        return
+    assert all(np.all(np.isfinite(r)) for r in references), (key, value)
 
 
 def test_the_keys_cover_the_schema():
