@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.config.errors import require as _require
+from app.config.markerless import MarkerlessConfig, validate_markerless
 
 TRACKING_MODES = ("windows", "full_frame", "markerless")
 MAX_WIDTH_PX, MAX_HEIGHT_PX = 3840, 2160     # 4K: beyond every RGB-D camera sold
@@ -32,6 +33,7 @@ class CameraConfig:
     # (core.markerless_tracker).
     tracking: str = "windows"
     full_frame_every: int = 150
+    markerless: MarkerlessConfig = field(default_factory=MarkerlessConfig)   # [camera.markerless]
     # Set from the calibration file, never from TOML: (base_position_m, base_wxyz) that the
     # controller uses in place of the configured ones. The simulated camera stays where the
     # configured pose and [sim] camera_*_error put it.
@@ -62,6 +64,7 @@ def validate_camera(c: CameraConfig) -> None:
     _require(c.tracking in TRACKING_MODES, "camera.tracking",
              f"must be one of {', '.join(TRACKING_MODES)}")
     _require(1 <= c.full_frame_every <= 1000, "camera.full_frame_every", "must be in [1, 1000]")
+    validate_markerless(c.markerless)
     _require(MIN_FOCAL_PX <= c.fy <= MAX_FOCAL_PX, "camera.fy",
              f"must be in [{MIN_FOCAL_PX}, {MAX_FOCAL_PX}] px")
     _require(len(c.base_position_m) == 3, "camera.base_position_m", "must have 3 numbers")

@@ -9,6 +9,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.markerless_fit import MarkerlessSettings
+from core.markerless_tracker import TrustSettings
+
 
 class Mode(enum.Enum):
     IDLE = "idle"          # no reference, or never started
@@ -29,6 +32,8 @@ class LoopSettings:
     jump_margin_m: float = 0.01            # sensor noise allowed beyond the robot's own motion
     track_in_windows: bool = True          # markers searched near their predicted position
     markerless: bool = False               # the tips from arcs fitted to the body's depth
+    markerless_fit: MarkerlessSettings = MarkerlessSettings()     # ... which points, and
+    markerless_trust: TrustSettings = TrustSettings()             # ... when a section counts
     full_frame_every: int = 150            # ... and in the whole frame this often
     missed_frames_limit: int = 3           # reads in a row with no frame before a fault
     stall_timeout_s: float = 4.0           # the error has not fallen this long: out of reach
@@ -51,6 +56,8 @@ class LoopSettings:
                    depth_range_m=(cam.min_depth_m, cam.max_depth_m),
                    track_in_windows=cfg.camera.tracking == "windows",
                    markerless=cfg.camera.tracking == "markerless",
+                   markerless_fit=cfg.camera.markerless.fit_settings(),
+                   markerless_trust=cfg.camera.markerless.trust(),
                    full_frame_every=cfg.camera.full_frame_every,
                    missed_frames_limit=cam.missed_frames_limit,
                    stall_timeout_s=cfg.controller.stall_timeout_s, law=cfg.controller.law,

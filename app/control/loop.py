@@ -61,7 +61,7 @@ class ControlLoop:
         m_count = self._layout.count
         self._markers = MarkerChoice(model)        # which marker each section is read from
         # Markerless tracking: each section's tip from the arcs fitted to the body's depth.
-        self._markerless = MarkerlessObserver(model) if settings.markerless else None
+        self._markerless = MarkerlessObserver.for_loop(model, settings)
         self._gates = ObservationGate(model, n if settings.markerless else m_count,
                                       settings.depth_range_m, settings.jump_margin_m)
         self._tracker = MarkerTracker(m_count, TrackerSettings(

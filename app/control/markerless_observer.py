@@ -14,7 +14,8 @@ import time
 
 import numpy as np
 
-from core.markerless_tracker import MarkerlessTracker
+from core.markerless_fit import MarkerlessSettings
+from core.markerless_tracker import MarkerlessTracker, TrustSettings
 from core.perception import Observation
 from core.robot_model import RobotModel
 from core.state_estimation import ShapeEstimate
@@ -22,12 +23,21 @@ from drivers.interfaces import Frame
 
 
 class MarkerlessObserver:
-    def __init__(self, model: RobotModel):
+    def __init__(self, model: RobotModel, settings: MarkerlessSettings | None = None,
+                 trust: TrustSettings | None = None):
         self.model = model
-        self.tracker = MarkerlessTracker(model)
+        self.tracker = MarkerlessTracker(model, settings, trust or TrustSettings())
         n = model.sections
         self.why: tuple = (None,) * n          # why each section was not trusted last frame
         self._fitted = model.retracted_bend()
+
+    @classmethod
+    def for_loop(cls, model: RobotModel, settings) -> MarkerlessObserver | None:
+        """The observer a loop with these settings (app.control.cycle_record.LoopSettings)
+        uses: None unless it tracks markerless."""
+        if not settings.markerless:
+            return None
+        return cls(model, settings.markerless_fit, settings.markerless_trust)
 
     def observe(self, frame: Frame, prior_lengths_m, timings: dict, markers=None
                 ) -> Observation:

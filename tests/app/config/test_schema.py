@@ -66,6 +66,15 @@ def test_defaults_match_the_issue():
     ("[sim.cosserat]\nservo_stiffness_n_per_m = 1e5\n" + REF2,
      "sim.cosserat.servo_stiffness_n_per_m"),
     ("[camera]\nfull_frame_every = 0\n" + REF2, "camera.full_frame_every"),
+    ("[camera.markerless]\nmin_pointz = 10\n" + REF2, "camera.markerless.min_pointz"),
+    ("[camera.markerless]\nmin_points = 0\n" + REF2, "camera.markerless.min_points"),
+    ("[camera.markerless]\nmin_points = 900\n" + REF2, "camera.markerless.min_points"),
+    ("[camera.markerless]\nmax_median_m = 0.0\n" + REF2, "camera.markerless.max_median_m"),
+    ("[camera.markerless]\nmin_coverage = 1.5\n" + REF2, "camera.markerless.min_coverage"),
+    ("[camera.markerless]\ngate_m = nan\n" + REF2, "camera.markerless.gate_m"),
+    ("[camera.markerless]\ntip_margin_m = -0.001\n" + REF2, "camera.markerless.tip_margin_m"),
+    ("[camera]\nfx = 1e-300\n" + REF2, "camera.fx"),
+    ("[robot]\nmarker_offset_m = [2.0, 2.0, 2.0]\n" + REF2, "robot.marker_offset_m"),
     ("", "reference"),
 ])
 def test_bad_input_names_the_key(text, key):
@@ -154,6 +163,8 @@ def test_the_cosserat_table_is_read():
 
 def test_tracking_settings_reach_the_loop():
     from app.control.loop import LoopSettings
+    from core.markerless_fit import MarkerlessSettings
+    from core.markerless_tracker import TrustSettings
 
     assert LoopSettings.from_config(loads_config(REF2)).track_in_windows
     cfg = loads_config("[camera]\ntracking = 'full_frame'\nfull_frame_every = 7\n" + REF2)
@@ -167,3 +178,12 @@ def test_tracking_settings_reach_the_loop():
         loads_config("[camera]\ntracking = 'depth'\n" + REF2)
     with pytest.raises(ConfigError, match="sim.body_occlusion_rate"):
         loads_config("[sim]\nbody_occlusion_rate = 2.0\n" + REF2)
+    cfg = loads_config("[camera]\ntracking = 'markerless'\n[camera.markerless]\nmin_points = 25\n"
+                       "max_median_m = 0.005\ngate_m = 0.02\ntip_margin_m = 0.01\n" + REF2)
+    settings = LoopSettings.from_config(cfg)
+    assert (settings.markerless_trust.min_points, settings.markerless_trust.max_median_m) == \
+        (25, 0.005)
+    assert (settings.markerless_fit.gate_m, settings.markerless_fit.tip_margin_m) == (0.02, 0.01)
+    default = LoopSettings.from_config(loads_config(REF2))
+    assert default.markerless_trust == TrustSettings() and \
+        default.markerless_fit == MarkerlessSettings()

@@ -87,3 +87,17 @@ def test_sections_not_trusted_hold_then_fault_naming_them():
     assert later[-1].mode is Mode.FAULT
     assert "lost for more than 1 s" in later[-1].message and "section 1" in later[-1].message
     assert all(np.array_equal(r.setpoint_m, setpoint) for r in later)    # nothing moved
+
+
+def test_the_configured_trust_is_the_loops():
+    """[camera.markerless] reaches the tracker: asking every section for as many points as a
+    frame draws in all trusts none (held, and why, with the configured figure)."""
+    cfg = load_config(ROOT / "static" / "scenarios" / "markerless_two_sections.toml",
+                      need_reference=True)
+    cfg.run = dataclasses.replace(cfg.run, duration_s=0.5)
+    cfg.camera.markerless = dataclasses.replace(cfg.camera.markerless, min_points=800)
+    result = run_experiment(cfg)
+    assert not any(r.visible.any() for r in result.records)
+    assert not any(r.commanded for r in result.records)
+    message = result.records[-1].message
+    assert "section 1 (has" in message and "(fewer than 800)" in message, message
