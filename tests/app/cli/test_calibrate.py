@@ -17,6 +17,9 @@ from core.camera_calibration import pose_difference
 from drivers.dynamixel.emulator import DynamixelEmulator
 
 ROOT = Path(__file__).resolve().parents[3]
+# Camera calibration in simulation runs on the simulated clock: those tests run beside the timed
+# ones, at a low priority (tests/suite.py); the tendons' on the emulated bus are timed.
+SIM_CLOCK = pytest.mark.sim_clock
 POSE_ERROR = """
 [sim]
 camera_position_error_m = [0.0087, -0.0087, 0.0087]
@@ -34,6 +37,7 @@ def calibrated(tmp_path_factory):
     return scenario, out
 
 
+@SIM_CLOCK
 def test_calibration_recovers_the_true_camera_pose(calibrated):
     scenario, out = calibrated
     cfg = load_config(scenario, need_reference=True)
@@ -48,6 +52,7 @@ def test_calibration_recovers_the_true_camera_pose(calibrated):
     assert after_m < 0.002 and after_deg < 0.5
 
 
+@SIM_CLOCK
 def test_the_calibration_leaves_run_mcap_with_every_frame_it_observed(calibrated):
     """run.mcap beside the calibration: 5 frames a pose, each with its image, markers and the
     commanded pose; /events names each pose once and ends with the fit's figures."""
@@ -81,6 +86,7 @@ def test_the_calibration_leaves_run_mcap_with_every_frame_it_observed(calibrated
         assert len(recorded.servo) == frames and recorded.cycle(frames - 1).jpeg is not None
 
 
+@SIM_CLOCK
 def test_experiment_with_the_calibration_reaches_the_usual_figures(calibrated, tmp_path):
     scenario, out = calibrated
     cfg = load_config(scenario, need_reference=True)
@@ -98,6 +104,7 @@ def test_experiment_with_the_calibration_reaches_the_usual_figures(calibrated, t
     assert uncalibrated["truth"]["tip_error_mm"] > 3 * m["truth"]["tip_error_mm"]
 
 
+@SIM_CLOCK
 def test_calibration_poses_are_inside_the_stops_and_in_view():
     for name in ("two_sections", "three_sections"):
         cfg = load_config(ROOT / f"static/robots/{name}.toml")
@@ -124,11 +131,13 @@ def test_tendon_calibration_records_the_zero_positions(tmp_path, capsys):
                     "zero_ticks": [[1037, 1074, 1111], [1148, 1185, 1222]]}
 
 
+@SIM_CLOCK
 def test_tendon_calibration_refuses_the_simulated_actuator(capsys):
     assert main(["calibrate", "tendons", "--out", "/tmp/never.toml"]) == 2
     assert "devices.actuator.type" in capsys.readouterr().err
 
 
+@SIM_CLOCK
 def test_a_camera_that_drops_frames_still_calibrates(tmp_path):
     """A third of the frames dropped (seeded: the same drops every run): the calibration waits
     for the next frame, as the loop does, instead of giving up at the first one missing."""
@@ -140,6 +149,7 @@ def test_a_camera_that_drops_frames_still_calibrates(tmp_path):
     assert tomllib.loads(out.read_text())["calibration"]["residual_px_rms"] < 1.0
 
 
+@SIM_CLOCK
 def test_a_tapered_four_tendon_robot_routed_from_the_base_calibrates(tmp_path):
     """Its poses are (P, N, 4) tendon lengths; the markers it sees are (P, N, 3) features."""
     scenario = tmp_path / "tapered.toml"
