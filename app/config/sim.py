@@ -24,6 +24,9 @@ class SimConfig:
     image_noise_std: float = 2.0
     depth_subpixel_std: float = 0.08
     depth_dropout: float = 0.01
+    # Of the depth edge pixels that keep a depth, the fraction with one between the edge's two
+    # sides (a stereo camera's flying pixels, off the body's silhouette).
+    depth_flying_pixels: float = 0.0
     gravity_sag: float = 0.0
     # The true camera differs from the configured one by this much (calibration must find it):
     # a translation in the camera frame, and x-y-z angles applied on the left of the rotation.
@@ -52,6 +55,7 @@ def validate_sim(s: SimConfig, rate_hz: float) -> None:
     _require(0 <= s.image_noise_std <= 50, "sim.image_noise_std", "must be in [0, 50] grey levels")
     _require(0 <= s.depth_subpixel_std <= 2, "sim.depth_subpixel_std", "must be in [0, 2] px")
     _require(0 <= s.depth_dropout < 0.5, "sim.depth_dropout", "must be in [0, 0.5)")
+    _require(0 <= s.depth_flying_pixels <= 1, "sim.depth_flying_pixels", "must be in [0, 1]")
     _require(0 <= s.gravity_sag < 1, "sim.gravity_sag", "must be in [0, 1)")
     _require(s.plant in PLANTS, "sim.plant", f"must be one of {', '.join(PLANTS)}")
     _require(0 <= s.motor_deadband_m <= 0.01, "sim.motor_deadband_m", "must be in [0, 0.01] m")

@@ -96,6 +96,7 @@ def make_sim_devices(cfg: Config, model: RobotModel, now: Callable[[], float],
         extra_markers=model.extra_markers,
         image_noise_std=s.image_noise_std,
         depth_subpixel_std=s.depth_subpixel_std, depth_dropout=s.depth_dropout, seed=s.seed,
+        depth_flying_pixels=s.depth_flying_pixels,
         marker_occlusion_rate=s.marker_occlusion_rate, draw_markers=s.draw_markers,
         body_occlusion_rate=s.body_occlusion_rate,
         **({} if objects is None else {"table_height_below_base_m": objects.params.table_z_m})))

@@ -49,6 +49,7 @@ class RenderParams:
     depth_correlated_std: float = 1.0                # low-frequency error, in units of sigma_Z
     depth_dropout: float = 0.01                      # fraction of pixels with no depth
     depth_edge_holes: float = 0.5                    # chance of a hole at a depth edge pixel
+    depth_flying_pixels: float = 0.0                 # ... of a depth between its sides'
     depth_scale_m: float = 0.001                     # z16 units
     sphere_spacing_m: float = 0.008                  # < a third of the radius: a smooth tube
     wall_distance_m: float = 1.6
@@ -62,7 +63,8 @@ class RenderParams:
 def noise_settings(params: RenderParams) -> NoiseSettings:
     return NoiseSettings(params.image_noise_std, params.depth_subpixel_std,
                          params.depth_baseline_m, params.depth_correlated_std,
-                         params.depth_dropout, params.depth_edge_holes, params.depth_scale_m)
+                         params.depth_dropout, params.depth_edge_holes, params.depth_scale_m,
+                         params.depth_flying_pixels)
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,9 @@ class NoiseSettings:
     depth_dropout: float            # fraction of pixels with no depth
     depth_edge_holes: float         # chance of a hole at a depth edge pixel
     depth_scale_m: float            # z16 units
+    # Chance that a depth edge pixel left with a depth has one between its two sides' (a
+    # stereo camera's "flying pixel": its matching window straddles the edge).
+    depth_flying_pixels: float = 0.0
 
 
 class SensorNoise:
@@ -83,14 +86,20 @@ class SensorNoise:
                              scale=k / p.depth_scale_m)
         raw = cv2.scaleAdd(d, 1.0 / p.depth_scale_m, noise)
         holes = self.crop(self.uniform_bank, box) < p.depth_dropout
-        if p.depth_edge_holes > 0:
+        if p.depth_edge_holes > 0 or p.depth_flying_pixels > 0:
             # The depth gradient needs the pixels around the box too.
             h, w = depth.shape
             ex0, ey0, ex1, ey1 = max(x0 - 1, 0), max(y0 - 1, 0), min(x1 + 1, w), min(y1 + 1, h)
-            grad = cv2.morphologyEx(depth[ey0:ey1, ex0:ex1], cv2.MORPH_GRADIENT,
-                                    np.ones((3, 3), np.uint8))
-            edges = grad[y0 - ey0:y0 - ey0 + (y1 - y0), x0 - ex0:x0 - ex0 + (x1 - x0)] > 0.03
+            inner = (slice(y0 - ey0, y0 - ey0 + (y1 - y0)), slice(x0 - ex0, x0 - ex0 + (x1 - x0)))
+            around, kernel = depth[ey0:ey1, ex0:ex1], np.ones((3, 3), np.uint8)
+            near, far = cv2.erode(around, kernel)[inner], cv2.dilate(around, kernel)[inner]
+            edges = far - near > 0.03
             holes |= edges & (self.crop(self.uniform_bank, box) > 1.0 - p.depth_edge_holes)
+            if p.depth_flying_pixels > 0:
+                flying = edges & ~holes & (near > 0) & \
+                    (self.crop(self.uniform_bank, box) < p.depth_flying_pixels)
+                mix = self.crop(self.uniform_bank, box)[flying]
+                raw[flying] = (near[flying] + mix * (far[flying] - near[flying])) / p.depth_scale_m
         # Depths are positive and below 65 m, so adding 0.5 and truncating rounds to z16 units.
         np.add(raw, 0.5, out=raw)
         out = raw.astype(np.uint16)

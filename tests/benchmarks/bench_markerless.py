@@ -44,11 +44,13 @@ def errors_mm(estimate, truth) -> tuple[float, float]:
     return mean_backbone_distance_m(a, b) * 1e3, float(np.linalg.norm(a[-1] - b[-1])) * 1e3
 
 
-def bench(scenario: str, references: int, frames: int, bare: BareDetection) -> None:
+def bench(scenario: str, references: int, frames: int, bare: BareDetection,
+          flying: float = 0.0) -> None:
     model = model_from_config(load_config(ROOT / "static" / "scenarios" / scenario))
     radius = float(model.body_radius_m[0])
     renderer = SceneRenderer(model.intrinsics, model.cam_T_base, model.sections,
-                             RenderParams(body_radius_m=radius, draw_markers=False, seed=1))
+                             RenderParams(body_radius_m=radius, draw_markers=False, seed=1,
+                                          depth_flying_pixels=flying))
     rng = np.random.default_rng(0)
     space = ReferenceSpace(model)
 
@@ -89,15 +91,19 @@ def bench(scenario: str, references: int, frames: int, bare: BareDetection) -> N
           f"{unit(np.percentile(moving[:, 2], 99))} (issue 22: 33 ms p99); at rest, from the "
           f"motors' shape: p50 {unit(np.median(rest[:, 2]))}")
 
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--references", type=int, default=8)
     ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--depth-flying-pixels", type=float, default=0.0,
+                    help="of the depth edge pixels left with a depth, the fraction with one "
+                         "between the edge's sides (a stereo camera's flying pixels)")
     args = ap.parse_args()
     bare = BareDetection()
     print(f"  {Units(bare.measure()).header()}")
     for scenario in ("two_sections.toml", "three_sections.toml"):
-        bench(scenario, args.references, args.frames, bare)
+        bench(scenario, args.references, args.frames, bare, args.depth_flying_pixels)
 
 
 if __name__ == "__main__":

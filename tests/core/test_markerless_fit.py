@@ -22,12 +22,14 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "static" / "scenarios"
 pytestmark = pytest.mark.sim_clock
 
 
-def fitted_errors_mm(scenario: str, count: int, seed: int = 0):
-    """(prior's, fit's) mean backbone distance to the truth (mm), one a reference."""
+def fitted_errors_mm(scenario: str, count: int, seed: int = 0, flying: float = 0.0):
+    """(prior's, fit's) mean backbone distance to the truth (mm), one a reference. flying: the
+    depth's flying pixels (RenderParams.depth_flying_pixels)."""
     model = model_from_config(load_config(SCENARIOS / scenario))
     radius = float(model.body_radius_m[0])
     renderer = SceneRenderer(model.intrinsics, model.cam_T_base, model.sections,
-                             RenderParams(body_radius_m=radius, draw_markers=False, seed=1))
+                             RenderParams(body_radius_m=radius, draw_markers=False, seed=1,
+                                          depth_flying_pixels=flying))
     rng = np.random.default_rng(seed)
     space = ReferenceSpace(model)
     out = []
@@ -45,13 +47,16 @@ def fitted_errors_mm(scenario: str, count: int, seed: int = 0):
     return np.array(out)
 
 
-@pytest.mark.parametrize("scenario, bound_mm", [("two_sections.toml", 1.5),
-                                                ("three_sections.toml", 2.5)])
-def test_the_fitted_backbone_is_within_issue_22s_bound_of_the_true_one(scenario, bound_mm):
+@pytest.mark.parametrize("scenario, bound_mm, flying", [("two_sections.toml", 1.5, 0.0),
+                                                        ("three_sections.toml", 2.5, 0.0),
+                                                        ("three_sections.toml", 2.5, 1.0)])
+def test_the_fitted_backbone_is_within_issue_22s_bound_of_the_true_one(scenario, bound_mm,
+                                                                       flying):
     """Mean over sampled references at rest of the mean backbone distance: at most 1.5 mm (2
     sections) and 2.5 mm (3), issue 22's figures; and the fit is nearer the truth than the
-    prior it started from, on the whole."""
-    errors = fitted_errors_mm(scenario, 4)
+    prior it started from, on the whole. Also with a flying pixel at every depth edge pixel
+    left with a depth (a stereo camera's, between the body and what is behind it)."""
+    errors = fitted_errors_mm(scenario, 4, flying=flying)
     assert errors[:, 1].mean() <= bound_mm, errors
     assert errors[:, 1].mean() < errors[:, 0].mean(), errors
 

@@ -57,6 +57,7 @@ def test_defaults_match_the_issue():
     ("[sim]\ncamera_latency_s = 0.08\ncamera_jitter_s = 0.03\n" + REF2, "sim.camera_latency_s"),
     ("[sim]\ncamera_drop_rate = 0.9\n" + REF2, "sim.camera_drop_rate"),
     ("[sim]\nmarker_occlusion_rate = -0.1\n" + REF2, "sim.marker_occlusion_rate"),
+    ("[sim]\ndepth_flying_pixels = 1.5\n" + REF2, "sim.depth_flying_pixels"),
     ("[devices.camera]\nmissed_frames_limit = 0\n" + REF2, "devices.camera.missed_frames_limit"),
     ("[sim.cosserat]\nelements = 10\n" + REF2, "sim.cosserat.elements"),
     ("[sim.cosserat]\ntime_step_s = 2e-4\n" + REF2, "sim.cosserat.time_step_s"),

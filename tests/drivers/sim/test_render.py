@@ -83,3 +83,20 @@ def test_without_markers_the_body_is_drawn_and_no_marker_is_found():
     assert seen[0].all() and not seen[1].any()
     body = (without[1] > 0) & (without[1] < 1500)          # nearer than the wall: the robot
     assert body.sum() > 2000
+
+
+def test_flying_pixels_lie_between_the_edges_sides_and_nowhere_else():
+    """depth_flying_pixels = 1: every depth edge pixel left with a depth has one strictly
+    between its two sides' (a stereo camera's flying pixel); off the edges, and with none, the
+    frame is the noiseless one."""
+    import dataclasses
+
+    clean = renderer(NOISELESS).render(B)[1].astype(float)
+    flying = renderer(dataclasses.replace(NOISELESS, depth_flying_pixels=1.0)).render(B)[1]
+    kernel = np.ones((3, 3), np.uint8)
+    near, far = cv2.erode(clean, kernel), cv2.dilate(clean, kernel)
+    edges, plain = far - near > 31, far - near < 29      # 30 mm, either side of the z16 rounding
+    np.testing.assert_array_equal(flying[plain], clean[plain])
+    between = (flying[edges] > near[edges]) & (flying[edges] < far[edges])
+    assert edges.sum() > 500 and between.mean() > 0.9, (edges.sum(), between.mean())
+    assert np.array_equal(renderer(NOISELESS).render(B)[1], clean.astype(np.uint16))
