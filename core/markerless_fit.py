@@ -31,7 +31,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from core.camera_model import Intrinsics, deproject, project, transform_points
-from core.pcc import backbone_points, chain_transforms, feature_points
+from core.pcc import backbone_points, feature_points
 from core.shape_jacobian import feature_point_jacobian_bend
 from core.tube_fit import closest_on_polyline, tube_residuals
 
@@ -120,15 +120,16 @@ def body_points(depth_m: np.ndarray, predicted_bend, intrinsics: Intrinsics,
     base = transform_points(np.linalg.inv(cam_T_base),
                             deproject(pixels, depth_m[vs, us], intrinsics))
     seg, t, closest = closest_on_polyline(verts, base)
-    near = np.linalg.norm(base - closest, axis=1) < reach
+    gap = np.linalg.norm(base - closest, axis=1)
     # A point nearest the base itself (before the first segment starts) is on what holds the
-    # robot (its mounting bar, plate or clamp), not on the robot; one past the end effector
-    # is on what the robot holds (a gripper-held cup pulled the last section 11-33 mm long).
-    tip = chain_transforms(predicted_bend)[-1]
-    past = base - tip[:3, 3]
+    # robot (its mounting bar, plate or clamp), not on the robot. One nearest the end effector
+    # itself (past the last segment's end) and off its end cap is on what the robot holds (a
+    # gripper-held cup pulled the last section 11-33 mm long); a point of the body that lies
+    # past the tip's plane (a robot curled back) is nearest its own section, and stays.
+    mount = (seg == 0) & (t <= 0.0)
     cap = float(np.atleast_1d(body_radius_m)[-1]) + s.tip_margin_m
-    held = (past @ tip[:3, 2] > 0.0) & (np.einsum("pk,pk->p", past, past) > cap * cap)
-    return base[near & ~((seg == 0) & (t <= 0.0)) & ~held]
+    held = (seg == len(verts) - 2) & (t >= 1.0) & (gap > cap)
+    return base[(gap < reach) & ~mount & ~held]
 
 
 def fit_arcs(points, prior_bend, start_bend, body_radius_m,

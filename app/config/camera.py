@@ -60,13 +60,13 @@ def validate_camera(c: CameraConfig) -> None:
     _require(0 <= c.cx <= c.width and 0 <= c.cy <= c.height, "camera.cx",
              "the principal point (cx, cy) must lie inside the image")
     _require(MIN_FOCAL_PX <= c.fx <= MAX_FOCAL_PX, "camera.fx",
-             f"must be in [{MIN_FOCAL_PX}, {MAX_FOCAL_PX}] px")
+             f"must be in [{MIN_FOCAL_PX:g}, {MAX_FOCAL_PX:g}] px")
     _require(c.tracking in TRACKING_MODES, "camera.tracking",
              f"must be one of {', '.join(TRACKING_MODES)}")
     _require(1 <= c.full_frame_every <= 1000, "camera.full_frame_every", "must be in [1, 1000]")
     validate_markerless(c.markerless)
     _require(MIN_FOCAL_PX <= c.fy <= MAX_FOCAL_PX, "camera.fy",
-             f"must be in [{MIN_FOCAL_PX}, {MAX_FOCAL_PX}] px")
+             f"must be in [{MIN_FOCAL_PX:g}, {MAX_FOCAL_PX:g}] px")
     _require(len(c.base_position_m) == 3, "camera.base_position_m", "must have 3 numbers")
     _require(c.base_position_m[2] > 0, "camera.base_position_m",
              "the robot base must be in front of the camera (z > 0)")

@@ -49,6 +49,7 @@ MAX_TANGENT_WEIGHT = 1e6
 TANGENT_WEIGHT_RANGE = (f"must be in [0, {MAX_TANGENT_WEIGHT:g}] (leave it out for a hard "
                         "tangent)")
 
+
 def validate_goal(ref: ReferenceConfig) -> None:
     kinds = [n for n in ("arcs", "tendon_lengths_m", "goal_point_m", "goal_pixel")
              if getattr(ref, n) is not None]

@@ -112,3 +112,29 @@ def test_a_cup_held_by_the_gripper_is_left_out_of_the_body(tilt_deg):
         tip_margin_m=1.0))
     assert held_out <= 1.5, (held_out, taken)
     assert taken > 2 * held_out, (held_out, taken)
+
+
+def test_a_robot_curled_back_past_its_tip_keeps_the_points_of_its_body():
+    """Three sections curled about 290 deg: the first lies past the tip's plane, far from the
+    tip, and is still the body (only what is nearest the end effector and off its cap is held
+    out): every point a cut-free gate takes is taken."""
+    from core.markerless_fit import MarkerlessSettings
+    from core.pcc import bend_from_arc, chain_transforms
+
+    model = model_from_config(load_config(SCENARIOS / "three_sections.toml"))
+    radius = float(model.body_radius_m[0])
+    truth = np.array([bend_from_arc(0.17, 9.0, 0.0)] * 3)
+    renderer = SceneRenderer(model.intrinsics, model.cam_T_base, model.sections,
+                             RenderParams(body_radius_m=radius, draw_markers=False, seed=1))
+    _, depth = renderer.render(truth)
+
+    def points(settings):
+        return body_points(depth * 0.001, truth, model.intrinsics, model.cam_T_base, radius,
+                           settings, rng=np.random.default_rng(0))
+
+    kept, uncut = points(MarkerlessSettings()), points(MarkerlessSettings(tip_margin_m=1.0))
+    tip = chain_transforms(truth)[-1]
+    past = (uncut - tip[:3, 3]) @ tip[:3, 2] > 0
+    far = np.linalg.norm(uncut - tip[:3, 3], axis=1) > radius + 0.003
+    assert np.sum(past & far) > 50, np.sum(past & far)      # the case is met
+    assert len(kept) == len(uncut)
