@@ -83,14 +83,14 @@ def test_one_trial_of_each_shipped_task_succeeds(name):
     assert len(result.waypoint_errors_px) == len(load_task(TASKS / f"{name}.toml").spec.waypoint)
 
 
-@pytest.mark.parametrize("name", ["cup_stacking", "pouring"])
-def test_a_task_without_markers_tracks_the_robot_past_the_cup_it_holds(name):
+def test_a_task_without_markers_tracks_the_robot_past_the_cup_it_holds():
     """Markerless tracking, no marker drawn: the cup in the gripper (30 mm past the tip, in
     the body's gate) stretched the last section 11-33 mm until it was lost at the grasp; left
-    out past the end cap, the task succeeds."""
+    out past the end cap, the pour succeeds (the cup held upright and tilted 80 deg). Cup
+    stacking and drawer pulling without markers: tests/benchmarks/bench_markerless_tasks.py."""
     import dataclasses
 
-    task = load_task(TASKS / f"{name}.toml")
+    task = load_task(TASKS / "pouring.toml")
     cfg = task.config
     cfg.camera = dataclasses.replace(cfg.camera, tracking="markerless")
     cfg.sim = dataclasses.replace(cfg.sim, draw_markers=False)
