@@ -52,14 +52,26 @@ def test_a_failing_listener_does_not_stop_the_loop():
 def test_flush_calls_returns_once_what_was_queued_has_run():
     """What the operator queued before (an Abort) has run when flush_calls returns: a
     recording stopped then has it. No thread, or a stuck one, is a False in bounded time."""
+    import time
+
+    from tests.app.control.conftest import HangingCamera
+
     thread, _, _ = make_thread()
     assert not thread.flush_calls(timeout_s=0.1)       # not started
+    hanging = HangingCamera(thread.loop.camera)
+    thread.loop.camera = hanging
     ran = []
     thread.start()
     try:
         thread.call_in_loop(lambda: ran.append("abort"))
         assert thread.flush_calls(timeout_s=2.0)
         assert ran == ["abort"]
+        hanging.gate.clear()                           # the next read hangs
+        assert wait_for(lambda: thread.stuck, 2)      # the watchdog saw the cycle hang
+        tic = time.monotonic()
+        assert not thread.flush_calls(timeout_s=0.2)
+        assert time.monotonic() - tic < 1.0
     finally:
+        hanging.gate.set()
         thread.shutdown()
     assert not thread.flush_calls(timeout_s=0.1)       # ended
