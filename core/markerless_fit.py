@@ -43,10 +43,11 @@ MARKER_EXCLUSION_SCALE = 1.8
 @dataclass(frozen=True)
 class MarkerlessSettings:
     gate_m: float = 0.03             # a point this far beyond the predicted tube is not the robot
-    # Past the predicted end effector (along its axis) the robot is its end cap, within its
-    # radius of the tip: a point there more than this beyond the cap is what the robot holds
-    # or reaches for (the gripper's load, a cup, a handle), not the robot. The prediction is
-    # within a millimetre or two of the tip (the last fit moved as the motors moved).
+    # Past the predicted end effector (nearest the tip itself, beyond the last segment's end)
+    # the robot is its end cap, within its radius of the tip: a point there more than this
+    # beyond the cap is what the robot holds or reaches for (the gripper's load, a cup, a
+    # handle), not the robot. The prediction is within a millimetre or two of the tip (the
+    # last fit moved as the motors moved).
     tip_margin_m: float = 0.003
     max_points: int = 800
     tube_samples: int = 12           # backbone vertices a section, for the surface distance

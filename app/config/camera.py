@@ -64,9 +64,9 @@ def validate_camera(c: CameraConfig) -> None:
     _require(c.tracking in TRACKING_MODES, "camera.tracking",
              f"must be one of {', '.join(TRACKING_MODES)}")
     _require(1 <= c.full_frame_every <= 1000, "camera.full_frame_every", "must be in [1, 1000]")
-    validate_markerless(c.markerless)
     _require(MIN_FOCAL_PX <= c.fy <= MAX_FOCAL_PX, "camera.fy",
              f"must be in [{MIN_FOCAL_PX:g}, {MAX_FOCAL_PX:g}] px")
+    validate_markerless(c.markerless)
     _require(len(c.base_position_m) == 3, "camera.base_position_m", "must have 3 numbers")
     _require(c.base_position_m[2] > 0, "camera.base_position_m",
              "the robot base must be in front of the camera (z > 0)")

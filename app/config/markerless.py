@@ -30,8 +30,10 @@ class MarkerlessConfig:
                                   tip_margin_m=self.tip_margin_m)
 
     def trust(self) -> TrustSettings:
-        return TrustSettings(self.min_points, self.min_coverage, self.max_median_m,
-                             self.max_length_error_m, self.max_anchor_gap_m)
+        return TrustSettings(min_points=self.min_points, min_coverage=self.min_coverage,
+                             max_median_m=self.max_median_m,
+                             max_length_error_m=self.max_length_error_m,
+                             max_anchor_gap_m=self.max_anchor_gap_m)
 
 
 def validate_markerless(m: MarkerlessConfig) -> None:

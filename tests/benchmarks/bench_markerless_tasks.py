@@ -16,7 +16,6 @@ Run: `make bench` (or `python tests/benchmarks/bench_markerless_tasks.py [--tria
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import tempfile
 import time
@@ -29,18 +28,14 @@ sys.path.insert(0, str(ROOT))
 from app.runs.sweep import SweepOptions  # noqa: E402
 from app.tasks.runner import run_task  # noqa: E402
 from app.tasks.task_file import load_task  # noqa: E402
+from tests.benchmarks.bench_markerless_loop import MODES, with_mode  # noqa: E402
 
 TASKS = ("pouring", "cup_stacking", "drawer_pulling")
-MODES = ("markers", "markerless", "hybrid")
 
 
 def task_in_mode(name: str, mode: str):
     task = load_task(ROOT / "static" / "tasks" / f"{name}.toml")
-    cfg = task.config
-    if mode != "markers":
-        cfg.camera = dataclasses.replace(cfg.camera, tracking="markerless")
-    if mode == "markerless":
-        cfg.sim = dataclasses.replace(cfg.sim, draw_markers=False)
+    task.config = with_mode(task.config, mode)
     return task
 
 
