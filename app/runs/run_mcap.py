@@ -24,39 +24,49 @@ Topics (names fixed: tools and layouts rely on them):
 
 Log times are the loop's clock from an epoch: simulated runs from SIMULATED_EPOCH_S (so that two
 runs of the same sweep give the same file), runs on the wall clock from the Unix time the run
-started. The writer runs on a thread of its own (a JPEG costs milliseconds that a cycle on the
-wall clock should not wait for); the file is flushed every second of log time, so a run killed
-outright loses at most its last second.
+started. The writer is a process of its own (app.runs.run_mcap_writer: foxglove-sdk holds the
+GIL while it compresses a chunk, which a thread would take from the control thread); a cycle
+costs the run a copy of its frames into shared memory and a small message. The file is flushed
+every second of log time, so a run killed outright loses at most its last second (and the
+writer, which outlives it, finishes the file with what it was given).
 """
 
 from __future__ import annotations
 
-import queue
+import fcntl
+import os
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from app.config import ConfigError
 from app.control.cycle_log import section_errors
-from app.control.cycle_record import CycleRecord, Mode
+from app.control.cycle_record import CycleRecord
+from app.runs import run_mcap_writer as wire
 from app.runs.plot import ESTIMATE_COLOR, REFERENCE_COLOR, SECTION_COLORS, backbone_pixels
+from app.runs.run_mcap_writer import (  # noqa: F401 - the style, for the review's scene
+    GOAL_COLOR,
+    GOAL_DIAMETER_M,
+    JPEG_QUALITY,
+    OBSTACLE_COLOR,
+    TRUTH_COLOR,
+)
 from core.pcc import backbone_points
 from core.robot_model import RobotModel
 from core.rotations import matrix_to_wxyz
 
 SIMULATED_EPOCH_S = 946_684_800      # 2000-01-01T00:00:00Z
-JPEG_QUALITY = 80
-CHUNK_BYTES = 1 << 20
 TOPICS = ("/camera/color", "/camera/depth", "/camera/calibration", "/markers", "/robot/shape",
           "/tf", "/servo", "/events")
-TRUTH_COLOR = (160, 160, 160)        # BGR: the simulated robot's true backbone
-GOAL_COLOR = (230, 40, 230)          # BGR, as the app's goal marker
-GOAL_DIAMETER_M = 0.016
-OBSTACLE_COLOR = (90, 90, 200)       # BGR
-OBSTACLE_ALPHA = 0.5
+# Frames handed to the writer and not yet written (each 2.7 MB of colour, 1.8 of depth at
+# 1280 x 720, as shared memory that is only resident once written): at most this many.
+FRAME_SLOTS = 16
+PIPE_BYTES = 1 << 20                 # room for the messages of every slot and the events
+CLOSE_TIMEOUT_S = 120.0              # the writer's last chunks and index, on a slow disk
 
 
 def mcap_available() -> str | None:
@@ -70,7 +80,7 @@ def mcap_available() -> str | None:
 
 class RunMcap:
     """Writes one run. add(record) from the loop's listener; close() at the end (also on
-    Ctrl-C: the file is then finished and indexed)."""
+    Ctrl-C: the file is then finished and indexed). Safe to call from any thread."""
 
     def __init__(self, path: Path | None, model: RobotModel, epoch_s: float,
                  wait_when_behind: bool = True, live_port: int | None = None,
@@ -79,67 +89,57 @@ class RunMcap:
         clock the loop waits for the writer (the file then has every cycle); on the wall clock
         a cycle never waits: what the writer cannot take is dropped and counted (`dropped`).
         live_port: the same topics served live to Foxglove on 127.0.0.1 (foxglove.start_server,
-        WebSocket subprotocol foxglove.sdk.v1). depth_hz, jpeg_quality: [record] (app.config.
-        record)."""
-        import foxglove
-        from foxglove.channels import (
-            CameraCalibrationChannel,
-            CompressedImageChannel,
-            FrameTransformsChannel,
-            ImageAnnotationsChannel,
-            LogChannel,
-            RawImageChannel,
-            SceneUpdateChannel,
-        )
-        from foxglove.mcap import MCAPWriteOptions
-
-        self._m = foxglove.messages
+        WebSocket subprotocol foxglove.sdk.v1; 0: a free port, `live_port` after). depth_hz,
+        jpeg_quality: [record] (app.config.record)."""
         self._model = model
-        # (reference bend (N, 3) or None, goal (3,) m in the base frame or None, obstacles
-        # [(name, triangles (F, 3, 3) m in the base frame)]): one tuple, replaced whole by
-        # set_scene, so that the writer's thread never reads half of a new scene.
-        self._scene_set: tuple = (None, None, [])
-        self._intr = model.intrinsics
-        self._cam_T_base = np.asarray(model.cam_T_base, float)
-        self._epoch_ns = int(round(epoch_s * 1e9))
-        # A context of its own: runs in one process (a sweep) write files of their own.
-        self._context = foxglove.Context()
-        self.server = None
-        if live_port is not None:
-            try:
-                self.server = foxglove.start_server(
-                    name="shapeservo", host="127.0.0.1", port=live_port, context=self._context)
-            except RuntimeError as exc:       # FoxgloveError: the port is taken, or not ours
-                raise ConfigError(f"--foxglove-port: {live_port}: {exc}") from exc
-        self._writer = None if path is None else foxglove.open_mcap(
-            Path(path), allow_overwrite=True, context=self._context,
-            # Chunks compressed on the writer's thread, not on zstd's pool of one a core: those
-            # would compete with the control thread.
-            writer_options=MCAPWriteOptions(chunk_size=CHUNK_BYTES, compression_threads=0))
-        self._color = CompressedImageChannel("/camera/color", context=self._context)
-        self._depth = RawImageChannel("/camera/depth", context=self._context)
+        self._lock = threading.Lock()        # the listener, the UI's threads and close()
         self._depth_period_s = np.inf if depth_hz <= 0 else 1.0 / depth_hz
         self._last_depth_s = -np.inf
-        self._jpeg_quality = int(jpeg_quality)
-        self._calibration = CameraCalibrationChannel("/camera/calibration",
-                                                     context=self._context)
-        self._markers = ImageAnnotationsChannel("/markers", context=self._context)
-        self._shape = SceneUpdateChannel("/robot/shape", context=self._context)
-        self._tf = FrameTransformsChannel("/tf", context=self._context)
-        self._servo = foxglove.Channel("/servo", message_encoding="json", context=self._context)
-        self._events = LogChannel("/events", context=self._context)
-        # Each item holds a frame (2.7 MB of colour, 1.8 of depth at 1280 x 720): a writer
-        # stuck behind may hold at most ~150 MB of them.
-        self._queue: queue.Queue = queue.Queue(maxsize=32)
-        self._last_mode: Mode | None = None
-        self._last_message: str | None = None
-        self._next_static_s = -np.inf
-        self._next_flush_s = 1.0
+        self._wait = wait_when_behind
         self.error: str | None = None
         self.dropped = 0
-        self._wait = wait_when_behind
-        self._thread = threading.Thread(target=self._run, name="run-mcap", daemon=True)
-        self._thread.start()
+        self.live_port: int | None = None
+        self._closed = self._closing = False
+        intr = model.intrinsics
+        self._frames = wire.FrameSlots(FRAME_SLOTS, intr.height, intr.width)
+        self._free = list(range(FRAME_SLOTS))
+        to_writer_r, self._to_writer = os.pipe()
+        from_writer, from_writer_w = os.pipe()
+        try:
+            fcntl.fcntl(self._to_writer, fcntl.F_SETPIPE_SZ, PIPE_BYTES)
+        except (AttributeError, OSError):
+            pass                  # a smaller pipe: a message may then wait for the writer
+        self._process = subprocess.Popen(
+            [sys.executable, wire.__file__, str(to_writer_r), str(from_writer_w),
+             str(self._frames.fd)],
+            pass_fds=(to_writer_r, from_writer_w, self._frames.fd), start_new_session=True)
+        os.close(to_writer_r)
+        os.close(from_writer_w)
+        self._replies = wire.MessageReader(from_writer)
+        cam_T_base = np.asarray(model.cam_T_base, float)
+        wire.send_message(self._to_writer, ("open", {
+            "path": None if path is None else str(Path(path)), "live_port": live_port,
+            "epoch_ns": int(round(epoch_s * 1e9)), "jpeg_quality": int(jpeg_quality),
+            "slots": FRAME_SLOTS, "height": intr.height, "width": intr.width,
+            "fx": intr.fx, "fy": intr.fy, "cx": intr.cx, "cy": intr.cy,
+            "camera_to_base_wxyz": [float(v) for v in matrix_to_wxyz(cam_T_base[:3, :3])],
+            "camera_to_base_m": [float(v) for v in cam_T_base[:3, 3]],
+            "colors": {"sections": list(SECTION_COLORS), "reference": REFERENCE_COLOR,
+                       "estimate": ESTIMATE_COLOR}}))
+        # A file that cannot be written, or a port that is taken, is refused before the run
+        # starts: wait for the writer's word (its start-up, some 0.3 s, beside the run's own).
+        opened = None
+        while opened is None and not self._replies.ended:
+            for reply in self._replies.poll(1.0):
+                if reply[0] in ("ready", "failed"):
+                    opened = reply
+        if opened is None or opened[0] == "failed":
+            what, why = (opened[1], opened[2]) if opened else ("file", "the writer did not start")
+            self._finish()
+            if what == "port":
+                raise ConfigError(f"--foxglove-port: {live_port}: {why}")
+            raise OSError(f"run.mcap: {path}: {why}")
+        self.live_port = opened[1]
 
     @classmethod
     def for_loop(cls, path: Path | None, model: RobotModel, record, clock,
@@ -157,182 +157,117 @@ class RunMcap:
         """What /robot/shape shows beside the estimate from now on: the reference shape's bend
         (N, 3), the goal (3,) m and the obstacles (core.obstacles.Obstacle meshes), all in the
         robot's base frame."""
-        bend = None if reference_bend is None else np.array(reference_bend, float)
+        reference = None if reference_bend is None else backbone_points(
+            np.array(reference_bend, float), 16)
         goal = None if goal_base_m is None else np.array(goal_base_m, float).reshape(3)
         tris = [(o.name, np.asarray(o.mesh.triangles, float)) for o in obstacles]
-        self._scene_set = (bend, goal, tris)
-        self._next_static_s = -np.inf         # the obstacles go out with the next cycle
+        with self._lock:
+            self._send_if_open(("scene", reference, goal, tris))
 
     def add(self, record: CycleRecord, true_backbone_m: np.ndarray | None = None) -> None:
-        """From the loop's listener: handed to the writer's thread. true_backbone_m: (M, 3) the
+        """From the loop's listener: handed to the writer. true_backbone_m: (M, 3) the
         simulated robot's backbone in the base frame (the truth), or None."""
-        try:
-            self._queue.put((record, true_backbone_m), block=self._wait)
-        except queue.Full:
-            self.dropped += 1
+        with self._lock:
+            slot = self._take_slot()
+            if slot is None:
+                self.dropped += 1
+                return
+            self._send_if_open(("cycle", slot, self._cycle_message(record, true_backbone_m,
+                                                                   slot)))
 
     def event(self, time_s: float, text: str, error: bool = False) -> None:
         """An event in /events beside the mode changes: an operator's action (who pressed
         what), a waypoint switch, a gripper action. time_s: on the loop's clock."""
-        try:
-            self._queue.put(("event", time_s, text, error), block=self._wait)
-        except queue.Full:
-            self.dropped += 1
+        with self._lock:
+            self._send_if_open(("event", time_s, text, error))
 
     def close(self) -> None:
-        self._queue.put(None)
-        self._thread.join()
-        if self._writer is not None:
-            self._writer.close()
-        if self.server is not None:
-            self.server.stop()
-
-    # ------------------------------------------------------------------ the writer's thread
-
-    def _run(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
+        """Finish the file (the writer's last chunks, its index) and end the writer."""
+        with self._lock:
+            if self._closed:
                 return
-            try:
-                if item[0] == "event":
-                    self._event(*item[1:])
-                else:
-                    self._write(*item)
-            except Exception as exc:  # noqa: BLE001 - a recording must never stop the run
-                self.error = f"run.mcap: {type(exc).__name__}: {exc}"
+            self._closing = True
+            self._send_if_open(("close",))
+            deadline = time.monotonic() + CLOSE_TIMEOUT_S
+            while not self._replies.ended and time.monotonic() < deadline:
+                self._handle(self._replies.poll(1.0))
+            if not self._replies.ended:
+                self.error = self.error or "run.mcap: the writer did not finish in time"
+            self._finish()
 
-    def _stamp(self, time_s: float):
-        ns = self._epoch_ns + int(round(time_s * 1e9))
-        return ns, self._m.Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
+    # ------------------------------------------------------------------ the run's side
 
-    def _event(self, time_s: float, text: str, error: bool) -> None:
-        ns, stamp = self._stamp(time_s)
-        level = self._m.LogLevel.Error if error else self._m.LogLevel.Info
-        self._events.log(self._m.Log(timestamp=stamp, level=level, message=text,
-                                     name="shapeservo"), log_time=ns)
+    def _finish(self) -> None:
+        self._closed = True
+        try:
+            self._process.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            self._process.kill()
+            self._process.wait()
+        for fd in (self._to_writer, self._replies.fd):
+            os.close(fd)
+        self._frames.close()
 
-    def _write(self, rec: CycleRecord, truth_m: np.ndarray | None) -> None:
-        ns, stamp = self._stamp(rec.time_s)
-        if rec.time_s >= self._next_static_s:
-            self._next_static_s = rec.time_s + 1.0
-            self._write_static(ns, stamp)
+    def _send_if_open(self, message) -> None:
+        if self._closed or self._replies.ended:
+            return
+        try:
+            wire.send_message(self._to_writer, message)
+        except OSError as exc:          # the writer has died: its pipe is closed
+            self._writer_gone(exc)
+
+    def _writer_gone(self, exc: Exception | None = None) -> None:
+        code = self._process.poll()
+        self.error = self.error or (f"run.mcap: the writer process ended (exit {code})"
+                                    + ("" if exc is None else f": {exc}"))
+
+    def _handle(self, replies: list) -> None:
+        for reply in replies:
+            if reply[0] == "free":
+                self._free.append(reply[1])
+            elif reply[0] == "error":
+                self.error = reply[1]
+        if self._replies.ended and not self._closing:
+            self._writer_gone()
+
+    def _take_slot(self) -> int | None:
+        """A free frame slot; on a simulated clock wait for one, else None when none is."""
+        self._handle(self._replies.poll(0.0))
+        while not self._free and self._wait and not self._replies.ended:
+            self._handle(self._replies.poll(1.0))
+        if self._replies.ended:
+            return None
+        return self._free.pop() if self._free else None
+
+    def _cycle_message(self, rec: CycleRecord, truth_m, slot: int) -> dict:
+        """What the writer needs of a cycle; its frames copied into the slot."""
+        color_in_slot = depth_in_slot = False
+        inline = {}
         if rec.color_bgr is not None:
-            ok, jpeg = cv2.imencode(".jpg", rec.color_bgr,
-                                    [int(cv2.IMWRITE_JPEG_QUALITY), self._jpeg_quality])
-            if ok:
-                self._color.log(self._m.CompressedImage(
-                    timestamp=stamp, frame_id="camera", data=jpeg.tobytes(), format="jpeg"),
-                    log_time=ns)
-                self._markers.log(self._annotations(rec, stamp), log_time=ns)
+            if rec.color_bgr.shape == self._frames.color.shape[1:]:
+                self._frames.color[slot] = rec.color_bgr
+                color_in_slot = True
+            else:                      # not the camera's size: sent as it is
+                inline["color_bgr"] = np.ascontiguousarray(rec.color_bgr)
         # (depth_hz 0: none; inf - inf would let the first frame through)
         if rec.depth_raw is not None and np.isfinite(self._depth_period_s) and \
                 rec.time_s - self._last_depth_s >= self._depth_period_s - 1e-9:
             self._last_depth_s = rec.time_s       # at most depth_hz, whatever the jitter
-            h, w = rec.depth_raw.shape
-            self._depth.log(self._m.RawImage(
-                timestamp=stamp, frame_id="camera", width=w, height=h, encoding="16UC1",
-                step=2 * w, data=np.ascontiguousarray(rec.depth_raw, "<u2").tobytes()),
-                log_time=ns)
-        self._servo.log(servo_message(rec), log_time=ns)
-        self._shape.log(self._scene(rec, truth_m, stamp), log_time=ns)
-        if rec.mode is not self._last_mode or rec.message != self._last_message:
-            if rec.mode is not self._last_mode or rec.message:
-                self._event(rec.time_s, rec.mode.value + (f": {rec.message}" if rec.message
-                                                          else ""), rec.mode is Mode.FAULT)
-            self._last_mode, self._last_message = rec.mode, rec.message
-        if rec.time_s >= self._next_flush_s and self._writer is not None:
-            self._next_flush_s = rec.time_s + 1.0
-            self._writer.flush()
-
-    def _annotations(self, rec: CycleRecord, stamp):
-        """The app's overlay (app.ui.overlay) as annotations: Foxglove draws them on the image."""
-        m = self._m
-        points, circles, texts = [], [], []
-        if rec.marker_corners is not None:
-            for k, quad in enumerate(np.asarray(rec.marker_corners, float)):
-                if not np.all(np.isfinite(quad)):
-                    continue
-                points.append(m.PointsAnnotation(
-                    timestamp=stamp, type=m.PointsAnnotationType.LineLoop,
-                    points=[m.Point2(x=float(u), y=float(v)) for u, v in quad], thickness=2.0,
-                    outline_color=_rgba(m, SECTION_COLORS[k % len(SECTION_COLORS)])))
-                texts.append(m.TextAnnotation(
-                    timestamp=stamp, text=f"id {k}", font_size=14.0,
-                    position=m.Point2(x=float(quad[:, 0].max() + 6), y=float(quad[:, 1].min())),
-                    text_color=m.Color(r=1.0, g=1.0, b=1.0, a=1.0),
-                    background_color=m.Color(r=0.0, g=0.0, b=0.0, a=0.6)))
-        if rec.reference is not None:
-            for u, v, _ in np.asarray(rec.reference, float):
-                circles.append(m.CircleAnnotation(
-                    timestamp=stamp, position=m.Point2(x=float(u), y=float(v)), diameter=22.0,
-                    thickness=2.0, outline_color=_rgba(m, REFERENCE_COLOR)))
-        arc = backbone_pixels(self._model, rec.estimated_bend)
-        points.append(m.PointsAnnotation(
-            timestamp=stamp, type=m.PointsAnnotationType.LineStrip, thickness=2.0,
-            points=[m.Point2(x=float(u), y=float(v)) for u, v in arc],
-            outline_color=_rgba(m, ESTIMATE_COLOR)))
-        return m.ImageAnnotations(circles=circles, points=points, texts=texts)
-
-    def _scene(self, rec: CycleRecord, truth_m, stamp):
-        m = self._m
-        reference_bend, goal, _ = self._scene_set
-        shapes = [("estimate", backbone_points(rec.estimated_bend, 16), ESTIMATE_COLOR)]
-        if reference_bend is not None:
-            shapes.append(("reference", backbone_points(reference_bend, 16), REFERENCE_COLOR))
-        if truth_m is not None:
-            shapes.append(("truth", np.asarray(truth_m, float), TRUTH_COLOR))
-        entities = [m.SceneEntity(
-            timestamp=stamp, frame_id="base", id=name, lines=[m.LinePrimitive(
-                type=m.LinePrimitiveLineType.LineStrip, thickness=0.004, color=_rgba(m, color),
-                points=[_point(m, p) for p in points])])
-            for name, points, color in shapes]
-        if goal is not None:
-            entities.append(m.SceneEntity(
-                timestamp=stamp, frame_id="base", id="goal", spheres=[m.SpherePrimitive(
-                    pose=m.Pose(position=m.Vector3(x=float(goal[0]), y=float(goal[1]),
-                                                   z=float(goal[2])),
-                                orientation=m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
-                    size=m.Vector3(x=GOAL_DIAMETER_M, y=GOAL_DIAMETER_M, z=GOAL_DIAMETER_M),
-                    color=_rgba(m, GOAL_COLOR))]))
-        return m.SceneUpdate(entities=entities)
-
-    def _obstacles(self, stamp):
-        """The obstacles as triangle lists: once a second, not a cycle (a sphere is 320
-        triangles, some 30 kB)."""
-        m = self._m
-        return m.SceneUpdate(entities=[m.SceneEntity(
-            timestamp=stamp, frame_id="base", id=f"obstacle/{name}", triangles=[
-                m.TriangleListPrimitive(points=[_point(m, p) for p in tris.reshape(-1, 3)],
-                                        color=_rgba(m, OBSTACLE_COLOR, OBSTACLE_ALPHA))])
-            for name, tris in self._scene_set[2]])
-
-    def _write_static(self, ns: int, stamp) -> None:
-        m, i = self._m, self._intr
-        self._calibration.log(m.CameraCalibration(
-            timestamp=stamp, frame_id="camera", width=i.width, height=i.height,
-            distortion_model="plumb_bob", D=[0.0] * 5,
-            K=[i.fx, 0.0, i.cx, 0.0, i.fy, i.cy, 0.0, 0.0, 1.0],
-            R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-            P=[i.fx, 0.0, i.cx, 0.0, 0.0, i.fy, i.cy, 0.0, 0.0, 0.0, 1.0, 0.0]), log_time=ns)
-        w, x, y, z = matrix_to_wxyz(self._cam_T_base[:3, :3])
-        t = self._cam_T_base[:3, 3]
-        self._tf.log(m.FrameTransforms(transforms=[m.FrameTransform(
-            timestamp=stamp, parent_frame_id="camera", child_frame_id="base",
-            translation=m.Vector3(x=float(t[0]), y=float(t[1]), z=float(t[2])),
-            rotation=m.Quaternion(x=float(x), y=float(y), z=float(z), w=float(w)))]),
-            log_time=ns)
-        if self._scene_set[2]:
-            self._shape.log(self._obstacles(stamp), log_time=ns)
-
-
-def _point(m, p):
-    return m.Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
-
-
-def _rgba(m, bgr, alpha: float = 1.0):
-    b, g, r = bgr
-    return m.Color(r=r / 255, g=g / 255, b=b / 255, a=alpha)
+            if rec.depth_raw.shape == self._frames.depth.shape[1:]:
+                self._frames.depth[slot] = rec.depth_raw
+                depth_in_slot = True
+            else:
+                inline["depth_raw"] = np.ascontiguousarray(rec.depth_raw, "<u2")
+        corners = None if rec.marker_corners is None else np.asarray(rec.marker_corners,
+                                                                     float)
+        return {"time_s": rec.time_s, "mode": rec.mode.value, "message": rec.message,
+                "servo": servo_message(rec), "marker_corners": corners,
+                "reference": None if rec.reference is None else np.asarray(rec.reference,
+                                                                           float),
+                "estimate_px": backbone_pixels(self._model, rec.estimated_bend),
+                "estimate_m": backbone_points(rec.estimated_bend, 16),
+                "truth_m": None if truth_m is None else np.asarray(truth_m, float),
+                "color_in_slot": color_in_slot, "depth_in_slot": depth_in_slot, **inline}
 
 
 def _list(a) -> list | None:

@@ -122,7 +122,7 @@ class OperatorRuntime:
         from app.ui.foxglove_relay import FoxgloveRelay
 
         try:
-            self.live_relay = FoxgloveRelay(policy.host, port, self.live.server.port, policy)
+            self.live_relay = FoxgloveRelay(policy.host, port, self.live.live_port, policy)
         except OSError as exc:
             raise ConfigError(f"--foxglove-port: {port}: {exc.strerror or exc}") from exc
         host = f"[{policy.host}]" if ":" in policy.host else policy.host

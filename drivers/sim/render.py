@@ -30,6 +30,7 @@ from core.perception import ARUCO_DICTIONARY  # print the markers the detector r
 from drivers.sim.render_cable import draw_cable_across
 from drivers.sim.render_objects import TaskObjectsDrawing
 from drivers.sim.sensor_noise import NoiseSettings, SensorNoise
+from drivers.sim.sphere_raster import nearest_sphere_hits, shade_sphere_hits
 
 _MARKER_CELLS = 6          # 4x4 bits + a black border cell each side
 _QUIET_CELLS = 1           # white margin printed around the black border, in cells
@@ -210,7 +211,7 @@ class SceneRenderer(TaskObjectsDrawing):
         (the sphere's relief along the optical axis, its disk of rounded pixel radius) put the
         body's surface up to 3 mm off, which the markerless fit read as shape. The depth test
         runs sphere by sphere and remembers which sphere is in front; the shade is computed
-        once at the end, from that sphere's normal."""
+        once at the end, from that sphere's normal (both compiled: drivers.sim.sphere_raster)."""
         intr = self.intr
         h, w = depth.shape
         c = np.asarray(centres_cam, float)
@@ -236,38 +237,15 @@ class SceneRenderer(TaskObjectsDrawing):
         bx1, by1 = int(x1[keep].max()), int(y1[keep].max())
         winner = np.full((by1 - by0, bx1 - bx0), -1, np.int32)      # the sphere in front
         cf = c[front].astype(np.float32)
-        for i in np.flatnonzero(keep):
-            rx = self._ray_x[x0[i]:x1[i]][None, :]
-            ry = self._ray_y[y0[i]:y1[i]][:, None]
-            cx, cy, cz = cf[i]
-            # The ray Z (rx, ry, 1) meets |p - c| = r where a Z^2 - 2 b Z + (|c|^2 - r^2) = 0.
-            a = self._ray_a[y0[i]:y1[i], x0[i]:x1[i]]
-            b = ry * cy + (rx * cx + cz)
-            # In place, a few box-sized passes: the body's spheres are most of a frame's render.
-            disc = np.multiply(a, -np.float32(cx * cx + cy * cy + cz * cz - radii[i] ** 2))
-            disc += b * b
-            with np.errstate(invalid="ignore"):
-                np.sqrt(disc, out=disc)
-            np.subtract(b, disc, out=disc)
-            cand = np.multiply(disc, self._ray_inv_a[y0[i]:y1[i], x0[i]:x1[i]], out=disc)
-            region = depth[y0[i]:y1[i], x0[i]:x1[i]]
-            hit = cand < region              # NaN (the ray misses) compares False
-            np.copyto(region, cand, where=hit)
-            np.copyto(winner[y0[i] - by0:y1[i] - by0, x0[i] - bx0:x1[i] - bx0], i, where=hit)
-        drawn = winner >= 0
-        if np.any(drawn):
-            k = winner[drawn]
-            vs, us = np.nonzero(drawn)
-            zs = depth[by0:by1, bx0:bx1][drawn]
-            points = np.stack([self._ray_x[us + bx0] * zs, self._ray_y[vs + by0] * zs, zs], 1)
-            normal = (points - cf[k]) / radii[k, None].astype(np.float32)
-            light = np.array([-0.35, -0.55, -0.76], np.float32)
-            light /= np.linalg.norm(light)
-            lambert = np.clip(normal @ light, 0.0, 1.0)
-            tones = np.float32(1.0) if ring_phase is None else np.where(
-                np.asarray(ring_phase, bool)[index][k], np.float32(0.9), np.float32(1.0))
-            shade = (0.35 + 0.65 * lambert) * tones
-            color[by0:by1, bx0:bx1][drawn] = (shade[:, None] * rgb).astype(np.uint8)
+        nearest_sphere_hits(self._ray_x, self._ray_y, self._ray_a, self._ray_inv_a, cf,
+                            radii, np.flatnonzero(keep), x0, x1, y0, y1, depth, winner,
+                            bx0, by0)
+        light = np.array([-0.35, -0.55, -0.76], np.float32)
+        light /= np.linalg.norm(light)
+        tones = np.ones(len(cf), np.float32) if ring_phase is None else np.where(
+            np.asarray(ring_phase, bool)[index], np.float32(0.9), np.float32(1.0))
+        shade_sphere_hits(self._ray_x, self._ray_y, depth, winner, bx0, by0, cf, radii, tones,
+                          light, np.asarray(rgb, np.float32), color)
         return [bx0, by0, bx1, by1]
 
     def _draw_marker(self, color, depth, base_T_tip, marker_id):

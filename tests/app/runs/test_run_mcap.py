@@ -162,7 +162,7 @@ def streamed_servo_messages(path) -> tuple[int, bool]:
 
 
 @pytest.mark.parametrize("signal_name", ["SIGTERM", "SIGKILL"])
-def test_a_run_killed_leaves_a_finished_file_or_every_chunk_but_the_last(tmp_path, signal_name):
+def test_a_run_killed_leaves_a_finished_file_with_its_cycles(tmp_path, signal_name):
     import signal
     import time
 
@@ -179,18 +179,18 @@ def test_a_run_killed_leaves_a_finished_file_or_every_chunk_but_the_last(tmp_pat
     run.communicate(timeout=120)
     count, finished = streamed_servo_messages(out / "run.mcap")
     print(f"{signal_name}: {count} /servo messages streamed, finished: {finished}")
-    if signal_name == "SIGTERM":
-        assert finished
-        with open(out / "run.mcap", "rb") as f:           # indexed: its summary reads
-            summary = make_reader(f).get_summary()
-        servo = next(c.id for c in summary.channels.values() if c.topic == "/servo")
-        assert summary.statistics.channel_message_counts[servo] == count > 50
-    else:
-        # Flushed every second of the run's clock (10 cycles): what streams is the run but its
-        # last second, against log.csv's complete rows (flushed every second of wall time).
+    # SIGTERM: the run closes its recording. SIGKILL: the writer (a process of its own, which
+    # outlives the run) finishes the file with every cycle it was handed; log.csv has the
+    # cycles of every second but the last (its last row torn), one cycle at most beyond those.
+    assert finished
+    with open(out / "run.mcap", "rb") as f:           # indexed: its summary reads
+        summary = make_reader(f).get_summary()
+    servo = next(c.id for c in summary.channels.values() if c.topic == "/servo")
+    assert summary.statistics.channel_message_counts[servo] == count > 50
+    if signal_name == "SIGKILL":
         rows = (out / "log.csv").read_text().count("\n") - 2     # the header, a torn last row
         print(f"SIGKILL: log.csv has {rows} whole rows")
-        assert not finished and count > 50 and count >= rows - 10
+        assert count >= rows - 1
 
 
 def test_foxglove_port_serves_the_run_live_to_a_websocket_client(tmp_path):
