@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint bench bench-paper bench-faults bench-twin soak-twin chromium libusb clean
+.PHONY: run test lint bench bench-check readme readme-check bench-paper bench-compare bench-faults bench-twin soak-twin chromium libusb clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,11 +34,24 @@ libusb:
 	  fi; }
 
 # The timed tests in the foreground, the sim_clock ones beside them at a low priority (tests/suite.py).
-test: $(STAMP) lint chromium libusb
+test: $(STAMP) lint readme-check chromium libusb
 	$(PY) -m tests.suite
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
+
+# The regression gate (< 60 s): figures in bd against tests/benchmarks/baseline.json; exits 1
+# naming what regressed. UPDATE=1 writes the baseline (an accepted regression: say why in the
+# commit).
+bench-check: $(STAMP)
+	$(PY) tests/benchmarks/bench_check.py $(if $(UPDATE),--update)
+
+# The README's measured blocks, from tests/benchmarks/results/*.json (never typed by hand).
+readme: $(STAMP)
+	$(PY) tests/benchmarks/readme_tables.py write
+
+readme-check: $(STAMP)
+	$(PY) tests/benchmarks/readme_tables.py check
 
 bench: $(STAMP)
 	$(PY) tests/benchmarks/bench_cycle.py
@@ -65,9 +78,17 @@ bench-twin: $(STAMP)
 soak-twin: $(STAMP) chromium
 	$(PY) tests/benchmarks/soak_twin_app.py --minutes 10
 
+# Each keeps its figures as a result file (tests/benchmarks/results/), a run that did not
+# converge included: `make readme` writes the README's tables from them.
 bench-paper: $(STAMP)
-	$(PY) -m app paper --out runs/paper
-	$(PY) -m app paper --profile realistic --out runs/paper_realistic
+	-$(PY) -m app paper --out runs/paper
+	$(PY) tests/benchmarks/readme_tables.py record paper_ideal runs/paper/summary.json
+	-$(PY) -m app paper --profile realistic --out runs/paper_realistic
+	$(PY) tests/benchmarks/readme_tables.py record paper_realistic runs/paper_realistic/summary.json
+
+bench-compare: $(STAMP)
+	-$(PY) -m app compare --out runs/compare
+	$(PY) tests/benchmarks/readme_tables.py record compare runs/compare/summary.json
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache

@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from core.pcc_kernels import chain_poses
 from core.rotations import rotvec_to_matrix, skew
 
 # Below this bending angle (rad) the closed forms lose digits to cancellation (g1 keeps only
@@ -192,14 +193,10 @@ def section_angular_jacobian(q) -> np.ndarray:
 
 
 def chain_transforms(qs) -> np.ndarray:
-    """Pose of every section tip in the robot base frame: qs (N, 3) -> base_T_tip (N, 4, 4)."""
-    qs = np.atleast_2d(np.asarray(qs, float))
-    out = np.empty((len(qs), 4, 4))
-    acc = np.eye(4)
-    for k, q in enumerate(qs):
-        acc = acc @ section_transform(q)
-        out[k] = acc
-    return out
+    """Pose of every section tip in the robot base frame: qs (N, 3) -> base_T_tip (N, 4, 4).
+    Compiled (core.pcc_kernels.chain_poses: section_transform's formulas, chained): the solver
+    and the loop call it at every step."""
+    return chain_poses(np.ascontiguousarray(np.atleast_2d(np.asarray(qs, float))))
 
 
 def tip_positions(qs) -> np.ndarray:

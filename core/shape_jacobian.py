@@ -17,9 +17,8 @@ from core.pcc import (
     chain_transforms,
     section_angular_jacobian,
     section_position_jacobian,
-    section_position_jacobians,
-    section_tip_position,
 )
+from core.pcc_kernels import backbone_jacobians, tip_jacobian
 from core.rotations import skew
 from core.tendons import bend_from_lengths, bend_from_lengths_matrix
 
@@ -47,21 +46,11 @@ def feature_point_jacobian_bend(qs, marker_offset_m=(0.0, 0.0, 0.0)) -> np.ndarr
 
 def tip_position_jacobian_bend(qs, poses=None) -> np.ndarray:
     """d p_tip / d q: (3, 3N), the last row block of feature_point_jacobian_bend (no offset),
-    without the blocks of the other tips: the solver evaluates it at every step. poses: the
-    chain_transforms of qs, when already known."""
-    qs = np.atleast_2d(np.asarray(qs, float))
-    n = len(qs)
-    poses = chain_transforms(qs) if poses is None else poses
-    tip = poses[-1, :3, 3]
-    jac = np.empty((3, 3 * n))
-    base_rot = np.eye(3)
-    for j in range(n):
-        lx, ly, lz = base_rot.T @ (tip - poses[j, :3, 3])
-        lever_x = np.array([[0.0, -lz, ly], [lz, 0.0, -lx], [-ly, lx, 0.0]])
-        jac[:, 3 * j:3 * j + 3] = base_rot @ (section_position_jacobian(qs[j])
-                                             - lever_x @ section_angular_jacobian(qs[j]))
-        base_rot = poses[j, :3, :3]
-    return jac
+    without the blocks of the other tips: the solver evaluates it at every step, so it is
+    compiled (core.pcc_kernels.tip_jacobian). poses: unused, kept for callers that pass the
+    chain_transforms of qs."""
+    del poses
+    return tip_jacobian(np.ascontiguousarray(np.atleast_2d(np.asarray(qs, float))))
 
 
 def shape_jacobian(lengths_m, radius_m: float, marker_offset_m=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -90,32 +79,8 @@ def backbone_point_jacobians_bend(qs, fractions) -> tuple[np.ndarray, np.ndarray
     """Points along the backbone and their Jacobians w.r.t. the bend coordinates.
 
     fractions: per section, the arc fractions (0, 1] at which to sample. Returns points (M, 3) in
-    the base frame and Jacobians (M, 3, 3N), section-major order of the samples."""
-    qs = np.atleast_2d(np.asarray(qs, float))
-    n = len(qs)
-    fr = np.asarray(fractions, float)
-    m = len(fr)
-    poses = chain_transforms(qs)
-    bases = np.concatenate([np.eye(4)[None], poses[:-1]])
-    points = np.empty((n * m, 3))
-    jac = np.zeros((n * m, 3, 3 * n))
-    # Every section's cuts in one call (the markerless fit evaluates this ten times a frame).
-    cut = (qs[:, None, :] * fr[None, :, None]).reshape(n * m, 3)
-    r_b = np.repeat(bases[:, :3, :3], m, axis=0)                     # (N m, 3, 3)
-    points[:] = np.einsum("mij,mj->mi", r_b, section_tip_position(cut)) \
-        + np.repeat(bases[:, :3, 3], m, axis=0)
-    # d p(f q) / dq = f Jp(f q)
-    local = np.einsum("mij,mjl->mil", r_b,
-                      np.tile(fr, n)[:, None, None] * section_position_jacobians(cut))
-    for k in range(n):
-        jac[k * m:(k + 1) * m, :, 3 * k:3 * k + 3] = local[k * m:(k + 1) * m]
-    for j in range(n - 1):
-        rj = bases[j, :3, :3]
-        ang = section_angular_jacobian(qs[j])
-        fixed = rj @ section_position_jacobian(qs[j])
-        rows = slice((j + 1) * m, n * m)
-        lever = (points[rows] - poses[j, :3, 3]) @ rj        # R_j^T (p - tip_j), (M', 3)
-        # skew(lever) @ ang = lever x (columns of ang)
-        cross = np.cross(lever[:, None, :], ang.T[None, :, :]).transpose(0, 2, 1)
-        jac[rows, :, 3 * j:3 * j + 3] = fixed - np.einsum("ij,mjl->mil", rj, cross)
-    return points, jac
+    the base frame and Jacobians (M, 3, 3N), section-major order of the samples. Compiled
+    (core.pcc_kernels.backbone_jacobians): the solver's clearance and the markerless fit
+    evaluate it at every step."""
+    qs = np.ascontiguousarray(np.atleast_2d(np.asarray(qs, float)))
+    return backbone_jacobians(qs, np.ascontiguousarray(np.asarray(fractions, float)))

@@ -13,6 +13,7 @@ Writes DIR/metrics.json, DIR/log.csv (one row per control cycle) and DIR/plot.pn
 
 from __future__ import annotations
 
+import threading
 import time
 from pathlib import Path
 
@@ -105,8 +106,17 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         # on the control thread (0.5 ms a cycle), which on the twin keeps the wall clock.
         true_backbones = []
         last_image = None
+        # After Ctrl-C the control thread may still finish a cycle (shutdown waits 2 s for it,
+        # and a cycle can wait that long on a busy machine): the lists and the files are closed
+        # under this lock, and a cycle after that is not taken.
+        taking, ended = threading.Lock(), False
 
         def on_cycle(rec: CycleRecord) -> None:
+            with taking:
+                if not ended:
+                    take(rec)
+
+        def take(rec: CycleRecord) -> None:
             nonlocal last_image
             true_backbone = None
             if truth:
@@ -136,6 +146,8 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         except KeyboardInterrupt:
             fault = "interrupted (Ctrl-C or SIGTERM): the robot holds"
         finally:
+            with taking:
+                ended = True
             if log is not None:
                 log.close()
             if recording is not None:

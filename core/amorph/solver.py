@@ -32,6 +32,10 @@ from core.pcc import backbone_points, chain_transforms
 from core.robot_model import RobotModel
 from core.state_estimation import bend_from_tip_point
 
+# The polish's steps at most (_polish): enough for the shapes that settle, and a bound on the few
+# that crawl.
+_POLISH_MAXITER = 30
+
 
 def _starts(problem: _Problem, goal_base: np.ndarray) -> list[np.ndarray]:
     robot, n = problem.robot, problem.n
@@ -93,7 +97,8 @@ def _settled(problem: _Problem, x0, hard_tangent: bool):
     return x1 if f1 <= f0 else x0
 
 
-def _run(problem: _Problem, x0, hard_tangent: bool, extra_m: float = 0.0):
+def _run(problem: _Problem, x0, hard_tangent: bool, extra_m: float = 0.0,
+         maxiter: int = 200):
     """One SLSQP program from x0: (x, feasible). Not started when the budget is spent."""
     if problem.budget.spent():
         return x0, False
@@ -103,7 +108,7 @@ def _run(problem: _Problem, x0, hard_tangent: bool, extra_m: float = 0.0):
     problem._key = None
     res = minimize(problem.objective, x0, jac=True, method="SLSQP",
                    constraints=problem.constraints(hard_tangent),
-                   options={"maxiter": 200, "ftol": problem.ftol}, callback=problem.budget)
+                   options={"maxiter": maxiter, "ftol": problem.ftol}, callback=problem.budget)
     return res.x, problem.feasible(res.x, hard_tangent)
 
 
@@ -231,13 +236,14 @@ def _avoid(problem: _Problem, x0, hard: bool, rounds: int = 8):
 
 def _polish(problem: _Problem, x, hard: bool, extra: float):
     """The shape x, found at the search's looser tolerance, refined at the strict one; x itself
-    when that fails or the time is spent (it is within 1e-5 m of the goal and 1e-7 of the
-    limits)."""
+    when that fails, takes more than _POLISH_MAXITER steps or the time is spent (it is within
+    1e-5 m of the goal and 1e-7 of the limits). The refinement only balances the shape (the
+    objective); a few shapes took 100 steps (150 ms) for it."""
     if problem.ftol <= _FTOL:
         return x
     loose, problem.ftol = problem.ftol, _FTOL
     try:
-        x_fine, ok = _run(problem, x, hard, extra)
+        x_fine, ok = _run(problem, x, hard, extra, maxiter=_POLISH_MAXITER)
     finally:
         problem.ftol = loose
     return x_fine if ok and problem.clear(x_fine) else x

@@ -28,6 +28,7 @@ from app.config import load_config  # noqa: E402
 from app.ui.operator_app import OperatorApp  # noqa: E402
 from tests.app.ui.browser import browser_page, screen_point_of_pixel  # noqa: E402
 from tests.benchmarks.machine_unit import Units, bare_detection_ms  # noqa: E402
+from tests.benchmarks.result_files import RESULTS, read_result, result_header, write_result  # noqa: E402
 
 # Timestamps (epoch ms) of the click reaching the page, the preview text entering the DOM, and the
 # frame after the one that drew it (two animation frames later: that frame has been painted).
@@ -85,7 +86,8 @@ def main() -> None:
                         help="the control thread's SCHED_FIFO priority (app.realtime_priority; "
                              "0: normal scheduling)")
     args = parser.parse_args()
-    unit = Units(bare_detection_ms())
+    bd_ms = bare_detection_ms()
+    unit = Units(bd_ms)
     print(unit.header())
     cfg = load_config(None)
     cfg = dataclasses.replace(cfg, controller=dataclasses.replace(cfg.controller,
@@ -162,6 +164,20 @@ def main() -> None:
     print(f"  browser frame time while streaming: median {unit(np.median(frame_ms))} "
           f"({1e3 / np.median(frame_ms):.0f} frames/s drawn), p90 "
           f"{unit(np.percentile(frame_ms, 90))} (viewport {w}x{h}; WebGL renderer: {renderer})")
+    variant = ("split_cores" if args.split_cores else "shared_cores") + (
+        "" if args.realtime_priority is None else f"_priority_{args.realtime_priority}")
+    old = read_result("app") if (RESULTS / "app.json").exists() else {"variants": {}}
+    old["variants"][variant] = {
+        "rate_hz": args.rate_hz, "seconds": elapsed, "scheduling": str(scheduling),
+        "period_p50_ms": float(p50), "period_p99_ms": float(p99), "overruns": status.overruns,
+        "achieved_hz": status.achieved_rate_hz, "stream_fps": fps,
+        "click_shown_median_ms": float(np.median(shown)), "click_shown_max_ms": float(shown.max()),
+        "click_server_median_ms": float(np.median(server_ms)),
+        "click_server_max_ms": float(np.max(server_ms)),
+        "frame_median_ms": float(np.median(frame_ms)), "viewport": [w, h],
+        "webgl_renderer": renderer, "bd_ms": bd_ms}
+    path = write_result("app", {**result_header(bd_ms), "variants": old["variants"]})
+    print(f"wrote {path.relative_to(ROOT)}")
 
 if __name__ == "__main__":
     main()

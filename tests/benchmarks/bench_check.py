@@ -269,6 +269,14 @@ def main() -> int:
     header = result_header(bd_ms)
     baseline = json.loads(BASELINE.read_text()) if BASELINE.exists() else {}
     lines, regressed = compare(baseline, figures)
+    # A reachable goal given up is a failure whatever the times (each of these goals is a sampled
+    # shape's tip, and a solve without a time budget reaches every one of them with the
+    # obstacle): no more than the baseline had.
+    allowed = baseline.get("context", {}).get("gave_up", 0)
+    if context["gave_up"] > allowed:
+        regressed.append("gave_up")
+        lines.append(f"{'gave_up (reachable goals)':<28} {allowed:9d} {context['gave_up']:9d} "
+                     f"{'-':>6}  {'-':>9}  {0:6d}  REGRESSED")
     print(f"\nbench-check: {elapsed:.0f} s, 1 bd = {bd_ms:.2f} ms on this machine now; baseline "
           f"from {baseline.get('commit', '-')} ({baseline.get('date', '-')}, 1 bd = "
           f"{baseline.get('bd_ms', float('nan')):.2f} ms)")
@@ -283,7 +291,7 @@ def main() -> int:
             print("not updating the baseline from a run with an injected sleep")
             return 2
         old = baseline.get("figures", {})
-        BASELINE.write_text(json.dumps({**header, "figures": {
+        BASELINE.write_text(json.dumps({**header, "context": context, "figures": {
             name: {"value": round(figures[name], 4),
                    "tolerance": old.get(name, {}).get("tolerance", TOLERANCE[name]),
                    "commit": header["commit"]} for name in TOLERANCE}}, indent=2) + "\n")

@@ -5,7 +5,8 @@ at 10 Hz on the wall clock (simulated robot and camera; the Dynamixel faults on 
 bus), and the script measures: the time from the injection to the first hold, the commands
 sent after the loop faulted (must be 0), and whether the loop resumed without a Start (must
 never). Then bad inputs (config keys, goals, command lines, task files) are tried: each must be
-refused with a message, never a traceback. Prints the figures; exits 1 if a rule is broken.
+refused with a message, never a traceback. Prints the figures and keeps them in
+tests/benchmarks/results/faults.json (the README's: `make readme`); exits 1 if a rule is broken.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ from tests.app.control.test_perception_gates import (  # noqa: E402
     with_depth,
     with_second_marker,
 )
+from tests.benchmarks.machine_unit import BareDetection  # noqa: E402
+from tests.benchmarks.result_files import result_header, write_result  # noqa: E402
 
 RATE_HZ = 10.0
 PERIOD_S = 1.0 / RATE_HZ
@@ -286,6 +289,16 @@ def main() -> int:
     print(f"bad inputs tried: {len(inputs)}; refused with a message: {refused}")
     good = (in_time == len(rows) and commands_after == 0 and resumes == 0
             and refused == len(inputs))
+    path = write_result("faults", {
+        **result_header(BareDetection().measure()), "limit_ms": limit_s * 1e3,
+        "faults": [{**r, "to_hold_ms": None if r["to_hold_s"] is None else r["to_hold_s"] * 1e3}
+                   for r in rows],
+        "held_in_time": int(in_time), "to_hold_max_ms": float(times.max() * 1e3),
+        "to_hold_p99_ms": float(np.percentile(times, 99) * 1e3),
+        "commands_after": int(commands_after), "resumes": int(resumes),
+        "bad_inputs": len(inputs), "refused": int(refused),
+        "not_refused": [what for what, ok, _ in inputs if not ok]})
+    print(f"wrote {path.relative_to(ROOT)}")
     return 0 if good else 1
 
 

@@ -31,6 +31,7 @@ from core.pcc import backbone_points  # noqa: E402
 from core.reference_sampler import ReferenceSpace, sample_reference  # noqa: E402
 from drivers.sim.render import RenderParams, SceneRenderer  # noqa: E402
 from tests.benchmarks.machine_unit import BareDetection, Units  # noqa: E402
+from tests.benchmarks.result_files import result_header, write_result  # noqa: E402
 
 # The prior's section lengths: the motors' mean tendon length is a section's length whatever the
 # eyelet radius, but a real section is not quite as long as its tendons (their stretch, the
@@ -90,6 +91,15 @@ def bench(scenario: str, references: int, frames: int, bare: BareDetection,
     print(f"  a frame: p50 {unit(np.percentile(moving[:, 2], 50))}, p99 "
           f"{unit(np.percentile(moving[:, 2], 99))} (issue 22: 33 ms p99); at rest, from the "
           f"motors' shape: p50 {unit(np.median(rest[:, 2]))}")
+    return {"references": references, "frames": frames,
+            "rest_backbone_mm": float(rest[:, 0].mean()),
+            "rest_backbone_max_mm": float(rest[:, 0].max()),
+            "rest_trusted": int(rest[:, 3].sum()), "rest_ms_p50": float(np.median(rest[:, 2])),
+            "moving_backbone_mm": float(moving[:, 0].mean()),
+            "moving_tip_median_mm": float(np.median(moving[:, 1])),
+            "moving_trusted": int(moving[:, 3].sum()), "moving_frames": len(moving),
+            "frame_ms_p50": float(np.percentile(moving[:, 2], 50)),
+            "frame_ms_p99": float(np.percentile(moving[:, 2], 99)), "bd_ms": unit.bare_ms}
 
 
 def main() -> None:
@@ -102,8 +112,13 @@ def main() -> None:
     args = ap.parse_args()
     bare = BareDetection()
     print(f"  {Units(bare.measure()).header()}")
-    for scenario in ("two_sections.toml", "three_sections.toml"):
-        bench(scenario, args.references, args.frames, bare, args.depth_flying_pixels)
+    rows = {scenario: bench(scenario, args.references, args.frames, bare,
+                            args.depth_flying_pixels)
+            for scenario in ("two_sections.toml", "three_sections.toml")}
+    if args.depth_flying_pixels == 0.0:          # the README's figures: the default camera
+        path = write_result("markerless_tracker", {**result_header(bare.measure()),
+                                                   "scenarios": rows})
+        print(f"wrote {path.relative_to(ROOT)}")
 
 
 if __name__ == "__main__":

@@ -15,7 +15,8 @@ a process (app.runs.sweep), through rendered images.
 
 Prints, per profile, size and mode: convergence, the true tip error and the state estimate's
 true backbone error (mm and % of the robot's length), the steady state, the tracking's own time
-a frame (p50 / worst run's p99) and the cycle's p99.
+a frame (p50 / worst run's p99) and the cycle's p99; keeps them in tests/benchmarks/results/
+markerless_loop_PROFILE.json (the README's table: `make readme`).
 Run: `make bench` (or `python tests/benchmarks/bench_markerless_loop.py [--profile P]
 [--references N] [--duration-s S]`).
 """
@@ -39,6 +40,8 @@ from app.config import apply_camera_calibration, load_config  # noqa: E402
 from app.runs.camera_calibration_run import calibrate_first  # noqa: E402
 from app.runs.paper_protocol import PROFILES, SCENARIOS, protocol_configs, protocol_run  # noqa: E402
 from app.runs.sweep import RunSpec, SweepOptions, run_sweep  # noqa: E402
+from tests.benchmarks.machine_unit import BareDetection  # noqa: E402
+from tests.benchmarks.result_files import result_header, write_result  # noqa: E402
 
 MODES = ("markers", "markerless", "hybrid")
 
@@ -84,38 +87,54 @@ def calibrations(profile: str, folder: Path) -> dict:
     return out
 
 
-def report(profile: str, sections: int, mode: str, metrics: list[dict]) -> None:
+def figures(metrics: list[dict]) -> dict:
+    """One row of the table: a profile, size and mode's runs' figures."""
     converged = [m for m in metrics if m["converged"]]
-    tips = np.array([m["truth"]["tip_error_mm"] for m in converged]) if converged else \
-        np.array([np.nan])
-    tip_percent = np.mean([m["truth"]["tip_error_mm"] / (1e3 * m["robot_length_m"]) * 100
-                           for m in converged]) if converged else np.nan
+    tips = [m["truth"]["tip_error_mm"] for m in converged]
+    tip_percent = [m["truth"]["tip_error_mm"] / (1e3 * m["robot_length_m"]) * 100
+                   for m in converged]
     backbone = np.array([m["truth"]["estimate_backbone_mm"] for m in metrics])
     percent = backbone / (1e3 * np.array([m["robot_length_m"] for m in metrics])) * 100
     detect = [m["detect_ms"] for m in metrics if m.get("detect_ms")]
-    task = np.array([m["steady_state"]["task_px"] for m in converged]) if converged else \
-        np.array([np.nan])
-    print(f"  {profile:9} {sections} sect {mode:10}: converged {len(converged):2}/{len(metrics)}"
-          f" ({100 * len(converged) / len(metrics):3.0f} %), true tip {np.mean(tips):5.2f} mm "
-          f"mean ({np.max(tips):5.2f} max, {tip_percent:4.2f} % of the length), estimate's "
-          f"backbone {np.mean(backbone):4.2f} mm "
-          f"({np.mean(percent):4.2f} % of the length), task {np.mean(task):4.2f} px, tracking "
-          f"{np.median([d['p50'] for d in detect]):4.1f} ms p50 / "
-          f"{np.max([d['p99'] for d in detect]):4.1f} ms worst p99, cycle "
-          f"{np.max([m['cycle_ms']['p99'] for m in metrics]):4.1f} ms worst p99")
+
+    def mean(v):
+        return float(np.mean(v)) if len(v) else None
+
+    return {"runs": len(metrics), "converged": len(converged),
+            "tip_mean_mm": mean(tips), "tip_max_mm": float(np.max(tips)) if tips else None,
+            "tip_percent": mean(tip_percent),
+            "backbone_mm": float(np.mean(backbone)), "backbone_percent": float(np.mean(percent)),
+            "robot_length_mm": float(np.mean([1e3 * m["robot_length_m"] for m in metrics])),
+            "task_px": mean([m["steady_state"]["task_px"] for m in converged]),
+            "tracking_p50_ms": float(np.median([d["p50"] for d in detect])),
+            "tracking_worst_p99_ms": float(np.max([d["p99"] for d in detect])),
+            "cycle_worst_p99_ms": float(np.max([m["cycle_ms"]["p99"] for m in metrics]))}
 
 
-def tip_differences(markers: list, runs: list) -> str:
+def report(profile: str, sections: int, mode: str, f: dict) -> None:
+    def num(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
+    print(f"  {profile:9} {sections} sect {mode:10}: converged {f['converged']:2}/{f['runs']}"
+          f" ({100 * f['converged'] / f['runs']:3.0f} %), true tip {num(f['tip_mean_mm'], '5.2f')}"
+          f" mm mean ({num(f['tip_max_mm'], '5.2f')} max, {num(f['tip_percent'], '4.2f')} % of "
+          f"the length), estimate's backbone {f['backbone_mm']:4.2f} mm "
+          f"({f['backbone_percent']:4.2f} % of the length), task {num(f['task_px'], '4.2f')} px, "
+          f"tracking {f['tracking_p50_ms']:4.1f} ms p50 / {f['tracking_worst_p99_ms']:4.1f} ms "
+          f"worst p99, cycle {f['cycle_worst_p99_ms']:4.1f} ms worst p99")
+
+
+def tip_differences(markers: list, runs: list) -> dict | None:
     """The true tip error's excess over the marker-based run's on the same reference, over the
-    references both converged on (issue 22: within 2 mm)."""
+    references both converged on (issue 22: within 2 mm); None when none did."""
     theirs = {o.spec.params["index"]: o.result for o in markers}
     excess = [o.result["truth"]["tip_error_mm"] - theirs[i]["truth"]["tip_error_mm"]
               for o in runs if (i := o.spec.params["index"]) in theirs
               and o.result["converged"] and theirs[i]["converged"]]
     if not excess:
-        return "no reference converged in both"
-    return (f"{np.mean(excess):+.2f} mm mean, {np.max(excess):+.2f} mm worst, within 2 mm on "
-            f"{sum(e <= 2.0 for e in excess)}/{len(excess)}")
+        return None
+    return {"mean_mm": float(np.mean(excess)), "worst_mm": float(np.max(excess)),
+            "within_2mm": int(sum(e <= 2.0 for e in excess)), "references": len(excess)}
 
 
 def main() -> None:
@@ -146,18 +165,32 @@ def main() -> None:
     by = {}
     for o in result.finished:
         by.setdefault((o.spec.params["sections"], o.spec.params["mode"]), []).append(o)
+    rows = {}
     for sections in (2, 3):
         for mode in modes:
             runs = by[(sections, mode)]
-            report(args.profile, sections, mode, [o.result for o in runs])
+            row = rows[f"{sections}_{mode}"] = figures([o.result for o in runs])
+            report(args.profile, sections, mode, row)
             if mode != "markers" and "markers" in modes:
-                print(f"      {mode} against markers, reference by reference: "
-                      f"{tip_differences(by[(sections, 'markers')], runs)}")
+                d = row["against_markers"] = tip_differences(by[(sections, "markers")], runs)
+                print(f"      {mode} against markers, reference by reference: " + (
+                    "no reference converged in both" if d is None else
+                    f"{d['mean_mm']:+.2f} mm mean, {d['worst_mm']:+.2f} mm worst, within 2 mm "
+                    f"on {d['within_2mm']}/{d['references']}"))
+            row["unconverged"] = []
             for o in runs:
                 if not o.result["converged"]:
                     st = o.result["steady_state"]
+                    row["unconverged"].append({"reference": o.spec.params["index"],
+                                               "task_px": st["task_px"],
+                                               "fault": o.result.get("fault")})
                     print(f"      {o.spec.label}: not converged, task {st['task_px']:.1f} px; "
                           f"{o.result.get('fault') or 'no fault'}")
+    if args.modes == ",".join(MODES):      # the README's table: the whole protocol only
+        path = write_result(f"markerless_loop_{args.profile}", {
+            **result_header(BareDetection().measure()), "references": args.references,
+            "duration_s": args.duration_s, "rows": rows})
+        print(f"  wrote {path.relative_to(ROOT)}")
     print(f"  wall {time.perf_counter() - t0:.0f} s on {os.cpu_count()} cores")
 
 

@@ -8,7 +8,8 @@ Trials in simulation, a process each (app.tasks.runner.run_task, as `python -m a
 judged by the simulated world; seeds 0..N-1, the same for every mode.
 
 Prints, per task and mode: trials that succeeded, the mean trial (simulated s), the worst
-waypoint's final image error (px) and why the failures failed.
+waypoint's final image error (px) and why the failures failed; keeps them in
+tests/benchmarks/results/tasks.json (the README's tasks table: `make readme`).
 Run: `make bench` (or `python tests/benchmarks/bench_markerless_tasks.py [--trials N]
 [--tasks ...] [--modes ...]`).
 """
@@ -29,6 +30,8 @@ from app.runs.sweep import SweepOptions  # noqa: E402
 from app.tasks.runner import run_task  # noqa: E402
 from app.tasks.task_file import load_task  # noqa: E402
 from tests.benchmarks.bench_markerless_loop import MODES, with_mode  # noqa: E402
+from tests.benchmarks.machine_unit import BareDetection  # noqa: E402
+from tests.benchmarks.result_files import result_header, write_result  # noqa: E402
 
 TASKS = ("pouring", "cup_stacking", "drawer_pulling")
 
@@ -50,6 +53,7 @@ def main() -> None:
           "judged by the world")
     print(f"{'task':<16}{'tracking':<12}{'succeeded':>10}{'trial (s)':>11}"
           f"{'worst wp (px)':>15}{'wall (s)':>10}  failures")
+    rows = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.tasks:
             for mode in args.modes:
@@ -66,6 +70,13 @@ def main() -> None:
                       f"{summary['mean_trial_s']:>11.1f}{worst:>15.2f}"
                       f"{time.perf_counter() - tic:>10.0f}  "
                       + ("; ".join(f"{n} x {w}" for w, n in why.items()) or "-"), flush=True)
+                rows.setdefault(name, {})[mode] = {
+                    "trials": args.trials, "successes": summary["successes"],
+                    "mean_trial_s": summary["mean_trial_s"], "worst_waypoint_px": worst,
+                    "failures": dict(why), "wall_s": time.perf_counter() - tic}
+    if set(args.tasks) == set(TASKS) and set(args.modes) == set(MODES):   # the whole table
+        path = write_result("tasks", {**result_header(BareDetection().measure()), "rows": rows})
+        print(f"wrote {path.relative_to(ROOT)}")
 
 
 if __name__ == "__main__":

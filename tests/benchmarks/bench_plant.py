@@ -4,7 +4,8 @@ on it through rendered images (plant + render + detection + control). The PCC pl
 experiment speed is printed beside it.
 
 Targets (issue 11): the Cosserat plant at least 1x real time for 2 sections, on one core;
-experiments on the PCC plant at least 5x real time.
+experiments on the PCC plant at least 5x real time. Keeps the figures in
+tests/benchmarks/results/plant.json (the README's: `make readme`).
 Run: `make bench` (or `python tests/benchmarks/bench_plant.py [--seconds S]`).
 """
 
@@ -27,6 +28,8 @@ from core.tendons import lengths_from_arc  # noqa: E402
 from drivers.sim.cosserat_params import CosseratParams  # noqa: E402
 from drivers.sim.cosserat_plant import CosseratPlant  # noqa: E402
 from drivers.sim.pcc_plant import SimRobotParams  # noqa: E402
+from tests.benchmarks.machine_unit import BareDetection  # noqa: E402
+from tests.benchmarks.result_files import result_header, write_result  # noqa: E402
 
 
 def setpoints(n: int, count: int, rng) -> list[np.ndarray]:
@@ -69,14 +72,18 @@ def main() -> None:
     args = ap.parse_args()
     print(f"Cosserat plant (PyElastica, {CosseratParams().elements_per_section} elements per "
           f"section, dt {CosseratParams().time_step_s:g} s), {args.seconds:g} simulated s")
+    result = {"seconds": args.seconds, "plant_alone": {}, "experiments": {}}
     for n in (2, 3):
         ratio, per_period = plant_ratio(n, args.seconds)
+        result["plant_alone"][str(n)] = {"x_real_time": ratio, "ms_per_period": per_period}
         print(f"  {n} sections, plant alone: {ratio:5.2f}x real time "
               f"({per_period:.1f} ms per 0.1 s period)  target >= 1x"
               + ("" if n == 3 else ("  MET" if ratio >= 1 else "  NOT MET")))
     for n, scenario in ((2, "two_sections.toml"), (3, "three_sections.toml")):
         for plant in ("cosserat", "pcc"):
             ratio, converged, ms = experiment_ratio(scenario, plant, args.seconds)
+            result["experiments"][f"{n}_{plant}"] = {"x_real_time": ratio,
+                                                     "converged": converged, **ms}
             target = "  target >= 5x" + ("  MET" if ratio >= 5 else "  NOT MET") \
                 if plant == "pcc" else ""
             print(f"  {n} sections, experiment on the {plant} plant: {ratio:5.2f}x real time"
@@ -84,6 +91,8 @@ def main() -> None:
                   f"control) p50 {ms['cycle']['p50']:.1f} ms p99 {ms['cycle']['p99']:.1f} ms; "
                   f"the world's step (plant + render, outside the cycle) p50 "
                   f"{ms['sim']['p50']:.1f} ms p99 {ms['sim']['p99']:.1f} ms")
+    path = write_result("plant", {**result_header(BareDetection().measure()), **result})
+    print(f"wrote {path.relative_to(ROOT)}")
 
 
 if __name__ == "__main__":

@@ -9,7 +9,8 @@ failed, the cycle time. Then the paper's three tasks (static/tasks/) on the real
 `task TASK --config static/robots/twin_two_sections.toml` runs them, the gripper an emulated
 servo whose horn the objects follow: success as the world judges it, the wall time, the goals
 past the stops. Exits 1 if a run did not converge or faulted, a task failed, or a goal passed
-the physical stops.
+the physical stops. Keeps its figures in tests/benchmarks/results/twin.json (the README's twin
+table: `make readme`).
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ from app.runs.experiment import run_experiment  # noqa: E402
 from app.tasks.runner import run_task  # noqa: E402
 from app.tasks.task_file import load_task  # noqa: E402
 from tests.app.devices.twin_setup import TWIN, TWIN_THREE, twin_config  # noqa: E402
+from tests.benchmarks.machine_unit import BareDetection  # noqa: E402
+from tests.benchmarks.result_files import RESULTS, read_result, result_header, write_result  # noqa: E402
 
 BENCHES = {
     "realistic": ({}, 30.0),
@@ -45,15 +48,21 @@ def main() -> int:
     parser.add_argument("--bench", choices=sorted(BENCHES), action="append")
     parser.add_argument("--task", choices=sorted(TASKS), action="append")
     args = parser.parse_args()
-    broken = 0
+    broken, rows = 0, {"benches": {}, "tasks": {}}
     if args.task is None or args.bench is not None:
-        broken += run_benches(args.bench or list(BENCHES))
+        broken += run_benches(args.bench or list(BENCHES), rows["benches"])
     if args.task is not None or args.bench is None:
-        broken += run_tasks(args.task or list(TASKS))
+        broken += run_tasks(args.task or list(TASKS), rows["tasks"])
+    # A part run (--bench, --task) replaces its own rows and keeps the others'.
+    old = read_result("twin") if (RESULTS / "twin.json").exists() else {}
+    for key in rows:
+        rows[key] = {**old.get(key, {}), **rows[key]}
+    path = write_result("twin", {**result_header(BareDetection().measure()), **rows})
+    print(f"wrote {path.relative_to(ROOT)}")
     return 1 if broken else 0
 
 
-def run_benches(names: list[str]) -> int:
+def run_benches(names: list[str], rows: dict) -> int:
     broken = 0
     print(f"{'bench':>9} | converged | fault | settling s | true tip mm | bus errors | "
           "reads failed | cycle p50 / p99 ms | goals past the stops")
@@ -73,11 +82,17 @@ def run_benches(names: list[str]) -> int:
               f"{m['cycle_ms']['p99']:5.1f} | {violations}", flush=True)
         if result.fault:
             print(f"          fault: {result.fault}")
+        rows[name] = {"converged": bool(m["converged"]),
+                      "fault": str(result.fault) if result.fault else None,
+                      "settling_s": settling, "tip_error_mm": m["truth"]["tip_error_mm"],
+                      "bus_errors": d["bus errors"], "replies_missed": d["replies missed"],
+                      "cycle_p50_ms": m["cycle_ms"]["p50"], "cycle_p99_ms": m["cycle_ms"]["p99"],
+                      "duration_s": duration_s, "violations": violations}
         broken += (not m["converged"]) or bool(result.fault) or violations > 0
     return broken
 
 
-def run_tasks(names: list[str]) -> int:
+def run_tasks(names: list[str], rows: dict) -> int:
     broken = 0
     print(f"\n{'task':>15} | success | wall s | goals past the stops | reason")
     for name in names:
@@ -91,6 +106,8 @@ def run_tasks(names: list[str]) -> int:
         violations = sum(len(v) for v in state["violations_last_run"].values())
         print(f"{name:>15} | {trial['success']!s:>7} | {trial['duration_s']:6.1f} | "
               f"{violations:20d} | {trial['reason'] or ''}", flush=True)
+        rows[name] = {"success": bool(trial["success"]), "duration_s": trial["duration_s"],
+                      "reason": trial["reason"], "violations": violations}
         broken += (not trial["success"]) or violations > 0
     return broken
 

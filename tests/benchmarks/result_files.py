@@ -1,7 +1,7 @@
 """The benchmarks' result files: tests/benchmarks/results/NAME.json, each with the commit it was
 measured on, the date, the machine and the bd of its run (tests/benchmarks/machine_unit.py)
-beside its figures. `make readme` writes the README's measured tables from them (tools/readme.py),
-so that no figure in the README is typed by hand."""
+beside its figures. `make readme` writes the README's measured tables from them
+(tests/benchmarks/readme_tables.py), so that no figure in the README is typed by hand."""
 
 from __future__ import annotations
 
@@ -23,8 +23,9 @@ def commit() -> str:
                               timeout=30).stdout.strip()
     try:
         head = git("rev-parse", "--short", "HEAD") or "unknown"
+        # The results themselves are no change to the code measured.
         dirty = git("status", "--porcelain", "--untracked-files=no", "--", "app", "core",
-                    "drivers", "tests")
+                    "drivers", "tests", ":(exclude)tests/benchmarks/results")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return head + ("+changes" if dirty else "")

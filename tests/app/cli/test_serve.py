@@ -124,19 +124,39 @@ def test_sigterm_during_a_recorded_run_leaves_readable_files_and_the_robot_held(
 
 
 
+def _with_children(pid: int) -> list[int]:
+    """pid and every process below it (the app's run.mcap writer serves the live view)."""
+    family, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        family.append(p)
+        for task in Path(f"/proc/{p}/task").glob("*/children"):
+            try:
+                todo += [int(c) for c in task.read_text().split()]
+            except OSError:
+                pass
+    return family
+
+
 def listening_sockets(pid: int) -> set[tuple[str, int]]:
-    """The (IPv4 address, port) pairs that process pid listens on (/proc/net/tcp, its fds)."""
+    """The (IPv4 address, port) pairs that process pid and its children listen on
+    (/proc/net/tcp, their fds)."""
     import ipaddress
     import os
 
     inodes = set()
-    for fd in os.listdir(f"/proc/{pid}/fd"):
+    for p in _with_children(pid):
         try:
-            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+            fds = os.listdir(f"/proc/{p}/fd")
         except OSError:
             continue
-        if target.startswith("socket:["):
-            inodes.add(target[8:-1])
+        for fd in fds:
+            try:
+                target = os.readlink(f"/proc/{p}/fd/{fd}")
+            except OSError:
+                continue
+            if target.startswith("socket:["):
+                inodes.add(target[8:-1])
     out = set()
     for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
         fields = line.split()

@@ -61,7 +61,8 @@ def test_each_pixel_gets_the_nearest_hit_of_every_sphere_in_perspective(rows):
     np.testing.assert_allclose(depth[sure], z[sure], rtol=1e-4)
     # The winner is the nearest sphere, but where two are within float32's rounding of a tie.
     second = np.partition(hits, 1, -1)[..., 1] if len(rows) > 1 else np.full(z.shape, np.inf)
-    clear = sure & (second - z > 1e-4 * z)
+    with np.errstate(invalid="ignore"):          # inf - inf where no second sphere is hit
+        clear = sure & (second - z > 1e-4 * z)
     assert np.array_equal(winner[clear], hits.argmin(-1)[clear])
 
 
