@@ -8,6 +8,11 @@ markerless fit ten times a frame. Compiled, a call is a few microseconds. The fo
 core.pcc's (section_tip_position, section_position_jacobian, section_angular_jacobian) and
 core.shape_jacobian's chain rule, written out per element; tests/core/test_pcc_kernels.py checks
 them against those numpy functions and against finite differences.
+
+The public kernels are given their one signature (C-contiguous float64, as core.pcc and
+core.shape_jacobian pass them), so they compile, or load from numba's cache, when this module is
+imported: a lazy compile on the first call took ~1 s inside the first solve with an obstacle
+(the only caller of backbone_jacobians there), which then ran out of its time budget.
 """
 
 from __future__ import annotations
@@ -118,7 +123,8 @@ def _chain(qs, bases_rot, tips, jps, angs):
     return origins
 
 
-@njit(cache=True, nogil=True)
+@njit("Tuple((float64[:, ::1], float64[:, :, ::1]))(float64[:, ::1], float64[::1])",
+      cache=True, nogil=True)
 def backbone_jacobians(qs, fractions):
     """qs (N, 3) bend coordinates, fractions (m,) in (0, 1]: the points (N m, 3) at those arc
     fractions of every section, section-major, in the robot's base frame (m), and their
@@ -153,7 +159,7 @@ def backbone_jacobians(qs, fractions):
     return points, jac
 
 
-@njit(cache=True, nogil=True)
+@njit("float64[:, ::1](float64[:, ::1])", cache=True, nogil=True)
 def tip_jacobian(qs):
     """qs (N, 3): d p_tip / dq (3, 3N) of the last section's tip in the robot's base frame
     (core.shape_jacobian.tip_position_jacobian_bend)."""
@@ -169,7 +175,7 @@ def tip_jacobian(qs):
     return jac
 
 
-@njit(cache=True, nogil=True)
+@njit("float64[:, :, ::1](float64[:, ::1])", cache=True, nogil=True)
 def chain_poses(qs):
     """qs (N, 3): every section tip's pose base_T_tip (N, 4, 4) in the robot's base frame
     (core.pcc.chain_transforms: each section's transform chained twist-free)."""
@@ -191,3 +197,65 @@ def chain_poses(qs):
         rb = out[k, :3, :3].copy()
         ob = out[k, :3, 3].copy()
     return out
+
+
+@njit("float64[:, ::1](float64[:, ::1], float64[:, ::1])", cache=True, nogil=True)
+def feature_jacobian(qs, offsets):
+    """qs (N, 3), offsets (N, 3) each section's marker offset in its tip frame (m): d P / dq
+    (3N, 3N) of the feature points P_k = p_k + R_k m_k in the robot's base frame
+    (core.shape_jacobian.feature_point_jacobian_bend)."""
+    n = qs.shape[0]
+    bases_rot = np.empty((n, 3, 3))
+    tips = np.empty((n, 3))
+    jps = np.empty((n, 3, 3))
+    angs = np.empty((n, 3, 3))
+    _chain(qs, bases_rot, tips, jps, angs)
+    poses = chain_poses(qs)
+    points = np.empty((n, 3))
+    for k in range(n):
+        for a in range(3):
+            points[k, a] = poses[k, a, 3] + poses[k, a, 0] * offsets[k, 0] \
+                + poses[k, a, 1] * offsets[k, 1] + poses[k, a, 2] * offsets[k, 2]
+    jac = np.zeros((3 * n, 3 * n))
+    for k in range(n):
+        rows = jac[3 * k:3 * k + 3]
+        for j in range(k + 1):
+            _lever_block(bases_rot[j], jps[j], angs[j], tips[j], points[k], rows, 3 * j)
+    return jac
+
+
+@njit("Tuple((float64[::1], float64))(float64[::1], float64[::1], float64[::1], int64, float64)",
+      cache=True, nogil=True)
+def arc_to_feature_point(target, offset, q0, iterations, tol_m):
+    """Newton's method for the arc (bend coordinates, (3,)) whose marker point p(q) + R(q) m is
+    at target (3,) in the section's base frame, from q0; offset m (3,). Returns (q, the distance
+    left in m) (core.state_estimation.bend_from_feature_point)."""
+    q = q0.copy()
+    rot = np.empty((3, 3))
+    tip = np.empty(3)
+    jp = np.empty((3, 3))
+    ang = np.empty((3, 3))
+    jac = np.empty((3, 3))
+    diff = np.empty(3)
+    rm = np.empty(3)
+    residual = np.inf
+    for _ in range(iterations):
+        _section(q[0], q[1], q[2], rot, tip, jp, ang)
+        for a in range(3):
+            rm[a] = rot[a, 0] * offset[0] + rot[a, 1] * offset[1] + rot[a, 2] * offset[2]
+            diff[a] = tip[a] + rm[a] - target[a]
+        residual = math.sqrt(diff[0] ** 2 + diff[1] ** 2 + diff[2] ** 2)
+        if residual < tol_m:
+            break
+        for c in range(3):       # Jp - [R m]x A: the marker point moves with the tip's turn
+            ax, ay, az = ang[0, c], ang[1, c], ang[2, c]
+            jac[0, c] = jp[0, c] - (rm[1] * az - rm[2] * ay)
+            jac[1, c] = jp[1, c] - (rm[2] * ax - rm[0] * az)
+            jac[2, c] = jp[2, c] - (rm[0] * ay - rm[1] * ax)
+        # Least squares: the same step as a solve where jac is regular, and a finite one where
+        # it is singular (numba's solve raises there).
+        step = np.linalg.lstsq(jac, diff)[0]
+        for a in range(3):
+            q[a] -= step[a]
+        q[0] = max(q[0], 1e-6)
+    return q, residual

@@ -16,32 +16,20 @@ import numpy as np
 from core.pcc import (
     chain_transforms,
     section_angular_jacobian,
-    section_position_jacobian,
 )
-from core.pcc_kernels import backbone_jacobians, tip_jacobian
-from core.rotations import skew
+from core.pcc_kernels import backbone_jacobians, feature_jacobian, tip_jacobian
 from core.tendons import bend_from_lengths, bend_from_lengths_matrix
 
 
 def feature_point_jacobian_bend(qs, marker_offset_m=(0.0, 0.0, 0.0)) -> np.ndarray:
     """d P / d q: (3N, 3N) Jacobian of the feature points w.r.t. bend coordinates;
-    marker_offset_m (3,) for every section or (N, 3) one a section."""
-    qs = np.atleast_2d(np.asarray(qs, float))
-    n = len(qs)
-    poses = chain_transforms(qs)
-    m = np.broadcast_to(np.asarray(marker_offset_m, float), (n, 3))
-    points = poses[:, :3, 3] + np.einsum("nij,nj->ni", poses[:, :3, :3], m)
-    jac = np.zeros((3 * n, 3 * n))
-    base_rot = np.eye(3)
-    for j in range(n):
-        jp = section_position_jacobian(qs[j])
-        ang = section_angular_jacobian(qs[j])
-        tip_j = poses[j, :3, 3]
-        for k in range(j, n):
-            lever = base_rot.T @ (points[k] - tip_j)
-            jac[3 * k:3 * k + 3, 3 * j:3 * j + 3] = base_rot @ (jp - skew(lever) @ ang)
-        base_rot = poses[j, :3, :3]
-    return jac
+    marker_offset_m (3,) for every section or (N, 3) one a section. Compiled
+    (core.pcc_kernels.feature_jacobian: the chain rule, block by block): the control law and the
+    markerless fit evaluate it every cycle, where numpy spent ~0.3 ms a call on its overhead."""
+    qs = np.ascontiguousarray(np.atleast_2d(np.asarray(qs, float)))
+    offsets = np.array(np.broadcast_to(np.asarray(marker_offset_m, float), (len(qs), 3)),
+                       order="C")     # a writable copy: the kernel's signature
+    return feature_jacobian(qs, offsets)
 
 
 def tip_position_jacobian_bend(qs, poses=None) -> np.ndarray:

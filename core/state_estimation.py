@@ -18,12 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.camera_model import points_from_features, transform_points
-from core.pcc import (
-    section_angular_jacobian,
-    section_position_jacobian,
-    section_transform,
-)
-from core.rotations import invert_transform, skew
+from core.pcc import section_transform
+from core.pcc_kernels import arc_to_feature_point
+from core.rotations import invert_transform
 from core.tendon_routing import TendonRouting
 
 
@@ -40,28 +37,18 @@ def bend_from_tip_point(point) -> np.ndarray:
 
 def bend_from_feature_point(point, marker_offset_m, iterations: int = 8,
                             tol_m: float = 1e-10) -> tuple[np.ndarray, float]:
-    """The arc whose marker point p(q) + R(q) m is at `point`; returns (q, residual in m)."""
+    """The arc whose marker point p(q) + R(q) m is at `point`; returns (q, residual in m).
+    Newton's method from the arc through point - m, compiled
+    (core.pcc_kernels.arc_to_feature_point): every section, every cycle."""
     target = np.asarray(point, float)
     m = np.asarray(marker_offset_m, float)
     q = bend_from_tip_point(target - m)
     if not np.any(m):
         return q, 0.0
-    residual = np.inf
-    for _ in range(iterations):
-        pose = section_transform(q)
-        rm = pose[:3, :3] @ m
-        diff = pose[:3, 3] + rm - target
-        residual = float(np.linalg.norm(diff))
-        if residual < tol_m:
-            break
-        jac = section_position_jacobian(q) - skew(rm) @ section_angular_jacobian(q)
-        try:
-            step = np.linalg.solve(jac, diff)
-        except np.linalg.LinAlgError:     # singular (rare): the least-squares step instead
-            step = np.linalg.lstsq(jac, diff, rcond=None)[0]
-        q = q - step
-        q[0] = max(q[0], 1e-6)
-    return q, residual
+    # Writable copies: the kernel's signature (offsets often come as broadcast, read-only views).
+    q, residual = arc_to_feature_point(np.array(target.reshape(3)), np.array(m.reshape(3)), q,
+                                       int(iterations), float(tol_m))
+    return q, float(residual)
 
 
 @dataclass(frozen=True)
