@@ -9,3 +9,13 @@ Rooms, top to bottom (a room imports only the rooms below it):
   devices    the device seam: real or simulated devices from the configuration
   config     the typed configuration (one module per TOML table) and the controller's model
 """
+
+import os
+
+# numpy's OpenBLAS starts a thread a core on its first call and keeps them spinning after each
+# one: on a two-core machine they take the core the camera and run.mcap's writer need, and the
+# first SVD of a run took 4 ms of a 3 ms cycle (measured in experiments). Every matrix here is
+# small (at most a few dozen rows), where one thread is the fastest anyway. Read by OpenBLAS
+# when numpy is first imported, so set here, before any room imports it; an operator's own
+# setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")

@@ -35,6 +35,9 @@ import tempfile
 import time
 from pathlib import Path
 
+# As app/__init__.py sets it for the command line, before numpy is first imported (here).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
