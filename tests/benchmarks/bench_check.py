@@ -94,12 +94,15 @@ def solver(bare: BareDetection, goals: int) -> tuple[dict, dict]:
     from core.amorph import INTERACTIVE_BUDGET_MS, Goal, SolverOptions, solve
     from tests.benchmarks.bench_amorph import goals_for, obstacle_in_the_way
 
-    free, blocked, counts = [], [], {"reached": 0, "gave_up": 0, "refused": 0}
+    free, free_ok, blocked = [], [], []
+    counts = {"reached": 0, "gave_up": 0, "refused": 0}
     for n in (2, 3):
         robot, points = goals_for(n, goals, seed=300 + n)
         solve(Goal(point_camera_m=tuple(points[0])), robot)            # warm-up
         for i, g in enumerate(points):
-            free.append(solve(Goal(point_camera_m=tuple(g)), robot).solve_ms)
+            plain = solve(Goal(point_camera_m=tuple(g)), robot)
+            free.append(plain.solve_ms)
+            free_ok.append(plain.reachable)
             opts = SolverOptions(obstacles=(obstacle_in_the_way(robot, g, i),),
                                  clearance_m=0.03, time_budget_ms=INTERACTIVE_BUDGET_MS)
             sol = solve(Goal(point_camera_m=tuple(g)), robot, opts)
@@ -108,9 +111,15 @@ def solver(bare: BareDetection, goals: int) -> tuple[dict, dict]:
             counts["gave_up"] += bool(sol.gave_up)
             counts["refused"] += not sol.reachable and not sol.gave_up
     bd = bare.measure(frames=6, repeats=5)
+    free_reached = sum(bool(s) for s in free_ok)
+    if free_reached < len(free):
+        raise RuntimeError(f"the solver reached {free_reached} of {len(free)} reachable goals "
+                           "without an obstacle")
     return ({"solver_p99_bd": float(np.percentile(free, 99)) / bd,
              "solver_obstacle_p99_bd": float(np.percentile(blocked, 99)) / bd},
-            {"obstacle_goals": 2 * goals, **counts})
+            {"solver_goals": len(free), "obstacle_goals": 2 * goals, **counts,
+             "solver_p50_bd": float(np.median(free)) / bd,
+             "solver_obstacle_p50_bd": float(np.median(blocked)) / bd})
 
 
 def markerless(bare: BareDetection, frames: int) -> dict:

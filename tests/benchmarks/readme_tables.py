@@ -77,6 +77,22 @@ def speed() -> str:
             f"with a reason and {c['gave_up']} given up at the app's time budget.\n")
 
 
+def solver() -> str:
+    r = read_result("bench_check")
+    f, c, bd = r["figures"], r["context"], r["bd_ms"]
+    rows = [("no obstacle", "solver_p50_bd", "solver_p99_bd", None),
+            ("an obstacle beside the robot", "solver_obstacle_p50_bd", "solver_obstacle_p99_bd",
+             c)]
+    out = ["| goals | median (ms; bd) | p99 (ms; bd) | reached / refused / given up |",
+           "|---|---|---|---|"]
+    for label, p50, p99, counts in rows:
+        tally = (f"{c['solver_goals']} / 0 / 0" if counts is None else
+                 f"{counts['reached']} / {counts['refused']} / {counts['gave_up']}")
+        out.append(f"| {label} | {c[p50] * bd:.2f}; {c[p50]:.2f} | {f[p99] * bd:.1f}; "
+                   f"{f[p99]:.2f} | {tally} |")
+    return _source(r) + "\n" + "\n".join(out) + "\n"
+
+
 def _pm(pair, digits: int = 2) -> str:
     return f"{pair[0]:.{digits}f}"
 
@@ -297,7 +313,7 @@ def markerless_tracker() -> str:
     return _source(r) + "\n" + "\n".join(out) + "\n"
 
 
-TABLES = {"speed": speed, "paper": paper, "paper_realistic": paper_realistic,
+TABLES = {"speed": speed, "solver": solver, "paper": paper, "paper_realistic": paper_realistic,
           "compare": compare, "markerless_loop": markerless_loop, "twin": twin, "tasks": tasks,
           "plant": plant, "app": app_in_a_browser, "faults": faults,
           "markerless_tracker": markerless_tracker}
