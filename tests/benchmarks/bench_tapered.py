@@ -39,6 +39,8 @@ from app.runs.paper_protocol import PAPER_TABLE1, protocol_config, protocol_run 
 from app.runs.sweep import RunSpec, SweepOptions, run_sweep  # noqa: E402
 from app.runs.taught_reference import sample_taught_reference  # noqa: E402
 from core.reference_sampler import ReferenceSpace, sample_reference  # noqa: E402
+from tests.benchmarks.machine_unit import BareDetection  # noqa: E402
+from tests.benchmarks.result_files import read_result, result_header, write_result  # noqa: E402
 
 SCENARIOS = {"pcc": ROOT / "static" / "scenarios" / "tapered_three_sections.toml",
              "realistic": ROOT / "static" / "scenarios" / "realistic_tapered_three_sections.toml"}
@@ -114,27 +116,45 @@ def main() -> None:
     converged = [m for m in metrics if m["converged"]]
     print(f"  converged {len(converged)}/{len(metrics)} "
           f"({100 * len(converged) / len(metrics):.0f} %; target at least 90 %)")
+    row = {"references": len(metrics), "converged": len(converged),
+           "duration_s": args.duration_s, "wall_s": wall, "unconverged": []}
     for o in result.finished:
         if not o.result["converged"]:
             st = o.result["steady_state"]
+            row["unconverged"].append({"reference": o.spec.label, "task_px": st["task_px"],
+                                       "task_mm": st["task_mm"],
+                                       "fault": o.result.get("fault")})
             print(f"    {o.spec.label}: not converged, task {st['task_px']:.1f} px / "
                   f"{st['task_mm']:.1f} mm, config {st['config_px']:.1f} px / "
                   f"{st['config_mm']:.1f} mm; {o.result.get('fault') or 'no fault'}")
-    if not converged:
-        print(f"  no reference converged: no steady state to give; wall {wall:.1f} s")
-        return
-    paper = PAPER_TABLE1[3]
-    for key in ("task_px", "task_mm", "config_px", "config_mm"):
-        values = np.array([m["steady_state"][key] for m in converged])
-        print(f"  steady state {key:>9}: {values.mean():5.2f} +- {values.std():4.2f} "
-              f"(paper's hardware, 3 sections: {paper[key][0]} +- {paper[key][1]})")
-    settle = np.array([m["settling_time_s"]["relaxed"] for m in converged
-                       if m["settling_time_s"]["relaxed"] is not None])
-    tips = np.array([m["truth"]["tip_error_mm"] for m in converged])
-    print(f"  settling (relaxed) {settle.mean():.1f} +- {settle.std():.1f} s; true tip error "
-          f"{tips.mean():.2f} mean, {tips.max():.2f} max mm; state estimate's backbone "
-          f"{np.mean([m['truth']['estimate_backbone_mm'] for m in metrics]):.2f} mm")
+    if converged:
+        paper = PAPER_TABLE1[3]
+        for key in ("task_px", "task_mm", "config_px", "config_mm"):
+            values = np.array([m["steady_state"][key] for m in converged])
+            row[key] = [float(values.mean()), float(values.std())]
+            print(f"  steady state {key:>9}: {values.mean():5.2f} +- {values.std():4.2f} "
+                  f"(paper's hardware, 3 sections: {paper[key][0]} +- {paper[key][1]})")
+        settle = np.array([m["settling_time_s"]["relaxed"] for m in converged
+                           if m["settling_time_s"]["relaxed"] is not None])
+        tips = np.array([m["truth"]["tip_error_mm"] for m in converged])
+        row.update(settling_s=[float(settle.mean()), float(settle.std())] if settle.size
+                   else None, tip_mean_mm=float(tips.mean()), tip_max_mm=float(tips.max()))
+        print(f"  settling (relaxed) {settle.mean():.1f} +- {settle.std():.1f} s; true tip "
+              f"error {tips.mean():.2f} mean, {tips.max():.2f} max mm; state estimate's "
+              f"backbone {np.mean([m['truth']['estimate_backbone_mm'] for m in metrics]):.2f} "
+              "mm")
+    else:
+        print("  no reference converged: no steady state to give")
     print(f"  wall {wall:.1f} s on {os.cpu_count()} cores")
+    # One result for both profiles: the other's row kept as it was measured.
+    try:
+        profiles = read_result("tapered")["profiles"]
+    except FileNotFoundError:
+        profiles = {}
+    header = result_header(BareDetection().measure())
+    profiles[args.profile] = {**header, **row}       # each row says where it was measured
+    path = write_result("tapered", {**header, "profiles": profiles})
+    print(f"wrote {path.relative_to(ROOT)}")
 
 
 if __name__ == "__main__":

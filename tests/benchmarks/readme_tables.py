@@ -93,6 +93,36 @@ def solver() -> str:
     return _source(r) + "\n" + "\n".join(out) + "\n"
 
 
+def tapered() -> str:
+    r = read_result("tapered")
+    labels = {"pcc": "PCC plant, sampled references",
+              "realistic": "realistic Cosserat profile, taught references, camera calibrated"}
+    out = ["| bench | converged | task space (px / mm) | configuration space (px / mm) | "
+           "settling, 10 % (s) | true tip, mean / max (mm) | wall |",
+           "|---|---|---|---|---|---|---|"]
+    sources, notes = [], []
+    for key, label in labels.items():
+        x = r["profiles"].get(key)
+        if x is None:
+            continue
+        sources.append(f"{label}: " + _source(x).strip())
+
+        def pm(k, x=x):
+            return "-" if x.get(k) is None else f"{x[k][0]:.2f} ± {x[k][1]:.2f}"
+        task = "-" if x.get("task_px") is None else f"{pm('task_px')} / {pm('task_mm')}"
+        config = "-" if x.get("config_px") is None else \
+            f"{pm('config_px')} / {pm('config_mm')}"
+        tip = "-" if x.get("tip_mean_mm") is None else \
+            f"{x['tip_mean_mm']:.2f} / {x['tip_max_mm']:.2f}"
+        out.append(f"| {label} | {x['converged']} / {x['references']} "
+                   f"({100 * x['converged'] / x['references']:.0f} %) | {task} | {config} | "
+                   f"{pm('settling_s')} | {tip} | {x['wall_s']:.0f} s |")
+        notes += [f"- not converged ({label}): {u['reference']}, task {u['task_px']:.1f} px / "
+                  f"{u['task_mm']:.1f} mm; {u['fault'] or 'no fault'}" for u in x["unconverged"]]
+    return ("\n".join(sources) + "\n\n" + "\n".join(out) + "\n"
+            + ("\n" + "\n".join(notes) + "\n" if notes else ""))
+
+
 def _pm(pair, digits: int = 2) -> str:
     return f"{pair[0]:.{digits}f}"
 
@@ -313,7 +343,8 @@ def markerless_tracker() -> str:
     return _source(r) + "\n" + "\n".join(out) + "\n"
 
 
-TABLES = {"speed": speed, "solver": solver, "paper": paper, "paper_realistic": paper_realistic,
+TABLES = {"speed": speed, "solver": solver, "tapered": tapered, "paper": paper,
+          "paper_realistic": paper_realistic,
           "compare": compare, "markerless_loop": markerless_loop, "twin": twin, "tasks": tasks,
           "plant": plant, "app": app_in_a_browser, "faults": faults,
           "markerless_tracker": markerless_tracker}
