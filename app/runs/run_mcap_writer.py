@@ -395,7 +395,5 @@ if __name__ == "__main__":
     # Ctrl-C reaches the run, which closes this writer; a terminal's signal must not end it
     # before it has finished the file (it runs in a session of its own, too).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # One thread for OpenCV's encodes: its pool of a thread a core took, in bursts, the core the
-    # control thread was on (cycles 4 ms late); the writer keeps up with one.
-    cv2.setNumThreads(1)
+    cv2.setNumThreads(1)     # its pool (a thread a core) took the control thread's core in bursts
     sys.exit(serve(*(int(a) for a in sys.argv[1:4])))

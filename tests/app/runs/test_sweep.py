@@ -97,7 +97,7 @@ def test_an_interrupted_compare_resumed_gives_the_table_of_an_uninterrupted_one(
     """Ctrl-C after two of six runs: exit 130, those two kept (and the table written from
     them); --resume runs the other four only, and the table is the one a sweep that was never
     interrupted writes."""
-    args = ["--laws", "paper", "broyden", "--references", "3", "--duration-s", "8",
+    args = ["--laws", "paper", "broyden", "--references", "3", "--duration-s", "20",
             "--profiles", "ideal", "--sections", "2", "--no-mcap", "--jobs", "2"]
 
     def compare(out, *extra):
