@@ -229,7 +229,7 @@ def measure(args) -> tuple[dict, dict, float]:
              ("markerless", lambda: (markerless(bare, 30), {})),
              ("cosserat", lambda: cosserat(bare, 3.0)),
              ("sweep", lambda: (sweep_overhead(bare, 4), {})),
-             ("click-to-preview", lambda: (click_preview(bare, 20), {}))]
+             ("click-to-preview", lambda: (click_preview(bare, 60), {}))]
     for name, step in steps:
         t0 = time.perf_counter()
         got, more = step()
