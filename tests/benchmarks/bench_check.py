@@ -17,8 +17,9 @@ The figures (all lower is better):
   click_preview_bd             the app's part of click-to-preview (solve and scene), median
 
 `--update` (`make bench-check UPDATE=1`) writes the baseline from this run: an accepted
-regression is a baseline change in the same commit, with the reason in its message. The run's
-figures also go to tests/benchmarks/results/bench_check.json (make readme reads it).
+regression is a baseline change in the same commit, with the reason in its message. The same
+run's figures then go to tests/benchmarks/results/bench_check.json, which `make readme` reads
+(only then: a plain check leaves the README's speed table and its result as they are).
 `--inject-estimate-sleep-ms MS` adds a sleep to the loop's state estimate, in this process only:
 the gate must then fail naming the cycle figures (its own check).
 Run: `make bench-check` (or `python tests/benchmarks/bench_check.py [--update]`).
@@ -226,7 +227,7 @@ def measure(args) -> tuple[dict, dict, float]:
     figures, context = {}, {}
     steps = [("experiments", lambda: (experiments(bare, args.seconds), {})),
              ("solver", lambda: solver(bare, args.goals)),
-             ("markerless", lambda: (markerless(bare, 30), {})),
+             ("markerless", lambda: (markerless(bare, 120), {})),
              ("cosserat", lambda: cosserat(bare, 3.0)),
              ("sweep", lambda: (sweep_overhead(bare, 4), {})),
              ("click-to-preview", lambda: (click_preview(bare, 60), {}))]
@@ -270,8 +271,6 @@ def main() -> int:
     ap.add_argument("--goals", type=int, default=30, help="random goals a robot, the solver")
     ap.add_argument("--inject-estimate-sleep-ms", type=float, default=0.0,
                     help="the gate's own check: sleep this long in every state estimate")
-    ap.add_argument("--no-result", action="store_true",
-                    help="leave tests/benchmarks/results/bench_check.json as it is")
     args = ap.parse_args()
     if args.inject_estimate_sleep_ms:
         inject_estimate_sleep(args.inject_estimate_sleep_ms)
@@ -295,7 +294,7 @@ def main() -> int:
     print("\n".join(lines))
     print("context: " + ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
                                   for k, v in context.items()))
-    if not (args.no_result or args.inject_estimate_sleep_ms):
+    if args.update and not args.inject_estimate_sleep_ms:
         write_result("bench_check", {**header, "figures": figures, "context": context,
                                      "seconds": elapsed})
     if args.update:
