@@ -100,13 +100,18 @@ def _lever_block(rot_base, jp, ang, tip_j, point, out, col):
 
 
 @njit(cache=True, nogil=True)
-def _chain(qs, bases_rot, tips, jps, angs):
-    """Every section's base rotation (N, 3, 3), tip position (N, 3) in the robot's base frame,
-    and its own Jp and A (N, 3, 3) each. Returns the base origins (N, 3)."""
+def _chain(qs):
+    """qs (N, 3): every section's base rotation (N, 3, 3) and base origin (N, 3), its tip's
+    position (N, 3), all in the robot's base frame, the last tip's rotation (3, 3), and every
+    section's own Jp and A (N, 3, 3) each. (Section k's tip rotation is section k+1's base.)"""
     n = qs.shape[0]
+    bases_rot = np.empty((n, 3, 3))
+    origins = np.empty((n, 3))
+    tips = np.empty((n, 3))
+    jps = np.empty((n, 3, 3))
+    angs = np.empty((n, 3, 3))
     rot = np.empty((3, 3))
     tip = np.empty(3)
-    origins = np.empty((n, 3))
     rb = np.eye(3)
     ob = np.zeros(3)
     for k in range(n):
@@ -120,7 +125,7 @@ def _chain(qs, bases_rot, tips, jps, angs):
                 new_rb[a, c] = rb[a, 0] * rot[0, c] + rb[a, 1] * rot[1, c] + rb[a, 2] * rot[2, c]
         rb = new_rb
         ob = tips[k].copy()
-    return origins
+    return bases_rot, origins, tips, rb, jps, angs
 
 
 @njit("Tuple((float64[:, ::1], float64[:, :, ::1]))(float64[:, ::1], float64[::1])",
@@ -130,11 +135,7 @@ def backbone_jacobians(qs, fractions):
     fractions of every section, section-major, in the robot's base frame (m), and their
     Jacobians (N m, 3, 3N) w.r.t. qs (core.shape_jacobian.backbone_point_jacobians_bend)."""
     n, m = qs.shape[0], fractions.shape[0]
-    bases_rot = np.empty((n, 3, 3))
-    tips = np.empty((n, 3))
-    jps = np.empty((n, 3, 3))
-    angs = np.empty((n, 3, 3))
-    origins = _chain(qs, bases_rot, tips, jps, angs)
+    bases_rot, origins, tips, _, jps, angs = _chain(qs)
     points = np.empty((n * m, 3))
     jac = np.zeros((n * m, 3, 3 * n))
     rot = np.empty((3, 3))
@@ -164,11 +165,7 @@ def tip_jacobian(qs):
     """qs (N, 3): d p_tip / dq (3, 3N) of the last section's tip in the robot's base frame
     (core.shape_jacobian.tip_position_jacobian_bend)."""
     n = qs.shape[0]
-    bases_rot = np.empty((n, 3, 3))
-    tips = np.empty((n, 3))
-    jps = np.empty((n, 3, 3))
-    angs = np.empty((n, 3, 3))
-    _chain(qs, bases_rot, tips, jps, angs)
+    bases_rot, _, tips, _, jps, angs = _chain(qs)
     jac = np.empty((3, 3 * n))
     for j in range(n):
         _lever_block(bases_rot[j], jps[j], angs[j], tips[j], tips[n - 1], jac, 3 * j)
@@ -205,17 +202,13 @@ def feature_jacobian(qs, offsets):
     (3N, 3N) of the feature points P_k = p_k + R_k m_k in the robot's base frame
     (core.shape_jacobian.feature_point_jacobian_bend)."""
     n = qs.shape[0]
-    bases_rot = np.empty((n, 3, 3))
-    tips = np.empty((n, 3))
-    jps = np.empty((n, 3, 3))
-    angs = np.empty((n, 3, 3))
-    _chain(qs, bases_rot, tips, jps, angs)
-    poses = chain_poses(qs)
+    bases_rot, _, tips, end_rot, jps, angs = _chain(qs)
     points = np.empty((n, 3))
     for k in range(n):
+        tip_rot = bases_rot[k + 1] if k + 1 < n else end_rot
         for a in range(3):
-            points[k, a] = poses[k, a, 3] + poses[k, a, 0] * offsets[k, 0] \
-                + poses[k, a, 1] * offsets[k, 1] + poses[k, a, 2] * offsets[k, 2]
+            points[k, a] = tips[k, a] + tip_rot[a, 0] * offsets[k, 0] \
+                + tip_rot[a, 1] * offsets[k, 1] + tip_rot[a, 2] * offsets[k, 2]
     jac = np.zeros((3 * n, 3 * n))
     for k in range(n):
         rows = jac[3 * k:3 * k + 3]
