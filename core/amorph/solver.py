@@ -26,6 +26,7 @@ from core.amorph.problem import (
     _Budget,
     _Problem,
 )
+from core.amorph.reach_bound import reach_bound_for
 from core.camera_model import features_from_points, project, transform_points
 from core.obstacles import min_clearance
 from core.pcc import backbone_points, chain_transforms
@@ -35,6 +36,9 @@ from core.state_estimation import bend_from_tip_point
 # The polish's steps at most (_polish): enough for the shapes that settle, and a bound on the few
 # that crawl.
 _POLISH_MAXITER = 30
+# A goal this far beyond the reach bound is refused by it (the solver's goal tolerance is 1e-5 m:
+# a goal on the bound's edge is left to the search).
+_BOUND_TOLERANCE_M = 1e-4
 
 
 def _starts(problem: _Problem, goal_base: np.ndarray) -> list[np.ndarray]:
@@ -260,6 +264,19 @@ def _plain_reason(problem: _Problem, goal_base) -> str | None:
                 f"{reach * 1e3:.0f} mm")
     if goal_base[2] <= 0:
         return "the goal is above the robot's base (behind the mounting plane)"
+    # Beyond what any shape within the length and bending limits reaches in the goal's
+    # direction (a sound bound, core.amorph.reach_bound): most unreachable goals end here,
+    # where proving them so by search took 15-90 ms.
+    bound = reach_bound_for(r, opts.max_bend_rad, opts.length_margin_m)
+    if bound is not None:
+        polar = float(np.arccos(np.clip(goal_base[2] / dist, -1.0, 1.0)))
+        limit = bound.bound_m(polar)
+        if dist > limit + _BOUND_TOLERANCE_M:
+            return (f"the goal is {dist * 1e3:.0f} mm from the robot's base at "
+                    f"{np.rad2deg(polar):.0f} deg from its axis, beyond the {limit * 1e3:.0f} mm "
+                    "that any shape within the length and bending limits reaches in that "
+                    f"direction (bending at most {np.rad2deg(opts.max_bend_rad):.0f} deg per "
+                    "section)")
     if opts.obstacles:
         d = min_clearance(goal_base[None, :], opts.obstacles)
         if d is not None and d < opts.clearance_m:

@@ -56,6 +56,21 @@ def goals_for(n: int, count: int, seed: int):
     return robot, out
 
 
+def workspace_goals(n: int, count: int, seed: int):
+    """Goals drawn uniformly in the half ball of the robot's straight reach below its base
+    (camera frame): reachable or not, as an operator's clicks may be."""
+    robot, _ = setup(n)
+    rng = np.random.default_rng(seed)
+    reach = float(np.sum(robot.length_max_m))
+    out = []
+    while len(out) < count:
+        p = rng.uniform(-reach, reach, 3)
+        p[2] = abs(p[2])
+        if np.linalg.norm(p) < reach:
+            out.append(transform_points(robot.cam_T_base, p))
+    return robot, out
+
+
 def obstacle_in_the_way(robot: RobotModel, goal_cam, i: int):
     g = transform_points(invert_transform(robot.cam_T_base), goal_cam)
     side = np.cross(g, [0.0, 1.0, 0.0])

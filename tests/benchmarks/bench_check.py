@@ -11,6 +11,8 @@ The figures (all lower is better):
   solver_p99_bd,               the reference-shape solver (AMoRPH) over 30 random reachable goals
   solver_obstacle_p99_bd       a robot (2 and 3 sections), without and with an obstacle beside
                                the robot (the app's time budget); gave-up goals are counted
+  solver_mixed_obstacle_p99_bd the same with goals anywhere in the reach sphere, reachable or
+                               not (30 a robot): blocked and unreachable goals' time included
   markerless_frame_p99_bd      a markerless frame (core.markerless_tracker) of a moving robot
   cosserat_bd_per_period       the Cosserat plant's wall time a 0.1 s period, 2 sections
   sweep_overhead_bd_per_run    what a sweep costs a run beyond the run itself (one process)
@@ -54,12 +56,14 @@ BASELINE = Path(__file__).with_name("baseline.json")
 # overhead move more from run to run.
 TOLERANCE = {"cycle_p50_bd": 1.25, "cycle_p99_bd": 1.5, "experiment_2_bd_per_cycle": 1.25,
              "experiment_3_bd_per_cycle": 1.25, "solver_p99_bd": 1.6,
-             "solver_obstacle_p99_bd": 1.5, "markerless_frame_p99_bd": 1.5,
+             "solver_obstacle_p99_bd": 1.5, "solver_mixed_obstacle_p99_bd": 1.5,
+             "markerless_frame_p99_bd": 1.5,
              "cosserat_bd_per_period": 1.25, "sweep_overhead_bd_per_run": 2.0,
              "click_preview_bd": 1.5}
 # The project's own targets, where it has one (issue 30), printed beside.
 TARGET = {"cycle_p99_bd": 1.0, "experiment_2_bd_per_cycle": 3.0,
-          "experiment_3_bd_per_cycle": 3.0, "solver_obstacle_p99_bd": 13.0}
+          "experiment_3_bd_per_cycle": 3.0, "solver_obstacle_p99_bd": 13.0,
+          "solver_mixed_obstacle_p99_bd": 13.0}
 
 
 def experiments(bare: BareDetection, seconds: float) -> dict:
@@ -111,16 +115,48 @@ def solver(bare: BareDetection, goals: int) -> tuple[dict, dict]:
             counts["reached"] += bool(sol.reachable)
             counts["gave_up"] += bool(sol.gave_up)
             counts["refused"] += not sol.reachable and not sol.gave_up
+    mixed, mixed_counts = _mixed_goals(goals)
     bd = bare.measure(frames=6, repeats=5)
     free_reached = sum(bool(s) for s in free_ok)
     if free_reached < len(free):
         raise RuntimeError(f"the solver reached {free_reached} of {len(free)} reachable goals "
                            "without an obstacle")
     return ({"solver_p99_bd": float(np.percentile(free, 99)) / bd,
-             "solver_obstacle_p99_bd": float(np.percentile(blocked, 99)) / bd},
-            {"solver_goals": len(free), "obstacle_goals": 2 * goals, **counts,
+             "solver_obstacle_p99_bd": float(np.percentile(blocked, 99)) / bd,
+             "solver_mixed_obstacle_p99_bd": float(np.percentile(mixed, 99)) / bd},
+            {"solver_goals": len(free), "obstacle_goals": 2 * goals, **counts, **mixed_counts,
+             "solver_mixed_obstacle_p50_bd": float(np.median(mixed)) / bd,
              "solver_p50_bd": float(np.median(free)) / bd,
              "solver_obstacle_p50_bd": float(np.median(blocked)) / bd})
+
+
+def _mixed_goals(goals: int) -> tuple[list, dict]:
+    """Goals anywhere in the reach sphere (reachable or not), the obstacle beside each, the
+    app's budget: the solve times (ms) and what became of them. A goal given up on that is
+    reached without the obstacle is solved again without a budget: reached then, it counts as
+    a reachable goal given up (the issue's 0)."""
+    from core.amorph import INTERACTIVE_BUDGET_MS, Goal, SolverOptions, solve
+    from tests.benchmarks.bench_amorph import obstacle_in_the_way, workspace_goals
+
+    times = []
+    counts = {"mixed_goals": 0, "mixed_reached": 0, "mixed_refused": 0, "mixed_gave_up": 0,
+              "mixed_reachable_gave_up": 0}
+    for n in (2, 3):
+        robot, points = workspace_goals(n, goals, seed=900 + n)
+        for i, g in enumerate(points):
+            budgeted = SolverOptions(obstacles=(obstacle_in_the_way(robot, g, i),),
+                                     clearance_m=0.03, time_budget_ms=INTERACTIVE_BUDGET_MS)
+            sol = solve(Goal(point_camera_m=tuple(g)), robot, budgeted)
+            times.append(sol.solve_ms)
+            counts["mixed_goals"] += 1
+            counts["mixed_reached"] += bool(sol.reachable)
+            counts["mixed_gave_up"] += bool(sol.gave_up)
+            counts["mixed_refused"] += not sol.reachable and not sol.gave_up
+            if sol.gave_up and solve(Goal(point_camera_m=tuple(g)), robot).reachable:
+                unbudgeted = dataclasses.replace(budgeted, time_budget_ms=None)
+                counts["mixed_reachable_gave_up"] += bool(
+                    solve(Goal(point_camera_m=tuple(g)), robot, unbudgeted).reachable)
+    return times, counts
 
 
 def markerless(bare: BareDetection, frames: int) -> dict:
@@ -288,6 +324,11 @@ def main() -> int:
         regressed.append("gave_up")
         lines.append(f"{'gave_up (reachable goals)':<28} {allowed:9d} {context['gave_up']:9d} "
                      f"{'-':>6}  {'-':>9}  {0:6d}  REGRESSED")
+    if context["mixed_reachable_gave_up"]:
+        regressed.append("mixed_reachable_gave_up")
+        lines.append(f"{'gave_up (reached unbudgeted)':<28} {0:9d} "
+                     f"{context['mixed_reachable_gave_up']:9d} {'-':>6}  {'-':>9}  {0:6d}  "
+                     "REGRESSED")
     print(f"\nbench-check: {elapsed:.0f} s, 1 bd = {bd_ms:.2f} ms on this machine now; baseline "
           f"from {baseline.get('commit', '-')} ({baseline.get('date', '-')}, 1 bd = "
           f"{baseline.get('bd_ms', float('nan')):.2f} ms)")

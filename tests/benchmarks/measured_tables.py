@@ -36,6 +36,7 @@ def speed() -> str:
         ("the same, 3 sections", "experiment_3_bd_per_cycle"),
         ("reference-shape solver, p99, no obstacle", "solver_p99_bd"),
         ("reference-shape solver, p99, an obstacle beside the robot", "solver_obstacle_p99_bd"),
+        ("the same, goals anywhere in reach (reachable or not)", "solver_mixed_obstacle_p99_bd"),
         ("a markerless frame (3 sections, moving), p99", "markerless_frame_p99_bd"),
         ("the Cosserat plant, wall time a 0.1 s period (2 sections)", "cosserat_bd_per_period"),
         ("a sweep's overhead a run (one process)", "sweep_overhead_bd_per_run"),
@@ -61,6 +62,10 @@ def solver() -> str:
     rows = [("no obstacle", "solver_p50_bd", "solver_p99_bd", None),
             ("an obstacle beside the robot", "solver_obstacle_p50_bd", "solver_obstacle_p99_bd",
              c)]
+    if "solver_mixed_obstacle_p99_bd" in f:
+        rows.append(("goals anywhere in reach, reachable or not; the obstacle beside",
+                     "solver_mixed_obstacle_p50_bd", "solver_mixed_obstacle_p99_bd",
+                     {k: c[f"mixed_{k}"] for k in ("reached", "refused", "gave_up")}))
     out = ["| goals | median (ms; bd) | p99 (ms; bd) | reached / refused / given up |",
            "|---|---|---|---|"]
     for label, p50, p99, counts in rows:
@@ -68,7 +73,11 @@ def solver() -> str:
                  f"{counts['reached']} / {counts['refused']} / {counts['gave_up']}")
         out.append(f"| {label} | {c[p50] * bd:.2f}; {c[p50]:.2f} | {f[p99] * bd:.1f}; "
                    f"{f[p99]:.2f} | {tally} |")
-    return _source(r) + "\n" + "\n".join(out) + "\n"
+    note = ""
+    if "mixed_reachable_gave_up" in c:
+        note = (f"\nOf the goals anywhere in reach, {c['mixed_reachable_gave_up']} of those given "
+                "up were reached by a solve without a time budget.\n")
+    return _source(r) + "\n" + "\n".join(out) + "\n" + note
 
 
 def tapered() -> str:
