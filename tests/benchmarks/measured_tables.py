@@ -75,8 +75,9 @@ def solver() -> str:
                    f"{f[p99]:.2f} | {tally} |")
     note = ""
     if "mixed_reachable_gave_up" in c:
-        note = (f"\nOf the goals anywhere in reach, {c['mixed_reachable_gave_up']} of those given "
-                "up were reached by a solve without a time budget.\n")
+        note = ("\nOf the goals anywhere in reach, each one given up that a solve without the "
+                "obstacle reaches was solved again with the obstacle and no time budget: "
+                f"{c['mixed_reachable_gave_up']} reached (a reachable goal given up).\n")
     return _source(r) + "\n" + "\n".join(out) + "\n" + note
 
 
