@@ -81,13 +81,19 @@ class TendonLengths:
             self.problem = None
         except ConfigError as exc:
             self.calibration, self.problem = None, str(exc)
-        self.saved = load_turns(turns_path(cfg.devices.actuator.calibration))
+        try:
+            self.saved, self.turns_problem = load_turns(
+                turns_path(cfg.devices.actuator.calibration)), None
+        except DeviceError as exc:           # a damaged file: every turn unknown, and why
+            self.saved, self.turns_problem = None, str(exc)
 
     def of(self, servo: int, tendon: tuple[int, int], reading: int) -> dict:
         from drivers.dynamixel.turns import unwrap
 
         if self.calibration is None:
             return {"length_mm": None, "turn": f"not known: no tendon calibration ({self.problem})"}
+        if self.turns_problem is not None:
+            return {"length_mm": None, "turn": f"unknown: {self.turns_problem}"}
         if self.saved is None or servo not in self.saved:
             position, turn = reading, "not checked (no saved turn: taken as read)"
         else:

@@ -64,15 +64,25 @@ def unwrap(reading: int, saved: int) -> Unwrapped:
 
 
 def load_turns(path: Path) -> dict[int, int] | None:
-    """{servo id: multi-turn position} as last saved, or None if there is no file; a file that
-    does not parse is None too (the turns are then unknown, as without one)."""
+    """{servo id: multi-turn position} as last saved, or None if there is no file. A file that
+    is there but cannot be read or does not parse raises DeviceError naming it and the fix:
+    taken as "no saved turns", every servo would be taken as read, and a servo a turn short
+    would have its stops a whole spool turn from the physical ones."""
     try:
-        data = json.loads(path.read_text())
-        return {int(k): int(v) for k, v in data["positions"].items()}
+        text = path.read_text()
     except FileNotFoundError:
         return None
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        return None
+    except OSError as exc:
+        raise DeviceError(f"the spools' turns file {path} cannot be read ({exc}): fix its "
+                          "permissions, or put the robot straight and run `python -m app "
+                          "calibrate tendons`, which writes it anew") from exc
+    try:
+        data = json.loads(text)
+        return {int(k): int(v) for k, v in data["positions"].items()}
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise DeviceError(f"the spools' turns file {path} is damaged ({type(exc).__name__}: "
+                          f"{exc}): the turns it held are lost; put the robot straight and run "
+                          "`python -m app calibrate tendons`, which writes it anew") from exc
 
 
 def save_turns(path: Path, positions: dict[int, int]) -> None:
@@ -151,12 +161,30 @@ class TurnsWriter:
         self.error: str | None = None
         self._cond = threading.Condition()
         self._pending: dict[int, int] | None = None
+        self._pending_seq = 0
         self._halt = False
         self._thread: threading.Thread | None = None
+        # One writer of the file at a time (both write the same temporary file), and never an
+        # older set of positions over a newer one: each hand-over is numbered.
+        self._file_lock = threading.Lock()
+        self._seq = 0
+        self._written_seq = 0
+
+    def _next_seq(self) -> int:
+        self._seq += 1          # under self._cond
+        return self._seq
+
+    def _write(self, positions: dict[int, int], seq: int) -> None:
+        with self._file_lock:
+            if seq < self._written_seq:
+                return          # a newer set is on disk already
+            save_turns(self.path, positions)
+            self._written_seq = seq
 
     def submit(self, positions: dict[int, int]) -> None:
         with self._cond:
             self._pending = dict(positions)
+            self._pending_seq = self._next_seq()
             if self._thread is None:
                 self._thread = threading.Thread(target=self._run, name="turns-writer",
                                                 daemon=True)
@@ -167,8 +195,9 @@ class TurnsWriter:
         """DeviceError when the file cannot be written."""
         with self._cond:
             self._pending = None
+            seq = self._next_seq()
         try:
-            save_turns(self.path, positions)
+            self._write(positions, seq)
         except OSError as exc:
             raise DeviceError(f"the spools' turns cannot be saved to {self.path}: {exc}") \
                 from exc
@@ -187,9 +216,9 @@ class TurnsWriter:
                 self._cond.wait_for(lambda: self._pending is not None or self._halt)
                 if self._pending is None:
                     return
-                positions, self._pending = self._pending, None
+                positions, seq, self._pending = self._pending, self._pending_seq, None
             try:
-                save_turns(self.path, positions)
+                self._write(positions, seq)
                 self.error = None
             except OSError as exc:
                 self.error = f"the spools' turns cannot be saved to {self.path}: {exc}"

@@ -171,3 +171,43 @@ def test_the_reply_timeout_counts_the_wire_the_return_delays_and_the_latency_tim
     assert expected > 0.0356                         # the old budget: reply bytes + 20 ms
     fast = DynamixelBus(emulator.port, 1_000_000, latency_timer_ms=1.0)
     assert fast.latency_warning() is None and fast.reply_timeout_s(20, [15] * 6) < 0.02
+
+
+@pytest.mark.parametrize("damage", ["{not json", '{"positions": [1, 2]}', ""])
+def test_a_damaged_turns_file_refuses_connect_naming_the_file_and_the_fix(tmp_path, damage):
+    with bench_at(0.12) as emu:
+        (tmp_path / "t.json").write_text(damage)
+        act = actuator(emu, tmp_path)
+        with pytest.raises(DeviceError, match=r"turns file .*t\.json is damaged.*calibrate "
+                                              r"tendons"):
+            act.connect()
+        # Nothing was moved or enabled on the way: the servos are as they were.
+        assert all(emu.servo(i).table[64] == 0 for i in FLAT)          # Torque Enable
+
+
+def test_the_periodic_writer_and_write_now_never_race_and_the_newest_positions_win(tmp_path,
+                                                                                 monkeypatch):
+    """A slow disk (an fsync of 5 ms; hundreds while a browser writes its cache): the writer's
+    thread is inside its write when write_now comes (both use the same temporary file)."""
+    import os
+    import time
+
+    from drivers.dynamixel import turns
+    from drivers.dynamixel.turns import TurnsWriter
+
+    real_fsync = os.fsync
+    monkeypatch.setattr(turns.os, "fsync", lambda fd: (time.sleep(0.005), real_fsync(fd)))
+    writer, path = TurnsWriter(tmp_path / "t.json"), tmp_path / "t.json"
+    errors = []
+    for k in range(40):
+        writer.submit({1: k})                   # the thread starts writing it ...
+        time.sleep(0.002)
+        try:
+            writer.write_now({1: 10_000 + k})    # ... and the caller writes a newer one
+        except DeviceError as exc:
+            errors.append(str(exc))
+        assert writer.error is None, writer.error
+        time.sleep(0.008)                        # the thread's write has ended by now
+        assert load_turns(path) == {1: 10_000 + k}   # the older set never lands over it
+    writer.close()
+    assert errors == []
