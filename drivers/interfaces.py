@@ -114,6 +114,12 @@ class TendonActuator(Protocol):
         again). Raises DeviceError when the device fails."""
         ...
 
+    def latch(self) -> None:
+        """The Stop's latch alone: every command() from now on is refused (ActuatorReport.held)
+        until resume(). No I/O and no lock: it never waits, whatever the device is doing (the
+        UI's Stop latches at once and leaves the hold to a thread that may wait for the bus)."""
+        ...
+
     def stop(self, timeout_s: float | None = None) -> ActuatorReport:
         """Hold and latch: every command() from now on is refused (ActuatorReport.held) until
         resume(), so that no cycle's write can follow a Stop or a fault, whichever thread it

@@ -20,9 +20,10 @@ neither side blocks the other. A headless runner calls `run()`, which paces the 
 waits for it.
 
 Nothing kills the thread: an exception in a listener or in a queued call becomes FAULT (the
-loop holds) with its reason. Stop is out of band: stop_now() queues the Stop, which also stops
-the cycle in flight from commanding, and calls the actuator's hold from the caller's thread at
-once (the drivers' hold is thread-safe). A watchdog notices a cycle that has not finished for
+loop holds) with its reason. Stop is out of band: stop_now() latches the actuator (no command
+passes from then), queues the Stop, and holds on a thread of its own, waiting for it no more
+than STOP_WAIT_S (the drivers' hold is thread-safe; a stuck transfer delays the hold, never the
+caller). A watchdog notices a cycle that has not finished for
 three periods (a driver stuck in I/O), holds out of band, says so, and faults the loop; on a
 simulated clock, whose time stands still while a cycle runs, one stuck for 10 s of wall time
 (a hang, not a slow host).
@@ -43,6 +44,9 @@ import numpy as np
 from app.control.realtime import request_realtime
 
 SIMULATED_STUCK_S = 10.0
+# The longest the operator's Stop waits for the hold's confirmation before it returns (the
+# latch is immediate; the hold goes on without the caller): a UI callback stays responsive.
+STOP_WAIT_S = 0.04
 
 
 @dataclass(frozen=True)
@@ -88,6 +92,7 @@ class ControlThread:
         self._limit: int | None = None              # run(): cycles left, and when to end
         self._until: Callable | None = None
         self._crashed: BaseException | None = None
+        self._stopper: tuple | None = None          # (done, result) of the Stop's hold
 
     @property
     def clock(self):
@@ -155,11 +160,31 @@ class ControlThread:
             raise self._crashed
         return self._cycles - before
 
-    def stop_now(self) -> str | None:
-        """The operator's Stop, out of band: queued (latched until Start) and the actuator held
-        from this thread now. Returns why the immediate hold failed, or None."""
+    def stop_now(self, wait_s: float = STOP_WAIT_S) -> str | None:
+        """The operator's Stop, out of band: the actuator latched at once (no command passes
+        from now), the Stop queued for the loop (latched until Start), and the hold done on a
+        thread of its own, waited for at most wait_s: the caller (a UI callback) never waits
+        on the bus, even while a transfer is stuck for seconds. Returns why the hold failed or
+        is still waiting for the device, or None when it was confirmed in time."""
+        actuator = self.loop.actuator
+        actuator.latch()
         self.loop.submit("stop")
-        return self._stop_actuator()
+        with self._lock:
+            stopper = self._stopper
+            if stopper is None or stopper[0].is_set():
+                done, result = threading.Event(), {}
+
+                def hold() -> None:
+                    result["failed"] = self._stop_actuator()
+                    done.set()
+
+                stopper = self._stopper = (done, result)
+                threading.Thread(target=hold, name="stop-hold", daemon=True).start()
+        done, result = stopper
+        if done.wait(wait_s):
+            return result["failed"]
+        return (f"the device is busy (a transfer in progress for over {wait_s * 1e3:.0f} ms): "
+                "commands are refused now, and the hold follows as soon as the device is free")
 
     def _stop_actuator(self, timeout_s: float | None = None) -> str | None:
         """Latch and hold the actuator (drivers.interfaces.TendonActuator.stop): why that

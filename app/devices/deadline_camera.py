@@ -87,9 +87,19 @@ class DeadlineCamera:
                 self._result, self._busy = result, False
                 self._cond.notify_all()
 
-    def close(self) -> None:
-        """End the worker and close the camera."""
+    def close(self, join_timeout_s: float = 2.0) -> None:
+        """End the worker, wait for a read still in the driver (at most join_timeout_s), then
+        close the camera: a driver's close under its own read may free what the read still
+        uses (a RealSense pipeline's frames). A read stuck past that is ended by the close (the
+        driver's read returns or raises once its device is closed), and waited for again."""
         with self._cond:
             self._halt = True
             self._cond.notify_all()
-        self.camera.close()
+        worker = self._worker
+        if worker is not None:
+            worker.join(join_timeout_s)
+        try:
+            self.camera.close()
+        finally:
+            if worker is not None and worker.is_alive():
+                worker.join(join_timeout_s)

@@ -295,7 +295,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
         with self._lock:
             self._require_connected()
             try:
-                ticks = self._read_present(tolerate_alert=True)
+                ticks = self._read_present_retrying()
                 # A reading that jumped is not held to: a garbled one would move the horn.
                 self._check_motion(ticks, self._monotonic())
                 present = self.settings.calibration.lengths(ticks)
@@ -319,12 +319,34 @@ class DynamixelTendonActuator(DeviceLifecycle):
             note = f"hold; {names}: watchdog expired, stopped by themselves" if names else "hold"
             return ActuatorReport(accepted.copy(), False, False, note, self.measured())
 
+    def latch(self) -> None:
+        """drivers.interfaces.TendonActuator.latch: a plain store, read by command() under the
+        bus lock, so a command waiting for the lock is refused."""
+        self._stopped = True
+
+    def _read_present_retrying(self) -> np.ndarray:
+        """The hold's read of the present positions (despite a hardware alert), tried again
+        after a missed reply, as a command tolerates one: missed_replies_limit tries in all.
+        Each miss is counted; the last one's NoReply is raised."""
+        limit = max(1, self.settings.missed_replies_limit)
+        for attempt in range(limit):
+            try:
+                ticks = self._read_present(tolerate_alert=True)
+            except NoReply:
+                self.missed_replies += 1
+                if attempt == limit - 1:
+                    raise
+                continue
+            self._missed_in_a_row = 0
+            return ticks
+        raise AssertionError("unreachable")
+
     def stop(self, timeout_s: float | None = None) -> ActuatorReport:
         """Hold and latch (drivers.interfaces.TendonActuator.stop). The latch is set before the
         bus lock is taken, so a cycle's command still waiting for the lock is refused. A Stop
         on a robot latched and held since (the loop's own after the operator's) writes nothing:
         no goal follows a confirmed hold until Start."""
-        self._stopped = True
+        self.latch()
         if not self._lock.acquire(timeout=-1 if timeout_s is None else timeout_s):
             raise DeviceError(f"tendon servos on {self.bus.port_name}: the bus is busy (a "
                               f"transfer stuck for {timeout_s:g} s?): the hold is not "
@@ -387,12 +409,15 @@ class DynamixelTendonActuator(DeviceLifecycle):
             return None if self._measured is None else self._measured.copy()
 
     def health(self) -> dict:
-        with self._lock:
-            out = {"bus": self.bus.port_name, "bus errors": self.bus.errors,
-                   "replies missed": self.missed_replies}
-            if self._writer is not None and self._writer.error:
-                out["turns file"] = self._writer.error
-            if self._measured is not None and self._accepted is not None:
-                out["tracking error (mm)"] = float(
-                    np.max(np.abs(self._measured - self._accepted)) * 1e3)
-            return out
+        """For display, without the bus lock: the status must not freeze while a transfer is
+        stuck. Every figure is a counter or an array that is replaced, never changed in place,
+        so each reference read here is one consistent value (perhaps a cycle old)."""
+        measured, accepted = self._measured, self._accepted
+        out = {"bus": self.bus.port_name, "bus errors": self.bus.errors,
+               "replies missed": self.missed_replies}
+        writer_error = None if self._writer is None else self._writer.error
+        if writer_error:
+            out["turns file"] = writer_error
+        if measured is not None and accepted is not None:
+            out["tracking error (mm)"] = float(np.max(np.abs(measured - accepted)) * 1e3)
+        return out

@@ -56,8 +56,11 @@ class SimTendonActuator(DeviceLifecycle):
             self._world.set_setpoint(self._world.motor_m.copy())
             return ActuatorReport(self.accepted(), False, False, "hold")
 
+    def latch(self) -> None:
+        self._stopped = True      # read under the world's lock by command(): no lock needed
+
     def stop(self, timeout_s: float | None = None) -> ActuatorReport:
-        self._stopped = True      # before the lock: a command waiting for it sees the latch
+        self.latch()              # before the lock: a command waiting for it sees the latch
         lock = self._world.lock
         if not lock.acquire(timeout=-1 if timeout_s is None else timeout_s):
             raise DeviceError("simulated actuator: busy, the hold was not applied")

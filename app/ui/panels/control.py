@@ -42,8 +42,8 @@ class ControlPanel:
         failed = self.runtime.stop()
         self._task_stop()
         if failed:
-            self.goal.preview_md.content = (f"**Stop queued, but the immediate hold failed:** "
-                                            f"{failed}")
+            self.goal.preview_md.content = (f"**Stopped (commands refused), but the hold is "
+                                            f"not confirmed:** {failed}")
 
     def clear(self) -> None:
         self.runtime.clear_goal()

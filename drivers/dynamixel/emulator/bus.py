@@ -84,6 +84,7 @@ class DynamixelEmulator:
         self.stale: bytes | None = None   # parameters of a late reply sent before the next
         self.garbled = 0               # replies the noisy line garbled, and lost
         self.lost = 0
+        self.drop_next_replies = 0     # the next this many replies are lost on the line
         self._rng = random.Random(self.bench.seed)
         self._outbox: list = []        # (delivery time, order, bytes): replies on their way
         self._order = 0
@@ -229,6 +230,10 @@ class DynamixelEmulator:
         bench = self.bench
         start = self._bus_free_s + servo.table[ADDR_RETURN_DELAY] * 2e-6
         self._bus_free_s = start + bench.wire_s(len(data))
+        if self.drop_next_replies > 0:        # a burst of noise, for a test to aim
+            self.drop_next_replies -= 1
+            self.lost += 1
+            return
         if bench.loss_rate and self._rng.random() < bench.loss_rate:
             self.lost += 1
             return

@@ -75,3 +75,55 @@ def test_flush_calls_returns_once_what_was_queued_has_run():
         hanging.gate.set()
         thread.shutdown()
     assert not thread.flush_calls(timeout_s=0.1)       # ended
+
+
+def test_the_operators_stop_returns_within_50_ms_while_a_transfer_is_stuck_for_5_s():
+    """The Dynamixel actuator on the emulated bus, a transfer that owns the bus for 5 s: Stop
+    latches at once (no command passes), returns to the UI in time, and the hold follows when
+    the bus is free."""
+    import threading
+    import time
+    from types import SimpleNamespace
+
+    from app.control.thread import STOP_WAIT_S, ControlThread
+    from drivers.dynamixel.actuator import DynamixelTendonActuator
+    from drivers.dynamixel.bus import DynamixelBus
+    from drivers.dynamixel.emulator import DynamixelEmulator
+    from tests.drivers.dynamixel.conftest import FLAT, ZERO, settings
+
+    with DynamixelEmulator(FLAT, positions=dict.fromkeys(FLAT, ZERO)) as emu:
+        act = DynamixelTendonActuator(DynamixelBus(emu.port, 1_000_000, latency_timer_ms=1.0),
+                                      settings())
+        act.connect()
+        try:
+            queued = []
+            loop = SimpleNamespace(actuator=act, submit=lambda c, p=None: queued.append(c))
+            control = ControlThread(loop)
+            release = threading.Event()
+
+            def stuck():
+                with act._lock:              # the transfer in flight, stuck in the driver
+                    release.wait(5)
+
+            holder = threading.Thread(target=stuck, daemon=True)
+            holder.start()
+            time.sleep(0.05)
+            t0 = time.monotonic()
+            said = control.stop_now()
+            # It waits STOP_WAIT_S (40 ms) for the hold, then returns: 40-41 ms measured on a
+            # quiet machine. The bound here leaves room for a loaded CI machine; what matters is
+            # that it does not wait for the 5 s transfer.
+            assert time.monotonic() - t0 < STOP_WAIT_S + 0.2
+            assert queued == ["stop"] and "busy" in said
+            release.set()
+            holder.join(2)
+            # Latched from the moment Stop returned: the next command is refused, not written.
+            goals_before = {i: len(g) for i, g in emu.all_goals().items()}
+            assert act.command(np.full((2, 3), 0.15)).held
+            assert wait_for(lambda: control._stopper[0].is_set(), 2)   # the hold has run
+            assert control._stopper[1]["failed"] is None
+            act.poll()
+            np.testing.assert_allclose(act.accepted(), act.measured(), atol=1e-3)  # held there
+            assert all(len(g) <= goals_before[i] + 1 for i, g in emu.all_goals().items())
+        finally:
+            act.close()

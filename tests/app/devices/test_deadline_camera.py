@@ -54,3 +54,29 @@ def test_a_late_frame_is_used_by_the_next_read_while_young_and_dropped_when_stal
     assert "late frames used / dropped" in stale.health()
     camera.close()
     stale.close()
+
+
+def test_close_waits_for_a_read_still_in_the_driver_before_closing_the_camera():
+    class Watched(SlowCamera):
+        def __init__(self):
+            super().__init__()
+            self.reading = False
+            self.closed_during_read = None
+
+        def read(self, timeout_s):
+            self.reading = True
+            try:
+                return super().read(timeout_s)
+            finally:
+                self.reading = False
+
+        def close(self):
+            self.closed_during_read = self.reading
+
+    slow = Watched()
+    slow.delay_s = 0.2
+    camera = DeadlineCamera(slow, time.monotonic, max_age_s=0.15)
+    assert camera.read(0.02) is None                 # the read is still in the driver
+    camera.close()
+    assert slow.closed_during_read is False
+    assert not camera._worker.is_alive()

@@ -91,3 +91,37 @@ def test_stop_waits_for_a_stuck_transfer_no_longer_than_asked(actuator):
     release.set()
     thread.join(2)
     assert actuator.command(np.full((2, 3), 0.12)).held    # the latch took effect all the same
+
+
+def test_a_hold_tolerates_a_missed_reply_as_a_command_does(actuator, emulator):
+    actuator.command(np.full((2, 3), 0.12))
+    before = actuator.missed_replies
+    # Every reply of the bus's two tries of one read lost on the line (the bus tries a sync
+    # read twice): a missed reply, as a command counts one.
+    emulator.drop_next_replies = 6 + 1
+    report = actuator.hold()                  # read again: confirmed
+    assert report.reason.startswith("hold")
+    assert actuator.missed_replies == before + 1
+    # As many misses as the limit allows in a row are not confirmed.
+    emulator.drop_next_replies = actuator.settings.missed_replies_limit * 2 * 6
+    with pytest.raises(DeviceError, match="hold not confirmed"):
+        actuator.hold()
+    emulator.drop_next_replies = 0
+
+
+def test_health_never_waits_for_the_bus(actuator):
+    release = threading.Event()
+
+    def stuck():
+        with actuator._lock:            # a transfer that owns the bus for 5 s
+            release.wait(5)
+
+    thread = threading.Thread(target=stuck, daemon=True)
+    thread.start()
+    time.sleep(0.05)
+    t0 = time.monotonic()
+    health = actuator.health()
+    assert time.monotonic() - t0 < 0.05
+    assert health["bus errors"] == 0 and "replies missed" in health
+    release.set()
+    thread.join(2)
