@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.control.scheduling import Scheduling, control_thread
 from app.control.thread import ControlThread
 from drivers.interfaces import DeviceError, TendonActuator
 
@@ -104,12 +105,14 @@ class StartPoseRamp:
 
 
 def move_to(actuator: TendonActuator, target_m: np.ndarray, max_speed_mps: float, clock,
-            period_s: float, tolerance_m: float = 5e-4, settle_s: float = 2.0) -> None:
-    """Ramp to target_m (StartPoseRamp) on the scheduler and wait for it. DeviceError if the
-    tendons do not get there (or the actuator refuses, or a Stop ends it)."""
+            period_s: float, tolerance_m: float = 5e-4, settle_s: float = 2.0, *,
+            scheduling: Scheduling) -> None:
+    """Ramp to target_m (StartPoseRamp) on the scheduler and wait for it (at the run's
+    real-time priority on the wall clock: app.control.scheduling). DeviceError if the tendons
+    do not get there (or the actuator refuses, or a Stop ends it)."""
     ramp = StartPoseRamp(actuator, target_m, max_speed_mps, clock, period_s, tolerance_m,
                          settle_s)
-    ControlThread(ramp).run(until=lambda _rec: ramp.done)
+    control_thread(ramp, scheduling).run(until=lambda _rec: ramp.done)
     if ramp.error is not None:
         raise ramp.error
 

@@ -93,6 +93,9 @@ class ControlThread:
         self._until: Callable | None = None
         self._crashed: BaseException | None = None
         self._stopper: tuple | None = None          # (done, result) of the Stop's hold
+        # on_scheduled(scheduling): told once, when the thread first runs (app.control.scheduling)
+        self.on_scheduled: Callable[[str], None] | None = None
+        self._told_scheduling = False
 
     @property
     def clock(self):
@@ -248,6 +251,12 @@ class ControlThread:
 
     def _run(self) -> None:
         self.scheduling = request_realtime(self.realtime_priority)
+        if self.on_scheduled is not None and not self._told_scheduling:
+            self._told_scheduling = True        # once a thread object, not once a run()
+            try:
+                self.on_scheduled(self.scheduling)
+            except Exception:  # noqa: BLE001 - a message's failure must not stop the thread
+                pass
         # Started from here, the watchdog has the control thread's priority: a busy PC cannot
         # starve the thread that watches for a stuck cycle.
         self._watchdog = threading.Thread(target=self._watch, name="control-watchdog",

@@ -23,8 +23,8 @@ from app.config import Config, ConfigError
 from app.config.robot_model import model_from_config
 from app.control.clock import SimClock, WallClock
 from app.control.cycle_record import CycleRecord, Mode
+from app.control.scheduling import Scheduling, control_thread, say_on_stderr, say_once
 from app.control.start_pose import move_to
-from app.control.thread import ControlThread
 from app.devices.factory import open_devices
 from core.camera_calibration import calibrate_camera
 from core.pcc import bend_from_arc
@@ -175,6 +175,7 @@ def observe_poses(cfg: Config, model: RobotModel, poses: np.ndarray, settle_s: f
                                   start_lengths_m=model.retracted_lengths() if simulated
                                   else None)
     detector = make_detector()
+    scheduling, say = Scheduling.from_config(cfg), say_once(say_on_stderr)
     speed = cfg.controller.max_tendon_speed_mps
     period = 1.0 / cfg.controller.rate_hz
     features = np.full((*poses.shape[:2], 3), np.nan)     # (P, N, [u, v, log Z])
@@ -184,14 +185,15 @@ def observe_poses(cfg: Config, model: RobotModel, poses: np.ndarray, settle_s: f
     try:
         with devices:
             for p, lengths in enumerate(poses):
-                move_to(devices.actuator, lengths, speed, clock, period)
+                move_to(devices.actuator, lengths, speed, clock, period,
+                        scheduling=scheduling)
                 # The label is each frame's message: /events has it once a pose.
                 label = f"calibration: pose {p + 1} of {len(poses)}"
                 pose = PoseObservation(devices, model, clock, period, settle_s,
                                        frames_per_pose, detector, pose_m=lengths,
                                        listen=None if recording is None else recording.add,
                                        label=label)
-                ControlThread(pose, world_step=devices.world_step).run(
+                control_thread(pose, scheduling, devices.world_step, say).run(
                     until=lambda _rec, pose=pose: pose.done)
                 if pose.error is not None:
                     raise pose.error
@@ -201,7 +203,8 @@ def observe_poses(cfg: Config, model: RobotModel, poses: np.ndarray, settle_s: f
                 visible[p] = ok
                 progress(f"pose {p + 1}/{len(poses)}: {int(ok.sum())}/{model.sections} "
                          "markers seen")
-            move_to(devices.actuator, model.retracted_lengths(), speed, clock, period)
+            move_to(devices.actuator, model.retracted_lengths(), speed, clock, period,
+                    scheduling=scheduling)
     except BaseException as exc:
         if recording is not None:
             recording.event(clock.now(), f"calibration failed: {exc}", error=True)

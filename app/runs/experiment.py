@@ -26,8 +26,8 @@ from app.control.clock import SimClock, WallClock
 from app.control.cycle_log import CycleLog
 from app.control.cycle_record import without_images
 from app.control.loop import ControlLoop, CycleRecord, LoopSettings, Mode
+from app.control.scheduling import Scheduling, control_thread, say_on_stderr
 from app.control.start_pose import look_before_moving, move_to
-from app.control.thread import ControlThread
 from app.devices.factory import open_devices
 from app.runs.results import ExperimentResult, summarize
 from app.runs.run_mcap import RunMcap
@@ -79,11 +79,12 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         ref_tips = model.tips_camera(ref_lengths)
         settings = LoopSettings.from_config(cfg)
         loop = ControlLoop(model, devices.camera, devices.actuator, clock, settings)
-        thread = ControlThread(loop, world_step=devices.world_step)
+        scheduling = Scheduling.from_config(cfg)
+        thread = control_thread(loop, scheduling, devices.world_step, say_on_stderr)
         if not simulated:
             look_before_moving(thread)
             move_to(devices.actuator, start, cfg.controller.max_tendon_speed_mps, clock,
-                    settings.period_s)
+                    settings.period_s, scheduling=scheduling)
         loop.submit("set_reference", ref_feats)
         loop.submit("start")
         # The truth (for the log and the metrics only) wherever a simulated robot exists: fully
@@ -165,6 +166,8 @@ def run_experiment(cfg: Config, keep_images: bool = False,
                        estimate_backbone_mm=np.array(estimate_err) if estimate_err
                        else None)
     result.metrics["devices"] = device_health
+    if thread.scheduling is not None and not simulated:
+        result.metrics["control_thread"] = thread.scheduling     # what a hardware run got
     if recording is not None and (recording.dropped or recording.error):
         result.metrics["run_mcap"] = {"cycles_dropped": recording.dropped,
                                       "error": recording.error}

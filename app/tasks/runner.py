@@ -22,7 +22,7 @@ from app.config import ConfigError
 from app.config.robot_model import model_from_config
 from app.control.clock import SimClock, WallClock
 from app.control.loop import ControlLoop, LoopSettings
-from app.control.thread import ControlThread
+from app.control.scheduling import Scheduling, control_thread, say_on_stderr
 from app.devices.factory import open_devices
 from app.runs.run_mcap import RunMcap  # sideways: the runs' own record
 from app.tasks.objects import build_task_objects, judge, measure
@@ -138,7 +138,8 @@ def run_trial(task: Task, seed: int, references: list[np.ndarray] | None = None,
         sequencer = TaskSequencer(
             task_steps(task, references), loop, devices.gripper,
             resolve=lambda step, bend: waypoint_reference(step.payload, model, bend))
-        thread = ControlThread(loop, world_step=devices.world_step)
+        thread = control_thread(loop, Scheduling.from_config(cfg), devices.world_step,
+                                say_on_stderr)
         recording = (None if mcap_path is None
                      else RunMcap.for_loop(mcap_path, model, cfg.record, clock))
         if recording is not None:

@@ -23,7 +23,7 @@ from app.config.robot_model import model_from_config
 from app.control.clock import WallClock
 from app.control.loop import ControlLoop, CycleRecord, LoopSettings, Mode
 from app.control.realtime import UI_THREAD_PRIORITY, threads_started_here_realtime
-from app.control.thread import ControlThread
+from app.control.scheduling import Scheduling, control_thread
 from app.devices.factory import open_devices
 from app.tasks.objects import build_task_objects
 from app.ui.display_history import DisplayHistory
@@ -69,8 +69,9 @@ class OperatorRuntime:
         self.gripper = self.devices.gripper
         self.loop = ControlLoop(self.model, self.devices.camera, self.devices.actuator,
                                 self.clock, LoopSettings.from_config(cfg))
-        self.thread = ControlThread(self.loop, realtime_priority=cfg.app.realtime_priority,
-                                    world_step=self.devices.world_step)
+        # The status panel shows what the thread got (thread.scheduling), refused or not.
+        self.thread = control_thread(self.loop, Scheduling.from_config(cfg),
+                                     self.devices.world_step)
         self.thread.add_listener(self._on_cycle)
         self.lease = OperatorLease()
         self.previews = Previews(self.model)

@@ -112,7 +112,7 @@ def dynamixel_faults() -> list[dict]:
     from app.config.robot_model import model_from_config
     from app.control.clock import WallClock
     from app.control.loop import ControlLoop, LoopSettings
-    from app.control.thread import ControlThread
+    from app.control.scheduling import Scheduling, control_thread
     from app.devices.sim import make_sim_devices
     from drivers.dynamixel.actuator import DynamixelTendonActuator, DynamixelTendonSettings
     from drivers.dynamixel.bus import DynamixelBus
@@ -140,7 +140,7 @@ def dynamixel_faults() -> list[dict]:
             probe = CountingActuator(act)
             loop = ControlLoop(model, DeadlineCamera(sim.camera), probe, clock,
                                LoopSettings(rate_hz=RATE_HZ))
-            thread = ControlThread(loop)
+            thread = control_thread(loop, Scheduling.from_config(cfg))
             modes = []
             thread.add_listener(lambda rec, modes=modes: modes.append((time.monotonic(),
                                                                        rec.mode)))

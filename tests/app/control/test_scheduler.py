@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from app.control.loop import Mode
+from app.control.scheduling import Scheduling
 from app.control.start_pose import move_to
 from app.control.thread import ControlThread
 from tests.app.control.conftest import make_loop
@@ -177,7 +178,7 @@ def test_the_ramp_to_a_start_pose_is_paced_one_command_a_period_under_the_speed_
     dev.actuator.command = command
     start = dev.actuator.accepted().copy()
     target = np.array([[0.12, 0.10, 0.11], [0.09, 0.12, 0.10]])
-    move_to(dev.actuator, target, speed, clock, period)
+    move_to(dev.actuator, target, speed, clock, period, scheduling=Scheduling())
     times = np.array([t for t, _ in sent])
     np.testing.assert_allclose(np.diff(times), period, atol=1e-9)
     steps = np.diff(np.array([start] + [s for _, s in sent]), axis=0)

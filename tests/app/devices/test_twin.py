@@ -18,6 +18,7 @@ from app.cli.main import main
 from app.config import ConfigError, loads_config, read_toml
 from app.config.robot_model import model_from_config
 from app.control.clock import WallClock
+from app.control.scheduling import Scheduling, control_thread
 from app.control.start_pose import move_to
 from app.devices.factory import load_tendon_calibration, open_devices
 from app.runs.experiment import run_experiment
@@ -77,6 +78,9 @@ def test_the_default_reference_converges_on_a_slow_bench(tmp_path):
                                 tmp_path)
     assert_converged_without_fault(result, bench)
     print(f"slow bench: {result.metrics['devices']}")
+    # A hardware run's control thread asks for the app's real-time priority, as the app's does
+    # (granted or refused: the run says which).
+    assert "priority 50" in result.metrics["control_thread"], result.metrics["control_thread"]
 
 
 def test_a_noisy_bench_converges_with_the_bus_errors_counted(tmp_path):
@@ -97,7 +101,7 @@ def test_a_second_start_finds_every_tendon_where_the_first_left_it(tmp_path):
     devices, _ = open_devices(cfg, model, clock.now)
     with devices:
         move_to(devices.actuator, target, cfg.controller.max_tendon_speed_mps, clock,
-                1.0 / cfg.controller.rate_hz)
+                1.0 / cfg.controller.rate_hz, scheduling=Scheduling.from_config(cfg))
         truth_first = devices.twin.bench.lengths_m()
     # The next run: the servos come up as after a power-on (single-turn readings); the driver
     # takes each to the turn its saved position says.
@@ -198,7 +202,7 @@ def test_after_a_brown_out_start_sets_the_servos_up_again_from_the_saved_turns(t
         act, bench = devices.actuator, devices.twin.bench
         # 0.10 m is 2608 ticks from the straight robot's 2048: past the servos' first turn.
         move_to(act, np.full((2, 3), 0.10), cfg.controller.max_tendon_speed_mps, clock,
-                1.0 / cfg.controller.rate_hz)
+                1.0 / cfg.controller.rate_hz, scheduling=Scheduling.from_config(cfg))
         assert np.all(bench.horn_ticks() > 4096)
         bench.emulator.cut_power()
         bench.emulator.restore_power()          # back within a cycle: torque off, turns lost
@@ -251,7 +255,6 @@ def test_a_turn_that_contradicts_the_camera_is_refused_before_anything_moves(tmp
     """The saved turns unwrap cleanly to the wrong turn (a whole turn off: another robot's
     file, or a horn turned a whole turn by hand): the camera's estimate catches it."""
     from app.control.loop import ControlLoop, LoopSettings, Mode
-    from app.control.thread import ControlThread
 
     cfg = twin_config(tmp_path)
     clock, period = WallClock(), 1.0 / cfg.controller.rate_hz
@@ -259,7 +262,8 @@ def test_a_turn_that_contradicts_the_camera_is_refused_before_anything_moves(tmp
     with devices:
         # Servo 1's tendon at 0.10 m: a turn (62.8 mm) longer still lies inside the stops.
         move_to(devices.actuator, np.array([[0.10, 0.12, 0.12], [0.14, 0.14, 0.14]]),
-                cfg.controller.max_tendon_speed_mps, clock, period)
+                cfg.controller.max_tendon_speed_mps, clock, period,
+                scheduling=Scheduling.from_config(cfg))
     turns_file = tmp_path / "twin_tendons.turns.json"
     saved = json.loads(turns_file.read_text())
     cal = load_tendon_calibration(cfg)
@@ -284,7 +288,7 @@ def test_a_turn_that_contradicts_the_camera_is_refused_before_anything_moves(tmp
     with devices:
         loop = ControlLoop(model, devices.camera, devices.actuator, clock,
                            LoopSettings.from_config(cfg))
-        thread = ControlThread(loop, world_step=devices.world_step)
+        thread = control_thread(loop, Scheduling.from_config(cfg), devices.world_step)
         thread.run(cycles=3)
         assert "servo 1 (section 1, tendon 1) reads" in (loop.message or ""), loop.message
         loop.submit("set_reference", model.features_of_lengths(np.full((2, 3), 0.14)))
