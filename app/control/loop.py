@@ -72,6 +72,8 @@ class ControlLoop:
         self._last_seen_s = np.full(n, -np.inf)
         self._last_command_s: float | None = None
         self._stop_flag = threading.Event()
+        self._submit_lock = threading.Lock()
+        self._stops_asked = 0                # Stops submitted so far (the Start's order)
         self.stops = 0                       # operator Stops applied so far
         self._last_frame_s: float | None = None     # capture time of the last frame used
         self._measured: np.ndarray | None = None
@@ -92,9 +94,19 @@ class ControlLoop:
         flight checks before it sends a command, so that nothing moves after a Stop."""
         if command not in COMMANDS:
             raise ValueError(f"unknown command {command!r}")
-        # Queued first, flagged second; the loop clears the flag before it drains the queue:
-        # a Stop is then always either drained now or flagged for the cycle in flight.
-        self._commands.put((command, payload))
+        with self._submit_lock:
+            # The Stop-Start order, explicit: a Start carries how many Stops were asked for
+            # before it, and one that a later Stop overtook is not applied, whatever cycle
+            # drains them. (The actuator's latch is set after this by the out-of-band Stop, and
+            # cleared only by a Start that is applied: so no Start pressed before a Stop can
+            # clear that Stop's latch.)
+            if command == "stop":
+                self._stops_asked += 1
+            elif command == "start":
+                payload = self._stops_asked
+            # Queued first, flagged second; the loop clears the flag before it drains the
+            # queue: a Stop is then always either drained now or flagged for the cycle in flight.
+            self._commands.put((command, payload))
         if command == "stop":
             self._stop_flag.set()
 
@@ -117,7 +129,9 @@ class ControlLoop:
             elif command == "set_reference":
                 self._set_reference(payload)
             elif command == "start":
-                if self.reference is None:
+                if payload != self._stops_asked:
+                    self.message = "Start overtaken by a Stop pressed after it: press Start again"
+                elif self.reference is None:
                     self.message = "no reference to servo to: set a goal first"
                 elif self.turn_check.problem is not None:
                     self.message = f"Start refused: {self.turn_check.problem}"

@@ -169,9 +169,10 @@ class ControlThread:
         thread of its own, waited for at most wait_s: the caller (a UI callback) never waits
         on the bus, even while a transfer is stuck for seconds. Returns why the hold failed or
         is still waiting for the device, or None when it was confirmed in time."""
-        actuator = self.loop.actuator
-        actuator.latch()
+        # Queued first, latched second: a Start queued before this Stop is then refused by the
+        # loop (app.control.loop.ControlLoop.submit), so it cannot clear this latch.
         self.loop.submit("stop")
+        self.loop.actuator.latch()
         with self._lock:
             stopper = self._stopper
             if stopper is None or stopper[0].is_set():

@@ -127,3 +127,45 @@ def test_the_operators_stop_returns_within_50_ms_while_a_transfer_is_stuck_for_5
             assert all(len(g) <= goals_before[i] + 1 for i, g in emu.all_goals().items())
         finally:
             act.close()
+
+
+def test_a_start_pressed_just_before_a_stop_never_runs_after_the_stop_returns():
+    """Start and Stop from two browsers at nearly the same moment, 40 times, with the control
+    thread draining its queue at any point between them: once stop_now() has returned, no
+    command is written and the robot holds; the Start is applied or overtaken, never after."""
+    import random
+    import threading
+    import time
+
+    from app.control.loop import ControlLoop
+    from tests.app.control.conftest import CountingActuator
+
+    thread, dev, ref = make_thread(rate_hz=50.0)
+    probe = CountingActuator(dev.actuator)
+    loop = thread.loop
+    loop.actuator = probe
+    assert isinstance(loop, ControlLoop)
+    rng = random.Random(7)
+
+    def mode():
+        record = thread.latest().record
+        return None if record is None else record.mode
+
+    thread.start()
+    try:
+        loop.submit("set_reference", ref)
+        for _ in range(40):
+            loop.submit("start")
+            assert wait_for(lambda: mode() is Mode.RUNNING)
+            other = threading.Thread(target=lambda: loop.submit("start"))   # a second client
+            other.start()
+            time.sleep(rng.uniform(0.0, 0.004))
+            thread.stop_now()
+            stopped_at = time.monotonic()
+            other.join()
+            n = thread.latest().cycles
+            assert wait_for(lambda n=n: thread.latest().cycles >= n + 3)
+            assert mode() is Mode.HOLDING
+            assert [t for t in probe.commands if t > stopped_at] == []
+    finally:
+        thread.shutdown()
