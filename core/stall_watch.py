@@ -81,3 +81,20 @@ def stuck_section(unsettled: np.ndarray, causes: list[str | None]) -> int:
     if with_cause:
         return with_cause[0]
     return int(np.flatnonzero(unsettled)[0]) if np.any(unsettled) else 0
+
+
+def cannot_reach(stall: StallWatch, features: np.ndarray, reference: np.ndarray,
+                 watched: np.ndarray, accepted_m: np.ndarray, estimated_m: np.ndarray,
+                 length_min_m, length_max_m) -> str:
+    """The out-of-reach fault in words: the section that is stuck (stuck_section of the
+    watched sections' settle state and the causes), what the motors and the image show there,
+    and for how long the error has not fallen."""
+    n = len(reference)
+    causes = [stall_cause(k, accepted_m, estimated_m, length_min_m, length_max_m)
+              for k in range(n)]
+    unsettled = np.zeros(n, bool)
+    unsettled[watched] = stall.unsettled(features[watched], reference[watched])
+    k = stuck_section(unsettled, causes)
+    why = "" if causes[k] is None else f"{causes[k]}, and "
+    return (f"section {k + 1} cannot reach its reference: {why}the error has not fallen for "
+            f"{stall.settings.timeout_s:g} s")

@@ -131,6 +131,13 @@ class TendonActuator(Protocol):
         """Accept commands again (the operator's Start)."""
         ...
 
+    def recover(self, servos: list[int] | None = None) -> str:
+        """While stopped (latched): bring back the motors whose hardware error latched (a
+        Dynamixel's overload: reboot, its settings and its turn restored); servos None: those
+        in error now. The latch stays (Start is the operator's). What it did, in words;
+        DeviceError when it could not or when not stopped."""
+        ...
+
     def contradictions(self, estimated_m: np.ndarray) -> str | None:
         """What in the device's own account of the tendons (N, 3) contradicts an independent
         estimate of them (the camera's PCC fit), in words naming the motors, or None. The loop

@@ -104,7 +104,13 @@ def _load(args, path, need_reference: bool = False):
 
 
 def _devices(args) -> int:
-    from app.cli.devices import run
+    if args.action == "reboot":
+        from app.cli.devices_reboot import run
+    else:
+        if args.ids:
+            raise ConfigError(f"devices: servo ids ({' '.join(map(str, args.ids))}) go with "
+                              "`devices reboot`")
+        from app.cli.devices import run
 
     return run(args)
 
@@ -244,6 +250,11 @@ def build_parser() -> argparse.ArgumentParser:
     task.set_defaults(func=_task)
     dev = sub.add_parser("devices", help="list cameras and serial ports; check the configured "
                                          "devices (exit 1 when one does not answer)")
+    dev.add_argument("action", nargs="?", choices=["reboot"],
+                     help="reboot: reboot servos whose hardware error latched and restore them "
+                          "(their turns from the saved positions), as Recover in the app")
+    dev.add_argument("ids", nargs="*", type=int,
+                     help="reboot: the servo ids (default: every configured servo)")
     dev.add_argument("--config", default=argparse.SUPPRESS,
                      help="robot, camera and devices (TOML)")
     dev.add_argument("--json", action="store_true", help="print one JSON object")

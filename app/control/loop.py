@@ -19,8 +19,6 @@ watchdog stays fed). A Stop raises a flag that the cycle in flight checks before
 
 from __future__ import annotations
 
-import queue
-import threading
 import time
 
 import numpy as np
@@ -29,17 +27,17 @@ from app.control.cycle_record import CycleRecord, LoopSettings, Mode, with_stop
 from app.control.marker_choice import MarkerChoice
 from app.control.markerless_observer import MarkerlessObserver
 from app.control.observation_gate import ObservationGate
+from app.control.operator_queue import COMMANDS, OperatorQueue
 from app.control.turn_check import TurnCheck
 from core.marker_tracker import MarkerTracker, TrackerSettings
 from core.robot_model import RobotModel
 from core.servo.laws import LawContext, make_law
-from core.stall_watch import StallSettings, StallWatch, stall_cause, stuck_section
+from core.stall_watch import StallSettings, StallWatch, cannot_reach
 from core.state_estimation import estimate_shape
 from drivers.interfaces import Camera, Frame, TendonActuator
 
 __all__ = ["COMMANDS", "UNKNOWN_STATE", "ControlLoop", "CycleRecord", "LoopSettings", "Mode"]
 UNKNOWN_STATE = "the robot's state is unknown"
-COMMANDS = ("start", "stop", "set_reference", "fault")
 
 
 class ControlLoop:
@@ -55,7 +53,7 @@ class ControlLoop:
         self.mode = Mode.IDLE
         self.message: str | None = None
         self.reference: np.ndarray | None = None
-        self._commands: queue.SimpleQueue = queue.SimpleQueue()
+        self._queue = OperatorQueue()
         n = model.sections
         self._layout = model.markers               # every marker: the sections' own, extras
         m_count = self._layout.count
@@ -71,9 +69,6 @@ class ControlLoop:
         self.bend = model.retracted_bend()
         self._last_seen_s = np.full(n, -np.inf)
         self._last_command_s: float | None = None
-        self._stop_flag = threading.Event()
-        self._submit_lock = threading.Lock()
-        self._stops_asked = 0                # Stops submitted so far (the Start's order)
         self.stops = 0                       # operator Stops applied so far
         self._last_frame_s: float | None = None     # capture time of the last frame used
         self._measured: np.ndarray | None = None
@@ -85,51 +80,34 @@ class ControlLoop:
                                                settle_px=settings.settle_px,
                                                settle_mm=settings.settle_mm))
         self.turn_check = TurnCheck(settings.check_turns)
+        self.slow_operation: str | None = None   # what holds a cycle long on purpose, if any
 
     # ------------------------------------------------------------ operator side (any thread)
 
     def submit(self, command: str, payload=None) -> None:
-        """Queue a command: "start", "stop", "set_reference" (features (N, 3) or None), or
-        "fault" (a reason: hold and enter FAULT). A Stop also raises a flag that the cycle in
-        flight checks before it sends a command, so that nothing moves after a Stop."""
-        if command not in COMMANDS:
-            raise ValueError(f"unknown command {command!r}")
-        with self._submit_lock:
-            # The Stop-Start order, explicit: a Start carries how many Stops were asked for
-            # before it, and one that a later Stop overtook is not applied, whatever cycle
-            # drains them. (The actuator's latch is set after this by the out-of-band Stop, and
-            # cleared only by a Start that is applied: so no Start pressed before a Stop can
-            # clear that Stop's latch.)
-            if command == "stop":
-                self._stops_asked += 1
-            elif command == "start":
-                payload = self._stops_asked
-            # Queued first, flagged second; the loop clears the flag before it drains the
-            # queue: a Stop is then always either drained now or flagged for the cycle in flight.
-            self._commands.put((command, payload))
-        if command == "stop":
-            self._stop_flag.set()
+        """Queue a command (app.control.operator_queue): "start", "stop", "set_reference"
+        (features (N, 3) or None), "fault" (a reason: hold and enter FAULT) or "recover" (bring
+        back servos whose hardware error latched: only while not running). A Stop also raises
+        a flag that the cycle in flight checks before it sends a command."""
+        self._queue.submit(command, payload)
 
     # ------------------------------------------------------------ loop side
 
     def _apply_commands(self) -> bool:
         """Drain the queue; returns True if a Stop was among the commands."""
-        self._stop_flag.clear()
         stop = False
         fault = None
-        while True:
-            try:
-                command, payload = self._commands.get_nowait()
-            except queue.Empty:
-                break
+        for command, payload in self._queue.drain():
             if command == "stop":
                 stop = True
             elif command == "fault":
                 fault = fault or str(payload)
             elif command == "set_reference":
                 self._set_reference(payload)
+            elif command == "recover":
+                self._recover()
             elif command == "start":
-                if payload != self._stops_asked:
+                if payload:                     # overtaken (app.control.operator_queue)
                     self.message = "Start overtaken by a Stop pressed after it: press Start again"
                 elif self.reference is None:
                     self.message = "no reference to servo to: set a goal first"
@@ -156,6 +134,24 @@ class ControlLoop:
     def fault(self, reason: str) -> None:
         """On the loop's thread: hold and enter FAULT with the reason (e.g. a listener failed)."""
         self._hold(Mode.FAULT, reason)
+
+    def _recover(self) -> None:
+        """The operator's Recover (TendonActuator.recover); the turns checked again at Start."""
+        if self.mode is Mode.RUNNING:
+            self.message = "Recover only while the robot holds or has faulted: Stop first"
+            return
+        self.actuator.latch()                   # not running: nothing moves until Start
+        self.slow_operation = "Recover"         # reboots take ~0.3 s a servo (the watchdog)
+        try:
+            done = self.actuator.recover()
+        except Exception as exc:  # noqa: BLE001 - the robot holds; say why
+            self._hold(Mode.FAULT, f"Recover failed: {type(exc).__name__}: {exc}")
+            return
+        finally:
+            self.slow_operation = None
+        self.turn_check.again()
+        self.mode = Mode.HOLDING if self.mode is Mode.FAULT else self.mode
+        self.message = f"Recovered: {done}; Start when ready (the camera checks the turns first)"
 
     def _set_reference(self, features) -> None:
         if features is None:
@@ -356,7 +352,7 @@ class ControlLoop:
             self._note_report(self.actuator.hold())
             self.message = "servo law inputs not finite: holding this cycle"
             return False
-        if self._stop_flag.is_set():
+        if self._queue.stop_flagged:
             return False          # a Stop came during this cycle: it is applied at the next
         report = self.actuator.command(step.setpoint_m)
         self._note_report(report)
@@ -375,17 +371,9 @@ class ControlLoop:
     def _out_of_reach(self, obs, est, watched) -> None:
         """The error has stopped falling short of the reference: hold, saying which section
         and what the motors and the image show there."""
-        m = self.model
-        accepted = self.actuator.accepted()
-        low, high = m.stops_m()
-        causes = [stall_cause(k, accepted, est.lengths_m, low, high) for k in range(m.sections)]
-        unsettled = np.zeros(m.sections, bool)
-        unsettled[watched] = self._stall.unsettled(obs.features[watched],
-                                                   self.reference[watched])
-        k = stuck_section(unsettled, causes)
-        why = "" if causes[k] is None else f"{causes[k]}, and "
-        self._hold(Mode.FAULT, f"section {k + 1} cannot reach its reference: {why}the error "
-                               f"has not fallen for {self.settings.stall_timeout_s:g} s")
+        self._hold(Mode.FAULT, cannot_reach(self._stall, obs.features, self.reference, watched,
+                                            self.actuator.accepted(), est.lengths_m,
+                                            *self.model.stops_m()))
 
     def _poll(self) -> None:
         self._note_report(self.actuator.poll())

@@ -47,6 +47,9 @@ SIMULATED_STUCK_S = 10.0
 # The longest the operator's Stop waits for the hold's confirmation before it returns (the
 # latch is immediate; the hold goes on without the caller): a UI callback stays responsive.
 STOP_WAIT_S = 0.04
+# How long a slow operation while the robot holds (the loop's `slow_operation`: Recover) may
+# keep a cycle before the watchdog counts it stuck.
+MAINTENANCE_LIMIT_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -237,7 +240,10 @@ class ControlThread:
             if started is None:
                 continue
             late = time.perf_counter() - started
-            if late > limit and held_for != started:
+            # A slow operation the loop does while the robot holds (Recover's reboots, ~0.3 s
+            # a servo) is allowed its own limit: it is no driver stuck in I/O.
+            slow = getattr(self.loop, "slow_operation", None)
+            if late > (MAINTENANCE_LIMIT_S if slow else limit) and held_for != started:
                 held_for = started
                 why = (f"the control loop has not finished a cycle for {late * 1e3:.0f} ms (a "
                        "driver stuck in I/O?): the robot holds")

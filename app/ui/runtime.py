@@ -209,6 +209,13 @@ class OperatorRuntime:
         self.note("Stop" + ("" if failed is None else f" (the hold failed: {failed})"))
         return failed
 
+    def recover(self) -> None:
+        """The operator's Recover: the loop brings back servos whose hardware error latched,
+        between cycles, only while the robot holds or has faulted (app.control.loop); its
+        message says what it did."""
+        self.note("Recover")
+        self.thread.submit("recover")
+
     def clear_goal(self) -> None:
         self.note("Clear goal")
         self.previews.clear()

@@ -22,27 +22,22 @@ import time
 import numpy as np
 
 from drivers.dynamixel.bus import (
-    BUS_WATCHDOG,
     GOAL_POSITION,
-    HARDWARE_ERROR_STATUS,
     PRESENT_POSITION,
     TORQUE_ENABLE,
     WATCHDOG_EXPIRED,
     DynamixelBus,
     HardwareAlert,
     NoReply,
-    describe_hardware_error,
 )
 from drivers.dynamixel.position_watch import PositionWatch
+from drivers.dynamixel.recovery import Recovery
+from drivers.dynamixel.servo_errors import RegisterPoll, read_latched_error
 from drivers.dynamixel.servo_setup import (
-    WATCHDOG_AFTER_RESTART,
     arm_watchdogs,
     check_within_stops,
     ensure_extended_position_mode,
-    expired_error,
-    hardware_error,
     hold_where_they_are,
-    restarted_error,
     watchdogs_reading,
 )
 from drivers.dynamixel.tendon_settings import (  # noqa: F401 - part of this module's API
@@ -59,7 +54,7 @@ from drivers.interfaces import STOPPED, ActuatorReport, DeviceError, DeviceLifec
 SAVE_TURNS_EVERY_S = 0.5
 
 
-class DynamixelTendonActuator(DeviceLifecycle):
+class DynamixelTendonActuator(Recovery, DeviceLifecycle):
     """Implements drivers.interfaces.TendonActuator. Thread-safe: the bus lock serialises the
     loop's commands and an out-of-band hold."""
 
@@ -73,8 +68,8 @@ class DynamixelTendonActuator(DeviceLifecycle):
         self._lock = threading.RLock()
         self._accepted: np.ndarray | None = None
         self._measured: np.ndarray | None = None
-        self._last_poll_s = -np.inf
-        self._poll_watchdogs = True      # which register the next error poll reads: not these
+        self._registers = RegisterPoll(bus, self._flat, self._name, settings.error_poll_s,
+                                       settings.watchdog_s)
         self._connected = False
         self._stopped = False           # a Stop latched: commands refused until resume()
         self._held: ActuatorReport | None = None   # the latched Stop's confirmed hold
@@ -114,8 +109,7 @@ class DynamixelTendonActuator(DeviceLifecycle):
                 try:
                     self.models[servo] = self.bus.ping(servo)
                 except HardwareAlert as alert:
-                    found = hardware_error(self.bus, alert, self._name)
-                    raise DeviceError(f"{found}: power-cycle or reboot the servo") from alert
+                    raise read_latched_error(self.bus, alert.servo, self._name) from alert
                 except DeviceError as exc:
                     raise DeviceError(f"{self._name(servo)} does not answer on "
                                       f"{self.bus.port_name}: check its id, power and cable "
@@ -230,34 +224,24 @@ class DynamixelTendonActuator(DeviceLifecycle):
         try:
             present = self._read_present()
         except HardwareAlert as alert:
-            raise hardware_error(self.bus, alert, self._name) from alert
+            raise read_latched_error(self.bus, alert.servo, self._name,
+                                     self._tendon_mm(alert.servo)) from alert
         now = self._monotonic()
         self._check_motion(present, now)
         self._measured = self.settings.calibration.lengths(present)
         self._save_turns(present)
-        if now - self._last_poll_s < self.settings.error_poll_s:
-            return
-        # One register a cycle, the error status, then the watchdogs the next: on a slow bus
-        # (57600 baud behind a 16 ms latency timer) both in one cycle overran its period.
-        self._poll_watchdogs = not self._poll_watchdogs
-        if not self._poll_watchdogs:
-            errors = self.bus.sync_read(HARDWARE_ERROR_STATUS, self._flat)
-            for servo, status in errors.items():
-                if status:
-                    raise DeviceError(f"{self._name(servo)}: hardware error: "
-                                      f"{describe_hardware_error(status)}")
-            return
-        self._last_poll_s = now
-        watchdogs = self.bus.sync_read(BUS_WATCHDOG, self._flat)
-        restarted = ([] if WATCHDOG_AFTER_RESTART not in watchdogs.values() else
-                     watchdogs_reading(self.bus, self._flat, WATCHDOG_AFTER_RESTART))
-        if restarted:                                       # seen twice: not a late reply
-            self._turns_trusted = False
-            raise restarted_error(", ".join(self._name(servo) for servo in restarted))
-        expired = [servo for servo, value in watchdogs.items() if value == WATCHDOG_EXPIRED]
-        if expired:
-            raise expired_error(", ".join(self._name(servo) for servo in expired),
-                                self.settings.watchdog_s)
+        self._registers.check(now, self._tendon_mm, self._distrust_turns)
+
+    def _distrust_turns(self) -> None:
+        self._turns_trusted = False
+
+    def _tendon_mm(self, servo: int) -> tuple[float, float] | None:
+        """(commanded, measured) length of servo's tendon in mm, when both are known."""
+        accepted, measured = self._accepted, self._measured
+        if accepted is None or measured is None:
+            return None
+        k, j = np.argwhere(self._ids == servo)[0]
+        return float(accepted[k, j] * 1e3), float(measured[k, j] * 1e3)
 
     def _check_motion(self, present: np.ndarray, now: float) -> None:
         found = self._watch.check(present, now)
@@ -357,31 +341,6 @@ class DynamixelTendonActuator(DeviceLifecycle):
             return self._held
         finally:
             self._lock.release()
-
-    def resume(self) -> None:
-        """Accept commands again (the operator's Start). First, servos that restarted (or a
-        reading that contradicted physics) are set up again as at connect, their turns from
-        the saved positions (a turn that cannot be known is refused, naming the servo); a
-        tripped bus watchdog is cleared: written 0, the goals set to the present positions,
-        armed again."""
-        with self._lock:
-            if self._connected:
-                restarted = watchdogs_reading(self.bus, self._flat, WATCHDOG_AFTER_RESTART)
-                if restarted or not self._turns_trusted:
-                    self.restarted.append((time.strftime("%H:%M:%S"), restarted))
-                    self._set_up()
-                self._clear_tripped_watchdogs()
-            self._stopped, self._held = False, None
-
-    def _clear_tripped_watchdogs(self) -> None:
-        tripped = watchdogs_reading(self.bus, self._flat, WATCHDOG_EXPIRED)
-        for servo in tripped:
-            self.bus.write(servo, BUS_WATCHDOG, 0)       # goal writes are refused until then
-        if tripped:
-            self.tripped.append((time.strftime("%H:%M:%S"), tripped))
-            self._watch.reset()
-            self.hold()                                  # the goals where the horns stopped
-            arm_watchdogs(self.bus, tripped, self.settings.watchdog_s)
 
     def poll(self) -> ActuatorReport:
         """Read back without commanding (keeps the watchdog fed while the loop is idle)."""

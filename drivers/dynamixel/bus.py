@@ -12,6 +12,31 @@ from __future__ import annotations
 import threading
 import time
 
+# The control table lives in its own module; its names are re-exported here, where the
+# drivers have always imported them.
+from drivers.dynamixel.control_table import (  # noqa: F401
+    ALERT_BIT,
+    BUS_WATCHDOG,
+    EXTENDED_POSITION_MODE,
+    FIRMWARE_VERSION,
+    GOAL_POSITION,
+    HARDWARE_ERROR_BITS,
+    HARDWARE_ERROR_STATUS,
+    MODEL_NAMES,
+    MODEL_NUMBER,
+    OPERATING_MODE,
+    POSITION_MODE,
+    PRESENT_POSITION,
+    PROFILE_VELOCITY,
+    STATUS_ERRORS,
+    TICKS_PER_TURN,
+    TORQUE_ENABLE,
+    WATCHDOG_EXPIRED,
+    WATCHDOG_UNIT_S,
+    describe_hardware_error,
+    to_bytes,
+    to_signed,
+)
 from drivers.interfaces import DeviceError
 
 # A failed transfer's late replies are waited out for this much quiet on the line (more than a
@@ -19,30 +44,8 @@ from drivers.interfaces import DeviceError
 DRAIN_QUIET_S = 0.025
 DRAIN_MAX_S = 0.25
 
-# X-series control table (Protocol 2.0): address, size in bytes.
-MODEL_NUMBER = (0, 2)
-FIRMWARE_VERSION = (6, 1)
-OPERATING_MODE = (11, 1)         # EEPROM: writable only with torque off
-TORQUE_ENABLE = (64, 1)
-HARDWARE_ERROR_STATUS = (70, 1)
-BUS_WATCHDOG = (98, 1)           # units of 20 ms; 0 off; reads 255 (-1) once it expired
-PROFILE_VELOCITY = (112, 4)      # units of 0.229 rpm; 0: the fastest
-GOAL_POSITION = (116, 4)
-PRESENT_POSITION = (132, 4)
-TICKS_PER_TURN = 4096
-POSITION_MODE = 3
-EXTENDED_POSITION_MODE = 4
-WATCHDOG_UNIT_S = 0.02
-WATCHDOG_EXPIRED = 255
-
-MODEL_NAMES = {1020: "XM430-W350", 1030: "XM430-W210", 1060: "XL430-W250", 1120: "XM540-W270",
-               1130: "XM540-W150", 1200: "XL330-M288", 1190: "XL330-M077", 1000: "XH430-W350"}
-
-HARDWARE_ERROR_BITS = {0: "input voltage", 2: "overheating", 3: "motor encoder",
-                       4: "electrical shock", 5: "overload"}
-STATUS_ERRORS = {1: "result fail", 2: "instruction error", 3: "CRC error", 4: "data range error",
-                 5: "data length error", 6: "data limit error", 7: "access error"}
-ALERT_BIT = 0x80
+# How long a rebooted servo may take to answer again (the emulator's boot: 0.3 s).
+REBOOT_WAIT_S = 2.0
 READ_POLL_S = 0.001
 # A USB-serial adapter (the U2D2 is an FTDI) hands received bytes to the host when its latency
 # timer expires: 16 ms as it ships, 1 ms once set (see the README). Where it cannot be read
@@ -90,20 +93,6 @@ def import_sdk():
         raise DeviceError("the Dynamixel driver needs ROBOTIS' dynamixel-sdk: "
                           "pip install -e '.[dynamixel]'") from exc
     return dynamixel_sdk
-
-
-def describe_hardware_error(status: int) -> str:
-    bits = [name for bit, name in HARDWARE_ERROR_BITS.items() if status & (1 << bit)]
-    return ", ".join(bits) if bits else f"status 0x{status:02x}"
-
-
-def to_signed(value: int, size: int) -> int:
-    bits = 8 * size
-    return value - (1 << bits) if value >= 1 << (bits - 1) else value
-
-
-def to_bytes(value: int, size: int) -> list[int]:
-    return list(int(value & ((1 << (8 * size)) - 1)).to_bytes(size, "little"))
 
 
 class DynamixelBus:
@@ -291,6 +280,30 @@ class DynamixelBus:
         """The servo's model number."""
         port, ph = self._require_open()
         return self._retry(servo, "ping", lambda: ph.ping(port, servo))
+
+    def reboot(self, servo: int, boot_timeout_s: float = REBOOT_WAIT_S) -> float:
+        """The Reboot instruction (0x08), then ping until the servo answers again (its firmware
+        restarts: RAM to its defaults, torque off, the hardware error cleared, the turn count
+        lost). Returns the seconds it took to answer; DeviceError if it did not within
+        boot_timeout_s. A servo in hardware error still takes the instruction: its status
+        carries the alert, which is why it is rebooted."""
+        port, ph = self._require_open()
+        t0 = time.monotonic()
+        self._retry(servo, "reboot", lambda: (None, *ph.reboot(port, servo)),
+                    tolerate_alert=True)
+        while True:
+            time.sleep(0.02)
+            try:
+                with self.lock:
+                    self._flush()
+                    _, result, _ = ph.ping(port, servo)
+                if result == self._sdk.COMM_SUCCESS:
+                    return time.monotonic() - t0
+            except OSError:
+                pass
+            if time.monotonic() - t0 > boot_timeout_s:
+                raise DeviceError(f"servo {servo}: no answer {boot_timeout_s:g} s after its "
+                                  "reboot: check its power and cable")
 
     def read(self, servo: int, field: tuple[int, int], signed: bool = False,
              tolerate_alert: bool = False) -> int:

@@ -20,14 +20,11 @@ from drivers.dynamixel.bus import (
     BUS_WATCHDOG,
     EXTENDED_POSITION_MODE,
     GOAL_POSITION,
-    HARDWARE_ERROR_STATUS,
     OPERATING_MODE,
     PROFILE_VELOCITY,
     TORQUE_ENABLE,
     WATCHDOG_UNIT_S,
     DynamixelBus,
-    HardwareAlert,
-    describe_hardware_error,
 )
 from drivers.interfaces import DeviceError
 
@@ -99,13 +96,3 @@ def restarted_error(names: str) -> DeviceError:
     return DeviceError(f"{names}: restarted at {time.strftime('%H:%M:%S')} (lost power, or "
                        "rebooted): torque off and the turn count lost, so the robot may "
                        "sag; Start sets it up again from the saved turns")
-
-
-def hardware_error(bus: DynamixelBus, alert: HardwareAlert, name_of) -> DeviceError:
-    """The alert with the servo's name (name_of(servo)) and what its error status says."""
-    try:
-        what = describe_hardware_error(bus.read(alert.servo, HARDWARE_ERROR_STATUS,
-                                                tolerate_alert=True))
-    except DeviceError:
-        what = "status unread"
-    return DeviceError(f"{name_of(alert.servo)}: hardware error: {what}")

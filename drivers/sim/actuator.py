@@ -69,6 +69,11 @@ class SimTendonActuator(DeviceLifecycle):
         finally:
             lock.release()
 
+    def recover(self, servos: list[int] | None = None) -> str:
+        if not self._stopped:
+            raise DeviceError("Recover only while the robot holds or has faulted: Stop first")
+        return "nothing to recover: the simulated motors latch no hardware error"
+
     def resume(self) -> None:
         with self._world.lock:
             self._stopped = False

@@ -18,10 +18,16 @@ class ControlPanel:
             self.start_button = gui.add_button("Start", color="green", disabled=True)
             self.stop_button = gui.add_button("Stop", color="red")
             self.clear_button = gui.add_button("Clear goal", disabled=True)
+            # Servos whose hardware error latched (overload at a tendon's stop, a jammed
+            # section) are rebooted and set up again: only while the robot holds or faulted.
+            self.recover_button = gui.add_button("Recover", disabled=True,
+                                                 hint="reboot servos whose hardware error "
+                                                      "latched, restore their turns")
         self.take_button.on_click(self.take_control)
         self.start_button.on_click(operator_only(runtime, lambda _e: self.start()))
         self.stop_button.on_click(lambda _e: self.stop())
         self.clear_button.on_click(operator_only(runtime, lambda _e: self.clear()))
+        self.recover_button.on_click(operator_only(runtime, lambda _e: runtime.recover()))
 
     def take_control(self, event) -> None:
         refused = self.runtime.take_control(event.client_id)
@@ -57,3 +63,6 @@ class ControlPanel:
             self.start_button.disabled = start_disabled
         if self.clear_button.disabled == has_preview:
             self.clear_button.disabled = not has_preview
+        recover_disabled = mode not in (Mode.HOLDING, Mode.FAULT)
+        if self.recover_button.disabled != recover_disabled:
+            self.recover_button.disabled = recover_disabled

@@ -219,7 +219,7 @@ class DynamixelEmulator:
         """Queue a status packet: on the wire after the request and the replies before it,
         the servo's return delay and its own bytes; with the host at the adapter's next
         latency boundary."""
-        if self.bus_silent or servo.silent:
+        if self.bus_silent or servo.silent or time.monotonic() < servo.booting_until_s:
             return
         data = packet(servo.servo_id, STATUS, bytes([error | servo.error_byte]) + params)
         if self.stale is not None:
@@ -265,6 +265,8 @@ class DynamixelEmulator:
                 return
             targets = (list(self.servos.values()) if servo_id == BROADCAST
                        else [self.servos[servo_id]] if servo_id in self.servos else [])
+            # A servo still booting after a reboot hears nothing.
+            targets = [t for t in targets if now >= t.booting_until_s]
             for s in targets:
                 if not s.silent:
                     s._last_rx_s = now
@@ -279,7 +281,7 @@ class DynamixelEmulator:
                 rest = params[4:]
                 for k in range(0, len(rest), size + 1):
                     s = self.servos.get(rest[k])
-                    if s is not None and not s.silent:
+                    if s is not None and not s.silent and now >= s.booting_until_s:
                         s.write(address, rest[k + 1:k + 1 + size], now)
                 return
             if instruction == SYNC_READ:
@@ -287,7 +289,7 @@ class DynamixelEmulator:
                 size = int.from_bytes(params[2:4], "little")
                 for i in params[4:]:
                     s = self.servos.get(i)
-                    if s is None or s.silent:
+                    if s is None or s.silent or now < s.booting_until_s:
                         return   # the servos after a silent one wait for it: nothing more comes
                     self._reply(s, 0, bytes(s.table[address:address + size]))
                 return
@@ -304,7 +306,8 @@ class DynamixelEmulator:
                 address = int.from_bytes(params[0:2], "little")
                 self._reply(s, s.write(address, params[2:], now))
             elif instruction == REBOOT:
-                s.power_cycle()        # a reboot restarts the firmware: RAM and turns lost
+                # The status first, then the restart (the e-Manual): RAM and turns lost.
                 self._reply(s, 0)
+                s.reboot(now)
             else:
                 self._reply(s, ERR_INSTRUCTION)

@@ -18,6 +18,9 @@ ADDR_PROFILE_VELOCITY, ADDR_GOAL, ADDR_PRESENT = 112, 116, 132
 READ_ONLY = set(range(0, 7)) | {ADDR_HW_ERROR} | set(range(126, 147))
 TICKS_PER_TURN = 4096
 RAM_START = 64                     # addresses from here are RAM: lost at power-off
+# After a Reboot instruction the firmware starts again and answers nothing meanwhile (the
+# e-Manual gives no figure; a few hundred ms is what benches see, the LED blinking).
+BOOT_S = 0.3
 
 
 @dataclass
@@ -35,6 +38,7 @@ class EmulatedServo:
     _fpos: float = 0.0                  # the horn's true multi-turn angle (ticks)
     _turns_off: int = 0                 # true horn - present position: whole turns lost
     _last_rx_s: float = 0.0
+    booting_until_s: float = 0.0        # time.monotonic() until which it is booting: silent
 
     def __post_init__(self):
         t = self.table
@@ -67,6 +71,13 @@ class EmulatedServo:
         self.table[RAM_START:] = bytes(len(self.table) - RAM_START)
         self._lose_turns()
         self.set(ADDR_GOAL, 4, self._present())
+
+    def reboot(self, now_s: float) -> None:
+        """The Reboot instruction (the e-Manual): the firmware restarts as at power-on (RAM to
+        its defaults: torque off, hardware error cleared, watchdog 0; Present Position back to
+        the single-turn angle) and answers nothing for BOOT_S."""
+        self.power_cycle()
+        self.booting_until_s = now_s + BOOT_S
 
     def get(self, address: int, size: int, signed: bool = False) -> int:
         return int.from_bytes(self.table[address:address + size], "little", signed=signed)

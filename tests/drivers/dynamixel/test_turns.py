@@ -2,6 +2,8 @@
 Dynamixel actuator through dynamixel-sdk against an emulator that loses its turn count at
 power-off and on a mode write, as the e-Manual says the servos do."""
 
+import time
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -211,3 +213,38 @@ def test_the_periodic_writer_and_write_now_never_race_and_the_newest_positions_w
         assert load_turns(path) == {1: 10_000 + k}   # the older set never lands over it
     writer.close()
     assert errors == []
+
+
+def test_an_overload_faults_naming_the_servo_and_recover_brings_it_back_with_its_turn(tmp_path):
+    """A tendon servo overloads mid-run (the e-Manual: torque off, latched until a reboot): the
+    fault names it, the error and its tendon's lengths; Recover reboots it (its turn count
+    lost, as at power-on) and restores the turn from the saved positions."""
+    with bench_at(0.10) as emu:
+        act = actuator(emu, tmp_path)
+        act.connect()
+        for _ in range(25):                               # 20 mm/s: there in 0.5 s
+            act.command(np.full((2, 3), 0.11))
+            time.sleep(0.04)
+        emu.servo(4).inject_hardware_error(0x20)          # overload
+        with pytest.raises(DeviceError, match=r"servo 4 \(section 2, tendon 1\): hardware error: "
+                                              r"overload \(latched.*commanded 110\.0 mm and "
+                                              r"measured 110\.\d mm.*devices reboot 4"):
+            for _ in range(5):
+                act.command(np.full((2, 3), 0.11))
+        with pytest.raises(DeviceError, match="Stop first"):
+            act.recover()
+        act.stop()
+        said = act.recover()
+        assert "servo 4 (section 2, tendon 1) rebooted (overload" in said, said
+        assert emu.servo(4).table[70] == 0 and emu.servo(4).table[64] == 1   # cleared, torque on
+        np.testing.assert_allclose(act.measured(), true_lengths(emu), atol=1e-3)
+        assert act.command(np.full((2, 3), 0.12)).held          # the latch stays until Start
+        act.resume()
+        for _ in range(25):
+            act.command(np.full((2, 3), 0.12))
+            time.sleep(0.04)
+        np.testing.assert_allclose(act.measured(), 0.12, atol=1e-3)
+        np.testing.assert_allclose(act.measured(), true_lengths(emu), atol=1e-3)
+        assert "nothing to recover" in (act.stop(), act.recover())[1]
+        act.close()
+        assert emu.violations == {}
