@@ -52,12 +52,15 @@ def _experiment(args) -> int:
           f"task {ss['task_px']:.2f} px / {ss['task_mm']:.2f} mm, "
           f"settling {_seconds(m['settling_time_s']['stringent'])}, {truth}"
           f"{m['sim_seconds'] / max(m['wall_seconds'], 1e-9):.1f}x real time")
+    mcap_error = (m.get("run_mcap") or {}).get("error")
     print(f"wrote {out / 'metrics.json'}, {out / 'log.csv'}, {out / 'plot.png'}"
-          + ("" if no_mcap else f", {out / 'run.mcap'}"))
+          + ("" if no_mcap or mcap_error else f", {out / 'run.mcap'}"))
+    if mcap_error:
+        print(f"{mcap_error} (the run itself is in log.csv and metrics.json)", file=sys.stderr)
     if result.fault:
         print(f"fault: {result.fault}", file=sys.stderr)
         return 1
-    return 0
+    return 1 if mcap_error else 0
 
 
 def _amorph(args) -> int:

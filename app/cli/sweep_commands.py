@@ -48,9 +48,12 @@ def task(args) -> int:
           + (f", {len(summary['failed'])} failed to run" if summary["failed"] else "")
           + (" (interrupted)" if summary["interrupted"] else "")
           + f"; wrote {Path(args.out) / 'results.json'}")
+    unrecorded = [t for t in summary.get("trials_detail", []) if t.get("run_mcap_error")]
+    for trial in unrecorded:
+        print(f"  seed {trial['seed']}: {trial['run_mcap_error']}", file=sys.stderr)
     if summary["interrupted"]:
         return 130
-    return 0 if summary["successes"] == summary["trials"] else 1
+    return 0 if summary["successes"] == summary["trials"] and not unrecorded else 1
 
 
 def compare(args) -> int:

@@ -89,6 +89,7 @@ class ControlThread:
         self._calls: queue.SimpleQueue = queue.SimpleQueue()
         self._cycle_started: float | None = None   # perf_counter at the start of a cycle
         self.stuck: str | None = None               # what the watchdog saw, while it lasts
+        self.died: str | None = None                # why the thread ended by itself, if it did
         self._watchdog: threading.Thread | None = None
         self._anchor_s: float | None = None         # the schedule: cycle k at anchor + k period
         self._k = 0
@@ -279,6 +280,12 @@ class ControlThread:
                     break
         except BaseException as exc:  # noqa: BLE001 - a runner's `until` failed: tell run()
             self._crashed = exc
+            # Nothing paces the loop from here: hold, and say so (the app shows it to every
+            # browser; run() raises it).
+            self.died = f"{type(exc).__name__}: {exc}"
+            failed = self._stop_actuator(timeout_s=self.period_s)
+            if failed is not None:
+                self.died += f"; the hold failed too ({failed})"
         finally:
             if self._limit is not None or self._until is not None:
                 self._halt.set()          # a run() ends here: so does its watchdog

@@ -78,6 +78,9 @@ def mcap_available() -> str | None:
     return None
 
 
+# What foxglove-sdk prints for each message it could not write (its log's error line).
+MCAP_WRITE_ERROR = "error logging message: "
+
 class RunMcap:
     """Writes one run. add(record) from the loop's listener; close() at the end (also on
     Ctrl-C: the file is then finished and indexed). Safe to call from any thread."""
@@ -112,7 +115,15 @@ class RunMcap:
         self._process = subprocess.Popen(
             [sys.executable, wire.__file__, str(to_writer_r), str(from_writer_w),
              str(self._frames.fd)],
-            pass_fds=(to_writer_r, from_writer_w, self._frames.fd), start_new_session=True)
+            pass_fds=(to_writer_r, from_writer_w, self._frames.fd), start_new_session=True,
+            stderr=subprocess.PIPE)
+        # foxglove-sdk does not raise a failed write (a full disk, a pulled USB stick): it
+        # prints a line a message on stderr. The first is the run's error; the rest, one a
+        # message for the rest of the run, are counted, not printed.
+        self.write_errors_hidden = 0
+        self._stderr = threading.Thread(target=self._watch_stderr, name="run-mcap-stderr",
+                                        daemon=True)
+        self._stderr.start()
         os.close(to_writer_r)
         os.close(from_writer_w)
         self._replies = wire.MessageReader(from_writer)
@@ -204,6 +215,7 @@ class RunMcap:
         except subprocess.TimeoutExpired:
             self._process.kill()
             self._process.wait()
+        self._stderr.join(2.0)                  # its last lines (a failed close) read
         for fd in (self._to_writer, self._replies.fd):
             os.close(fd)
         self._frames.close()
@@ -216,6 +228,18 @@ class RunMcap:
         except OSError as exc:          # the writer has died: its pipe is closed
             self._writer_gone(exc)
 
+    def _watch_stderr(self) -> None:
+        for raw in self._process.stderr:
+            line = raw.decode(errors="replace").rstrip()
+            if line.startswith(MCAP_WRITE_ERROR):
+                if self.error is None:
+                    self.error = f"run.mcap: writing failed: {line[len(MCAP_WRITE_ERROR):]}"
+                    print(self.error, file=sys.stderr, flush=True)
+                else:
+                    self.write_errors_hidden += 1
+            else:
+                print(line, file=sys.stderr, flush=True)
+
     def _writer_gone(self, exc: Exception | None = None) -> None:
         code = self._process.poll()
         self.error = self.error or (f"run.mcap: the writer process ended (exit {code})"
@@ -226,7 +250,7 @@ class RunMcap:
             if reply[0] == "free":
                 self._free.append(reply[1])
             elif reply[0] == "error":
-                self.error = reply[1]
+                self.error = self.error or reply[1]     # the first error is the cause
         if self._replies.ended and not self._closing:
             self._writer_gone()
 

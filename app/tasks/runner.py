@@ -43,6 +43,7 @@ class TrialResult:
     duration_s: float
     waypoint_errors_px: list[float]
     world: dict = dataclasses.field(default_factory=dict)
+    run_mcap_error: str | None = None      # the trial's run.mcap could not be written
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
@@ -162,14 +163,16 @@ def run_trial(task: Task, seed: int, references: list[np.ndarray] | None = None,
             if recording is not None:
                 recording.close()      # finished and indexed, also after Ctrl-C
         duration = clock.now() - t0
+    mcap_error = None if recording is None else recording.error
     errors = list(sequencer.errors_px)
     measured = measure(task, world) if world is not None else {}
     if sequencer.state is not TaskState.DONE:
-        return TrialResult(seed, False, sequencer.message, duration, errors, measured)
+        return TrialResult(seed, False, sequencer.message, duration, errors, measured,
+                           mcap_error)
     if world is None:
-        return TrialResult(seed, True, None, duration, errors, measured)
+        return TrialResult(seed, True, None, duration, errors, measured, mcap_error)
     success, reason = judge(task, world)
-    return TrialResult(seed, success, reason, duration, errors, measured)
+    return TrialResult(seed, success, reason, duration, errors, measured, mcap_error)
 
 
 def task_events(sequencer: TaskSequencer, recording, scene_of=None):

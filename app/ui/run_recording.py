@@ -33,6 +33,16 @@ class RunRecording:
         self.reference_tips: np.ndarray | None = None   # (N, 3) camera frame, of the run
         self.reference_bend: np.ndarray | None = None   # (N, 3) the run's reference shape
         self.goal_base_m: np.ndarray | None = None      # (3,) its goal, in the base frame
+        self._last_error: str | None = None             # the last stopped recording's
+
+    @property
+    def mcap_error(self) -> str | None:
+        """Why the recording's run.mcap is not being written (a full disk, its writer gone):
+        the one going, else the last one stopped; None when it is fine."""
+        recorder = self._recorder
+        if recorder is not None and recorder.mcap is not None:
+            return recorder.mcap.error
+        return self._last_error
 
     @property
     def folder(self) -> Path | None:
@@ -50,6 +60,7 @@ class RunRecording:
             recorder.mcap.set_scene(self.reference_bend, self.goal_base_m)
         with self._lock:
             self._recorder = recorder
+            self._last_error = None
         return folder
 
     def event(self, text: str) -> None:
@@ -77,7 +88,9 @@ class RunRecording:
             recorder, self._recorder = self._recorder, None
         if recorder is None:
             return None, None
-        return recorder.folder, recorder.close()
+        metrics = recorder.close()
+        self._last_error = None if recorder.mcap is None else recorder.mcap.error
+        return recorder.folder, metrics
 
     def add_frame(self, image_bgr: np.ndarray) -> None:
         recorder = self._recorder

@@ -85,6 +85,7 @@ class OperatorRuntime:
         self._health_at = -np.inf
         self._start_asked_at: int | None = None
         self.live = None                 # app.runs.run_mcap.RunMcap serving --foxglove-port
+        self._told_problem: str | None = None
         self.live_relay = None           # app.ui.foxglove_relay.FoxgloveRelay beyond loopback
 
     @property
@@ -208,6 +209,16 @@ class OperatorRuntime:
         failed = self.thread.stop_now()
         self.note("Stop" + ("" if failed is None else f" (the hold failed: {failed})"))
         return failed
+
+    def recording_problem(self) -> str | None:
+        """A run.mcap that cannot be written: the recording's, else the live view's. Said once
+        in the live view's /events (as an error) when it first appears."""
+        live = self.live
+        problem = self.recorder.mcap_error or (None if live is None else live.error)
+        if problem is not None and problem != self._told_problem and live is not None:
+            live.event(self.clock.now(), f"recording: {problem}", error=True)
+        self._told_problem = problem
+        return problem
 
     def recover(self) -> None:
         """The operator's Recover: the loop brings back servos whose hardware error latched,

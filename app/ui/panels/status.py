@@ -38,7 +38,8 @@ class StatusPanel:
         k = rt.cfg.controller
         n = rt.model.sections
         age = None if rec.frame_age_s is None else rec.frame_age_s * 1e3
-        lines = [f"**mode:** {rec.mode.value}",
+        mode = "fault (the control thread has stopped)" if rt.thread.died else rec.mode.value
+        lines = [f"**mode:** {mode}",
                  f"control rate: {status.achieved_rate_hz:.1f} Hz (nominal {k.rate_hz:g} Hz)",
                  f"frame age at the read: {'none' if age is None else f'{age:.0f} ms'}",
                  f"control thread: {rt.thread.scheduling}",
@@ -68,6 +69,15 @@ class StatusPanel:
             lines.append(f"**{rec.message}**" if rec.mode is Mode.FAULT else rec.message)
         if rt.thread.stuck:
             lines.append(f"**{rt.thread.stuck}**")
+        if rt.thread.died:
+            lines.append(f"**fault: the control thread has stopped ({rt.thread.died}); the "
+                         "robot holds and nothing servos it: save what you need and restart "
+                         "the app**")
+        problem = rt.recording_problem()
+        if problem:
+            lines.append(f"**recording: {problem}**")
         if rec.mode is Mode.FAULT:
-            lines.append("The robot holds. Press **Start** to resume.")
+            lines.append("The robot holds. Press **Start** to resume"
+                         + (" (**Recover** first: a servo's hardware error latched)."
+                            if "hardware error" in (rec.message or "") else "."))
         return "  \n".join(lines)

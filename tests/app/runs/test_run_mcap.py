@@ -231,3 +231,21 @@ def test_a_taken_foxglove_port_is_refused_by_name(tmp_path):
         port = taken.getsockname()[1]
         with pytest.raises(ConfigError, match=f"--foxglove-port: {port}: .*in use"):
             RunMcap(tmp_path / "run.mcap", model, 0.0, live_port=port)
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/dev/full"), reason="no /dev/full here")
+def test_a_run_mcap_that_cannot_be_written_is_said_once_and_the_run_exits_1(tmp_path):
+    """The disk fills up (run.mcap on /dev/full: every write fails with ENOSPC): the run goes
+    on, says why its run.mcap is lost in one line (foxglove-sdk prints one a message), keeps
+    log.csv and metrics.json, and exits 1."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "run.mcap").symlink_to("/dev/full")
+    proc = subprocess.run(experiment_command(two_sections_scenario(tmp_path, 3.0), out),
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    print(proc.stderr[-2000:])
+    assert proc.returncode == 1
+    assert "run.mcap: writing failed" in proc.stderr and "No space left" in proc.stderr
+    assert proc.stderr.count("error logging message") == 0          # not once a message
+    assert (out / "log.csv").stat().st_size > 1000 and (out / "metrics.json").exists()
+    assert ", " + str(out / "run.mcap") not in proc.stdout          # not said to be written

@@ -60,3 +60,72 @@ def test_control_does_not_pass_while_a_start_waits_in_the_queue():
         assert rt.operator == 1
     finally:
         rt.close()
+
+
+def test_a_control_thread_that_dies_is_a_fault_on_every_status_and_the_robot_holds():
+    """A bug that ends the control thread (here its clock raises after a few cycles): the robot
+    is held, and the status every browser reads says so."""
+    from types import SimpleNamespace
+
+    from app.ui.panels.status import StatusPanel
+    from tests.app.waiting import wait_for
+
+    rt = OperatorRuntime(load_config(None))
+    try:
+        real = rt.loop.clock
+        ticks = {"n": 0}
+
+        class BrokenClock:
+            real_time = True
+
+            def now(self):
+                return real.now()
+
+            def sleep_until(self, t):
+                ticks["n"] += 1
+                if ticks["n"] > 5:
+                    raise RuntimeError("the clock broke")
+                real.sleep_until(t)
+
+        rt.loop.clock = BrokenClock()
+        rt.thread.start()
+        assert wait_for(lambda: rt.thread.died is not None, 5)
+        status = rt.thread.latest()
+        text = StatusPanel.text(SimpleNamespace(runtime=rt), status, status.record)
+        assert "**mode:** fault (the control thread has stopped)" in text
+        assert "RuntimeError: the clock broke" in text and "robot holds" in text
+        held = rt.devices.actuator.command(rt.devices.actuator.accepted())
+        assert held.held                                  # latched by the dying thread
+    finally:
+        rt.close()
+
+
+def test_a_recording_whose_run_mcap_fails_says_so_on_the_status_and_after_it_stops(tmp_path):
+    """The writer of the recording's run.mcap is killed (the OOM killer, a crash): the status
+    every browser reads says the recording's run.mcap is lost, and still does once stopped."""
+    import dataclasses
+    import os
+    import signal
+    from types import SimpleNamespace
+
+    from app.ui.panels.status import StatusPanel
+    from tests.app.waiting import wait_for
+
+    cfg = load_config(None)
+    cfg = dataclasses.replace(cfg, app=dataclasses.replace(cfg.app, files_folder=str(tmp_path)))
+    rt = OperatorRuntime(cfg)
+    try:
+        rt.thread.start()
+        assert wait_for(lambda: rt.thread.latest().cycles >= 3, 5)
+        rt.start_recording("run")
+        mcap = rt.recorder._recorder.mcap
+        assert wait_for(lambda: rt.thread.latest().cycles >= 8, 5)
+        os.kill(mcap._process.pid, signal.SIGKILL)
+        assert wait_for(lambda: rt.recording_problem() is not None, 5)
+        status = rt.thread.latest()
+        text = StatusPanel.text(SimpleNamespace(runtime=rt), status, status.record)
+        assert "**recording: run.mcap: the writer process ended (exit -9)" in text
+        rt.stop_recording()
+        assert "the writer process ended" in rt.recording_problem()
+    finally:
+        rt.close()
