@@ -109,6 +109,8 @@ def _load(args, path, need_reference: bool = False):
 def _devices(args) -> int:
     if args.action == "reboot":
         from app.cli.devices_reboot import run
+    elif args.action == "setup":
+        from app.cli.devices_setup import run
     else:
         if args.ids:
             raise ConfigError(f"devices: servo ids ({' '.join(map(str, args.ids))}) go with "
@@ -253,14 +255,25 @@ def build_parser() -> argparse.ArgumentParser:
     task.set_defaults(func=_task)
     dev = sub.add_parser("devices", help="list cameras and serial ports; check the configured "
                                          "devices (exit 1 when one does not answer)")
-    dev.add_argument("action", nargs="?", choices=["reboot"],
+    dev.add_argument("action", nargs="?", choices=["reboot", "setup"],
                      help="reboot: reboot servos whose hardware error latched and restore them "
-                          "(their turns from the saved positions), as Recover in the app")
+                          "(their turns from the saved positions), as Recover in the app; "
+                          "setup: set up a new servo (found at any id and baud rate)")
     dev.add_argument("ids", nargs="*", type=int,
                      help="reboot: the servo ids (default: every configured servo)")
     dev.add_argument("--config", default=argparse.SUPPRESS,
                      help="robot, camera and devices (TOML)")
     dev.add_argument("--json", action="store_true", help="print one JSON object")
+    dev.add_argument("--port", help="setup: the serial port (e.g. /dev/ttyUSB0)")
+    dev.add_argument("--id", type=int, help="setup: the id to give the new servo")
+    dev.add_argument("--baudrate", type=int, default=1_000_000,
+                     help="setup: its baud rate (default 1000000)")
+    dev.add_argument("--return-delay-us", type=int, default=0,
+                     help="setup: its return delay time in us (default 0)")
+    dev.add_argument("--direction", type=int, default=1, choices=[1, -1],
+                     help="setup: 1, or -1 for a servo mounted the other way (drive mode)")
+    dev.add_argument("--dry-run", action="store_true",
+                     help="setup: say what would be written, write nothing")
     dev.add_argument("--release", action="store_true",
                      help="turn the torque of every configured servo off (tendons go slack)")
     dev.set_defaults(func=_devices)

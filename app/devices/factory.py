@@ -141,7 +141,8 @@ def build_actuator(cfg: Config, bus) -> TendonActuator:
         error_poll_s=act.error_poll_s,
         profile_velocity=act.profile_velocity or None,
         turns_path=turns_path(act.calibration),
-        missed_replies_limit=act.missed_replies_limit))
+        missed_replies_limit=act.missed_replies_limit,
+        period_s=1.0 / cfg.controller.rate_hz))
 
 
 def build_gripper(cfg: Config, bus) -> Gripper:

@@ -41,6 +41,7 @@ from drivers.dynamixel.servo_setup import (
     watchdogs_reading,
 )
 from drivers.dynamixel.tendon_settings import (  # noqa: F401 - part of this module's API
+    RETRY_SHARE,
     RPM_PER_PROFILE_UNIT,
     DynamixelTendonSettings,
     profile_velocity_for,
@@ -264,8 +265,12 @@ class DynamixelTendonActuator(Recovery, DeviceLifecycle):
                 return ActuatorReport(self.accepted(), False, True,
                                       f"setpoint must be finite with shape {self._ids.shape}",
                                       self.measured())
-            accepted = self._write_goals(req)
-            self._measure()
+            self._cycle_deadline()
+            try:
+                accepted = self._write_goals(req)
+                self._measure()
+            finally:
+                self.bus.deadline_s = None
             clipped = bool(np.any(accepted != req))
             return ActuatorReport(accepted.copy(), clipped, False,
                                   "clipped to the length stops" if clipped else None,
@@ -346,8 +351,18 @@ class DynamixelTendonActuator(Recovery, DeviceLifecycle):
         """Read back without commanding (keeps the watchdog fed while the loop is idle)."""
         with self._lock:
             self._require_connected()
-            self._measure()
+            self._cycle_deadline()
+            try:
+                self._measure()
+            finally:
+                self.bus.deadline_s = None
             return ActuatorReport(self.accepted(), False, False, None, self.measured())
+
+    def _cycle_deadline(self) -> None:
+        """A cycle's transfers (not a hold's, nor a set-up's) retry only within the period."""
+        period = self.settings.period_s
+        self.bus.deadline_s = (None if period is None
+                               else time.monotonic() + RETRY_SHARE * period)
 
     def contradictions(self, estimated_m: np.ndarray) -> str | None:
         """drivers.interfaces.TendonActuator.contradictions: a tendon measured a whole spool

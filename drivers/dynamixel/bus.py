@@ -12,6 +12,13 @@ from __future__ import annotations
 import threading
 import time
 
+from drivers.dynamixel.bus_timing import (  # noqa: F401 - part of this module's API
+    DEFAULT_RETURN_DELAY_US,
+    FTDI_DEFAULT_LATENCY_MS,
+    BusTiming,
+    read_latency_timer_ms,
+)
+
 # The control table lives in its own module; its names are re-exported here, where the
 # drivers have always imported them.
 from drivers.dynamixel.control_table import (  # noqa: F401
@@ -20,7 +27,6 @@ from drivers.dynamixel.control_table import (  # noqa: F401
     EXTENDED_POSITION_MODE,
     FIRMWARE_VERSION,
     GOAL_POSITION,
-    HARDWARE_ERROR_BITS,
     HARDWARE_ERROR_STATUS,
     MODEL_NAMES,
     MODEL_NUMBER,
@@ -39,35 +45,9 @@ from drivers.dynamixel.control_table import (  # noqa: F401
 )
 from drivers.interfaces import DeviceError
 
-# A failed transfer's late replies are waited out for this much quiet on the line (more than a
-# 16 ms latency timer), never longer than DRAIN_MAX_S in all.
-DRAIN_QUIET_S = 0.025
-DRAIN_MAX_S = 0.25
-
 # How long a rebooted servo may take to answer again (the emulator's boot: 0.3 s).
 REBOOT_WAIT_S = 2.0
 READ_POLL_S = 0.001
-# A USB-serial adapter (the U2D2 is an FTDI) hands received bytes to the host when its latency
-# timer expires: 16 ms as it ships, 1 ms once set (see the README). Where it cannot be read
-# (a pty, a pyserial URL) the shipped value is assumed.
-FTDI_DEFAULT_LATENCY_MS = 16.0
-DEFAULT_RETURN_DELAY_US = 500        # Return Delay Time (address 9) at its default, 250 x 2 us
-TIMEOUT_MARGIN_S = 0.010             # USB frames and the host's scheduling, on top of the bus
-
-
-def read_latency_timer_ms(port: str) -> float | None:
-    """The latency timer of a USB-serial port (/dev/ttyUSBn, or a /dev/serial/by-id link to
-    one) from sysfs, in ms; None where there is none to read."""
-    import os
-
-    name = os.path.basename(os.path.realpath(port))
-    try:
-        with open(f"/sys/bus/usb-serial/devices/{name}/latency_timer") as fh:
-            return float(fh.read().strip())
-    except (OSError, ValueError):
-        return None
-
-
 # Status packet layout (Protocol 2.0, after the SDK removed the byte stuffing).
 _PKT_ID, _PKT_LENGTH_L, _PKT_LENGTH_H, _PKT_ERROR, _PKT_PARAMETER0 = 4, 5, 6, 8, 8
 
@@ -95,7 +75,7 @@ def import_sdk():
     return dynamixel_sdk
 
 
-class DynamixelBus:
+class DynamixelBus(BusTiming):
     """One serial port with X-series servos on it. `port` is a device path or a pyserial URL."""
 
     def __init__(self, port: str, baudrate: int, latency_timer_ms: float | None = None,
@@ -111,6 +91,9 @@ class DynamixelBus:
         self.return_delay_s = return_delay_us * 1e-6
         self.lock = threading.RLock()
         self.errors = 0            # failed transfers, retried or not, for the status panel
+        # The caller's deadline for a transfer and its retry (time.monotonic()), or None: a
+        # retry that would end after it is not tried (the actuator sets it for a cycle).
+        self.deadline_s: float | None = None
         self._sdk = import_sdk()
         self._port = None
         self._packets = None
@@ -188,22 +171,24 @@ class DynamixelBus:
         except (AttributeError, OSError):
             pass
 
-    def _drain(self) -> None:
-        """After a failed transfer, before its retry: wait until the line has been quiet for a
-        reply's time (DRAIN_QUIET_S), dropping what comes. A reply that came after its timeout
-        is still arriving, and flushed too early it would pass for the retry's answer, or the
-        next request's: the 1-byte replies of two reads (hardware error, watchdog) look alike."""
+    def _drain(self, max_s: float = 0.0) -> None:
+        """After a failed transfer, before its retry: wait until the line has been quiet for
+        drain_quiet_s, dropping what comes, at most max_s (the failed transfer's reply time).
+        A reply that came after its timeout is still arriving, and flushed too early it would
+        pass for the retry's answer, or the next request's: the 1-byte replies of two reads
+        (hardware error, watchdog) look alike."""
         ser = getattr(self._port, "ser", None)
         if ser is None:
             return
+        quiet_s = self.drain_quiet_s
         start = last = time.monotonic()
         try:
-            while time.monotonic() - start < DRAIN_MAX_S:
+            while time.monotonic() - start < max(max_s, quiet_s):
                 waiting = ser.in_waiting
                 if waiting:
                     ser.read(waiting)
                     last = time.monotonic()
-                elif time.monotonic() - last >= DRAIN_QUIET_S:
+                elif time.monotonic() - last >= quiet_s:
                     return
                 time.sleep(0.001)
         except (AttributeError, OSError):
@@ -223,30 +208,6 @@ class DynamixelBus:
                 sdk.COMM_TX_ERROR: "the packet is malformed"}.get(
             result, self._packets.getTxRxResult(result))
 
-    def latency_warning(self) -> str | None:
-        """What to tell the operator at start when the adapter's latency timer costs time."""
-        if self.latency_timer_ms < 16.0:
-            return None
-        import os
-
-        name = os.path.basename(os.path.realpath(self.port_name))
-        how = (f"echo 1 | sudo tee /sys/bus/usb-serial/devices/{name}/latency_timer"
-               if self.latency_timer_known else
-               "set it to 1 ms, and say so with [devices.actuator] latency_timer_ms = 1")
-        state = "is" if self.latency_timer_known else "is taken to be (it cannot be read)"
-        return (f"the servo bus {self.port_name}: the USB adapter's latency timer {state} "
-                f"{self.latency_timer_ms:g} ms, which every reply waits for: {how}")
-
-    def wire_s(self, nbytes: int) -> float:
-        return nbytes * 10.0 / self.baudrate
-
-    def reply_timeout_s(self, request_bytes: int, reply_bytes: list[int]) -> float:
-        """How long a request's replies may take: the request on the wire, each servo's return
-        delay and reply in turn (half duplex), the adapter's latency timer, and a margin."""
-        wire = self.wire_s(request_bytes + sum(reply_bytes))
-        return (wire + len(reply_bytes) * self.return_delay_s
-                + self.latency_timer_ms / 1e3) * 1.1 + TIMEOUT_MARGIN_S
-
     def _check(self, servo: int, result: int, error: int, what: str,
                tolerate_alert: bool = False) -> None:
         sdk = self._sdk
@@ -264,15 +225,19 @@ class DynamixelBus:
         """Run transfer() -> (value, result, error) with one retry on a communication failure."""
         with self.lock:
             last = None
-            for _attempt in range(2):
+            for attempt in range(2):
                 self._flush()
+                t0 = time.monotonic()
                 value, result, error = transfer()
                 if result == self._sdk.COMM_SUCCESS:
                     self._check(servo, result, error, what, tolerate_alert)
                     return value
                 self.errors += 1
                 last = (result, error)
-                self._drain()
+                took = time.monotonic() - t0
+                self._drain(took)
+                if attempt == 0 and not self._time_to_retry(took):
+                    break                       # no time left in the cycle: held and counted
             self._check(servo, *last, what)
             return None
 
@@ -280,6 +245,14 @@ class DynamixelBus:
         """The servo's model number."""
         port, ph = self._require_open()
         return self._retry(servo, "ping", lambda: ph.ping(port, servo))
+
+    def raw(self, transfer):
+        """transfer(port, packet_handler) under the bus lock, input flushed: what this class does
+        not wrap (a broadcast ping, a write awaiting no status: servo_provisioning)."""
+        port, ph = self._require_open()
+        with self.lock:
+            self._flush()
+            return transfer(port, ph)
 
     def reboot(self, servo: int, boot_timeout_s: float = REBOOT_WAIT_S) -> float:
         """The Reboot instruction (0x08), then ping until the servo answers again (its firmware
@@ -358,6 +331,7 @@ class DynamixelBus:
         address, size = field
         with self.lock:
             for attempt in range(2):
+                t0 = time.monotonic()
                 try:
                     return self._sync_read_once(sdk, port, ph, address, size, servos, signed,
                                                 tolerate_alert)
@@ -365,9 +339,12 @@ class DynamixelBus:
                     raise
                 except DeviceError:
                     self.errors += 1
+                    took = time.monotonic() - t0
                     if attempt == 1:
                         raise
-                    self._drain()
+                    self._drain(took)
+                    if not self._time_to_retry(took):
+                        raise                   # no time left in the cycle: held and counted
             raise AssertionError("unreachable")
 
     def _sync_read_once(self, sdk, port, ph, address, size, servos, signed,

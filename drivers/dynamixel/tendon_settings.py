@@ -29,6 +29,14 @@ class DynamixelTendonSettings:
     # Cycles in a row whose positions could not be read (no reply, or one that does not parse)
     # before it is a fault; each such cycle keeps the last measured lengths and is counted.
     missed_replies_limit: int = 3
+    # The control period (s): a command's transfers and their retries end within
+    # RETRY_SHARE of it, or the cycle holds and counts a missed reply (None: no deadline).
+    period_s: float | None = None
+
+
+# The share of a control period that a command's bus transfers may take, retries included: the
+# rest is the cycle's own (a frame, detection, the law); three periods trip the watchdog.
+RETRY_SHARE = 0.5
 
 
 def profile_velocity_for(speed_mps: float, spool_radius_m: float) -> int:

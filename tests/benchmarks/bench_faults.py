@@ -134,8 +134,9 @@ def dynamixel_faults() -> list[dict]:
             clock = WallClock()
             sim = make_sim_devices(cfg, model, clock.now)
             cal = SpoolCalibration(0.08, np.full((2, 3), 2048), 0.01, np.ones((2, 3)))
-            act = DynamixelTendonActuator(DynamixelBus(emu.port, 57600), DynamixelTendonSettings(
-                np.array(ids), cal, 0.08, 0.20, 0.02, error_poll_s=0.1))
+            act = DynamixelTendonActuator(
+                DynamixelBus(emu.port, 1_000_000),
+                DynamixelTendonSettings(np.array(ids), cal, 0.08, 0.20, 0.02, error_poll_s=0.1))
             act.connect()
             probe = CountingActuator(act)
             loop = ControlLoop(model, DeadlineCamera(sim.camera), probe, clock,

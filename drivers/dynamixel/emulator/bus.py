@@ -33,6 +33,7 @@ import heapq
 import os
 import random
 import select
+import termios
 import threading
 import time
 import tty
@@ -40,6 +41,7 @@ import tty
 from drivers.dynamixel.emulator.bench import Bench
 from drivers.dynamixel.emulator.protocol import crc16, packet, unstuff
 from drivers.dynamixel.emulator.servo import (
+    ADDR_ID,
     ADDR_MODE,
     ADDR_PRESENT,
     ADDR_RETURN_DELAY,
@@ -58,22 +60,27 @@ from drivers.dynamixel.emulator.servo import (
     EmulatedServo,
 )
 
+_TERMIOS_BAUD = {getattr(termios, f"B{bps}"): bps
+                 for bps in (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
+                 if hasattr(termios, f"B{bps}")}
 
 class DynamixelEmulator:
     """Servos on the slave side of a pty; `port` is the device path to give the driver."""
 
     def __init__(self, ids, positions=None, model_number: int = 1020,
                  bench: Bench | None = None, horn_limits: dict | None = None,
-                 operating_mode: int = 3):
+                 operating_mode: int = 3, baudrates: dict | None = None):
         """positions: {id: present position}; horn_limits: {id: (min, max) true horn ticks},
         the physical stops a goal must not pass (recorded in `violations`); operating_mode:
         what EEPROM holds (3, position, as the servos ship; 4, extended position, as a bench
-        that has run keeps it)."""
+        that has run keeps it); baudrates: {id: bps} of servos whose EEPROM holds another baud
+        rate than the bench's (a new servo at the factory's 57600)."""
         positions = positions or {}
         self.bench = Bench() if bench is None else bench
         self.servos = {i: EmulatedServo(i, model_number, position=positions.get(i, 0),
                                         return_delay_us=self.bench.return_delay_us,
-                                        horn_limits=(horn_limits or {}).get(i))
+                                        horn_limits=(horn_limits or {}).get(i),
+                                        baudrate=(baudrates or {}).get(i, self.bench.baudrate))
                        for i in ids}
         for s in self.servos.values():
             s.table[ADDR_MODE] = operating_mode
@@ -207,6 +214,15 @@ class DynamixelEmulator:
         body = unstuff(raw[7:-2])
         return servo, body[0], body[1:], ok, len(raw)
 
+    def _line_baud(self) -> int | None:
+        """The baud rate the host's port is set to (the pty's termios), as the servos hear
+        it; None when it is none of the standard ones (4.5 Mbps has no termios constant)."""
+        try:
+            speed = termios.tcgetattr(self._master)[5]
+        except termios.error:
+            return None
+        return _TERMIOS_BAUD.get(speed)
+
     def _deliver(self, now: float) -> None:
         while self._outbox and self._outbox[0][0] <= now:
             _, _, data = heapq.heappop(self._outbox)
@@ -263,10 +279,13 @@ class DynamixelEmulator:
             self._bus_free_s = max(self._bus_free_s, now) + self.bench.wire_s(size)
             if self.bus_silent:
                 return
-            targets = (list(self.servos.values()) if servo_id == BROADCAST
+            line = self._line_baud()
+            targets = (sorted(self.servos.values(), key=lambda t: t.servo_id)
+                       if servo_id == BROADCAST
                        else [self.servos[servo_id]] if servo_id in self.servos else [])
-            # A servo still booting after a reboot hears nothing.
-            targets = [t for t in targets if now >= t.booting_until_s]
+            # A servo still booting after a reboot hears nothing; one at another baud rate hears
+            # noise.
+            targets = [t for t in targets if now >= t.booting_until_s and t.listens_at == line]
             for s in targets:
                 if not s.silent:
                     s._last_rx_s = now
@@ -281,7 +300,8 @@ class DynamixelEmulator:
                 rest = params[4:]
                 for k in range(0, len(rest), size + 1):
                     s = self.servos.get(rest[k])
-                    if s is not None and not s.silent and now >= s.booting_until_s:
+                    if s is not None and not s.silent and now >= s.booting_until_s \
+                            and s.listens_at == line:
                         s.write(address, rest[k + 1:k + 1 + size], now)
                 return
             if instruction == SYNC_READ:
@@ -289,9 +309,16 @@ class DynamixelEmulator:
                 size = int.from_bytes(params[2:4], "little")
                 for i in params[4:]:
                     s = self.servos.get(i)
-                    if s is None or s.silent or now < s.booting_until_s:
+                    if s is None or s.silent or now < s.booting_until_s or \
+                            s.listens_at != line:
                         return   # the servos after a silent one wait for it: nothing more comes
                     self._reply(s, 0, bytes(s.table[address:address + size]))
+                return
+            if servo_id == BROADCAST and instruction == PING:
+                for s in targets:            # each in turn, in the order of their ids
+                    if not s.silent:
+                        self._reply(s, 0, s.model_number.to_bytes(2, "little")
+                                    + bytes([s.firmware]))
                 return
             if servo_id == BROADCAST or not targets:
                 return
@@ -304,7 +331,13 @@ class DynamixelEmulator:
                 self._reply(s, 0, bytes(s.table[address:address + size]))
             elif instruction == WRITE:
                 address = int.from_bytes(params[0:2], "little")
-                self._reply(s, s.write(address, params[2:], now))
+                error = s.write(address, params[2:], now)
+                self._reply(s, error)            # from the id it had: then it takes the new one
+                new_id = s.table[ADDR_ID]
+                if new_id != s.servo_id:
+                    del self.servos[s.servo_id]
+                    s.servo_id = new_id
+                    self.servos[new_id] = s
             elif instruction == REBOOT:
                 # The status first, then the restart (the e-Manual): RAM and turns lost.
                 self._reply(s, 0)

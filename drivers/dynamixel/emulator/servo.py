@@ -13,6 +13,11 @@ BROADCAST = 0xFE
 ERR_CRC, ERR_DATA_RANGE, ERR_ACCESS, ERR_INSTRUCTION = 3, 4, 7, 2
 ALERT = 0x80
 ADDR_MODEL, ADDR_FIRMWARE, ADDR_ID, ADDR_RETURN_DELAY, ADDR_MODE = 0, 6, 7, 9, 11
+ADDR_BAUD, ADDR_DRIVE_MODE, ADDR_SHUTDOWN = 8, 10, 63
+ADDR_TEMPERATURE_LIMIT, ADDR_MAX_VOLTAGE, ADDR_MIN_VOLTAGE, ADDR_VELOCITY_LIMIT = 31, 32, 34, 44
+# Baud Rate (8): its value -> bits per second (the e-Manual's table).
+BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
+              6: 4_000_000, 7: 4_500_000}
 ADDR_TORQUE, ADDR_HW_ERROR, ADDR_WATCHDOG = 64, 70, 98
 ADDR_PROFILE_VELOCITY, ADDR_GOAL, ADDR_PRESENT = 112, 116, 132
 READ_ONLY = set(range(0, 7)) | {ADDR_HW_ERROR} | set(range(126, 147))
@@ -35,6 +40,7 @@ class EmulatedServo:
     horn_limits: tuple | None = None    # (min, max) true horn ticks: the physical stops
     violations: list = field(default_factory=list)   # (time_s, goal, horn target) beyond them
     return_delay_us: int = 500
+    baudrate: int = 57600               # what its EEPROM holds at power-on (the factory's)
     _fpos: float = 0.0                  # the horn's true multi-turn angle (ticks)
     _turns_off: int = 0                 # true horn - present position: whole turns lost
     _last_rx_s: float = 0.0
@@ -47,10 +53,23 @@ class EmulatedServo:
         t[ADDR_ID] = self.servo_id
         t[ADDR_RETURN_DELAY] = min(254, self.return_delay_us // 2)
         t[ADDR_MODE] = 3
+        t[ADDR_BAUD] = next(k for k, v in BAUD_RATES.items() if v == self.baudrate)
+        # The factory's limits and shutdown bits (XM430-W350): overheating, electrical shock
+        # and overload shut the torque off.
+        t[ADDR_SHUTDOWN] = 0x34
+        t[ADDR_TEMPERATURE_LIMIT] = 80
+        self.set(ADDR_MAX_VOLTAGE, 2, 160)
+        self.set(ADDR_MIN_VOLTAGE, 2, 95)
+        self.set(ADDR_VELOCITY_LIMIT, 4, 200)
         self._fpos = float(self.position)
         self.set(ADDR_PRESENT, 4, self.position)
         self.set(ADDR_GOAL, 4, self.position)
         self._last_rx_s = time.monotonic()
+
+    @property
+    def listens_at(self) -> int:
+        """The baud rate it hears (EEPROM Baud Rate, 8): a packet at another is noise to it."""
+        return BAUD_RATES.get(self.table[ADDR_BAUD], 57600)
 
     @property
     def horn(self) -> float:
@@ -104,6 +123,10 @@ class EmulatedServo:
         if ADDR_GOAL in span and self.get(ADDR_WATCHDOG, 1) == 0xFF:
             return ERR_DATA_RANGE        # an expired watchdog locks the goal until cleared
         if ADDR_WATCHDOG in span and data[ADDR_WATCHDOG - address] not in range(0, 128):
+            return ERR_DATA_RANGE
+        if ADDR_ID in span and data[ADDR_ID - address] > 252:
+            return ERR_DATA_RANGE
+        if ADDR_BAUD in span and data[ADDR_BAUD - address] not in BAUD_RATES:
             return ERR_DATA_RANGE
         before = self.get(ADDR_GOAL, 4, signed=True)
         mode_before = self.table[ADDR_MODE]

@@ -122,7 +122,7 @@ def test_tendon_calibration_records_the_zero_positions(tmp_path, capsys):
     with DynamixelEmulator(ids, positions=positions) as emu:
         cfg = tmp_path / "robot.toml"
         cfg.write_text(f'[devices.camera]\ntype = "realsense"\n[devices.actuator]\n'
-                       f'type = "dynamixel"\nport = "{emu.port}"\n')
+                       f'type = "dynamixel"\nport = "{emu.port}"\nbaudrate = 1000000\n')
         out = tmp_path / "tendons.toml"
         assert main(["calibrate", "tendons", "--config", str(cfg), "--out", str(out),
                      "--length-m", "0.09"]) == 0

@@ -16,6 +16,7 @@ serial = "123456"
 [devices.actuator]
 type = "dynamixel"
 port = "{port}"
+baudrate = 1000000
 ids = [[1, 2, 3], [4, 5, 6]]
 """
     if gripper:

@@ -27,6 +27,7 @@ serial = "123456"
 [devices.actuator]
 type = "dynamixel"
 port = "{port}"
+baudrate = 1000000
 ids = {IDS}
 spool_radius_m = 0.01
 calibration = "tendons.toml"

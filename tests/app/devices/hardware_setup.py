@@ -39,6 +39,7 @@ repeat = {str(repeat).lower()}
 [devices.actuator]
 type = "dynamixel"
 port = "{port}"
+baudrate = 1000000
 ids = {IDS}
 spool_radius_m = {SPOOL_M}
 calibration = "tendons.toml"

@@ -36,7 +36,7 @@ def emulator():
 
 @pytest.fixture
 def actuator(emulator):
-    act = DynamixelTendonActuator(DynamixelBus(emulator.port, 57600), settings())
+    act = DynamixelTendonActuator(DynamixelBus(emulator.port, 1_000_000), settings())
     act.connect()
     yield act
     act.close()

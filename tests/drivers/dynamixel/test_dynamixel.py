@@ -108,7 +108,7 @@ def test_unusable_command_is_refused_without_a_write(emulator, actuator):
 
 def test_missing_servo_refuses_to_start_naming_it():
     with DynamixelEmulator([1, 2, 3, 4, 6], positions=dict.fromkeys([1, 2, 3, 4, 6], ZERO)) as emu:
-        act = DynamixelTendonActuator(DynamixelBus(emu.port, 57600), settings())
+        act = DynamixelTendonActuator(DynamixelBus(emu.port, 1_000_000), settings())
         with pytest.raises(DeviceError, match=r"servo 5 \(section 2, tendon 2\) does not answer"):
             act.connect()
         act.close()
@@ -118,7 +118,7 @@ def test_servo_outside_the_stops_refuses_to_start():
     positions = dict.fromkeys(FLAT, ZERO)
     positions[2] = ZERO - 10000            # tendon 2 would be 0.25 m long
     with DynamixelEmulator(FLAT, positions=positions, operating_mode=4) as emu:
-        act = DynamixelTendonActuator(DynamixelBus(emu.port, 57600), settings())
+        act = DynamixelTendonActuator(DynamixelBus(emu.port, 1_000_000), settings())
         with pytest.raises(DeviceError, match=r"servo 2 .* outside the stops"):
             act.connect()
         act.close()
@@ -218,7 +218,7 @@ def test_gripper_on_the_same_bus_does_not_block(emulator, actuator):
 
 def test_missing_gripper_is_named():
     with DynamixelEmulator(FLAT, positions=dict.fromkeys(FLAT, ZERO)) as emu:
-        bus = DynamixelBus(emu.port, 57600)
+        bus = DynamixelBus(emu.port, 1_000_000)
         with pytest.raises(DeviceError, match="gripper servo 7 does not answer"):
             DynamixelGripper(bus, 7, 2048, 1024).connect()
         bus.close()
@@ -249,7 +249,7 @@ ROUTED_CAL = SpoolCalibration(np.array([[0.08] * 3, [0.16] * 3]), np.full((2, 3)
 
 
 def test_each_motors_own_stops_bound_its_goals_on_the_wire(emulator):
-    act = DynamixelTendonActuator(DynamixelBus(emulator.port, 57600), settings(
+    act = DynamixelTendonActuator(DynamixelBus(emulator.port, 1_000_000), settings(
         calibration=ROUTED_CAL, length_min_m=ROUTED_LOW, length_max_m=ROUTED_HIGH))
     act.connect()
     try:
@@ -271,7 +271,7 @@ def test_a_servo_outside_its_own_stops_refuses_to_start_naming_them():
     positions = dict.fromkeys(FLAT, ZERO)
     positions[5] = ZERO + 2000             # section 2's tendon 2 at 0.129 m, below its 0.16
     with DynamixelEmulator(FLAT, positions=positions, operating_mode=4) as emu:
-        act = DynamixelTendonActuator(DynamixelBus(emu.port, 57600), settings(
+        act = DynamixelTendonActuator(DynamixelBus(emu.port, 1_000_000), settings(
             calibration=ROUTED_CAL, length_min_m=ROUTED_LOW, length_max_m=ROUTED_HIGH))
         with pytest.raises(DeviceError, match=r"servo 5 .* outside the stops \[0.16, 0.4\] m"):
             act.connect()

@@ -3,6 +3,7 @@ so that the driver's tests stand on a device that behaves like hardware."""
 
 import os
 import select
+import termios
 import time
 
 import pytest
@@ -25,6 +26,10 @@ def transfer(emu, servo, instruction, params=b"", expect=True, timeout_s=0.5):
     """Send one packet on the host side of the pty; (the reply bytes, seconds to the reply)."""
     fd = os.open(emu.port, os.O_RDWR | os.O_NOCTTY)
     try:
+        # The line at the bench's baud rate: the servos hear nothing at another.
+        attrs = termios.tcgetattr(fd)
+        attrs[4] = attrs[5] = getattr(termios, f"B{emu.bench.baudrate}")
+        termios.tcsetattr(fd, termios.TCSANOW, attrs)
         t0 = time.monotonic()
         os.write(fd, packet(servo, instruction, params))
         if not expect:

@@ -248,3 +248,25 @@ def test_an_overload_faults_naming_the_servo_and_recover_brings_it_back_with_its
         assert "nothing to recover" in (act.stop(), act.recover())[1]
         act.close()
         assert emu.violations == {}
+
+
+@pytest.mark.parametrize("period_s, retried", [(None, True), (0.05, False)])
+def test_on_a_slow_bus_a_failed_read_is_retried_only_within_the_cycle(tmp_path, period_s,
+                                                                       retried):
+    """57600 baud behind a 16 ms latency timer: one sync read of six servos may take 52 ms.
+    Within a 50 ms period there is no time for its retry after a failure: the cycle holds and
+    counts a missed reply instead of running into the next periods (the watchdog's three)."""
+    slow = Bench(baudrate=57600, latency_timer_ms=16.0)
+    with bench_at(0.15, bench=slow) as emu:
+        act = DynamixelTendonActuator(DynamixelBus(emu.port, 57600, latency_timer_ms=16.0),
+                                      settings(calibration=CAL, turns_path=tmp_path / "t.json",
+                                               period_s=period_s, error_poll_s=60.0))
+        act.connect()
+        act.command(np.full((2, 3), 0.15))
+        errors, missed = act.bus.errors, act.missed_replies
+        emu.drop_next_replies = 6                     # the first try's replies, all six
+        act.command(np.full((2, 3), 0.15))
+        assert act.bus.errors == errors + 1           # one failed transfer either way
+        assert act.missed_replies == missed + (0 if retried else 1)
+        np.testing.assert_allclose(act.measured(), 0.15, atol=1e-3)
+        act.close()
