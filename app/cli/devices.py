@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 
 import numpy as np
 
@@ -108,11 +109,12 @@ class TendonLengths:
         return {"length_mm": round(float(length) * 1e3, 2), "turn": turn}
 
 
-def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
-    """Every configured servo as a row; the first problem in words, or None."""
+def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None, str | None]:
+    """Every configured servo as a row; the first problem in words, or None; what to do about
+    the USB adapter's latency timer, or None."""
     act, grip = cfg.devices.actuator, cfg.devices.gripper
     if act.type != "dynamixel":
-        return [], None
+        return [], None, None
     from app.config.robot_model import model_from_config
     from app.devices.factory import open_servo_bus
     from drivers.dynamixel.bus import (
@@ -134,10 +136,14 @@ def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
         servos.append((grip.id, "gripper"))
     rows, problem = [], None
     with open_servo_bus(cfg, model_from_config(cfg), WallClock().now) as bus:
+        latency = None if cfg.devices.is_twin else bus.latency_warning()
         for servo, role in servos:
             row = {"id": servo, "role": role}
             try:
+                t0 = time.perf_counter()
                 row["model_number"] = bus.ping(servo)
+                # A ping's round trip: the wire, its return delay, the adapter's latency timer.
+                row["round_trip_ms"] = (time.perf_counter() - t0) * 1e3
             except HardwareAlert:
                 row["model_number"] = bus.read(servo, MODEL_NUMBER, tolerate_alert=True)
             except DeviceError as exc:
@@ -163,7 +169,7 @@ def check_servos(cfg: Config, release: bool) -> tuple[list[dict], str | None]:
                 bus.write(servo, TORQUE_ENABLE, 0, tolerate_alert=True)
                 row["torque"] = "off"
             rows.append(row)
-    return rows, problem
+    return rows, problem, latency
 
 
 def run(args) -> int:
@@ -177,9 +183,11 @@ def run(args) -> int:
     if not report["camera"]["ok"]:
         problems.append(f"camera: {report['camera']['problem']}")
     try:
-        report["servos"], problem = check_servos(cfg, args.release)
+        report["servos"], problem, latency = check_servos(cfg, args.release)
         if problem:
             problems.append(problem)
+        if latency:
+            report["latency_timer"] = latency
     except DeviceError as exc:
         report["servos"] = []
         problems.append(str(exc))
@@ -214,8 +222,12 @@ def _print_text(cfg: Config, report: dict) -> None:
                      else "")
                   + (f", turn {row['turn']}" if "turn" in row else "")
                   + f", hardware error: {row['hardware_error'] or 'none'}"
+                  + (f", round trip {row['round_trip_ms']:.1f} ms"
+                     if "round_trip_ms" in row else "")
                   + (", torque off" if row.get("torque") == "off" else ""))
     else:
         print(f"configured actuator: {act.type}")
+    if report.get("latency_timer"):
+        print(f"note: {report['latency_timer']}")
     for problem in report["problems"]:
         print(f"problem: {problem}", file=sys.stderr)

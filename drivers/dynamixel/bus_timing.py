@@ -21,6 +21,9 @@ DEFAULT_RETURN_DELAY_US = 500        # Return Delay Time (address 9) at its defa
 TIMEOUT_MARGIN_S = 0.010             # USB frames and the host's scheduling, on top of the bus
 
 
+# The udev rule shipped for it (static/udev/), and how it is installed.
+UDEV_INSTALL = ("sudo cp static/udev/99-dynamixel-latency.rules /etc/udev/rules.d/ && "
+                "sudo udevadm control --reload-rules && sudo udevadm trigger")
 
 def read_latency_timer_ms(port: str) -> float | None:
     """The latency timer of a USB-serial port (/dev/ttyUSBn, or a /dev/serial/by-id link to
@@ -46,8 +49,8 @@ class BusTiming:
         import os
 
         name = os.path.basename(os.path.realpath(self.port_name))
-        how = (f"echo 1 | sudo tee /sys/bus/usb-serial/devices/{name}/latency_timer"
-               if self.latency_timer_known else
+        how = (f"echo 1 | sudo tee /sys/bus/usb-serial/devices/{name}/latency_timer, or for "
+               f"good: {UDEV_INSTALL}" if self.latency_timer_known else
                "set it to 1 ms, and say so with [devices.actuator] latency_timer_ms = 1")
         state = "is" if self.latency_timer_known else "is taken to be (it cannot be read)"
         return (f"the servo bus {self.port_name}: the USB adapter's latency timer {state} "

@@ -35,6 +35,9 @@ def test_every_servo_listed_and_a_missing_camera_named(tmp_path, capsys):
     assert [r["id"] for r in report["servos"]] == FLAT + [7]
     row = report["servos"][0]
     assert row["model_number"] == 1020 and row["firmware"] == 52
+    assert 0 < row["round_trip_ms"] < 1000                 # each servo's ping, timed
+    # A pty's latency timer cannot be read: taken as the FTDI's 16 ms, and how to set it said.
+    assert "latency timer is taken to be" in report["latency_timer"]
     assert row["present_position"] == 2048 and row["hardware_error"] is None
     assert report["servos"][-1]["role"] == "gripper"
 

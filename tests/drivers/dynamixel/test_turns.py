@@ -270,3 +270,15 @@ def test_on_a_slow_bus_a_failed_read_is_retried_only_within_the_cycle(tmp_path, 
         assert act.missed_replies == missed + (0 if retried else 1)
         np.testing.assert_allclose(act.measured(), 0.15, atol=1e-3)
         act.close()
+
+
+def test_the_latency_warning_names_the_shipped_udev_rule_which_sets_1_ms():
+    from pathlib import Path
+
+    from drivers.dynamixel.bus_timing import UDEV_INSTALL
+
+    rule = Path(__file__).resolve().parents[3] / "static/udev/99-dynamixel-latency.rules"
+    assert rule.name in UDEV_INSTALL and 'ATTR{latency_timer}="1"' in rule.read_text()
+    bus = DynamixelBus("/dev/ttyUSB0", 57600, latency_timer_ms=16.0)
+    bus.latency_timer_known = True                      # as read from sysfs
+    assert UDEV_INSTALL in bus.latency_warning()
