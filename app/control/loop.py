@@ -28,6 +28,7 @@ from app.control.marker_choice import MarkerChoice
 from app.control.markerless_observer import MarkerlessObserver
 from app.control.observation_gate import ObservationGate
 from app.control.operator_queue import COMMANDS, OperatorQueue
+from app.control.recover_action import recover_servos
 from app.control.turn_check import TurnCheck
 from core.marker_tracker import MarkerTracker, TrackerSettings
 from core.robot_model import RobotModel
@@ -105,7 +106,7 @@ class ControlLoop:
             elif command == "set_reference":
                 self._set_reference(payload)
             elif command == "recover":
-                self._recover()
+                recover_servos(self)
             elif command == "start":
                 if payload:                     # overtaken (app.control.operator_queue)
                     self.message = "Start overtaken by a Stop pressed after it: press Start again"
@@ -134,24 +135,6 @@ class ControlLoop:
     def fault(self, reason: str) -> None:
         """On the loop's thread: hold and enter FAULT with the reason (e.g. a listener failed)."""
         self._hold(Mode.FAULT, reason)
-
-    def _recover(self) -> None:
-        """The operator's Recover (TendonActuator.recover); the turns checked again at Start."""
-        if self.mode is Mode.RUNNING:
-            self.message = "Recover only while the robot holds or has faulted: Stop first"
-            return
-        self.actuator.latch()                   # not running: nothing moves until Start
-        self.slow_operation = "Recover"         # reboots take ~0.3 s a servo (the watchdog)
-        try:
-            done = self.actuator.recover()
-        except Exception as exc:  # noqa: BLE001 - the robot holds; say why
-            self._hold(Mode.FAULT, f"Recover failed: {type(exc).__name__}: {exc}")
-            return
-        finally:
-            self.slow_operation = None
-        self.turn_check.again()
-        self.mode = Mode.HOLDING if self.mode is Mode.FAULT else self.mode
-        self.message = f"Recovered: {done}; Start when ready (the camera checks the turns first)"
 
     def _set_reference(self, features) -> None:
         if features is None:

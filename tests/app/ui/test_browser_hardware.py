@@ -76,6 +76,17 @@ def test_app_on_replay_and_emulated_servos(tmp_path, hardware_recording):
                 page.get_by_text("holding" if app.thread.latest().record.mode is Mode.HOLDING
                                  else "fault").first.wait_for(timeout=PAGE_MS)
                 page.screenshot(path=str(ARTIFACTS / "hw_02_holding.png"))
+
+                # A servo overloads (its torque off, latched): the status names it, and
+                # Recover (only while the robot holds) reboots it and restores its turn.
+                emu.servo(4).inject_hardware_error(0x20)
+                page.get_by_text("hardware error: overload").first.wait_for(timeout=PAGE_MS)
+                page.get_by_text("Recover first").first.wait_for(timeout=PAGE_MS)
+                page.get_by_role("button", name="Recover").click()
+                page.get_by_text("Recovered: servo 4 (section 2, tendon 1) rebooted "
+                                 "(overload").first.wait_for(timeout=PAGE_MS)
+                assert emu.servo(4).table[70] == 0 and emu.servo(4).table[64] == 1
+                page.screenshot(path=str(ARTIFACTS / "hw_03_recovered.png"))
         finally:
             app.close()
     finally:
