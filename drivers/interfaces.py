@@ -22,6 +22,12 @@ class DeviceError(RuntimeError):
     names the device (a servo id, a camera serial) and what went wrong."""
 
 
+class LatchedFault(DeviceError):
+    """A device error that stays until the operator brings the device back
+    (TendonActuator.recover): a servo's latched hardware error. Named even when the loop has
+    faulted for another reason already: Recover is what ends it."""
+
+
 class DeviceLifecycle:
     """connect/close as a context manager, for the drivers to inherit."""
 

@@ -78,6 +78,9 @@ class TwinDeviceConfig:
     seed: int = 0                   # the noisy line's
     power_cut_at_s: float | None = None   # the servos lose power this long after the start...
     power_cut_for_s: float = 1.0          # ...for this long, and come back with turns lost
+    # The emulated servos in a process of their own (false, the default), as hardware is; true:
+    # on a thread of the program (its load and freezes are then the bench's too).
+    in_process: bool = False
     # Where the bench keeps its horns between runs (relative to the file; "" : beside the
     # tendons calibration, as <calibration>.twin.json).
     state: str = ""

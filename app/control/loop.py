@@ -35,7 +35,7 @@ from core.robot_model import RobotModel
 from core.servo.laws import LawContext, make_law
 from core.stall_watch import StallSettings, StallWatch, cannot_reach
 from core.state_estimation import estimate_shape
-from drivers.interfaces import Camera, Frame, TendonActuator
+from drivers.interfaces import Camera, Frame, LatchedFault, TendonActuator
 
 __all__ = ["COMMANDS", "UNKNOWN_STATE", "ControlLoop", "CycleRecord", "LoopSettings", "Mode"]
 UNKNOWN_STATE = "the robot's state is unknown"
@@ -186,9 +186,11 @@ class ControlLoop:
             return self._cycle(frame, now, timings)
         except Exception as exc:  # noqa: BLE001 - the robot must hold whatever went wrong
             why = f"error in the control loop: {type(exc).__name__}: {exc}"
-            # A fault that persists (a dead bus) keeps the message of its first cycle.
-            self._hold(Mode.FAULT, self.message if self.mode is Mode.FAULT and self.message
-                       else why)
+            # A fault that persists (a dead bus) keeps the message of its first cycle; a latched
+            # device error is named whatever came first (Recover is what ends it).
+            keep = self.mode is Mode.FAULT and self.message and not (
+                isinstance(exc, LatchedFault) and str(exc) not in self.message)
+            self._hold(Mode.FAULT, self.message if keep else why)
             return self._record(now, None, np.zeros(self.model.sections, bool), False, timings)
 
     def _cycle(self, frame: Frame | None, now: float, timings: dict) -> CycleRecord:

@@ -2,8 +2,9 @@
 Dynamixel driver commands, and the simulated robot and camera that follow the servos' horns.
 
 [devices.actuator] type = "dynamixel", port = "twin" with a simulated camera builds it
-(app.devices.factory). The emulator runs in this process on a thread of its own (standing for
-the servos' own processors); before every cycle the scheduler's world step sets the plant's
+(app.devices.factory). The emulator runs in a process of its own (standing for the servos'
+own processors; `[devices.twin] in_process = true`: a thread of this one); before every
+cycle the scheduler's world step sets the plant's
 motors where the horns are and renders the frame the cycle will read, on the wall clock.
 """
 
@@ -109,6 +110,7 @@ def make_twin(cfg: Config, model: RobotModel, now: Callable[[], float],
         start, state_path=twin_state_path(cfg),
         extra=None if gripper is None else {g.id: g.open_position},
         power_cut=(None if t.power_cut_at_s is None
-                   else PowerCut(t.power_cut_at_s, t.power_cut_for_s)))
+                   else PowerCut(t.power_cut_at_s, t.power_cut_for_s)),
+        in_process=t.in_process)
     sim = make_sim_devices(cfg, model, now, bench.lengths_m(), objects, servo_driven=True)
     return TwinWorld(bench.start(), sim, gripper)

@@ -25,10 +25,10 @@ from drivers.dynamixel.servo_setup import (
     restarted_error,
     watchdogs_reading,
 )
-from drivers.interfaces import DeviceError
+from drivers.interfaces import DeviceError, LatchedFault
 
 
-class LatchedError(DeviceError):
+class LatchedError(LatchedFault):
     """A servo's hardware error: it holds no torque until rebooted (`servo`, `status` bits)."""
 
     def __init__(self, message: str, servo: int, status: int | None):

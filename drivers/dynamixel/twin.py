@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from drivers.dynamixel.emulator import Bench, DynamixelEmulator
+from drivers.dynamixel.emulator.process import EmulatorProcess
 from drivers.dynamixel.spool import SpoolCalibration
 from drivers.interfaces import DeviceError
 
@@ -42,7 +43,7 @@ class DynamixelTwin:
     def __init__(self, ids: np.ndarray, spools: SpoolCalibration, length_min_m,
                  length_max_m, bench: Bench, start_lengths_m: np.ndarray,
                  state_path: Path | None = None, extra: dict[int, int] | None = None,
-                 power_cut: PowerCut | None = None):
+                 power_cut: PowerCut | None = None, in_process: bool = False):
         self.ids = np.asarray(ids, int)
         self.state_path = None if state_path is None else Path(state_path)
         self.power_cut = power_cut
@@ -60,7 +61,10 @@ class DynamixelTwin:
         if horns is None:
             start = spools.ticks(np.clip(start_lengths_m, length_min_m, length_max_m))
             horns = {int(i): int(t) for i, t in zip(self.ids.ravel(), start.ravel(), strict=True)}
-        self.emulator = DynamixelEmulator(
+        # In a process of its own (the default), as servos are a device of their own: the
+        # program's load and freezes are not the bench's. in_process: a thread of this one.
+        make = DynamixelEmulator if in_process else EmulatorProcess
+        self.emulator = make(
             [*map(int, self.ids.ravel()), *(extra or {})], positions={**(extra or {}), **horns},
             bench=bench, horn_limits=stops, operating_mode=4)
         # The program starts: to the servos, as after a power-on (turn count lost).
@@ -84,7 +88,7 @@ class DynamixelTwin:
 
     def horn_ticks(self) -> np.ndarray:
         """(N, 3) every tendon servo's true horn angle (ticks, multi-turn)."""
-        return np.array([[self.emulator.horn(int(i)) for i in row] for row in self.ids])
+        return np.reshape(self.emulator.horns(self.ids.ravel()), self.ids.shape)
 
     def lengths_m(self) -> np.ndarray:
         """(N, 3) the tendon lengths the horns hold now (m)."""
@@ -129,7 +133,8 @@ class DynamixelTwin:
         """Write every horn's true angle (atomically: a crash leaves the old file or the new)."""
         if self.state_path is None:
             return
-        horns = {str(int(i)): float(self.emulator.horn(int(i))) for i in self.ids.ravel()}
+        horns = {str(int(i)): float(h) for i, h in
+                 zip(self.ids.ravel(), self.emulator.horns(self.ids.ravel()), strict=True)}
         # The bench's own record of this run's goals beyond the physical stops (the horn's true
         # angle, torque on): what a torn tendon would have been.
         violations = {str(i): [[t, goal, target] for t, goal, target in v]

@@ -136,6 +136,11 @@ class DynamixelEmulator:
         with self._lock:
             return self.servos[servo_id].horn
 
+    def horns(self, ids) -> list[float]:
+        """horn() of each of ids, at one instant."""
+        with self._lock:
+            return [self.servos[int(i)].horn for i in ids]
+
     @property
     def violations(self) -> dict[int, list]:
         """Goals that would have taken a horn beyond its physical stops, per servo."""

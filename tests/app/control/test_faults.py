@@ -186,3 +186,26 @@ def test_a_camera_that_raises_faults_the_loop():
         assert "USB cable pulled" in thread.latest().record.message
     finally:
         thread.shutdown()
+
+
+def test_a_latched_device_error_is_named_even_when_the_loop_has_faulted_already():
+    """A fault that persists keeps its first message, but a servo's latched hardware error
+    that comes after another fault is named: Recover is what ends it."""
+    from drivers.interfaces import LatchedFault
+    from tests.app.control.conftest import make_loop, run
+
+    loop, clock, dev, _ = make_loop()
+    run(loop, clock, 3)
+    loop.submit("fault", "section 2 cannot reach its reference")
+    run(loop, clock, 2, start=3)
+    assert loop.mode is Mode.FAULT and loop.message.startswith("section 2 cannot reach")
+
+    def overloaded():
+        raise LatchedFault("servo 4 (section 2, tendon 1): hardware error: overload (latched)")
+
+    dev.actuator.poll = overloaded
+    run(loop, clock, 2, start=5)
+    assert "hardware error: overload" in loop.message
+    dev.actuator.poll = lambda: (_ for _ in ()).throw(OSError("bus unplugged"))
+    run(loop, clock, 2, start=7)
+    assert "hardware error: overload" in loop.message       # kept: a plain error does not win

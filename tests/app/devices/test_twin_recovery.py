@@ -53,3 +53,25 @@ def test_an_overload_mid_run_faults_by_name_and_recover_brings_the_robot_back(tm
         assert rec.mode is Mode.RUNNING and settled(rec), rec.message   # converged in the image
         np.testing.assert_allclose(devices.actuator.measured(), bench.lengths_m(), atol=1e-3)
     assert bench.emulator.violations == {}
+
+
+def test_the_twins_servos_run_in_a_process_of_their_own_unless_asked_in_process(tmp_path):
+    """As hardware is: the program's load and freezes are not the bench's (a SIGSTOP of the
+    program leaves the servos' watchdogs counting, tests/app/devices/test_twin.py)."""
+    import os
+
+    from drivers.dynamixel.emulator import DynamixelEmulator
+    from drivers.dynamixel.emulator.process import EmulatorProcess
+
+    for in_process, kind in ((False, EmulatorProcess), (True, DynamixelEmulator)):
+        cfg = twin_config(tmp_path, in_process=in_process)
+        devices, _ = open_devices(cfg, model_from_config(cfg), WallClock().now)
+        with devices:
+            emulator = devices.twin.bench.emulator
+            assert isinstance(emulator, kind)
+            if not in_process:
+                assert emulator._child.pid != os.getpid() and emulator._child.poll() is None
+            np.testing.assert_allclose(devices.actuator.measured(),
+                                       devices.twin.bench.lengths_m(), atol=1e-3)
+        if not in_process:
+            assert emulator._child.poll() is not None          # ended with the devices

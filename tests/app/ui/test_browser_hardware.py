@@ -82,9 +82,14 @@ def test_app_on_replay_and_emulated_servos(tmp_path, hardware_recording):
                 emu.servo(4).inject_hardware_error(0x20)
                 page.get_by_text("hardware error: overload").first.wait_for(timeout=PAGE_MS)
                 page.get_by_text("Recover first").first.wait_for(timeout=PAGE_MS)
+                said = []
+                app.thread.add_listener(lambda rec: said.append(rec.message or ""))
                 page.get_by_role("button", name="Recover").click()
-                page.get_by_text("Recovered: servo 4 (section 2, tendon 1) rebooted "
-                                 "(overload").first.wait_for(timeout=PAGE_MS)
+                # The replayed images do not follow the servos: the camera's check of the turns
+                # may take the status's place soon after, so the loop's own account is read.
+                assert wait_for(lambda: any(m.startswith("Recovered: servo 4 (section 2, "
+                                                         "tendon 1) rebooted (overload")
+                                            for m in said), 30), said[-3:]
                 assert emu.servo(4).table[70] == 0 and emu.servo(4).table[64] == 1
                 page.screenshot(path=str(ARTIFACTS / "hw_03_recovered.png"))
         finally:
