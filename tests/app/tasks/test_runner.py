@@ -247,3 +247,13 @@ def test_a_task_goes_to_a_sweep_worker_as_json_and_comes_back_the_same():
         ROOT / "static/robots/twin_two_sections.toml"))
     back = task_from_json(json.loads(json.dumps(task_to_json(twin))))
     assert to_dict(back.config) == to_dict(twin.config)
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="no /dev/full here")
+def test_a_trial_whose_run_mcap_cannot_be_written_says_so():
+    """The disk fills up under a trial's run.mcap: the trial runs and is judged as always, and
+    its result says why the recording is lost (`task` then exits 1)."""
+    result = run_trial(loads_task(MINIMAL), seed=0, mcap_path=Path("/dev/full"))
+    assert result.duration_s > 5 and result.waypoint_errors_px      # it ran every waypoint
+    assert result.run_mcap_error and "writing failed" in result.run_mcap_error
+    assert result.to_json()["run_mcap_error"] == result.run_mcap_error
