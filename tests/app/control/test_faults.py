@@ -209,3 +209,28 @@ def test_a_latched_device_error_is_named_even_when_the_loop_has_faulted_already(
     dev.actuator.poll = lambda: (_ for _ in ()).throw(OSError("bus unplugged"))
     run(loop, clock, 2, start=7)
     assert "hardware error: overload" in loop.message       # kept: a plain error does not win
+
+
+def test_a_start_queued_before_a_stop_never_clears_that_stops_latch():
+    """Start pressed a moment before Stop (two browsers), both drained by one cycle: the Start
+    is refused as overtaken and the actuator is never resumed, so the latch the out-of-band
+    Stop set is not cleared in between (before, the Start resumed it and the Stop latched it
+    again in the same cycle)."""
+    from tests.app.control.conftest import make_loop, run
+
+    loop, clock, dev, ref = make_loop()
+    resumes = []
+    real_resume = dev.actuator.resume
+    dev.actuator.resume = lambda: (resumes.append(clock.now()), real_resume())[1]
+    loop.submit("set_reference", ref)
+    run(loop, clock, 2)
+    loop.submit("start")                 # the second browser's Start ...
+    loop.submit("stop")                  # ... overtaken by the operator's Stop
+    dev.actuator.latch()                 # as stop_now latches after queueing
+    run(loop, clock, 3, start=2)
+    assert resumes == []
+    assert loop.mode is not Mode.RUNNING
+    assert dev.actuator.command(dev.actuator.accepted()).held        # still latched
+    loop.submit("start")                 # a Start after the Stop is applied
+    run(loop, clock, 2, start=5)
+    assert len(resumes) == 1 and loop.mode is Mode.RUNNING

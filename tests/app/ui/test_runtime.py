@@ -129,3 +129,43 @@ def test_a_recording_whose_run_mcap_fails_says_so_on_the_status_and_after_it_sto
         assert "the writer process ended" in rt.recording_problem()
     finally:
         rt.close()
+
+
+def test_a_recordings_run_mcap_failure_is_put_once_in_the_live_views_events(tmp_path):
+    """With the live view on (Foxglove), the recording's run.mcap lost (its writer killed) is
+    an error in the live view's /events."""
+    import dataclasses
+    import os
+    import signal
+    import socket
+    import threading
+    import time
+
+    from tests.app.runs.conftest import foxglove_live
+    from tests.app.waiting import wait_for
+
+    cfg = load_config(None)
+    cfg = dataclasses.replace(cfg, app=dataclasses.replace(cfg.app, files_folder=str(tmp_path)))
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    rt = OperatorRuntime(cfg)
+    got = {}
+    try:
+        rt.start_live_view(port)
+        rt.thread.start()
+        client = threading.Thread(target=lambda: got.update(events=foxglove_live(
+            port, "/events", 2, lambda: True, timeout_s=30)[1]), daemon=True)
+        client.start()
+        time.sleep(2.0)                                  # subscribed by now
+        rt.start_recording("run")
+        mcap = rt.recorder._recorder.mcap
+        assert wait_for(lambda: rt.thread.latest().cycles >= 10, 5)
+        os.kill(mcap._process.pid, signal.SIGKILL)
+        assert wait_for(lambda: rt.recording_problem() is not None, 5)
+        rt.recording_problem()                           # asked again: said once only
+        client.join(30)
+        assert any(b"recording: run.mcap: the writer process ended" in payload
+                   for _, payload in got["events"]), got
+    finally:
+        rt.close()
