@@ -48,11 +48,12 @@ def read_run_mcap(path):
 
 
 def foxglove_live(port: int, topic: str, count: int, alive, timeout_s: float = 60.0,
-                  path: str = ""):
+                  path: str = "", subscribed=None):
     """A Foxglove client, as the WebSocket protocol (subprotocol foxglove.sdk.v1) has it:
     connect to ws://127.0.0.1:port + path (retrying while alive() and the server is not up yet),
     take the advertised channels, subscribe to topic and collect count of its messages. Returns
-    (the channels by topic, [(log time ns, payload bytes)])."""
+    (the channels by topic, [(log time ns, payload bytes)]). subscribed: a threading.Event set
+    once the subscription is sent."""
     import json
     import struct
     import time
@@ -79,6 +80,8 @@ def foxglove_live(port: int, topic: str, count: int, alive, timeout_s: float = 6
                     if topic in channels and not data:
                         ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                             {"id": 7, "channelId": channels[topic]["id"]}]}))
+                        if subscribed is not None:
+                            subscribed.set()
             elif message[0] == 1:                           # message data
                 subscription, log_time = struct.unpack_from("<IQ", message, 1)
                 assert subscription == 7

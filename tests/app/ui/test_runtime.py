@@ -154,10 +154,13 @@ def test_a_recordings_run_mcap_failure_is_put_once_in_the_live_views_events(tmp_
     try:
         rt.start_live_view(port)
         rt.thread.start()
+        subscribed = threading.Event()
         client = threading.Thread(target=lambda: got.update(events=foxglove_live(
-            port, "/events", 2, lambda: True, timeout_s=30)[1]), daemon=True)
+            port, "/events", 2, lambda: True, timeout_s=60, subscribed=subscribed)[1]),
+            daemon=True)
         client.start()
-        time.sleep(2.0)                                  # subscribed by now
+        assert subscribed.wait(60)
+        time.sleep(0.5)                                  # the server has taken it
         rt.start_recording("run")
         mcap = rt.recorder._recorder.mcap
         assert wait_for(lambda: rt.thread.latest().cycles >= 10, 5)
