@@ -33,13 +33,15 @@ _CELL_RAD = np.deg2rad(1.0)        # the bends' cells: a coarser grid gives a lo
 _PHI_STEPS = 360                   # the bending direction's grid for S_i (its error is added)
 
 
-def section_chord_bounds(robot: RobotModel, max_bend_rad: float,
-                         length_margin_m: float) -> np.ndarray | None:
+def section_chord_bounds(parts: np.ndarray, where: np.ndarray, length_max_m: np.ndarray,
+                         max_bend_rad: float, length_margin_m: float) -> np.ndarray | None:
     """(N, J) an upper bound of each section's chord length (m) for a bend in cell j
-    ([j, j + 1] * _CELL_RAD, J cells up to max_bend_rad). None when a tendon part depends on
-    another section's shape (no such map is built today; the bound then is not used)."""
-    n = robot.sections
-    parts, where = robot.tendons.parts()
+    ([j, j + 1] * _CELL_RAD, J cells up to max_bend_rad), from the tendon map's parts
+    (K, 3N) in the bend coordinates, the section of each (K,) and each section's longest
+    length (N,) (core.tendon_routing.TendonRouting.parts, RobotModel.length_max_m). None when
+    a tendon part depends on another section's shape (no such map is built today; the bound
+    then is not used)."""
+    n = len(length_max_m)
     cells = max(1, int(np.ceil(max_bend_rad / _CELL_RAD - 1e-9)))
     lo = np.arange(cells) * _CELL_RAD
     hi = np.minimum(lo + _CELL_RAD, max_bend_rad)
@@ -49,12 +51,11 @@ def section_chord_bounds(robot: RobotModel, max_bend_rad: float,
     out = np.empty((n, cells))
     for k in range(n):
         rows = parts[where == k]
-        cols = slice(3 * k, 3 * k + 3)
         others = np.delete(rows, np.s_[3 * k:3 * k + 3], axis=1)
-        a, b = rows[:, 0 + 3 * k], rows[:, cols][:, 1:]               # (T,), (T, 2)
+        a, b = rows[:, 3 * k], rows[:, 3 * k + 1:3 * k + 3]           # (T,), (T, 2)
         if not len(rows) or np.any(others != 0.0) or np.any(a <= 0.0):
             return None
-        top = robot.length_max_m[k] - length_margin_m
+        top = length_max_m[k] - length_margin_m
         # a s + theta (b . u) <= top for every part: s <= (top - theta b.u) / a; at the cell's
         # middle bend, plus the cell's half-width and the phi grid's half-step (Lipschitz:
         # |dS/dtheta| <= |b| / a, |dS/dphi| <= theta |b| / a).
@@ -109,27 +110,15 @@ def reach_bound_for(robot: RobotModel, max_bend_rad: float,
     32 kept); None when section_chord_bounds cannot bound its map."""
     parts, where = robot.tendons.parts()
     parts = np.ascontiguousarray(parts, dtype=float)
-    return _cached(robot.sections, parts.tobytes(), parts.shape,
+    return _cached(parts.tobytes(), parts.shape,
                    np.ascontiguousarray(where, dtype=np.int64).tobytes(),
                    np.ascontiguousarray(robot.length_max_m, dtype=float).tobytes(),
                    float(max_bend_rad), float(length_margin_m))
 
 
 @functools.lru_cache(maxsize=32)
-def _cached(sections, parts, shape, where, length_max, max_bend_rad, length_margin_m):
-    probe = _Geometry(sections, np.frombuffer(parts).reshape(shape),
-                      np.frombuffer(where, dtype=np.int64), np.frombuffer(length_max))
-    chords = section_chord_bounds(probe, max_bend_rad, length_margin_m)
+def _cached(parts, shape, where, length_max, max_bend_rad, length_margin_m):
+    chords = section_chord_bounds(np.frombuffer(parts).reshape(shape),
+                                  np.frombuffer(where, dtype=np.int64),
+                                  np.frombuffer(length_max), max_bend_rad, length_margin_m)
     return None if chords is None else ReachBound(chords)
-
-
-class _Geometry:
-    """What section_chord_bounds reads of a robot (the cache's key, rebuilt)."""
-
-    def __init__(self, sections, parts, where, length_max_m):
-        self.sections, self.length_max_m = sections, length_max_m
-        self.tendons = self
-        self._parts = (parts, where)
-
-    def parts(self):
-        return self._parts

@@ -94,16 +94,9 @@ def test_the_bound_is_tight_along_the_axis_and_falls_with_the_angle(name):
 
 
 def test_a_map_with_a_part_spanning_two_sections_is_not_bounded():
-    class Coupled:
-        sections = 2
-        length_max_m = np.array([0.2, 0.2])
-
-        class tendons:
-            @staticmethod
-            def parts():
-                row = np.array([[1.0, 0.02, 0.0, 0.0, 0.01, 0.0]])   # section 1's shape in it
-                return row, np.array([0])
-    assert section_chord_bounds(Coupled(), np.deg2rad(90.0), MARGIN_M) is None
+    row = np.array([[1.0, 0.02, 0.0, 0.0, 0.01, 0.0]])           # section 1's shape in it
+    assert section_chord_bounds(row, np.array([0]), np.array([0.2, 0.2]), np.deg2rad(90.0),
+                                MARGIN_M) is None
 
 
 def test_a_goal_beyond_the_bound_is_refused_at_a_glance_with_the_reason():
