@@ -16,6 +16,7 @@ with torque on; `python -m app devices --release` turns the torque off."""
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 
@@ -70,7 +71,8 @@ class DynamixelTendonActuator(Recovery, DeviceLifecycle):
         self._accepted: np.ndarray | None = None
         self._measured: np.ndarray | None = None
         self._registers = RegisterPoll(bus, self._flat, self._name, settings.error_poll_s,
-                                       settings.watchdog_s)
+                                       settings.watchdog_s, self._tendon_mm,
+                                       self._distrust_turns)
         self._connected = False
         self._stopped = False           # a Stop latched: commands refused until resume()
         self._held: ActuatorReport | None = None   # the latched Stop's confirmed hold
@@ -231,7 +233,7 @@ class DynamixelTendonActuator(Recovery, DeviceLifecycle):
         self._check_motion(present, now)
         self._measured = self.settings.calibration.lengths(present)
         self._save_turns(present)
-        self._registers.check(now, self._tendon_mm, self._distrust_turns)
+        self._registers.check(now)
 
     def _distrust_turns(self) -> None:
         self._turns_trusted = False
@@ -265,12 +267,9 @@ class DynamixelTendonActuator(Recovery, DeviceLifecycle):
                 return ActuatorReport(self.accepted(), False, True,
                                       f"setpoint must be finite with shape {self._ids.shape}",
                                       self.measured())
-            self._cycle_deadline()
-            try:
+            with self._cycle_deadline():
                 accepted = self._write_goals(req)
                 self._measure()
-            finally:
-                self.bus.deadline_s = None
             clipped = bool(np.any(accepted != req))
             return ActuatorReport(accepted.copy(), clipped, False,
                                   "clipped to the length stops" if clipped else None,
@@ -351,18 +350,20 @@ class DynamixelTendonActuator(Recovery, DeviceLifecycle):
         """Read back without commanding (keeps the watchdog fed while the loop is idle)."""
         with self._lock:
             self._require_connected()
-            self._cycle_deadline()
-            try:
+            with self._cycle_deadline():
                 self._measure()
-            finally:
-                self.bus.deadline_s = None
             return ActuatorReport(self.accepted(), False, False, None, self.measured())
 
-    def _cycle_deadline(self) -> None:
+    @contextlib.contextmanager
+    def _cycle_deadline(self):
         """A cycle's transfers (not a hold's, nor a set-up's) retry only within the period."""
         period = self.settings.period_s
         self.bus.deadline_s = (None if period is None
                                else time.monotonic() + RETRY_SHARE * period)
+        try:
+            yield
+        finally:
+            self.bus.deadline_s = None
 
     def contradictions(self, estimated_m: np.ndarray) -> str | None:
         """drivers.interfaces.TendonActuator.contradictions: a tendon measured a whole spool

@@ -70,16 +70,19 @@ class RegisterPoll:
     both in one cycle overran its period."""
 
     def __init__(self, bus: DynamixelBus, servos: list[int], name_of, poll_s: float,
-                 watchdog_s: float):
+                 watchdog_s: float, tendon_mm, on_restart):
+        """tendon_mm(servo): its tendon's commanded and measured mm (or None), for a latched
+        error's message; on_restart(): called before a restart is raised (the turn count is
+        lost)."""
         self.bus, self.servos, self.name_of = bus, servos, name_of
         self.poll_s, self.watchdog_s = poll_s, watchdog_s
+        self.tendon_mm, self.on_restart = tendon_mm, on_restart
         self._last_s = float("-inf")
         self._watchdogs_next = True
 
-    def check(self, now_s: float, tendon_mm, on_restart) -> None:
-        """Raise the error the due register shows: LatchedError (tendon_mm(servo): its
-        commanded and measured mm), a restart (on_restart() called first: the turn count is
-        lost) or an expired watchdog; nothing when none is due."""
+    def check(self, now_s: float) -> None:
+        """Raise the error the due register shows: LatchedError, a restart or an expired
+        watchdog; nothing when none is due."""
         if now_s - self._last_s < self.poll_s:
             return
         self._watchdogs_next = not self._watchdogs_next
@@ -87,14 +90,14 @@ class RegisterPoll:
             errors = self.bus.sync_read(HARDWARE_ERROR_STATUS, self.servos, tolerate_alert=True)
             for servo, status in errors.items():
                 if status:
-                    raise latched_error(servo, status, self.name_of, tendon_mm(servo))
+                    raise latched_error(servo, status, self.name_of, self.tendon_mm(servo))
             return
         self._last_s = now_s
         watchdogs = self.bus.sync_read(BUS_WATCHDOG, self.servos)
         restarted = ([] if WATCHDOG_AFTER_RESTART not in watchdogs.values() else
                      watchdogs_reading(self.bus, self.servos, WATCHDOG_AFTER_RESTART))
         if restarted:                                       # seen twice: not a late reply
-            on_restart()
+            self.on_restart()
             raise restarted_error(", ".join(self.name_of(servo) for servo in restarted))
         expired = [servo for servo, value in watchdogs.items() if value == WATCHDOG_EXPIRED]
         if expired:
