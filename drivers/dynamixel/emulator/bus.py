@@ -64,6 +64,7 @@ _TERMIOS_BAUD = {getattr(termios, f"B{bps}"): bps
                  for bps in (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
                  if hasattr(termios, f"B{bps}")}
 
+
 class DynamixelEmulator:
     """Servos on the slave side of a pty; `port` is the device path to give the driver."""
 
@@ -240,7 +241,7 @@ class DynamixelEmulator:
         """Queue a status packet: on the wire after the request and the replies before it,
         the servo's return delay and its own bytes; with the host at the adapter's next
         latency boundary."""
-        if self.bus_silent or servo.silent or time.monotonic() < servo.booting_until_s:
+        if self.bus_silent or servo.silent:
             return
         data = packet(servo.servo_id, STATUS, bytes([error | servo.error_byte]) + params)
         if self.stale is not None:
@@ -288,9 +289,7 @@ class DynamixelEmulator:
             targets = (sorted(self.servos.values(), key=lambda t: t.servo_id)
                        if servo_id == BROADCAST
                        else [self.servos[servo_id]] if servo_id in self.servos else [])
-            # A servo still booting after a reboot hears nothing; one at another baud rate hears
-            # noise.
-            targets = [t for t in targets if now >= t.booting_until_s and t.listens_at == line]
+            targets = [t for t in targets if t.hears(now, line)]
             for s in targets:
                 if not s.silent:
                     s._last_rx_s = now
@@ -305,8 +304,7 @@ class DynamixelEmulator:
                 rest = params[4:]
                 for k in range(0, len(rest), size + 1):
                     s = self.servos.get(rest[k])
-                    if s is not None and not s.silent and now >= s.booting_until_s \
-                            and s.listens_at == line:
+                    if s is not None and not s.silent and s.hears(now, line):
                         s.write(address, rest[k + 1:k + 1 + size], now)
                 return
             if instruction == SYNC_READ:
@@ -314,8 +312,7 @@ class DynamixelEmulator:
                 size = int.from_bytes(params[2:4], "little")
                 for i in params[4:]:
                     s = self.servos.get(i)
-                    if s is None or s.silent or now < s.booting_until_s or \
-                            s.listens_at != line:
+                    if s is None or s.silent or not s.hears(now, line):
                         return   # the servos after a silent one wait for it: nothing more comes
                     self._reply(s, 0, bytes(s.table[address:address + size]))
                 return

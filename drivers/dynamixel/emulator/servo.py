@@ -71,6 +71,11 @@ class EmulatedServo:
         """The baud rate it hears (EEPROM Baud Rate, 8): a packet at another is noise to it."""
         return BAUD_RATES.get(self.table[ADDR_BAUD], 57600)
 
+    def hears(self, now_s: float, line_bps: int | None) -> bool:
+        """A packet on the line at line_bps reaches its firmware: not while it boots after a
+        reboot, nor at another baud rate than its own (noise to it)."""
+        return now_s >= self.booting_until_s and self.listens_at == line_bps
+
     @property
     def horn(self) -> float:
         """The horn's true multi-turn angle in ticks, whatever the servo counts."""
