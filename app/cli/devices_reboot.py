@@ -36,8 +36,11 @@ def reboot(cfg: Config, ids: list[int], say=print) -> int:
     twin = make_twin(cfg, model, WallClock().now) if cfg.devices.is_twin else None
     try:
         bus = build_bus(cfg, twin)
-        bus.open()
+        # The same bus for the reboots and the set-up: the actuator's connect finds it open,
+        # and its close (a hold, torque on, the watchdog armed) closes it.
+        actuator = build_actuator(cfg, bus)
         try:
+            bus.open()
             for servo in ids:
                 try:
                     status = bus.read(servo, HARDWARE_ERROR_STATUS, tolerate_alert=True)
@@ -47,20 +50,16 @@ def reboot(cfg: Config, ids: list[int], say=print) -> int:
                     say(f"servo {servo}: not rebooted: {exc}")
                     return 1
                 say(f"servo {servo}: rebooted (it had: {was}); answered after {took:.2f} s")
-        finally:
-            bus.close()
-        # The tendon servos set up as at connect: their turns from the saved positions.
-        actuator = build_actuator(cfg, build_bus(cfg, twin))
-        try:
-            actuator.connect()
-        except DeviceError as exc:
-            say(f"not restored: {exc}")
-            return 1
-        try:
+            # The tendon servos set up as at connect: their turns from the saved positions.
+            try:
+                actuator.connect()
+            except DeviceError as exc:
+                say(f"not restored: {exc}")
+                return 1
             for servo in tendons:
                 say(f"servo {servo}: holding, turn {actuator.turns.get(servo, '?')}")
         finally:
-            actuator.close()                    # holds, torque on; the watchdog armed
+            actuator.close()       # connected: a hold, torque on; else it closes the bus only
     finally:
         if twin is not None:
             twin.close()
