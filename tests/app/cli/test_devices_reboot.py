@@ -7,6 +7,7 @@ from app.cli.main import main
 from app.config import load_config
 from app.devices.factory import build_actuator, build_bus
 from drivers.dynamixel.emulator import DynamixelEmulator
+from tests.app.cli.test_devices import config as devices_config
 
 IDS = [[1, 2, 3], [4, 5, 6]]
 FLAT = [1, 2, 3, 4, 5, 6]
@@ -15,23 +16,12 @@ TICKS_PER_M = 4096 / (2 * np.pi * 0.01)
 
 
 def config(tmp_path, port):
+    """`devices`' test robot, with its tendon calibration beside it (every servo at ZERO is a
+    tendon at the shortest length)."""
     (tmp_path / "tendons.toml").write_text(
         f"length_at_zero_m = 0.08\nzero_ticks = {[[ZERO] * 3] * 2}\n")
-    path = tmp_path / "robot.toml"
-    path.write_text(f"""
-[controller]
-max_tendon_speed_mps = 0.02
-[devices.camera]
-type = "realsense"
-serial = "123456"
-[devices.actuator]
-type = "dynamixel"
-port = "{port}"
-baudrate = 1000000
-ids = {IDS}
-spool_radius_m = 0.01
-calibration = "tendons.toml"
-""")
+    path = devices_config(tmp_path, port, gripper=False)     # ends in [devices.actuator]
+    path.write_text(path.read_text() + 'spool_radius_m = 0.01\ncalibration = "tendons.toml"\n')
     return path
 
 

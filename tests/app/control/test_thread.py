@@ -81,7 +81,6 @@ def test_the_operators_stop_returns_within_50_ms_while_a_transfer_is_stuck_for_5
     """The Dynamixel actuator on the emulated bus, a transfer that owns the bus for 5 s: Stop
     latches at once (no command passes), returns to the UI in time, and the hold follows when
     the bus is free."""
-    import threading
     import time
     from types import SimpleNamespace
 
@@ -89,7 +88,7 @@ def test_the_operators_stop_returns_within_50_ms_while_a_transfer_is_stuck_for_5
     from drivers.dynamixel.actuator import DynamixelTendonActuator
     from drivers.dynamixel.bus import DynamixelBus
     from drivers.dynamixel.emulator import DynamixelEmulator
-    from tests.drivers.dynamixel.conftest import FLAT, ZERO, settings
+    from tests.drivers.dynamixel.conftest import FLAT, ZERO, settings, transfer_stuck
 
     with DynamixelEmulator(FLAT, positions=dict.fromkeys(FLAT, ZERO)) as emu:
         act = DynamixelTendonActuator(DynamixelBus(emu.port, 1_000_000, latency_timer_ms=1.0),
@@ -99,24 +98,14 @@ def test_the_operators_stop_returns_within_50_ms_while_a_transfer_is_stuck_for_5
             queued = []
             loop = SimpleNamespace(actuator=act, submit=lambda c, p=None: queued.append(c))
             control = ControlThread(loop)
-            release = threading.Event()
-
-            def stuck():
-                with act._lock:              # the transfer in flight, stuck in the driver
-                    release.wait(5)
-
-            holder = threading.Thread(target=stuck, daemon=True)
-            holder.start()
-            time.sleep(0.05)
-            t0 = time.monotonic()
-            said = control.stop_now()
-            # It waits STOP_WAIT_S (40 ms) for the hold, then returns: 40-41 ms measured on a
-            # quiet machine. The bound here leaves room for a loaded CI machine; what matters is
-            # that it does not wait for the 5 s transfer.
-            assert time.monotonic() - t0 < STOP_WAIT_S + 0.2
-            assert queued == ["stop"] and "busy" in said
-            release.set()
-            holder.join(2)
+            with transfer_stuck(act):          # the transfer in flight, stuck in the driver
+                t0 = time.monotonic()
+                said = control.stop_now()
+                # It waits STOP_WAIT_S (40 ms) for the hold, then returns: 40-41 ms measured on
+                # a quiet machine. The bound here leaves room for a loaded CI machine; what
+                # matters is that it does not wait for the 5 s transfer.
+                assert time.monotonic() - t0 < STOP_WAIT_S + 0.2
+                assert queued == ["stop"] and "busy" in said
             # Latched from the moment Stop returned: the next command is refused, not written.
             goals_before = {i: len(g) for i, g in emu.all_goals().items()}
             assert act.command(np.full((2, 3), 0.15)).held

@@ -1,6 +1,10 @@
 """Fixtures and helpers of the Dynamixel tests: six tendon servos and a gripper (id 7) on the
 emulated bus, every horn at tick 2048 (the calibration's zero, tendons at 80 mm)."""
 
+import contextlib
+import threading
+import time
+
 import numpy as np
 import pytest
 
@@ -40,3 +44,23 @@ def actuator(emulator):
     act.connect()
     yield act
     act.close()
+
+
+@contextlib.contextmanager
+def transfer_stuck(actuator, for_s: float = 5.0):
+    """A transfer that owns the actuator's bus (its lock) and does not return, for for_s or
+    until the block ends (then it returns and is waited for)."""
+    release = threading.Event()
+
+    def stuck():
+        with actuator._lock:
+            release.wait(for_s)
+
+    holder = threading.Thread(target=stuck, daemon=True)
+    holder.start()
+    time.sleep(0.05)                    # it owns the bus by now
+    try:
+        yield
+    finally:
+        release.set()
+        holder.join(2)

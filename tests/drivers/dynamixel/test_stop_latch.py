@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from drivers.interfaces import DeviceError
+from tests.drivers.dynamixel.conftest import transfer_stuck
 
 
 def stop_at_random_phases(actuator, emulator, stops: int = 200, seed: int = 3):
@@ -75,21 +76,11 @@ def test_a_hold_whose_positions_cannot_be_read_is_not_confirmed(actuator, emulat
 
 
 def test_stop_waits_for_a_stuck_transfer_no_longer_than_asked(actuator):
-    release = threading.Event()
-
-    def stuck():
-        with actuator._lock:            # a transfer that owns the bus and does not return
-            release.wait(5)
-
-    thread = threading.Thread(target=stuck, daemon=True)
-    thread.start()
-    time.sleep(0.05)
-    t0 = time.monotonic()
-    with pytest.raises(DeviceError, match="busy"):
-        actuator.stop(timeout_s=0.1)
-    assert time.monotonic() - t0 < 0.5
-    release.set()
-    thread.join(2)
+    with transfer_stuck(actuator):
+        t0 = time.monotonic()
+        with pytest.raises(DeviceError, match="busy"):
+            actuator.stop(timeout_s=0.1)
+        assert time.monotonic() - t0 < 0.5
     assert actuator.command(np.full((2, 3), 0.12)).held    # the latch took effect all the same
 
 
@@ -110,18 +101,8 @@ def test_a_hold_tolerates_a_missed_reply_as_a_command_does(actuator, emulator):
 
 
 def test_health_never_waits_for_the_bus(actuator):
-    release = threading.Event()
-
-    def stuck():
-        with actuator._lock:            # a transfer that owns the bus for 5 s
-            release.wait(5)
-
-    thread = threading.Thread(target=stuck, daemon=True)
-    thread.start()
-    time.sleep(0.05)
-    t0 = time.monotonic()
-    health = actuator.health()
-    assert time.monotonic() - t0 < 0.05
-    assert health["bus errors"] == 0 and "replies missed" in health
-    release.set()
-    thread.join(2)
+    with transfer_stuck(actuator):                  # owns the bus for 5 s
+        t0 = time.monotonic()
+        health = actuator.health()
+        assert time.monotonic() - t0 < 0.05
+        assert health["bus errors"] == 0 and "replies missed" in health
