@@ -69,7 +69,8 @@ class BusTiming:
     @property
     def drain_quiet_s(self) -> float:
         """The quiet that ends a drain: the latency timer, a status packet's return delay and
-        wire time, a margin (3.2 ms at 1 Mbps behind a 1 ms timer; 19 ms at 57600 behind 16)."""
+        wire time, a margin (3.7 ms at 1 Mbps behind a 1 ms timer, 21 ms at 57600 behind 16,
+        with the default 500 us return delay)."""
         return (self.latency_timer_ms / 1e3 + self.return_delay_s + self.wire_s(STATUS_BYTES)
                 + DRAIN_MARGIN_S)
 
