@@ -52,6 +52,14 @@ def _experiment(args) -> int:
           f"task {ss['task_px']:.2f} px / {ss['task_mm']:.2f} mm, "
           f"settling {_seconds(m['settling_time_s']['stringent'])}, {truth}"
           f"{m['sim_seconds'] / max(m['wall_seconds'], 1e-9):.1f}x real time")
+    tracking = m.get("tracking")
+    if tracking is not None and tracking["mean_mm"] is not None:
+        print(f"tracking after {tracking['after_s']:g} s: mean {tracking['mean_mm']:.2f} mm, "
+              f"p95 {tracking['p95_mm']:.2f} mm, max {tracking['max_mm']:.2f} mm, lag "
+              f"{tracking['lag_s']:.1f} s, {tracking['skipped']} goals skipped")
+    for span in (tracking or {}).get("unreachable", []):
+        print(f"skipped {span['from_s']:g}-{span['to_s']:g} s (the last reachable reference "
+              f"held): {span['why']}", file=sys.stderr)
     mcap_error = (m.get("run_mcap") or {}).get("error")
     print(f"wrote {out / 'metrics.json'}, {out / 'log.csv'}, {out / 'plot.png'}"
           + ("" if no_mcap or mcap_error else f", {out / 'run.mcap'}"))

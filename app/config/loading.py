@@ -14,6 +14,7 @@ from app.config.errors import ConfigError
 from app.config.errors import require as _require
 from app.config.schema import Config, validate
 from app.config.strict import build, coerce, read_toml
+from app.config.trajectory_file import read_trajectory_csv
 
 
 def resolve_paths(cfg: Config, folder: Path) -> Config:
@@ -24,6 +25,8 @@ def resolve_paths(cfg: Config, folder: Path) -> Config:
 
     if cfg.reference is not None and cfg.reference.obstacles is not None:
         cfg.reference.obstacles = absolute(cfg.reference.obstacles)
+    if cfg.reference is not None and isinstance(cfg.reference.trajectory, str):
+        cfg.reference.trajectory = read_trajectory_csv(absolute(cfg.reference.trajectory))
     if cfg.devices.camera.path:
         cfg.devices.camera.path = absolute(cfg.devices.camera.path)
     cfg.devices.actuator.calibration = absolute(cfg.devices.actuator.calibration)

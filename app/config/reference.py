@@ -20,15 +20,28 @@ class ArcSpec:
 
 
 @dataclass
+class TrajectoryPoint:
+    """One timed goal of a trajectory: the end effector's goal point (camera frame, m) at t_s
+    seconds after the run starts."""
+
+    t_s: float
+    goal_point_m: list[float]
+
+
+@dataclass
 class ReferenceConfig:
     """One of: arcs, tendon_lengths_m, or a goal for the reference-shape solver (goal_point_m in
-    the camera frame, or goal_pixel with goal_depth_m or plane = true) with its options."""
+    the camera frame, or goal_pixel with goal_depth_m or plane = true, or a trajectory of timed
+    goal points, followed without a stop: app.runs.trajectory_follow) with its options. A
+    trajectory is a list of {t_s, goal_point_m} or a CSV file of them (columns t_s, x_m, y_m,
+    z_m; relative to the scenario file), read when the scenario is loaded."""
 
     arcs: list[ArcSpec] | None = None
     tendon_lengths_m: list[list[float]] | None = None
     goal_point_m: list[float] | None = None
     goal_pixel: list[float] | None = None
     goal_depth_m: float | None = None
+    trajectory: list[TrajectoryPoint] | str | None = None
     plane: bool = False
     balance: str = "curvature"
     tangent: list[float] | None = None
@@ -39,10 +52,12 @@ class ReferenceConfig:
 
     @property
     def is_goal(self) -> bool:
-        return self.goal_point_m is not None or self.goal_pixel is not None
+        return (self.goal_point_m is not None or self.goal_pixel is not None
+                or self.trajectory is not None)
 
 
 
+ONE_KIND = "give exactly one of arcs, tendon_lengths_m, goal_point_m, goal_pixel, trajectory"
 # 1e300 broke the solver (a math domain error); 1e6 already holds the tangent as hard as no
 # weight does.
 MAX_TANGENT_WEIGHT = 1e6
@@ -51,11 +66,12 @@ TANGENT_WEIGHT_RANGE = (f"must be in [0, {MAX_TANGENT_WEIGHT:g}] (leave it out f
 
 
 def validate_goal(ref: ReferenceConfig) -> None:
-    kinds = [n for n in ("arcs", "tendon_lengths_m", "goal_point_m", "goal_pixel")
+    kinds = [n for n in ("arcs", "tendon_lengths_m", "goal_point_m", "goal_pixel", "trajectory")
              if getattr(ref, n) is not None]
-    _require(len(kinds) == 1, "reference",
-             "give exactly one of arcs, tendon_lengths_m, goal_point_m, goal_pixel")
-    if ref.goal_point_m is not None:
+    _require(len(kinds) == 1, "reference", ONE_KIND)
+    if ref.trajectory is not None:
+        _validate_trajectory(ref)
+    elif ref.goal_point_m is not None:
         _require(len(ref.goal_point_m) == 3, "reference.goal_point_m", "must have 3 numbers")
         _require(ref.goal_depth_m is None and not ref.plane, "reference.goal_point_m",
                  "a 3-D goal takes no goal_depth_m or plane")
@@ -75,6 +91,21 @@ def validate_goal(ref: ReferenceConfig) -> None:
                  TANGENT_WEIGHT_RANGE)
     _require(ref.clearance_m >= 0, "reference.clearance_m", "must be >= 0")
     _require(0 < ref.max_bend_deg < 180, "reference.max_bend_deg", "must be in (0, 180)")
+
+
+def _validate_trajectory(ref: ReferenceConfig) -> None:
+    points = ref.trajectory
+    _require(isinstance(points, list) and len(points) > 0, "reference.trajectory",
+             "needs at least one {t_s, goal_point_m} (a file is read when the scenario loads)")
+    _require(ref.goal_depth_m is None and not ref.plane, "reference.trajectory",
+             "takes 3-D goal points: no goal_depth_m or plane")
+    last = 0.0
+    for i, p in enumerate(points):
+        key = f"reference.trajectory[{i}]"
+        _require(len(p.goal_point_m) == 3, f"{key}.goal_point_m", "must have 3 numbers")
+        _require(p.t_s >= last, f"{key}.t_s",
+                 "must be >= 0 and not before the point ahead of it" if i else "must be >= 0")
+        last = p.t_s
 
 
 def check_lengths(lengths, robot, key: str, model=None) -> np.ndarray:
@@ -124,8 +155,7 @@ def reference_lengths_m(cfg) -> np.ndarray:
     if ref.is_goal:
         raise ConfigError("reference: a goal needs the solver (app.config.reference_shape)")
     given = [name for name in ("arcs", "tendon_lengths_m") if getattr(ref, name) is not None]
-    _require(len(given) == 1, "reference",
-             "give exactly one of arcs, tendon_lengths_m, goal_point_m, goal_pixel")
+    _require(len(given) == 1, "reference", ONE_KIND)
     if ref.tendon_lengths_m is not None:
         return check_lengths(ref.tendon_lengths_m, cfg.robot, "reference.tendon_lengths_m")
     arcs = ref.arcs

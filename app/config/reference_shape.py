@@ -10,13 +10,28 @@ from app.config.obstacles_file import load_obstacles
 from core.amorph import Goal, Solution, SolverOptions, solve
 from core.amorph.goal import resolve_goal
 from core.camera_model import transform_points
+from core.goal_trajectory import GoalTrajectory
 from core.robot_model import RobotModel
 
 
-def goal_and_options(ref: ReferenceConfig, model: RobotModel, warm_start_bend=None):
-    """The solver's Goal and SolverOptions for a goal reference."""
+def goal_trajectory(ref: ReferenceConfig) -> GoalTrajectory | None:
+    """A trajectory reference's timed goal points (camera frame), or None."""
+    if ref.trajectory is None:
+        return None
+    return GoalTrajectory([p.t_s for p in ref.trajectory],
+                          [p.goal_point_m for p in ref.trajectory])
+
+
+def goal_and_options(ref: ReferenceConfig, model: RobotModel, warm_start_bend=None,
+                     point_camera_m=None):
+    """The solver's Goal and SolverOptions for a goal reference (a trajectory's: its first
+    point, or point_camera_m (3,) when given)."""
+    if point_camera_m is None and ref.trajectory is not None:
+        point_camera_m = ref.trajectory[0].goal_point_m
+    if point_camera_m is None:
+        point_camera_m = ref.goal_point_m
     goal = Goal(
-        point_camera_m=None if ref.goal_point_m is None else tuple(ref.goal_point_m),
+        point_camera_m=None if point_camera_m is None else tuple(point_camera_m),
         pixel=None if ref.goal_pixel is None else tuple(ref.goal_pixel),
         depth_m=ref.goal_depth_m, plane=ref.plane,
         tangent_camera=None if ref.tangent is None else tuple(ref.tangent),
@@ -42,8 +57,18 @@ def goal_and_obstacles_base(cfg: Config, model: RobotModel) -> tuple:
 
 
 def solve_reference(cfg: Config, model: RobotModel) -> Solution:
+    """The goal's reference shape; a trajectory's, of its first point that can be reached (the
+    ones before it are skipped, as the run skips them), else of its first point."""
     goal, opts = goal_and_options(cfg.reference, model)
-    return solve(goal, model, opts)
+    sol = solve(goal, model, opts)
+    for point in (cfg.reference.trajectory or [])[1:]:
+        if sol.reachable:
+            break
+        goal, opts = goal_and_options(cfg.reference, model, point_camera_m=point.goal_point_m)
+        reached = solve(goal, model, opts)
+        if reached.reachable:
+            return reached
+    return sol
 
 
 def reference_lengths(cfg: Config, model: RobotModel) -> np.ndarray:

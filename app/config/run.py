@@ -7,7 +7,9 @@ from dataclasses import dataclass
 from app.config.errors import require as _require
 from app.config.reference import check_lengths
 
-START_MODES = ("retracted", "given")
+# "reference": at the reference shape (a trajectory's first point): what a tracking run
+# measures is the following, not the approach.
+START_MODES = ("retracted", "given", "reference")
 MAX_DURATION_S = 3600.0
 
 

@@ -26,7 +26,17 @@ def coerce(value, tp, key: str):
         if value is None and type(None) in options:
             return None
         inner = [o for o in options if o is not type(None)]
-        return coerce(value, inner[0], key)
+        if len(inner) == 1:
+            return coerce(value, inner[0], key)
+        # Several types (a list of points or a file's path): the first that fits; if none
+        # does, the first's message (the one that says most).
+        errors = []
+        for option in inner:
+            try:
+                return coerce(value, option, key)
+            except ConfigError as exc:
+                errors.append(exc)
+        raise errors[0]
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise ConfigError(f"{key}: expected a table")

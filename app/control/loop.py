@@ -26,6 +26,7 @@ import numpy as np
 from app.control.cycle_record import CycleRecord, LoopSettings, Mode, with_stop
 from app.control.marker_choice import MarkerChoice
 from app.control.markerless_observer import MarkerlessObserver
+from app.control.moving_reference import Feedforward, MovingReference
 from app.control.observation_gate import ObservationGate
 from app.control.operator_queue import COMMANDS, OperatorQueue
 from app.control.recover_action import recover_servos
@@ -54,6 +55,7 @@ class ControlLoop:
         self.mode = Mode.IDLE
         self.message: str | None = None
         self.reference: np.ndarray | None = None
+        self._feedforward = Feedforward()          # a moving reference's own motion
         self._queue = OperatorQueue()
         n = model.sections
         self._layout = model.markers               # every marker: the sections' own, extras
@@ -87,9 +89,11 @@ class ControlLoop:
 
     def submit(self, command: str, payload=None) -> None:
         """Queue a command (app.control.operator_queue): "start", "stop", "set_reference"
-        (features (N, 3) or None), "fault" (a reason: hold and enter FAULT) or "recover" (bring
-        back servos whose hardware error latched: only while not running). A Stop also raises
-        a flag that the cycle in flight checks before it sends a command."""
+        (features (N, 3) or None), "follow_reference" (an app.control.moving_reference
+        .MovingReference: no Start needed while running), "fault" (a reason: hold and enter
+        FAULT) or "recover" (bring back servos whose hardware error latched: only while not
+        running). A Stop also raises a flag that the cycle in flight checks before it sends a
+        command."""
         self._queue.submit(command, payload)
 
     # ------------------------------------------------------------ loop side
@@ -105,6 +109,8 @@ class ControlLoop:
                 fault = fault or str(payload)
             elif command == "set_reference":
                 self._set_reference(payload)
+            elif command == "follow_reference":
+                self._follow(payload)
             elif command == "recover":
                 recover_servos(self)
             elif command == "start":
@@ -121,6 +127,7 @@ class ControlLoop:
                     self._last_command_s = None
                     self._stall.reset()
                     self._law.reset()
+                    self._feedforward.restart()
                     # A marker's loss is timed from the start at the earliest: one not in the
                     # first frame (a cable across it) holds, it does not fault at once.
                     self._last_seen_s = np.maximum(self._last_seen_s, self.clock.now())
@@ -137,6 +144,7 @@ class ControlLoop:
         self._hold(Mode.FAULT, reason)
 
     def _set_reference(self, features) -> None:
+        self._feedforward.clear()
         if features is None:
             self.reference = None
             if self.mode is Mode.RUNNING:
@@ -149,6 +157,17 @@ class ControlLoop:
         self.reference = ref
         self._stall.reset()
         self._law.reset()
+
+    def _follow(self, moving: MovingReference) -> None:
+        """A reference that moves (app.control.moving_reference): the law keeps its state, the
+        stall watch starts again (the error need not fall while the goal moves)."""
+        problem = moving.problem(self.model.sections, self.model.lengths_shape)
+        if problem is not None:
+            self.message = f"moving reference refused: {problem}"
+            return
+        self.reference = np.array(moving.features, float)
+        self._feedforward.move_to(moving.lengths_m)
+        self._stall.reset()
 
     def _hold(self, mode: Mode, message: str) -> None:
         """Hold and latch (actuator.stop): no command passes until the operator's Start."""
@@ -310,14 +329,8 @@ class ControlLoop:
         return features, offsets, found.corners
 
     def _lost_what(self, lost) -> str:
-        """'marker 1, 2 rejected (jump)' or 'section 2 (has 12 depth points ...)'."""
-        why = self._gates.rejected
-        if self._markerless is not None:
-            told = self._markerless.why
-            return "section " + ", ".join(
-                f"{i + 1} ({why[i] or told[i] or 'not trusted'})" for i in np.flatnonzero(lost))
-        return "marker " + ", ".join(str(i) + (f" rejected ({why[i]})" if why[i] else "")
-                                     for i in np.flatnonzero(lost))
+        return self._gates.lost_what(lost, None if self._markerless is None
+                                     else self._markerless.why)
 
     def _servo(self, obs, est) -> bool:
         """One servo-law command; True if it was sent."""
@@ -331,7 +344,7 @@ class ControlLoop:
             self._poll()
             return False
         step = self._law.step(self._law_context, obs.features, self.reference, est.lengths_m,
-                              self.actuator.accepted(), dt)
+                              self.actuator.accepted(), dt, self._feedforward.velocity(dt))
         self._gates.note_step(est.lengths_m, step.sigma_max)
         if step.held:
             self._note_report(self.actuator.hold())
@@ -350,6 +363,7 @@ class ControlLoop:
         # (an extra marker moves about as its section's own).
         self._pixel_shift = step.feature_velocity[self._layout.sections, :2] * dt
         self._last_command_s = now
+        self._feedforward.commanded()
         self.message = None
         return True
 

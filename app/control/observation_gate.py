@@ -59,3 +59,13 @@ class ObservationGate:
             self._points[seen] = points_from_features(gated.features[seen], m.intrinsics)
             self._time[seen] = frame_time_s
         return gated
+
+    def lost_what(self, lost, markerless_why=None) -> str:
+        """'marker 1, 2 rejected (jump)', or with markerless tracking (markerless_why: what it
+        told of each section) 'section 2 (has 12 depth points ...)'."""
+        why = self.rejected
+        if markerless_why is not None:
+            told = [w or t or "not trusted" for w, t in zip(why, markerless_why, strict=True)]
+            return "section " + ", ".join(f"{i + 1} ({told[i]})" for i in np.flatnonzero(lost))
+        return "marker " + ", ".join(str(i) + (f" rejected ({why[i]})" if why[i] else "")
+                                     for i in np.flatnonzero(lost))

@@ -16,7 +16,7 @@ from __future__ import annotations
 import queue
 import threading
 
-COMMANDS = ("start", "stop", "set_reference", "fault", "recover")
+COMMANDS = ("start", "stop", "set_reference", "follow_reference", "fault", "recover")
 
 
 class OperatorQueue:

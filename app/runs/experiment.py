@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from app.config import Config, ConfigError
-from app.config.reference_shape import goal_and_obstacles_base, reference_lengths
+from app.config.reference_shape import goal_and_obstacles_base, reference_lengths, solve_reference
 from app.config.robot_model import model_from_config
 from app.control.clock import SimClock, WallClock
 from app.control.cycle_log import CycleLog
@@ -31,6 +31,7 @@ from app.control.start_pose import look_before_moving, move_to
 from app.devices.factory import open_devices
 from app.runs.results import ExperimentResult, summarize
 from app.runs.run_mcap import RunMcap
+from app.runs.trajectory_follow import TrajectoryCommander
 from core.backbone_error import mean_backbone_distance_m
 from core.camera_model import transform_points
 from core.pcc import backbone_points
@@ -49,9 +50,12 @@ def reference_features(cfg: Config, model: RobotModel, lengths=None) -> np.ndarr
     return feats
 
 
-def start_lengths(cfg: Config, model: RobotModel) -> np.ndarray:
+def start_lengths(cfg: Config, model: RobotModel, ref_lengths: np.ndarray) -> np.ndarray:
+    """(N, T) m where the run starts: `[run] start`."""
     if cfg.run.start == "given":
         return np.array(cfg.run.start_tendon_lengths_m, float)
+    if cfg.run.start == "reference":
+        return np.array(ref_lengths, float)
     return model.retracted_lengths()
 
 
@@ -70,7 +74,7 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         ref_lengths = reference_lengths(cfg, model)
     simulated = cfg.devices.simulated
     clock = SimClock() if simulated else WallClock()
-    start = start_lengths(cfg, model)
+    start = start_lengths(cfg, model, ref_lengths)
     devices, model = open_devices(cfg, model, clock.now,
                                   start_lengths_m=start if simulated else None,
                                   read_deadline=not simulated)
@@ -87,6 +91,9 @@ def run_experiment(cfg: Config, keep_images: bool = False,
                     settings.period_s, scheduling=scheduling)
         loop.submit("set_reference", ref_feats)
         loop.submit("start")
+        # A trajectory: its goals follow one another after the first (app.runs.trajectory_follow)
+        commander = None if cfg.reference.trajectory is None else TrajectoryCommander(
+            cfg, model, loop.submit, solve_reference(cfg, model))
         # The truth (for the log and the metrics only) wherever a simulated robot exists: fully
         # simulated, or the twin's.
         truth = devices.sim is not None
@@ -103,6 +110,7 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         cycles = int(round(cfg.run.duration_s * cfg.controller.rate_hz)) + 1
         records: list[CycleRecord] = []
         truth_err = []
+        true_ends = []             # the true end effector a cycle (camera frame), for tracking
         # The true backbone a cycle, for the estimate's own error, reckoned after the run: not
         # on the control thread (0.5 ms a cycle), which on the twin keeps the wall clock.
         true_backbones = []
@@ -123,7 +131,10 @@ def run_experiment(cfg: Config, keep_images: bool = False,
             if truth:
                 true_tips = transform_points(model.cam_T_base,
                                              devices.sim.plant.true_tip_poses()[:, :3, 3])
-                truth_err.append(np.linalg.norm(true_tips - ref_tips, axis=1) * 1e3)
+                # Against the reference in force: a trajectory's moves (its commander's).
+                tips = ref_tips if commander is None else commander.reference_tips_camera()
+                truth_err.append(np.linalg.norm(true_tips - tips, axis=1) * 1e3)
+                true_ends.append(true_tips[-1])
                 true_backbone = devices.sim.plant.backbone(0.005).points_m
                 true_backbones.append(true_backbone)
             if log is not None:
@@ -135,6 +146,8 @@ def run_experiment(cfg: Config, keep_images: bool = False,
             records.append(rec if keep_images else without_images(rec))
 
         thread.add_listener(on_cycle)
+        if commander is not None:
+            thread.add_listener(commander.on_cycle)    # after on_cycle: it moves the reference
         fault = None
         wall0 = time.perf_counter()
         try:
@@ -159,6 +172,8 @@ def run_experiment(cfg: Config, keep_images: bool = False,
     if not records:
         raise ConfigError("the run recorded no cycle (the camera gave no frame)")
     n = len(records)
+    if commander is not None:
+        ref_feats = commander.follower.last.features     # the last point, held
     estimate_err = [1e3 * mean_backbone_distance_m(backbone_points(rec.estimated_bend, 16), true)
                     for rec, true in zip(records, true_backbones, strict=False)]
     result = summarize(records, ref_feats, truth_err_mm=np.array(truth_err[:n]) if truth_err
@@ -166,6 +181,9 @@ def run_experiment(cfg: Config, keep_images: bool = False,
                        estimate_backbone_mm=np.array(estimate_err) if estimate_err
                        else None)
     result.metrics["devices"] = device_health
+    if commander is not None:
+        result.metrics["tracking"] = commander.tracking(
+            records, model, np.array(true_ends[:n]) if true_ends else None)
     if thread.scheduling is not None and not simulated:
         result.metrics["control_thread"] = thread.scheduling     # what a hardware run got
     if recording is not None and (recording.dropped or recording.error):

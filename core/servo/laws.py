@@ -28,6 +28,12 @@ part there; the setpoint's own part there (left by a length stop that clipped on
 not its antagonist) is brought back to zero at the law's gain: each tendon is then as long as
 its path in the model, none longer (slack) and none shorter (pulling against the others).
 
+A reference that moves (Follow mode, a timed trajectory) gives every law its own motion as a
+feedforward: feedforward_mps (N, T), the reference's tendon lengths' change since the last command
+over the time step, is added to the law's velocity before the limits. A law's feedback alone
+lags a goal moving at v by v / gain (19 mm at 9.4 mm/s and the default gain of 0.5); with the
+feedforward the lag is the loop's own delay, about a cycle's motion.
+
 Every law is an object with state (reset at every start and reference) and no I/O.
 """
 
@@ -100,6 +106,11 @@ def _inputs(ctx: LawContext, features, reference, lengths_m, previous_m, dt_s: f
     return arrays if usable else None
 
 
+def _fed_forward(raw_mps: np.ndarray, feedforward_mps) -> np.ndarray:
+    """raw plus the moving reference's own velocity (N, T), where there is one."""
+    return raw_mps if feedforward_mps is None else raw_mps + np.asarray(feedforward_mps, float)
+
+
 class PaperLaw:
     name = "paper"
 
@@ -112,7 +123,7 @@ class PaperLaw:
         return np.ones(sections, bool)
 
     def step(self, ctx: LawContext, features, reference, lengths_m, previous_m,
-             dt_s: float) -> ServoStep:
+             dt_s: float, feedforward_mps=None) -> ServoStep:
         inputs = _inputs(ctx, features, reference, lengths_m, previous_m, dt_s)
         if inputs is None:
             return held_step(previous_m, ctx.limits)
@@ -121,7 +132,8 @@ class PaperLaw:
         j_shape = ctx.shape_jacobian(lengths)
         j_pinv, singular = dls_pinv_with_singular_values(j_shape, ctx.damping)
         error = solve_blocks(blocks, f - f_ref)
-        raw = ctx.taut(self.shape_velocity(ctx, j_pinv, error, dt_s).reshape(prev.shape), prev)
+        raw = _fed_forward(ctx.taut(self.shape_velocity(ctx, j_pinv, error, dt_s)
+                                    .reshape(prev.shape), prev), feedforward_mps)
         step = finish_step(raw, prev, dt_s, ctx.limits, blocks, j_shape, singular)
         self.after(step, error, dt_s)
         return step
@@ -176,7 +188,7 @@ class EndEffectorLaw:
         return np.arange(sections) == sections - 1
 
     def step(self, ctx: LawContext, features, reference, lengths_m, previous_m,
-             dt_s: float) -> ServoStep:
+             dt_s: float, feedforward_mps=None) -> ServoStep:
         inputs = _inputs(ctx, features, reference, lengths_m, previous_m, dt_s)
         if inputs is None:
             return held_step(previous_m, ctx.limits)
@@ -187,7 +199,8 @@ class EndEffectorLaw:
         j_tip = j_shape[-3:]                                   # (3, N T): the tip's point
         j_pinv, _ = dls_pinv_with_singular_values(j_tip, ctx.damping)
         error = solve_blocks(blocks[-1:], (f - f_ref)[-1:])
-        raw = ctx.taut((-ctx.gain * (j_pinv @ error)).reshape(prev.shape), prev)
+        raw = _fed_forward(ctx.taut((-ctx.gain * (j_pinv @ error)).reshape(prev.shape), prev),
+                           feedforward_mps)
         return finish_step(raw, prev, dt_s, ctx.limits, blocks, j_shape, singular)
 
 
@@ -210,7 +223,7 @@ class BroydenLaw:
         self._last = None          # (points (3N,), setpoint in force (3N,))
 
     def step(self, ctx: LawContext, features, reference, lengths_m, previous_m,
-             dt_s: float) -> ServoStep:
+             dt_s: float, feedforward_mps=None) -> ServoStep:
         inputs = _inputs(ctx, features, reference, lengths_m, previous_m, dt_s)
         if inputs is None:
             return held_step(previous_m, ctx.limits)
@@ -235,7 +248,8 @@ class BroydenLaw:
             self.reset()
             return held_step(prev, ctx.limits)
         j_pinv, _ = dls_pinv_with_singular_values(self.jacobian, ctx.damping)
-        raw = ctx.taut((-ctx.gain * (j_pinv @ (points - target))).reshape(prev.shape), prev)
+        raw = _fed_forward(ctx.taut((-ctx.gain * (j_pinv @ (points - target)))
+                                    .reshape(prev.shape), prev), feedforward_mps)
         blocks = image_jacobian_blocks(f, ctx.intrinsics, ctx.cam_R_base)
         # Its own prediction, in base-frame point velocities for finish_step's J_img'.
         predict = rot.T @ self.jacobian

@@ -201,3 +201,35 @@ def test_a_pretension_left_in_the_setpoint_is_taken_out(name):
     np.testing.assert_allclose(left, 0.95 ** 30, rtol=1e-6)
     np.testing.assert_allclose(TAPERED.bend_from_lengths(setpoint),
                                TAPERED.bend_from_lengths(T_GOAL), atol=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.sampled_from(LAWS), st.lists(st.floats(-0.01, 0.01), min_size=6, max_size=6))
+def test_a_moving_references_feedforward_moves_the_setpoint_by_its_own_motion(name, velocity):
+    """At the reference (no error) a law's command is the reference's own motion, fed forward,
+    and within the speed limit whatever the feedforward asks."""
+    law = make_law(name)
+    ff = np.array(velocity).reshape(2, 3)
+    out = law.step(CTX, features_of(GOAL), features_of(GOAL), GOAL, GOAL, 0.1, ff)
+    assert np.allclose(out.setpoint_m, GOAL + ff * 0.1, atol=1e-9)
+    fast = law.step(CTX, features_of(GOAL), features_of(GOAL), GOAL, GOAL, 0.1, ff * 100)
+    assert np.all(np.abs(fast.setpoint_m - GOAL) <= LIMITS.max_speed_mps * 0.1 + 1e-12)
+
+
+def test_the_feedforward_keeps_up_with_a_moving_reference_that_feedback_alone_lags():
+    """A PCC plant following a reference that moves at a constant tendon speed: the paper's law
+    alone lags by speed / gain; with the feedforward the lag is below a cycle's motion."""
+    speed = np.array([[0.004, -0.004, 0.0], [0.0, 0.004, -0.004]])      # m/s, 2 s of it
+    lags = {}
+    for fed in (False, True):
+        law, setpoint = make_law("paper"), START.copy()
+        for k in range(1, 21):
+            ref_lengths = START + speed * 0.1 * k
+            q = bend_from_lengths(setpoint, RADIUS)
+            f = features_from_points(transform_points(CAM_T_BASE, feature_points(q, OFFSET)),
+                                     INTR)
+            setpoint = law.step(CTX, f, features_of(ref_lengths), setpoint, setpoint, 0.1,
+                                speed if fed else None).setpoint_m
+        lags[fed] = np.max(np.abs(setpoint - ref_lengths))
+    assert lags[False] > 0.5 * 0.004 / 0.5          # feedback alone: about speed / gain
+    assert lags[True] < 0.004 * 0.1                  # within a cycle's motion
