@@ -53,16 +53,17 @@ class GoalFollower:
         self.skipped = 0                      # goals that could not be reached
         self.why: str | None = None           # why the newest goal was not reached, if not
 
-    def follow(self, goal: Goal) -> Followed:
-        """Solve goal and, if it can be reached, send it to the loop."""
+    def follow(self, goal: Goal, options: SolverOptions | None = None) -> Followed:
+        """Solve goal (with options, else the follower's) and, if it can be reached, send it
+        to the loop."""
         with self._asking:
             asked = next(self._asked)
             self._newest = asked
         with self._lock:
             if asked != self._newest:
                 return Followed(None, False)
-            sol = solve(goal, self.model,
-                        dataclasses.replace(self._options, warm_start_bend=self.bend))
+            sol = solve(goal, self.model, dataclasses.replace(options or self._options,
+                                                              warm_start_bend=self.bend))
             if not sol.reachable:
                 self.skipped += 1
                 self.why = sol.reason

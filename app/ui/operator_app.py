@@ -33,6 +33,7 @@ from app.control.realtime import (
 from app.ui.overlay import draw_overlay
 from app.ui.panels.control import ControlPanel
 from app.ui.panels.goal import GoalPanel
+from app.ui.panels.jog import JogPanel
 from app.ui.panels.recording import RecordingPanel
 from app.ui.panels.simulation import SimulationPanel
 from app.ui.panels.status import StatusPanel
@@ -111,6 +112,7 @@ class OperatorApp:
         self.control = ControlPanel(gui, self.runtime, self.goal,
                                     lambda: self.task_panel.stop())
         self.status.add_plot(gui)
+        self.jog = JogPanel(gui, self.runtime, self.goal)
         self.task_panel = TaskPanel(self.runtime, gui, task)
         self.recording = RecordingPanel(gui, self.runtime)
         self.simulation = SimulationPanel(gui, self.runtime) if self.runtime.simulated else None

@@ -49,6 +49,14 @@ class Previews:
                 self._preview = preview if sol.reachable else None
         return preview
 
+    def adopt(self, solution: Solution, goal_pixel=None) -> Preview:
+        """A solution found elsewhere (Follow mode's) becomes the preview, as the newest."""
+        preview = Preview(solution, goal_pixel, solution.goal_camera_m, next(self._asked))
+        with self._lock:
+            if self._preview is None or self._preview.sequence < preview.sequence:
+                self._preview = preview
+        return preview
+
     def clear(self) -> None:
         with self._lock:
             self._preview = None

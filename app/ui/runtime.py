@@ -28,12 +28,13 @@ from app.devices.factory import open_devices
 from app.tasks.objects import build_task_objects
 from app.ui.display_history import DisplayHistory
 from app.ui.files_folder import writable_path
+from app.ui.follow_mode import FollowMode, GoalOutcome
 from app.ui.operator_lease import OperatorLease
 from app.ui.previews import Preview, Previews
 from app.ui.run_recording import RunRecording
 from app.ui.simulation_controls import SimulationControls
 from app.ui.web_access import AccessPolicy
-from core.amorph import Goal
+from core.amorph import INTERACTIVE_BUDGET_MS, Goal, SolverOptions
 from core.camera_model import transform_points
 from drivers.sim.objects import TaskObjects, WorldParams
 from drivers.sim.render import RenderParams
@@ -75,6 +76,7 @@ class OperatorRuntime:
         self.thread.add_listener(self._on_cycle)
         self.lease = OperatorLease()
         self.previews = Previews(self.model)
+        self.follow = FollowMode(self.model, self.thread, self.previews)
         self.recorder = RunRecording(cfg, self.model, self.devices.sim, self.clock)
         self.display = DisplayHistory()
         # The twin's plant follows its bench's servos: its robot and motors are not the
@@ -142,15 +144,17 @@ class OperatorRuntime:
     def take_control(self, client_id: int) -> str | None:
         """Make client_id the operator; why not, in words. Control passes only while the robot
         is not moving."""
-        status = self.thread.latest()
-        record = status.record
-        # A Start still in the loop's queue is a robot about to move.
-        starting = self._start_asked_at is not None and status.cycles <= self._start_asked_at
-        moving = starting or record is not None and record.mode is Mode.RUNNING
+        record = self.thread.latest().record
+        moving = self.start_pending() or record is not None and record.mode is Mode.RUNNING
         refused = self.lease.take(client_id, moving)
         if refused is None:
             self.recorder.event(f"client {client_id} took control")
         return refused
+
+    def start_pending(self) -> bool:
+        """A Start still in the loop's queue: a robot about to move."""
+        return self._start_asked_at is not None and \
+            self.thread.latest().cycles <= self._start_asked_at
 
     def note(self, action: str) -> None:
         """Who pressed what, into a recording's run.mcap (/events)."""
@@ -178,6 +182,14 @@ class OperatorRuntime:
         """Solve a goal from the current estimate (app.ui.previews)."""
         return self.previews.solve(goal, self.loop.bend.copy(), goal_pixel, balance)
 
+    def set_goal(self, goal: Goal, goal_pixel=None, balance: str = "curvature") -> GoalOutcome:
+        """An operator's goal: with Follow on and the robot running, its reference at once
+        (app.ui.follow_mode); otherwise a preview for Start."""
+        if self.follow.live(self.start_pending()):
+            options = SolverOptions(balance=balance, time_budget_ms=INTERACTIVE_BUDGET_MS)
+            return self.follow.follow(goal, options, goal_pixel)
+        return GoalOutcome(self.solve_preview(goal, goal_pixel, balance), False)
+
     def start(self) -> str | None:
         """Servo to the preview; the reason in words when there is none."""
         preview = self.previews.current
@@ -193,6 +205,7 @@ class OperatorRuntime:
         self._start_asked_at = self.thread.latest().cycles
         self.thread.submit("set_reference", preview.solution.features)
         self.thread.submit("start")
+        self.follow.started(preview)
         self.note("Start")
         return None
 

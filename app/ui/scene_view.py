@@ -66,6 +66,11 @@ class SceneView:
         world = np.asarray(self.goal_gizmo.position, float)
         return tuple(transform_points(np.linalg.inv(self.world_T_cam), world))
 
+    def set_gizmo_goal_camera_m(self, point_camera_m) -> None:
+        """Put the gizmo at a goal point (3,) camera m (where a jog moved the goal)."""
+        self.goal_gizmo.position = tuple(transform_points(self.world_T_cam,
+                                                          np.asarray(point_camera_m, float)))
+
     def tube(self, name, bend, color, opacity=None):
         frames = WORLD_T_BASE @ frames_along_backbone(bend, 16)
         # Each frame at its section's radius (frame 0, the base, is section 1's).
