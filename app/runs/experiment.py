@@ -93,7 +93,7 @@ def run_experiment(cfg: Config, keep_images: bool = False,
         loop.submit("start")
         # A trajectory: its goals follow one another after the first (app.runs.trajectory_follow)
         commander = None if cfg.reference.trajectory is None else TrajectoryCommander(
-            cfg, model, loop.submit, solve_reference(cfg, model))
+            cfg, model, loop.submit, solve_reference(cfg, model), wall_clock=not simulated)
         # The truth (for the log and the metrics only) wherever a simulated robot exists: fully
         # simulated, or the twin's.
         truth = devices.sim is not None
@@ -102,6 +102,8 @@ def run_experiment(cfg: Config, keep_images: bool = False,
             truth=truth, tendons=model.tendons_per_section)
         recording = None if mcap_path is None and foxglove_port is None else RunMcap.for_loop(
             mcap_path, model, cfg.record, clock, live_port=foxglove_port)
+        shown = [None]             # the moving reference /robot/shape shows
+        obstacles = ()
         if recording is not None:
             goal_base, obstacles = goal_and_obstacles_base(cfg, model)
             recording.set_scene(model.bend_from_lengths(ref_lengths),
@@ -140,6 +142,12 @@ def run_experiment(cfg: Config, keep_images: bool = False,
             if log is not None:
                 log.add(rec, rec.read_ms, truth_err[-1] if truth else None)
             if recording is not None:
+                if commander is not None and commander.follower.last is not shown[0]:
+                    # The trajectory's reference as it moves, in /robot/shape.
+                    shown[0] = sol = commander.follower.last
+                    recording.set_scene(sol.bend, transform_points(model.base_T_cam,
+                                                                   sol.goal_camera_m),
+                                        obstacles)
                 recording.add(rec, true_backbone)
             if rec.color_bgr is not None:
                 last_image = rec.color_bgr

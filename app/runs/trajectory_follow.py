@@ -20,7 +20,7 @@ from app.config import Config
 from app.config.reference_shape import goal_and_options, goal_trajectory
 from app.control.goal_follower import GoalFollower
 from app.control.loop import CycleRecord
-from core.amorph import Solution
+from core.amorph import INTERACTIVE_BUDGET_MS, Solution
 from core.robot_model import RobotModel
 
 AFTER_S = 2.0          # the tracking figures leave out the start (the issue's "after 2 s")
@@ -32,11 +32,17 @@ class TrajectoryCommander:
     """Sends the trajectory's goals to the loop: its on_cycle is a listener of the control
     thread (app.control.thread), called after every cycle."""
 
-    def __init__(self, cfg: Config, model: RobotModel, submit, first: Solution):
-        """first: the reference the run starts with (the first reachable point's)."""
+    def __init__(self, cfg: Config, model: RobotModel, submit, first: Solution,
+                 wall_clock: bool = False):
+        """first: the reference the run starts with (the first reachable point's). wall_clock:
+        the goals are solved on the control thread between cycles of a real robot, within the
+        interactive budget (a goal that needs longer is skipped); on the simulated clock a
+        solve takes what it takes, and the run does not depend on how busy the machine is."""
         self.trajectory = goal_trajectory(cfg.reference)
         self.period_s = 1.0 / cfg.controller.rate_hz
         goal, options = goal_and_options(cfg.reference, model)
+        if wall_clock:
+            options = dataclasses.replace(options, time_budget_ms=INTERACTIVE_BUDGET_MS)
         self._goal = goal
         self.follower = GoalFollower(model, submit, options, first.bend)
         self.follower.restart_from(first)

@@ -187,7 +187,12 @@ class OperatorRuntime:
         (app.ui.follow_mode); otherwise a preview for Start."""
         if self.follow.live(self.start_pending()):
             options = SolverOptions(balance=balance, time_budget_ms=INTERACTIVE_BUDGET_MS)
-            return self.follow.follow(goal, options, goal_pixel)
+            outcome = self.follow.follow(goal, options, goal_pixel)
+            sol = outcome.preview.solution
+            if sol is not None and sol.reachable:      # what recordings draw, as it moves
+                self.show_in_records(sol.bend, transform_points(self.model.base_T_cam,
+                                                                sol.goal_camera_m))
+            return outcome
         return GoalOutcome(self.solve_preview(goal, goal_pixel, balance), False)
 
     def start(self) -> str | None:

@@ -12,6 +12,7 @@ import pytest
 
 from app.config import loads_config
 from app.runs.experiment import run_experiment
+from tests.app.runs.conftest import read_run_mcap
 
 pytestmark = pytest.mark.sim_clock
 
@@ -31,6 +32,18 @@ def test_the_shipped_circle_is_tracked_within_5_mm_after_the_first_2_s(tmp_path)
     assert tracking["p95_mm"] <= tracking["max_mm"] < 15.0
     assert 0.0 <= tracking["lag_s"] <= 0.5
     assert "tracking after 2 s: mean" in proc.stdout
+    # run.mcap's reference shape moves with the goal: its tip on the circle, 3 cm from the
+    # centre (in the base frame the camera's x is the base's x), a quarter turn apart at 5 s.
+    run = read_run_mcap(out / "run.mcap")
+    tips = []
+    for _, _, scene in run["/robot/shape"]:
+        (ref,) = [e for e in scene.entities if e.id == "reference"]
+        last = ref.lines[0].points[-1]
+        tips.append([last.x, last.y, last.z])
+    tips = np.array(tips)
+    assert len(tips) == 221
+    quarter = np.linalg.norm(tips[60] - tips[10])       # 1 s and 6 s: 90 degrees of the circle
+    assert quarter == pytest.approx(0.03 * np.sqrt(2), abs=0.002)
 
 
 UNREACHABLE = """

@@ -111,7 +111,15 @@ def test_build_a_two_waypoint_task_by_clicking_and_run_it():
                    for e in seq.errors_px)
 
 
-def test_gizmo_appears_on_request_and_sets_a_3d_goal():
+def test_gizmo_sets_a_3d_goal_and_with_follow_on_the_robot_follows_it_and_the_jog():
+    """The gizmo on request, its goal's preview; then Follow (app.ui.follow_mode): Start once,
+    the gizmo moved step by step and the reference following each step while the robot keeps
+    running; Jog +X held, the goal moving while it is held and not after; Stop holding at once.
+
+    The gizmo's drag is played server-side (its position set and its update handler called, as
+    a drag's messages do): a pointer drag of a WebGL handle at Chromium's software frame rate
+    here (about one a second) would test the renderer, not the app. The jog is a real press and
+    release of the button: viser's hold messages come from the page."""
     with app_in_browser() as (app, page):
         assert not app.scene.goal_gizmo.visible          # out of the camera image until asked for
         page.get_by_text("Drag a 3-D goal").click()
@@ -125,3 +133,45 @@ def test_gizmo_appears_on_request_and_sets_a_3d_goal():
         tip_cam = app.preview.solution.tips_camera_m[-1]
         tip_base = transform_points(app.model.base_T_cam, tip_cam)
         np.testing.assert_allclose(tip_base, base_goal, atol=1e-3)
+
+        page.get_by_text("Follow", exact=True).click()
+        page.get_by_text("Follow on").first.wait_for(timeout=PAGE_MS)
+        page.get_by_role("button", name="Start").click()
+        assert wait_for(lambda: app.thread.latest().record.mode is Mode.RUNNING, 30)
+        # A drag: 10 steps of 3 mm along the camera's x, 0.2 s apart.
+        start = np.asarray(app.preview.solution.goal_camera_m, float)
+        references = []
+        for k in range(1, 11):
+            goal = start + np.array([0.003 * k, 0.0, 0.0])
+            app.scene.goal_gizmo.position = tuple(transform_points(app.scene.world_T_cam, goal))
+            app.goal.on_gizmo(None)
+            time.sleep(0.2)
+            rec = app.thread.latest().record
+            assert rec.mode is Mode.RUNNING              # no stop, no Start between the goals
+            references.append(rec.reference.copy())
+        moves = [np.max(np.abs(b - a)) for a, b in zip(references, references[1:], strict=False)]
+        assert sum(m > 0 for m in moves) >= 6            # the reference moved with the drag
+        page.get_by_text("Following").first.wait_for(timeout=PAGE_MS)
+        dragged = np.asarray(app.preview.solution.goal_camera_m, float)
+        np.testing.assert_allclose(dragged, start + [0.03, 0.0, 0.0], atol=1e-6)
+
+        # Jog +X (10 mm/s) held, then released.
+        page.get_by_text("Jog", exact=True).click()
+        button = page.get_by_role("button", name="Jog +X")
+        button.wait_for(timeout=PAGE_MS)
+        button.hover()
+        page.mouse.down()
+        assert wait_for(lambda: app.preview.solution.goal_camera_m[0] > dragged[0] + 0.004, 30)
+        page.mouse.up()
+        time.sleep(1.0)                                 # messages in flight land
+        released = np.asarray(app.preview.solution.goal_camera_m, float)
+        time.sleep(1.0)
+        np.testing.assert_allclose(app.preview.solution.goal_camera_m, released)   # dead-man
+        assert app.thread.latest().record.mode is Mode.RUNNING
+        page.screenshot(path=str(ARTIFACTS / "10_following.png"))
+
+        page.get_by_role("button", name="Stop").click()
+        assert wait_for(lambda: app.thread.latest().record.mode is Mode.HOLDING, 30)
+        held = app.devices.actuator.accepted().copy()
+        time.sleep(0.5)
+        np.testing.assert_array_equal(app.devices.actuator.accepted(), held)
