@@ -135,7 +135,7 @@ def test_gizmo_sets_a_3d_goal_and_with_follow_on_the_robot_follows_it_and_the_jo
         np.testing.assert_allclose(tip_base, base_goal, atol=1e-3)
 
         page.get_by_text("Follow", exact=True).click()
-        page.get_by_text("Follow on").first.wait_for(timeout=PAGE_MS)
+        assert wait_for(lambda: app.runtime.follow.enabled, 30)
         page.get_by_role("button", name="Start").click()
         assert wait_for(lambda: app.thread.latest().record.mode is Mode.RUNNING, 30)
         # A drag: 10 steps of 3 mm along the camera's x, 0.2 s apart.
@@ -151,7 +151,7 @@ def test_gizmo_sets_a_3d_goal_and_with_follow_on_the_robot_follows_it_and_the_jo
             references.append(rec.reference.copy())
         moves = [np.max(np.abs(b - a)) for a, b in zip(references, references[1:], strict=False)]
         assert sum(m > 0 for m in moves) >= 6            # the reference moved with the drag
-        page.get_by_text("Following").first.wait_for(timeout=PAGE_MS)
+        assert app.goal.preview_md.content.startswith("**Following**")
         dragged = np.asarray(app.preview.solution.goal_camera_m, float)
         np.testing.assert_allclose(dragged, start + [0.03, 0.0, 0.0], atol=1e-6)
 
