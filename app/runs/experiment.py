@@ -102,7 +102,7 @@ def run_experiment(cfg: Config, keep_images: bool = False,
             truth=truth, tendons=model.tendons_per_section)
         recording = None if mcap_path is None and foxglove_port is None else RunMcap.for_loop(
             mcap_path, model, cfg.record, clock, live_port=foxglove_port)
-        shown = [None]             # the moving reference /robot/shape shows
+        shown = None               # the moving reference /robot/shape shows
         obstacles = ()
         if recording is not None:
             goal_base, obstacles = goal_and_obstacles_base(cfg, model)
@@ -128,7 +128,7 @@ def run_experiment(cfg: Config, keep_images: bool = False,
                     take(rec)
 
         def take(rec: CycleRecord) -> None:
-            nonlocal last_image
+            nonlocal last_image, shown
             true_backbone = None
             if truth:
                 true_tips = transform_points(model.cam_T_base,
@@ -142,9 +142,9 @@ def run_experiment(cfg: Config, keep_images: bool = False,
             if log is not None:
                 log.add(rec, rec.read_ms, truth_err[-1] if truth else None)
             if recording is not None:
-                if commander is not None and commander.follower.last is not shown[0]:
+                if commander is not None and commander.follower.last is not shown:
                     # The trajectory's reference as it moves, in /robot/shape.
-                    shown[0] = sol = commander.follower.last
+                    shown = sol = commander.follower.last
                     recording.set_scene(sol.bend, transform_points(model.base_T_cam,
                                                                    sol.goal_camera_m),
                                         obstacles)

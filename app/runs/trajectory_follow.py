@@ -49,7 +49,6 @@ class TrajectoryCommander:
         self.t0_s: float | None = None
         self.reached: list[bool] = []        # a cycle's goal could be reached (in cycle order)
         self._next_reached = True            # ... for the cycle to come
-        self.skipped = 0                     # goals that could not be reached
         self.spans: list[dict] = []          # runs of them: from, to, the goal, why
         self._held_last = False
 
@@ -66,7 +65,6 @@ class TrajectoryCommander:
             self._goal, point_camera_m=tuple(float(v) for v in point)))
         self._next_reached = followed.sent
         if followed.skipped:
-            self.skipped += 1
             span = self.spans[-1] if self.spans else None
             if span is not None and not self.reached[-1]:
                 span["to_s"] = round(t, 6)
@@ -88,7 +86,7 @@ class TrajectoryCommander:
         goals = self.trajectory.at(times)
         reached = np.array(self.reached[:len(records)], bool)
         kept = (times >= AFTER_S) & reached
-        out = {"after_s": AFTER_S, "cycles": int(kept.sum()), "skipped": self.skipped,
+        out = {"after_s": AFTER_S, "cycles": int(kept.sum()), "skipped": self.follower.skipped,
                "unreachable": self.spans[:UNREACHABLE_LISTED]}
         if not kept.any():
             return out | {"mean_mm": None, "p95_mm": None, "max_mm": None, "lag_s": None,

@@ -122,13 +122,11 @@ class FollowMode:
             self._jog_goal = self._jog_tangent = None
 
     def origin_camera_m(self) -> np.ndarray:
-        """Where a jog moves the goal from: the last goal reached, else the preview's, else
-        the estimated end effector."""
-        last = self.follower.last if self.live(False) else None
+        """Where a jog moves the goal from: the preview's goal (while following, the last goal
+        reached: follow() makes it the preview), else the estimated end effector."""
         preview = self.previews.current
-        for sol in (last, None if preview is None else preview.solution):
-            if sol is not None and sol.goal_camera_m is not None:
-                return np.asarray(sol.goal_camera_m, float)
+        if preview is not None and preview.goal_camera_m is not None:
+            return np.asarray(preview.goal_camera_m, float)
         return transform_points(self.model.cam_T_base, tip_positions(self._bend())[-1])
 
     def tip_tangent_camera(self) -> np.ndarray:

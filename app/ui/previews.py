@@ -53,8 +53,7 @@ class Previews:
         """A solution found elsewhere (Follow mode's) becomes the preview, as the newest."""
         preview = Preview(solution, goal_pixel, solution.goal_camera_m, next(self._asked))
         with self._lock:
-            if self._preview is None or self._preview.sequence < preview.sequence:
-                self._preview = preview
+            self._preview = preview     # a sequence taken now is newer than any preview stored
         return preview
 
     def clear(self) -> None:

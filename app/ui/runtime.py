@@ -190,8 +190,7 @@ class OperatorRuntime:
             outcome = self.follow.follow(goal, options, goal_pixel)
             sol = outcome.preview.solution
             if sol is not None and sol.reachable:      # what recordings draw, as it moves
-                self.show_in_records(sol.bend, transform_points(self.model.base_T_cam,
-                                                                sol.goal_camera_m))
+                self._show_solution_in_records(sol)
             return outcome
         return GoalOutcome(self.solve_preview(goal, goal_pixel, balance), False)
 
@@ -202,10 +201,8 @@ class OperatorRuntime:
             return "Set a goal first: click the camera image."
         self.display.clear()
         sol = preview.solution
-        goal_base = (None if sol.goal_camera_m is None else
-                     transform_points(self.model.base_T_cam, sol.goal_camera_m))
         self.recorder.set_reference(sol.tips_camera_m)
-        self.show_in_records(sol.bend, goal_base)
+        self._show_solution_in_records(sol)
         # Cycles finished when the Start was asked: the next one applies it.
         self._start_asked_at = self.thread.latest().cycles
         self.thread.submit("set_reference", preview.solution.features)
@@ -213,6 +210,11 @@ class OperatorRuntime:
         self.follow.started(preview)
         self.note("Start")
         return None
+
+    def _show_solution_in_records(self, sol) -> None:
+        goal_base = (None if sol.goal_camera_m is None else
+                     transform_points(self.model.base_T_cam, sol.goal_camera_m))
+        self.show_in_records(sol.bend, goal_base)
 
     def show_in_records(self, reference_bend, goal_base_m) -> None:
         """The reference shape and goal that run.mcap's /robot/shape draws from now on, in the

@@ -120,9 +120,9 @@ class GoalPanel:
 
     def _show_followed(self, outcome):
         preview = outcome.preview
-        sol = preview.solution
-        if sol is None:
+        if outcome.overtaken:
             return preview                # a newer goal overtook it: that one is shown
+        sol = preview.solution
         if not sol.reachable:
             self.preview_md.content = (f"**Out of reach, holding the last goal:** {sol.reason}")
             return preview
