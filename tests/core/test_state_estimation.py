@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from core.camera_model import Intrinsics, features_from_points, transform_points
@@ -31,6 +31,9 @@ def test_tip_point_inverse(arcs):
 def test_estimate_recovers_the_shape_from_exact_features(arcs, offset):
     q = bend_from_arc(*arcs.T)
     pts = transform_points(CAM_T_BASE, feature_points(q, offset))
+    # A tip behind the camera (four long sections can reach past it) has no image: no feature
+    # to recover it from (test_missing_marker_keeps_previous_and_flags is that case).
+    assume(np.all(pts[:, 2] > 0.05))
     feats = features_from_points(pts, INTR)
     est = estimate_shape(feats, np.ones(len(q), bool), np.zeros_like(q), intrinsics=INTR,
                          base_T_cam=invert_transform(CAM_T_BASE),

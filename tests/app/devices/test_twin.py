@@ -72,25 +72,20 @@ def test_a_freeze_trips_the_watchdog_and_the_next_run_converges_on_a_realistic_b
     assert (tmp_path / "twin_tendons.turns.json").exists()
 
 
-def test_the_default_reference_converges_on_a_slow_bench(tmp_path):
-    # 57600 baud and an FTDI's default 16 ms latency timer: the bus timeouts follow.
-    result, bench = run_on_twin(twin_config(tmp_path, baudrate=57600, latency_timer_ms=16.0),
-                                tmp_path)
+def test_the_default_reference_converges_on_a_slow_noisy_bench_with_the_bus_errors_counted(
+        tmp_path):
+    # 57600 baud and an FTDI's default 16 ms latency timer (the bus timeouts follow), on a line
+    # at 2.5 times the issue's noise (1 garbled byte in 5,000, 1 lost reply in 500) to see
+    # errors in a short run; `make bench-twin` runs the issue's for 60 s. One run for both: a
+    # lost reply on the slow bench costs the most.
+    result, bench = run_on_twin(twin_config(tmp_path, baudrate=57600, latency_timer_ms=16.0,
+                                            garble_rate=1 / 2000, loss_rate=1 / 200), tmp_path)
     assert_converged_without_fault(result, bench)
-    print(f"slow bench: {result.metrics['devices']}")
+    print(f"slow noisy bench: {result.metrics['devices']}")
+    assert result.metrics["devices"]["bus errors"] > 0
     # A hardware run's control thread asks for the app's real-time priority, as the app's does
     # (granted or refused: the run says which).
     assert "priority 50" in result.metrics["control_thread"], result.metrics["control_thread"]
-
-
-def test_a_noisy_bench_converges_with_the_bus_errors_counted(tmp_path):
-    # 2.5 times the issue's line (1 garbled byte in 5,000, 1 lost reply in 500) to see errors
-    # in a short run; `make bench-twin` runs the issue's for 60 s.
-    result, bench = run_on_twin(twin_config(tmp_path, garble_rate=1 / 2000, loss_rate=1 / 200),
-                                tmp_path)
-    assert_converged_without_fault(result, bench)
-    print(f"noisy bench: {result.metrics['devices']}")
-    assert result.metrics["devices"]["bus errors"] > 0
 
 
 def test_a_second_start_finds_every_tendon_where_the_first_left_it(tmp_path):
@@ -223,6 +218,9 @@ def test_calibrate_camera_and_tendons_complete_on_the_twin_with_its_watchdog_on(
     from app.cli.calibrate import calibrate_camera_command, calibrate_tendons_command
 
     cfg = twin_config(tmp_path)
+    # Twice the file's tendon speed between the poses (38 rpm on the 10 mm spools, inside the
+    # XM430's 46): the moves are not what is tested, the settles are.
+    cfg.controller.max_tendon_speed_mps = 0.04
     assert cfg.devices.actuator.watchdog_s < 0.6       # each settle outlasts the watchdog
     assert calibrate_camera_command(cfg, tmp_path / "cam.toml", settle_s=0.6,
                                     progress=lambda _m: None) == 0

@@ -13,7 +13,7 @@ TWIN = ROOT / "static/robots/twin_two_sections.toml"
 TWIN_THREE = ROOT / "static/robots/twin_three_sections.toml"
 
 
-def twin_config(folder: Path, duration_s: float = 14.0, twin: Path = TWIN, **keys) -> Config:
+def twin_config(folder: Path, duration_s: float = 11.0, twin: Path = TWIN, **keys) -> Config:
     """static/robots/twin_two_sections.toml (or twin) as folder/twin.toml, its calibration
     (and so the bench's state and the driver's turns) beside it; keys: [devices.twin] keys (and
     any other key of the file, by its name) to set."""

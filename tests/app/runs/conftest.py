@@ -48,12 +48,13 @@ def read_run_mcap(path):
 
 
 def foxglove_live(port: int, topic: str, count: int, alive, timeout_s: float = 60.0,
-                  path: str = "", subscribed=None):
+                  path: str = "", subscribed=None, until=None):
     """A Foxglove client, as the WebSocket protocol (subprotocol foxglove.sdk.v1) has it:
     connect to ws://127.0.0.1:port + path (retrying while alive() and the server is not up yet),
-    take the advertised channels, subscribe to topic and collect count of its messages. Returns
-    (the channels by topic, [(log time ns, payload bytes)]). subscribed: a threading.Event set
-    once the subscription is sent."""
+    take the advertised channels, subscribe to topic and collect count of its messages (or, with
+    until, messages until until(payloads so far) is true). Returns (the channels by topic,
+    [(log time ns, payload bytes)]). subscribed: a threading.Event set once the subscription is
+    sent."""
     import json
     import struct
     import time
@@ -71,7 +72,7 @@ def foxglove_live(port: int, topic: str, count: int, alive, timeout_s: float = 6
             time.sleep(0.2)
     channels, data = {}, []
     with ws:
-        while len(data) < count:
+        while not (until(data) if until is not None else len(data) >= count):
             message = ws.recv(timeout=30)
             if isinstance(message, str):
                 op = json.loads(message)

@@ -39,7 +39,9 @@ def app_in_browser():
 
 
 
-def test_click_preview_start_settle_stop():
+def test_click_preview_start_settle_stop_then_a_two_waypoint_task_by_clicking():
+    """The first goal by a click (preview, Start, settled, Stop, held); then, from the hold, a
+    task of two waypoints built by clicking, run to its end (one app and browser for both)."""
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     with app_in_browser() as (app, page):
         time.sleep(1.0)                    # let the browser draw what streamed
@@ -73,6 +75,22 @@ def test_click_preview_start_settle_stop():
         np.testing.assert_array_equal(app.devices.actuator.accepted(), held)
         page.screenshot(path=str(ARTIFACTS / "04_holding.png"))
 
+        # From the hold: a task of two clicked waypoints.
+        for u, v in [(700, 430), (600, 400)]:
+            click_pixel(page, app, u, v)
+            page.get_by_role("button", name="Add waypoint").click()
+        assert wait_for(lambda: len(app.task_panel.steps) == 2, 30)
+        page.get_by_text("waypoint 2").first.wait_for(timeout=PAGE_MS)
+        page.get_by_role("button", name="Run task").click()
+        page.get_by_text("task running").first.wait_for(timeout=PAGE_MS)
+        page.screenshot(path=str(ARTIFACTS / "05_task_running.png"))
+        page.get_by_text("task finished").first.wait_for(timeout=90_000)
+        page.screenshot(path=str(ARTIFACTS / "06_task_finished.png"))
+        seq = app.task_panel.sequencer
+        assert seq.index == 2 and len(seq.errors_px) == 2
+        assert all(e < 2 * app.cfg.controller.settle_threshold_px * app.model.sections
+                   for e in seq.errors_px)
+
 
 def test_click_outside_the_image_or_unreachable_moves_nothing():
     app = OperatorApp(load_config(None), port=0)
@@ -89,26 +107,6 @@ def test_click_outside_the_image_or_unreachable_moves_nothing():
         assert app.thread.latest().record.mode is Mode.IDLE
     finally:
         app.close()
-
-
-def test_build_a_two_waypoint_task_by_clicking_and_run_it():
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    with app_in_browser() as (app, page):
-        time.sleep(1.0)
-        for u, v in [(700, 430), (600, 400)]:
-            click_pixel(page, app, u, v)
-            page.get_by_role("button", name="Add waypoint").click()
-        assert wait_for(lambda: len(app.task_panel.steps) == 2, 30)
-        page.get_by_text("waypoint 2").first.wait_for(timeout=PAGE_MS)
-        page.get_by_role("button", name="Run task").click()
-        page.get_by_text("task running").first.wait_for(timeout=PAGE_MS)
-        page.screenshot(path=str(ARTIFACTS / "05_task_running.png"))
-        page.get_by_text("task finished").first.wait_for(timeout=90_000)
-        page.screenshot(path=str(ARTIFACTS / "06_task_finished.png"))
-        seq = app.task_panel.sequencer
-        assert seq.index == 2 and len(seq.errors_px) == 2
-        assert all(e < 2 * app.cfg.controller.settle_threshold_px * app.model.sections
-                   for e in seq.errors_px)
 
 
 def test_gizmo_sets_a_3d_goal_and_with_follow_on_the_robot_follows_it_and_the_jog():

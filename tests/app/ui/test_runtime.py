@@ -155,9 +155,12 @@ def test_a_recordings_run_mcap_failure_is_put_once_in_the_live_views_events(tmp_
         rt.start_live_view(port)
         rt.thread.start()
         subscribed = threading.Event()
+        wanted = b"recording: run.mcap: the writer process ended"
+        # Until the wanted event, not a count: on a slow machine the subscription can be taken
+        # after the recording's first event, which then never comes.
         client = threading.Thread(target=lambda: got.update(events=foxglove_live(
-            port, "/events", 2, lambda: True, timeout_s=60, subscribed=subscribed)[1]),
-            daemon=True)
+            port, "/events", 0, lambda: True, timeout_s=60, subscribed=subscribed,
+            until=lambda data: any(wanted in payload for _, payload in data))[1]), daemon=True)
         client.start()
         assert subscribed.wait(60)
         time.sleep(0.5)                                  # the server has taken it
@@ -168,7 +171,7 @@ def test_a_recordings_run_mcap_failure_is_put_once_in_the_live_views_events(tmp_
         assert wait_for(lambda: rt.recording_problem() is not None, 5)
         rt.recording_problem()                           # asked again: said once only
         client.join(30)
-        assert any(b"recording: run.mcap: the writer process ended" in payload
-                   for _, payload in got["events"]), got
+        assert "events" in got, "the live view's /events never had the writer's end"
+        assert any(wanted in payload for _, payload in got["events"]), got
     finally:
         rt.close()

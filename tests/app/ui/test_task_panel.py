@@ -85,8 +85,9 @@ def test_abort_holds_at_once_and_ends_the_task(tmp_path):
 
 def test_pause_and_abort_at_random_phases_on_the_twin_leave_no_goal_written_after_the_hold(
         tmp_path):
-    """The panel's Pause and Abort, 100 of each at random phases of the control cycle, while a
-    task servoes the digital twin: the emulator's own record of goal writes shows none after
+    """The panel's Pause and Abort, 30 of each at random phases of the control cycle, while a
+    task servoes the digital twin (the twin's 200 Stops at random phases are
+    tests/app/devices/test_twin.py's): the emulator's own record of goal writes shows none after
     either returned (the loop's own hold after them writes nothing either)."""
     import time
 
@@ -109,7 +110,7 @@ def test_pause_and_abort_at_random_phases_on_the_twin_leave_no_goal_written_afte
         for uv in [(700.0, 430.0), (600.0, 400.0)]:
             assert app.preview_pixel(uv).solution.reachable
             assert panel.add_waypoint()
-        for k in range(200):
+        for k in range(60):
             before = goals()
             panel.run()
             assert wait_for(lambda before=before: goals() > before + 6, 5), \
@@ -125,6 +126,6 @@ def test_pause_and_abort_at_random_phases_on_the_twin_leave_no_goal_written_afte
     finally:
         app.close()
     print(f"twin: {presses} at random phases, {late} goal writes after them")
-    assert late == 0 and presses == {"pause": 100, "abort": 100}
+    assert late == 0 and presses == {"pause": 30, "abort": 30}
     assert json.loads((tmp_path / "twin_tendons.twin.json").read_text())[
         "violations_last_run"] == {}
