@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,realsense,dynamixel,cosserat,recording,cluster]'
+	$(PY) -m pip install --quiet -e '.[test,realsense,dynamixel,cosserat,recording,dataset,cluster]'
 	touch $(STAMP)
 
 run: $(STAMP)

@@ -332,6 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
     review.add_argument("--port", type=int, default=argparse.SUPPRESS,
                         help="port (default 8080; an error if taken)")
     review.set_defaults(func=_review)
+    from app.cli.export import add_export_parser
+
+    add_export_parser(sub)
     return parser
 
 

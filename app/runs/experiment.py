@@ -30,7 +30,7 @@ from app.control.scheduling import Scheduling, control_thread, say_on_stderr
 from app.control.start_pose import look_before_moving, move_to
 from app.devices.factory import open_devices
 from app.runs.results import ExperimentResult, summarize
-from app.runs.run_mcap import RunMcap
+from app.runs.run_mcap import TASK_EVENT, RunMcap
 from app.runs.trajectory_follow import TrajectoryCommander
 from core.backbone_error import mean_backbone_distance_m
 from core.camera_model import transform_points
@@ -101,10 +101,13 @@ def run_experiment(cfg: Config, keep_images: bool = False,
             log_path, model.sections, measured=devices.actuator.measured() is not None,
             truth=truth, tendons=model.tendons_per_section)
         recording = None if mcap_path is None and foxglove_port is None else RunMcap.for_loop(
-            mcap_path, model, cfg.record, clock, live_port=foxglove_port)
+            mcap_path, model, cfg.record, clock, live_port=foxglove_port, gripper=devices.gripper)
         shown = None               # the moving reference /robot/shape shows
         obstacles = ()
         if recording is not None:
+            recording.event(clock.now(), TASK_EVENT + ("follow the goal's trajectory"
+                                                       if commander is not None else
+                                                       "reach the reference shape"))
             goal_base, obstacles = goal_and_obstacles_base(cfg, model)
             recording.set_scene(model.bend_from_lengths(ref_lengths),
                                 goal_base, obstacles)

@@ -151,6 +151,20 @@ class RecordedRun:
                 _keep(found, channel.topic, decoded)
         return self._cycle(found)
 
+    def color_frames(self):
+        """Every /camera/color frame in log time order: (log time ns, JPEG bytes)."""
+        if self._kept is not None:
+            for ns in sorted(self._kept):
+                image = self._kept[ns].get("/camera/color")
+                if image is not None:
+                    yield ns, bytes(image.data)
+            return
+        with self._lock:
+            messages = list(self._reader.iter_decoded_messages(
+                topics=["/camera/color"], log_time_order=True))
+        for _s, _channel, message, decoded in messages:
+            yield message.log_time, bytes(decoded.data)
+
     # ------------------------------------------------------------------ reading
 
     def _read(self, topics) -> None:

@@ -31,13 +31,15 @@ from core.robot_model import RobotModel
 class RunRecorder:
     def __init__(self, folder: str | Path, cfg: Config, video_fps: float,
                  sections: int | None = None, measured: bool = False, truth: bool = True,
-                 mcap: tuple[RobotModel, object] | None = None):
+                 mcap: tuple[RobotModel, object] | None = None, gripper=None):
         """mcap: (the model, the loop's clock) to write run.mcap too (app.runs.run_mcap,
-        RunMcap.for_loop: on the wall clock what its writer cannot take is dropped)."""
+        RunMcap.for_loop: on the wall clock what its writer cannot take is dropped), with
+        the gripper's state when there is one."""
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.mcap = (None if mcap is None or mcap_available() else
-                     RunMcap.for_loop(self.folder / "run.mcap", mcap[0], cfg.record, mcap[1]))
+                     RunMcap.for_loop(self.folder / "run.mcap", mcap[0], cfg.record, mcap[1],
+                                      gripper=gripper))
         self.cfg = cfg
         self._lock = threading.Lock()
         self._video_lock = threading.Lock()

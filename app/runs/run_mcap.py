@@ -55,7 +55,7 @@ from app.runs.run_mcap_writer import (  # noqa: F401 - the style, for the review
     OBSTACLE_COLOR,
     TRUTH_COLOR,
 )
-from core.pcc import backbone_points
+from core.pcc import arc_from_bend, backbone_points
 from core.robot_model import RobotModel
 from core.rotations import matrix_to_wxyz
 
@@ -77,6 +77,9 @@ def mcap_available() -> str | None:
         return "run.mcap not written: it needs foxglove-sdk (pip install -e '.[recording]')"
     return None
 
+
+# An /events text that says what the run's task is (a dataset's task text: `export lerobot`).
+TASK_EVENT = "episode task: "
 
 # What foxglove-sdk prints for each message it could not write (its log's error line).
 MCAP_WRITE_ERROR = "error logging message: "
@@ -101,6 +104,7 @@ class RunMcap:
         self._wait = wait_when_behind
         self.error: str | None = None
         self.dropped = 0
+        self.gripper = None                  # its `closed` goes in /servo (for_loop)
         self.live_port: int | None = None
         self._closed = self._closing = False
         intr = model.intrinsics
@@ -154,14 +158,18 @@ class RunMcap:
 
     @classmethod
     def for_loop(cls, path: Path | None, model: RobotModel, record, clock,
-                 live_port: int | None = None) -> RunMcap:
+                 live_port: int | None = None, gripper=None) -> RunMcap:
         """For a loop on clock (app.control.clock): on a simulated one the times start at
         SIMULATED_EPOCH_S and the loop waits for the writer; on the wall clock they are Unix
-        time and a cycle never waits. record: the [record] table (app.config.record)."""
+        time and a cycle never waits. record: the [record] table (app.config.record);
+        gripper: the run's (drivers.interfaces.Gripper) or None: its state goes in /servo."""
         real_time = getattr(clock, "real_time", True)
-        return cls(path, model, time.time() - clock.now() if real_time else SIMULATED_EPOCH_S,
-                   wait_when_behind=not real_time, live_port=live_port,
-                   depth_hz=record.depth_hz, jpeg_quality=record.jpeg_quality)
+        recording = cls(path, model,
+                        time.time() - clock.now() if real_time else SIMULATED_EPOCH_S,
+                        wait_when_behind=not real_time, live_port=live_port,
+                        depth_hz=record.depth_hz, jpeg_quality=record.jpeg_quality)
+        recording.gripper = gripper
+        return recording
 
     def set_scene(self, reference_bend: np.ndarray | None = None,
                   goal_base_m: np.ndarray | None = None, obstacles=()) -> None:
@@ -285,7 +293,7 @@ class RunMcap:
         corners = None if rec.marker_corners is None else np.asarray(rec.marker_corners,
                                                                      float)
         return {"time_s": rec.time_s, "mode": rec.mode.value, "message": rec.message,
-                "servo": servo_message(rec), "marker_corners": corners,
+                "servo": servo_message(rec, self.gripper), "marker_corners": corners,
                 "reference": None if rec.reference is None else np.asarray(rec.reference,
                                                                            float),
                 "estimate_px": backbone_pixels(self._model, rec.estimated_bend),
@@ -298,9 +306,11 @@ def _list(a) -> list | None:
     return None if a is None else np.asarray(a, float).tolist()
 
 
-def servo_message(rec: CycleRecord) -> dict:
-    """The /servo message of a cycle (JSON: NaN written as null)."""
+def servo_message(rec: CycleRecord, gripper=None) -> dict:
+    """The /servo message of a cycle (JSON: NaN written as null). estimated_arcs: a section a
+    row, [length m, curvature 1/m, bending direction rad]; gripper_closed: None without one."""
     err_px, err_mm = section_errors(rec)
+    length, curvature, direction = arc_from_bend(np.asarray(rec.estimated_bend, float))
     msg = {
         "time_s": rec.time_s, "frame_time_s": rec.frame_time_s, "mode": rec.mode.value,
         "message": rec.message, "commanded": rec.commanded,
@@ -311,6 +321,8 @@ def servo_message(rec: CycleRecord) -> dict:
         "setpoint_m": _list(rec.setpoint_m), "measured_m": _list(rec.measured_m),
         "timings_ms": dict(rec.timings_ms), "read_ms": rec.read_ms, "sim_ms": rec.sim_ms,
         "rejected": list(rec.rejected), "stops": rec.stops,
+        "estimated_arcs": np.stack([length, curvature, direction], axis=1).tolist(),
+        "gripper_closed": None if gripper is None else bool(gripper.closed),
     }
     return _nulls(msg)
 

@@ -24,7 +24,7 @@ from app.control.clock import SimClock, WallClock
 from app.control.loop import ControlLoop, LoopSettings
 from app.control.scheduling import Scheduling, control_thread, say_on_stderr
 from app.devices.factory import open_devices
-from app.runs.run_mcap import RunMcap  # sideways: the runs' own record
+from app.runs.run_mcap import TASK_EVENT, RunMcap  # sideways: the runs' own record
 from app.tasks.objects import build_task_objects, judge, measure
 from app.tasks.sequencer import Step, TaskSequencer, TaskState
 from app.tasks.task_file import Task, WaypointSpec, task_from_json, task_to_json
@@ -142,8 +142,10 @@ def run_trial(task: Task, seed: int, references: list[np.ndarray] | None = None,
         thread = control_thread(loop, Scheduling.from_config(cfg), devices.world_step,
                                 say_on_stderr)
         recording = (None if mcap_path is None
-                     else RunMcap.for_loop(mcap_path, model, cfg.record, clock))
+                     else RunMcap.for_loop(mcap_path, model, cfg.record, clock,
+                                           gripper=devices.gripper))
         if recording is not None:
+            recording.event(clock.now(), f"{TASK_EVENT}{task.spec.name}")
             thread.add_listener(recording.add)
         t0 = clock.now()
         try:

@@ -16,24 +16,34 @@ from app.control.clock import WallClock
 from app.control.loop import CycleRecord
 from app.devices.sim import SimDevices
 from app.runs.recorder import RunRecorder
+from app.runs.run_mcap import TASK_EVENT
 from core.camera_model import transform_points
 from core.robot_model import RobotModel
 
+# What a recording from the app is, as a dataset's task text (`export lerobot --task` names
+# another).
+APP_TASK = "reach the operator's goals"
+
 
 class RunRecording:
-    def __init__(self, cfg: Config, model: RobotModel, sim: SimDevices | None, clock=None):
+    def __init__(self, cfg: Config, model: RobotModel, sim: SimDevices | None, clock=None,
+                 gripper=None):
         """clock: the loop's (app.control.clock; run.mcap's times are it, from the Unix time
-        of its zero); None: no run.mcap events."""
+        of its zero); None: no run.mcap events. gripper: the app's, whose state run.mcap's
+        /servo records."""
         self.cfg = cfg
         self.model = model
         self._sim = sim
         self._clock = clock
+        self._gripper = gripper
         self._lock = threading.Lock()
         self._recorder: RunRecorder | None = None
         self.reference_tips: np.ndarray | None = None   # (N, 3) camera frame, of the run
         self.reference_bend: np.ndarray | None = None   # (N, 3) the run's reference shape
         self.goal_base_m: np.ndarray | None = None      # (3,) its goal, in the base frame
         self._last_error: str | None = None             # the last stopped recording's
+        self.lerobot = cfg.record.lerobot                # each recording as a dataset too
+        self.dataset_note: str | None = None             # what its export said
 
     @property
     def mcap_error(self) -> str | None:
@@ -55,9 +65,12 @@ class RunRecording:
             folder = folder.with_name(f"{folder.name}-{time.strftime('%Y%m%d-%H%M%S')}")
         recorder = RunRecorder(folder, self.cfg, self.cfg.app.stream_fps, self.model.sections,
                                measured=self._sim is None, truth=self._sim is not None,
-                               mcap=(self.model, self._clock or WallClock()))
+                               mcap=(self.model, self._clock or WallClock()),
+                               gripper=self._gripper)
         if recorder.mcap is not None:
             recorder.mcap.set_scene(self.reference_bend, self.goal_base_m)
+            if self._clock is not None:      # the episode's task, for `export lerobot`
+                recorder.mcap.event(self._clock.now(), f"{TASK_EVENT}{APP_TASK}")
         with self._lock:
             self._recorder = recorder
             self._last_error = None
@@ -90,7 +103,25 @@ class RunRecording:
             return None, None
         metrics = recorder.close()
         self._last_error = None if recorder.mcap is None else recorder.mcap.error
+        self.dataset_note = self._export(recorder.folder) if self.lerobot else None
         return recorder.folder, metrics
+
+    @staticmethod
+    def _export(folder: Path) -> str:
+        """The recording as a one-episode LeRobot dataset in folder/lerobot; what it did, in
+        words (a failure is said, never raised: the recording itself is written)."""
+        from app.runs.lerobot_dataset import dataset_available
+
+        missing = dataset_available()
+        if missing:
+            return f"no LeRobot dataset: {missing}"
+        from app.runs.lerobot_export import export_lerobot
+
+        try:
+            done = export_lerobot([folder], folder / "lerobot", progress=lambda _m: None)
+        except Exception as exc:  # noqa: BLE001 - said on the panel; the recording stands
+            return f"no LeRobot dataset: {type(exc).__name__}: {exc}"
+        return f"LeRobot dataset: {folder / 'lerobot'} ({done['frames']} frames)"
 
     def add_frame(self, image_bgr: np.ndarray) -> None:
         recorder = self._recorder

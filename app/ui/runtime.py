@@ -77,7 +77,8 @@ class OperatorRuntime:
         self.lease = OperatorLease()
         self.previews = Previews(self.model)
         self.follow = FollowMode(self.model, self.thread, self.previews)
-        self.recorder = RunRecording(cfg, self.model, self.devices.sim, self.clock)
+        self.recorder = RunRecording(cfg, self.model, self.devices.sim, self.clock,
+                                     gripper=self.gripper)
         self.display = DisplayHistory()
         # The twin's plant follows its bench's servos: its robot and motors are not the
         # simulation's to change.

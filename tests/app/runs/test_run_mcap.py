@@ -52,7 +52,13 @@ def test_an_experiment_writes_run_mcap_with_a_message_per_cycle_as_log_csv_has_i
     _, _, calibration = run["/camera/calibration"][0]
     assert decoded.shape == (calibration.height, calibration.width, 3) == (720, 1280, 3)
     assert image.format == "jpeg" and image.frame_id == "camera"
-    assert [m.message for _, _, m in run["/events"]][:1] == ["running"]
+    # What the run is (a dataset's task text: `export lerobot`), then its first mode.
+    assert [m.message for _, _, m in run["/events"]][:2] == [
+        "episode task: reach the reference shape", "running"]
+    # /servo has the estimated arcs, the estimated tendon lengths' shape: [s, kappa, phi].
+    last_servo = run["/servo"][-1][2]
+    assert np.array(last_servo["estimated_arcs"]).shape == (2, 3)
+    assert last_servo["gripper_closed"] is None            # an experiment has no gripper
     # The overlay with every frame: both markers outlined and named, the references as circles,
     # the estimated arcs as a line on the image, all where log.csv puts them.
     assert len(run["/markers"]) == len(run["/camera/color"])
