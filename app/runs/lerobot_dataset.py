@@ -13,8 +13,8 @@ The layout is lerobot 0.4.x's (lerobot.datasets.utils, video_utils, compute_stat
                                       its video lie (from_timestamp, to_timestamp) and its stats
   data/chunk-000/file-000.parquet     a frame a row: the features, timestamp, frame_index,
                                       episode_index, index, task_index
-  videos/<key>/chunk-000/file-000.mp4 every episode's frames one after another (AV1 in
-                                      yuv420p, as lerobot encodes them by default)
+  videos/<key>/chunk-000/file-000.mp4 every episode's frames one after another (H.264 in
+                                      yuv420p, one of lerobot's encodings)
 
 Why our own writer: lerobot's needs torch (lerobot issue 3950 asks for one without it). A
 frame's timestamp is frame_index / fps, as lerobot writes it and its reader expects (it looks a
@@ -39,10 +39,13 @@ VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.m
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 QUANTILES = {"q01": 0.01, "q10": 0.10, "q50": 0.50, "q90": 0.90, "q99": 0.99}
 INDEX_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_index")
-# lerobot's encoding (video_utils.encode_video_frames): SVT-AV1 at its fastest preset, a key
-# frame every 2 frames (a frame is then found with little decoding), constant quality 30.
-VIDEO_CODEC, VIDEO_PIX_FMT = "libsvtav1", "yuv420p"
-VIDEO_OPTIONS = {"g": "2", "crf": "30", "preset": "12"}
+# H.264 (x264), which lerobot's encoder offers beside its default SVT-AV1 and every decoder
+# reads, in yuv420p, a key frame every 2 frames (a frame is then found with little decoding),
+# constant quality. Not SVT-AV1: run as root, it starts its threads at SCHED_FIFO 99, above the
+# control thread (50); measured here, its encode stalled a normal process 357 ms, and the twin's
+# camera beside it went stale. x264's threads keep the caller's scheduling.
+VIDEO_CODEC, VIDEO_PIX_FMT = "libx264", "yuv420p"
+VIDEO_OPTIONS = {"g": "2", "crf": "23", "preset": "veryfast"}
 # Images' stats from at most this many frames an episode (lerobot samples them too).
 IMAGE_STAT_FRAMES = 100
 IMAGE_STAT_SIDE_PX = 150
@@ -88,11 +91,6 @@ class DatasetWriter:
     _stream: object = None
 
     def __post_init__(self):
-        import os
-
-        # SVT-AV1 prints its banner and settings on stderr at each video unless told not to
-        # (its SVT_LOG level: 1, errors only).
-        os.environ.setdefault("SVT_LOG", "1")
         import av
 
         self.root = Path(self.root)
@@ -222,7 +220,7 @@ class DatasetWriter:
         features = {
             self.image_key: {
                 "dtype": "video", "shape": [h, w, 3], "names": ["height", "width", "channels"],
-                "info": {"video.height": h, "video.width": w, "video.codec": "av1",
+                "info": {"video.height": h, "video.width": w, "video.codec": "h264",
                          "video.pix_fmt": VIDEO_PIX_FMT, "video.is_depth_map": False,
                          "video.fps": self.fps, "video.channels": 3, "has_audio": False}},
             "observation.state": {**vector, "shape": [len(self.state_names)],
