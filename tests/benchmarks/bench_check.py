@@ -10,7 +10,8 @@ The figures (all lower is better):
   experiment_3_bd_per_cycle    settings: the shipped scenario and two random references, median
   solver_p99_bd,               the reference-shape solver (AMoRPH) over 30 random reachable goals
   solver_obstacle_p99_bd       a robot (2 and 3 sections), without and with an obstacle beside
-                               the robot (the app's time budget); gave-up goals are counted
+                               the robot (a 10 bd budget, GATE_BUDGET_BD); gave-up goals are
+                               counted
   solver_mixed_obstacle_p99_bd the same with goals anywhere in the reach sphere, reachable or
                                not (30 a robot): blocked and unreachable goals' time included
   markerless_frame_p99_bd      a markerless frame (core.markerless_tracker) of a moving robot
@@ -95,10 +96,18 @@ def experiments(bare: BareDetection, seconds: float) -> dict:
     return out
 
 
+# The solver's time budget with an obstacle, in bd: the app's (core.amorph's
+# INTERACTIVE_BUDGET_MS, 40 ms) on the machine where the budget was chosen (1 bd = 3.9 ms). A
+# budget in ms would make the figures the machine's: a goal given up takes the whole budget, so
+# on a machine twice as fast (1 bd = 1.9 ms) the same solver's p99 read twice the bd.
+GATE_BUDGET_BD = 10.0
+
+
 def solver(bare: BareDetection, goals: int) -> tuple[dict, dict]:
-    from core.amorph import INTERACTIVE_BUDGET_MS, Goal, SolverOptions, solve
+    from core.amorph import Goal, SolverOptions, solve
     from tests.benchmarks.bench_amorph import goals_for, obstacle_in_the_way
 
+    budget_ms = GATE_BUDGET_BD * bare.measure(frames=6, repeats=5)
     free, free_ok, blocked = [], [], []
     counts = {"reached": 0, "gave_up": 0, "refused": 0}
     for n in (2, 3):
@@ -109,13 +118,13 @@ def solver(bare: BareDetection, goals: int) -> tuple[dict, dict]:
             free.append(plain.solve_ms)
             free_ok.append(plain.reachable)
             opts = SolverOptions(obstacles=(obstacle_in_the_way(robot, g, i),),
-                                 clearance_m=0.03, time_budget_ms=INTERACTIVE_BUDGET_MS)
+                                 clearance_m=0.03, time_budget_ms=budget_ms)
             sol = solve(Goal(point_camera_m=tuple(g)), robot, opts)
             blocked.append(sol.solve_ms)
             counts["reached"] += bool(sol.reachable)
             counts["gave_up"] += bool(sol.gave_up)
             counts["refused"] += not sol.reachable and not sol.gave_up
-    mixed, mixed_counts = _mixed_goals(goals)
+    mixed, mixed_counts = _mixed_goals(goals, budget_ms)
     bd = bare.measure(frames=6, repeats=5)
     free_reached = sum(bool(s) for s in free_ok)
     if free_reached < len(free):
@@ -130,12 +139,12 @@ def solver(bare: BareDetection, goals: int) -> tuple[dict, dict]:
              "solver_obstacle_p50_bd": float(np.median(blocked)) / bd})
 
 
-def _mixed_goals(goals: int) -> tuple[list, dict]:
+def _mixed_goals(goals: int, budget_ms: float) -> tuple[list, dict]:
     """Goals anywhere in the reach sphere (reachable or not), the obstacle beside each, the
-    app's budget: the solve times (ms) and what became of them. A goal given up on that is
+    budget: the solve times (ms) and what became of them. A goal given up on that is
     reached without the obstacle is solved again without a budget: reached then, it counts as
     a reachable goal given up (the issue's 0)."""
-    from core.amorph import INTERACTIVE_BUDGET_MS, Goal, SolverOptions, solve
+    from core.amorph import Goal, SolverOptions, solve
     from tests.benchmarks.bench_amorph import obstacle_in_the_way, workspace_goals
 
     times = []
@@ -145,7 +154,7 @@ def _mixed_goals(goals: int) -> tuple[list, dict]:
         robot, points = workspace_goals(n, goals, seed=900 + n)
         for i, g in enumerate(points):
             budgeted = SolverOptions(obstacles=(obstacle_in_the_way(robot, g, i),),
-                                     clearance_m=0.03, time_budget_ms=INTERACTIVE_BUDGET_MS)
+                                     clearance_m=0.03, time_budget_ms=budget_ms)
             sol = solve(Goal(point_camera_m=tuple(g)), robot, budgeted)
             times.append(sol.solve_ms)
             counts["mixed_goals"] += 1

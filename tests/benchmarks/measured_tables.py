@@ -53,7 +53,8 @@ def speed() -> str:
             f"(2 sections) and {100 / (f['experiment_3_bd_per_cycle'] * bd):.1f}x (3) real "
             f"time; the Cosserat plant alone {100 / period_ms:.2f}x. With the obstacle, of "
             f"{c['obstacle_goals']} goals {c['reached']} were reached, {c['refused']} refused "
-            f"with a reason and {c['gave_up']} given up at the app's time budget.\n")
+            f"with a reason and {c['gave_up']} given up at the time budget (10 bd: the app's "
+            "40 ms where 1 bd is 3.9 ms).\n")
 
 
 def solver() -> str:
