@@ -333,8 +333,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="port (default 8080; an error if taken)")
     review.set_defaults(func=_review)
     from app.cli.export import add_export_parser
+    from app.cli.identify import add_identify_parser
 
     add_export_parser(sub)
+    add_identify_parser(sub)
     return parser
 
 

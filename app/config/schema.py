@@ -1,6 +1,6 @@
 """The configuration's schema: one dataclass per TOML table (app.config.robot, camera, sim,
-controller, reference, run, devices, app_settings, record), composed here, and `validate`,
-which checks each table with its own function and then what spans tables.
+controller, reference, run, devices, app_settings, record, identified), composed here, and
+`validate`, which checks each table with its own function and then what spans tables.
 
 One schema serves scenario files (experiments) and robot files (the app). Every key has a
 default except [reference] in a scenario.
@@ -15,6 +15,7 @@ from app.config.camera import CameraConfig, validate_camera
 from app.config.controller import ControllerConfig, validate_controller
 from app.config.devices import DevicesConfig, validate_devices
 from app.config.errors import require as _require
+from app.config.identified import IdentifiedConfig, validate_identified
 from app.config.record import RecordConfig, validate_record
 from app.config.reference import ReferenceConfig, reference_lengths_m, validate_goal
 from app.config.robot import RobotConfig, validate_robot
@@ -33,6 +34,7 @@ class Config:
     devices: DevicesConfig = field(default_factory=DevicesConfig)
     app: AppConfig = field(default_factory=AppConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
+    identified: IdentifiedConfig | None = None     # `identify`'s fit (app.config.identified)
 
 
 
@@ -47,6 +49,8 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
                      cfg.robot.value(0, "tendons"))
     validate_app(cfg.app)
     validate_record(cfg.record)
+    if cfg.identified is not None:
+        validate_identified(cfg.identified, cfg.robot.sections, cfg.robot.value(0, "tendons"))
     if need_reference:
         _require(cfg.reference is not None, "reference", "required")
     if cfg.reference is not None:

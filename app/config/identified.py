@@ -1,0 +1,35 @@
+"""[identified]: what `python -m app identify` fitted beside the robot's geometry, which the
+geometry itself cannot hold: the base pose in the tracker's frame, each tendon's length at zero
+displacement, the sign of a pull, and the fit's figures (for `identify --predict`, and for a
+reader of the file)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from app.config.errors import require as _require
+
+
+@dataclass
+class IdentifiedConfig:
+    tracker_base_position_m: list[float]        # tracker_T_base's translation
+    tracker_base_rotvec: list[float]            # ... its rotation, a rotation vector (rad)
+    lengths_at_zero_m: list[list[float]]        # a section a list, base first
+    pull_sign: float = 1.0                      # +1: a positive displacement pulls
+    train_rms_mm: float | None = None
+    holdout_rms_mm: float | None = None
+    floor_mm: float | None = None               # the repeatability floor, where measured
+
+
+def validate_identified(i: IdentifiedConfig, sections: int, tendons: int) -> None:
+    for key in ("tracker_base_position_m", "tracker_base_rotvec"):
+        value = getattr(i, key)
+        _require(len(value) == 3 and all(math.isfinite(float(v)) for v in value),
+                 f"identified.{key}", "must be 3 finite numbers")
+    rows = i.lengths_at_zero_m
+    _require(len(rows) == sections and all(len(r) == tendons for r in rows)
+             and all(math.isfinite(float(v)) and v > 0 for r in rows for v in r),
+             "identified.lengths_at_zero_m",
+             f"must be {sections} lists of {tendons} positive lengths (m)")
+    _require(i.pull_sign in (1, -1, 1.0, -1.0), "identified.pull_sign", "must be 1 or -1")

@@ -1,0 +1,246 @@
+"""`python -m app identify`: a robot file fitted to a recording of tendon pulls and tracked tips
+(core.identification), with its report; and the tips a fitted file predicts (--predict).
+
+A recording is a CSV, a row a pose:
+  tendon displacements  one column a tendon, in mm, positive pulled (--pull-sign -1 for the
+                        other way), named after its servo (`servo_<id>_mm`, the ids of the
+                        robot file's [devices.actuator] ids, a list a section, base first) or
+                        its place (`s<k>_t<j>_mm`, 1-based)
+  tip_x, tip_y, tip_z   the tip in the tracker's frame, in mm (the base pose is fitted)
+  pattern_label         optional: the report's errors by label
+
+The drawn robot's tendons at zero displacement are each section straight at its longest
+(`length_max_m`: nothing pulled), the zero offsets fitted from there.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from app.config import ConfigError, load_config
+from app.config.robot_model import model_from_config
+from core.identification import (
+    Kinematics,
+    error_figures,
+    fit,
+    predict_tips,
+    repeatability_floor_m,
+    tip_errors,
+)
+from core.pcc import bend_from_arc
+
+TIP_COLUMNS = ("tip_x", "tip_y", "tip_z")
+
+
+@dataclass
+class Recording:
+    """displacements_m (R, N, T) pulled positive; tips_m (R, 3); labels (R,) or None."""
+    displacements_m: np.ndarray
+    tips_m: np.ndarray
+    labels: list[str] | None
+
+
+def tendon_columns(cfg, header: list[str]) -> list[list[str]]:
+    """The column of each tendon (N lists of T names): by servo id where the file names them
+    so, else by place."""
+    n, t = cfg.robot.sections, cfg.robot.value(0, "tendons")
+    by_place = [[f"s{k + 1}_t{j + 1}_mm" for j in range(t)] for k in range(n)]
+    ids = cfg.devices.actuator.ids
+    by_servo = None if ids is None else [[f"servo_{i}_mm" for i in row] for row in ids]
+    for names in (by_servo, by_place):
+        if names is not None and all(c in header for row in names for c in row):
+            return names
+    wanted = " or ".join(", ".join(c for row in names for c in row)
+                         for names in (by_servo, by_place) if names is not None)
+    raise ConfigError(f"the recording has no column for every tendon: wanted {wanted}")
+
+
+def read_recording(paths: list[Path], cfg, pull_sign: float, tips: bool = True) -> Recording:
+    """The rows of every CSV in paths, in order. tips: the tip columns are required."""
+    rows, names = [], None
+    for path in paths:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            header = reader.fieldnames or []
+            names = tendon_columns(cfg, header)
+            if tips and not all(c in header for c in TIP_COLUMNS):
+                raise ConfigError(f"{path}: no tip_x, tip_y, tip_z columns (mm)")
+            for line, row in enumerate(reader, start=2):
+                try:
+                    d = [[float(row[c]) for c in r] for r in names]
+                    tip = [float(row[c]) for c in TIP_COLUMNS] if tips else [0.0] * 3
+                except (TypeError, ValueError) as exc:
+                    raise ConfigError(f"{path}:{line}: not a number ({exc})") from exc
+                if not all(math.isfinite(v) for v in (*np.ravel(d), *tip)):
+                    raise ConfigError(f"{path}:{line}: a value that is not finite")
+                rows.append((d, tip, row.get("pattern_label")))
+    if not rows:
+        raise ConfigError("the recording has no rows")
+    labels = [r[2] for r in rows]
+    return Recording(pull_sign * np.array([r[0] for r in rows]) * 1e-3,
+                     np.array([r[1] for r in rows]) * 1e-3,
+                     labels if any(lab for lab in labels) else None)
+
+
+def lengths_at_zero_m(model) -> np.ndarray:
+    """(N, T) the drawn tendons' lengths with every section straight at its longest."""
+    straight = bend_from_arc(np.asarray(model.length_max_m, float), 0.0, 0.0)
+    return model.tendons.lengths(straight).reshape(model.sections, -1)
+
+
+def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
+             val: list[Path] | None = None, pull_sign: float = 1.0, seed: int = 0,
+             noise_m: float = 0.0005) -> dict:
+    """Fit, write out (the fitted robot file) and out's .report.json; returns the report."""
+    cfg = load_config(cfg_path)
+    model = model_from_config(cfg)
+    rec = read_recording(data, cfg, pull_sign)
+    if val:
+        train, test = rec, read_recording(val, cfg, pull_sign)
+    else:
+        if not 0.0 <= holdout < 1.0:
+            raise ConfigError("--holdout: must be in [0, 1)")
+        order = np.random.default_rng(seed).permutation(len(rec.tips_m))
+        cut = len(order) - int(round(holdout * len(order)))
+        train, test = _rows(rec, order[:cut]), _rows(rec, order[cut:]) if cut < len(order) \
+            else None
+    zero = lengths_at_zero_m(model)
+    try:
+        result = fit(model.tendons, zero, train.displacements_m, train.tips_m, noise_m)
+    except ValueError as exc:
+        raise ConfigError(f"identify: {exc}") from exc
+    kin = result.kinematics
+    length = float(np.sum(model.length_max_m))
+    report = {"train": error_figures(result.residuals_m, length), "rows": len(train.tips_m)}
+    if test is not None and len(test.tips_m):
+        errors = tip_errors(kin, model.tendons, zero, test.displacements_m, test.tips_m)
+        report["holdout"] = error_figures(errors, length)
+        report["by_label"] = _by_label(test, errors, length)
+    floor = repeatability_floor_m(rec.displacements_m, rec.tips_m)
+    report["floor_mm"] = None if floor is None else floor * 1e3
+    report["parameters"] = _parameters(kin, result.standard_errors, model, zero)
+    _write_fitted(cfg_path, out, kin, zero, pull_sign, report)
+    Path(f"{out}.report.json").write_text(json.dumps(report, indent=2) + "\n")
+    return report
+
+
+def predict(cfg_path: Path, data: list[Path], out: Path) -> int:
+    """The tips that a fitted file predicts for each row's displacements, as tip_x, tip_y,
+    tip_z (mm, the tracker's frame) in out. Returns the row count."""
+    cfg = load_config(cfg_path)
+    if cfg.identified is None:
+        raise ConfigError(f"{cfg_path}: no [identified] table (write one with identify)")
+    model = model_from_config(cfg)
+    ident = cfg.identified
+    rec = read_recording(data, cfg, ident.pull_sign, tips=False)
+    n, t = model.sections, len(ident.lengths_at_zero_m[0])
+    kin = Kinematics(np.array(ident.tracker_base_rotvec, float),
+                     np.array(ident.tracker_base_position_m, float), np.zeros(n), np.ones(n),
+                     np.zeros((n, t)))
+    tips = predict_tips(kin, model.tendons, np.array(ident.lengths_at_zero_m, float),
+                        rec.displacements_m) * 1e3
+    with open(out, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(TIP_COLUMNS)
+        writer.writerows([[f"{v:.4f}" for v in tip] for tip in tips])
+    return len(tips)
+
+
+def _rows(rec: Recording, index: np.ndarray) -> Recording:
+    return Recording(rec.displacements_m[index], rec.tips_m[index],
+                     None if rec.labels is None else [rec.labels[i] for i in index])
+
+
+def _by_label(rec: Recording, errors: np.ndarray, length: float) -> dict:
+    if rec.labels is None:
+        return {}
+    labels = np.array(rec.labels)
+    return {str(lab): error_figures(errors[labels == lab], length) for lab in sorted(set(labels))}
+
+
+def _parameters(kin: Kinematics, se: Kinematics, model, zero: np.ndarray) -> dict:
+    radii = np.asarray(model.tendons.radii_m)
+    return {
+        "angle_offsets_deg": np.rad2deg(kin.angle_offsets_rad).tolist(),
+        "angle_offsets_se_deg": np.rad2deg(se.angle_offsets_rad).tolist(),
+        "tendon_radius_m": (radii * kin.radius_gains).tolist(),
+        "tendon_radius_se_m": (radii * se.radius_gains).tolist(),
+        "zero_offsets_mm": (kin.zero_offsets_m * 1e3).tolist(),
+        "zero_offsets_se_mm": (se.zero_offsets_m * 1e3).tolist(),
+        "base_rotvec": kin.base_rotvec.tolist(), "base_position_m": kin.base_position_m.tolist(),
+        "lengths_at_zero_m": (zero + kin.zero_offsets_m).tolist(),
+        "gauge": "the first section's angle offset is 0: the base pose holds its turn",
+    }
+
+
+def _write_fitted(cfg_path: Path, out: Path, kin: Kinematics, zero: np.ndarray,
+                  pull_sign: float, report: dict) -> None:
+    """The robot file with the fitted radii and tendon angles per section, and [identified]."""
+    data = tomllib.loads(Path(cfg_path).read_text())
+    cfg = load_config(cfg_path)
+    model = model_from_config(cfg)
+    robot = data.setdefault("robot", {})
+    sections = robot.get("section") or [{} for _ in range(model.sections)]
+    for k, section in enumerate(sections):
+        section["tendon_radius_m"] = round(float(model.tendons.radii_m[k]
+                                                 * kin.radius_gains[k]), 6)
+        angles = np.rad2deg(np.asarray(model.tendons.angles_rad[k]) + kin.angle_offsets_rad[k])
+        section["tendon_angles_deg"] = [round(float(a), 4) for a in angles]
+    robot.pop("tendon_angles_deg", None)
+    robot["section"] = sections
+    holdout = report.get("holdout")
+    data["identified"] = {
+        "tracker_base_position_m": [round(float(v), 6) for v in kin.base_position_m],
+        "tracker_base_rotvec": [round(float(v), 8) for v in kin.base_rotvec],
+        "lengths_at_zero_m": [[round(float(v), 6) for v in row]
+                              for row in zero + kin.zero_offsets_m],
+        "pull_sign": float(pull_sign), "train_rms_mm": round(report["train"]["rms_mm"], 4),
+        **({} if holdout is None else {"holdout_rms_mm": round(holdout["rms_mm"], 4)}),
+        **({} if report["floor_mm"] is None else {"floor_mm": round(report["floor_mm"], 4)}),
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(f"# Fitted by `python -m app identify` from {cfg_path.name}: the tendon radii "
+                   "and angles of each section,\n# the base pose in the tracker's frame and the "
+                   "tendons' lengths at zero displacement.\n" + to_toml(data))
+    load_config(out)              # it loads as any robot file, or this is a bug
+
+
+def to_toml(data: dict, prefix: str = "") -> str:
+    """A TOML text of data (tables, arrays of tables, scalars, lists). Written here: the
+    standard library reads TOML but does not write it, and the files are small and plain."""
+    lines, tables = [], []
+    for key, value in data.items():
+        if isinstance(value, dict):
+            tables.append((key, value, False))
+        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            tables.append((key, value, True))
+        else:
+            lines.append(f"{key} = {_value(value)}")
+    out = "\n".join(lines) + ("\n" if lines else "")
+    for key, value, many in tables:
+        name = f"{prefix}{key}"
+        for table in (value if many else [value]):
+            out += f"\n{'[[' if many else '['}{name}{']]' if many else ']'}\n"
+            out += to_toml(table, f"{name}.")
+    return out
+
+
+def _value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
