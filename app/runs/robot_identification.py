@@ -66,6 +66,8 @@ def read_recording(paths: list[Path], cfg, pull_sign: float, tips: bool = True) 
     """The rows of every CSV in paths, in order. tips: the tip columns are required."""
     rows, names = [], None
     for path in paths:
+        if not Path(path).is_file():
+            raise ConfigError(f"{path}: no such file")
         with open(path, newline="") as f:
             reader = csv.DictReader(f)
             header = reader.fieldnames or []

@@ -224,13 +224,14 @@ class DynamixelTendonActuator(Recovery, DeviceLifecycle):
         self._missed_in_a_row = 0
 
     def _measure_once(self) -> None:
+        started = self._monotonic()            # the reading is taken after this
         try:
             present = self._read_present()
         except HardwareAlert as alert:
             raise read_latched_error(self.bus, alert.servo, self._name,
                                      self._tendon_mm(alert.servo)) from alert
         now = self._monotonic()
-        self._check_motion(present, now)
+        self._check_motion(present, now, started)
         self._measured = self.settings.calibration.lengths(present)
         self._save_turns(present)
         self._registers.check(now)
@@ -246,8 +247,8 @@ class DynamixelTendonActuator(Recovery, DeviceLifecycle):
         k, j = np.argwhere(self._ids == servo)[0]
         return float(accepted[k, j] * 1e3), float(measured[k, j] * 1e3)
 
-    def _check_motion(self, present: np.ndarray, now: float) -> None:
-        found = self._watch.check(present, now)
+    def _check_motion(self, present: np.ndarray, now: float, started: float) -> None:
+        found = self._watch.check(present, now, started)
         if found is not None:
             (k, j), jump, dt = found
             self._turns_trusted = False
@@ -283,9 +284,9 @@ class DynamixelTendonActuator(Recovery, DeviceLifecycle):
         with self._lock:
             self._require_connected()
             try:
-                ticks = self._read_present_retrying()
+                started, ticks = self._monotonic(), self._read_present_retrying()
                 # A reading that jumped is not held to: a garbled one would move the horn.
-                self._check_motion(ticks, self._monotonic())
+                self._check_motion(ticks, self._monotonic(), started)
                 present = self.settings.calibration.lengths(ticks)
             except DeviceError as exc:
                 if self._measured is not None:

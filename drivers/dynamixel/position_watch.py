@@ -20,10 +20,18 @@ class PositionWatch:
     def reset(self) -> None:
         self._last = None
 
-    def check(self, present: np.ndarray, now_s: float):
+    def check(self, present: np.ndarray, now_s: float, started_s: float | None = None):
         """None if present (N, 3) ticks is plausible after the last reading; else (index of
-        the worst servo, its jump in ticks, the time since the last reading in s)."""
-        last, self._last = self._last, (np.array(present), now_s)
+        the worst servo, its jump in ticks, the time since the last reading in s). now_s: when
+        the reading came back; started_s: when it was asked for (default now_s).
+
+        The servos sampled their positions somewhere between the two, so the time between two
+        readings is at most this one's return less the last one's request: a reading whose
+        return was stamped late (its thread descheduled, another thread holding the GIL) then
+        does not make the servo look faster than it turns (seen under load: 184 ticks in a
+        stamped 31 ms, at a 19 rpm profile)."""
+        started_s = now_s if started_s is None else started_s
+        last, self._last = self._last, (np.array(present), started_s)
         if last is None:
             return None
         dt = max(now_s - last[1], 0.0)

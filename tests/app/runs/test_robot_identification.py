@@ -111,6 +111,8 @@ def test_a_recording_that_cannot_be_fitted_is_refused_by_name(tmp_path, capsys):
     assert code == 2 and "servo_9_mm" in err and "s3_t3_mm" in err
     code, err = run("nan.csv")
     assert code == 2 and "nan.csv:4" in err and "not finite" in err
+    code, err = run("missing.csv")
+    assert code == 2 and "missing.csv: no such file" in err
     code, err = run("few.csv")
     assert code == 2 and "rows for" in err and "parameters" in err
     assert not (tmp_path / "f.toml").exists()
