@@ -17,7 +17,8 @@ def add_identify_parser(sub) -> None:
                        help="the drawn robot (fitting), or the fitted one (--predict)")
     ident.add_argument("--data", type=Path, nargs="+", metavar="CSV",
                        help="recordings: a column a tendon (servo_<id>_mm or s<k>_t<j>_mm), "
-                            "tip_x, tip_y, tip_z (mm), optionally pattern_label")
+                            "tip_x, tip_y, tip_z (mm), optionally pattern_label; or a "
+                            "simulated experiment's folder (its motors and true tips)")
     ident.add_argument("--out", type=Path, required=True,
                        help="the fitted robot file (its report beside it, .report.json), or "
                             "with --predict the CSV of predicted tips")

@@ -151,7 +151,8 @@ def run_experiment(cfg: Config, keep_images: bool = False,
                     recording.set_scene(sol.bend, transform_points(model.base_T_cam,
                                                                    sol.goal_camera_m),
                                         obstacles)
-                recording.add(rec, true_backbone)
+                recording.add(rec, true_backbone,
+                              devices.sim.plant.motor_m.copy() if truth else None)
             if rec.color_bgr is not None:
                 last_image = rec.color_bgr
             records.append(rec if keep_images else without_images(rec))

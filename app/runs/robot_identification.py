@@ -9,6 +9,9 @@ A recording is a CSV, a row a pose:
   tip_x, tip_y, tip_z   the tip in the tracker's frame, in mm (the base pose is fitted)
   pattern_label         optional: the report's errors by label
 
+A simulated experiment's folder (or its run.mcap) is a recording with a known answer
+(read_run): where its motors were and its true tips, every cycle.
+
 The drawn robot's tendons at zero displacement are each section straight at its longest
 (`length_max_m`: nothing pulled), the zero offsets fitted from there.
 """
@@ -66,8 +69,14 @@ def read_recording(paths: list[Path], cfg, pull_sign: float, tips: bool = True) 
     """The rows of every CSV in paths, in order. tips: the tip columns are required."""
     rows, names = [], None
     for path in paths:
-        if not Path(path).is_file():
-            raise ConfigError(f"{path}: no such file")
+        if not Path(path).exists():
+            raise ConfigError(f"{path}: no such file or folder")
+    runs = [read_run(p, cfg) for p in paths if Path(p).is_dir() or Path(p).suffix == ".mcap"]
+    paths = [p for p in paths if not (Path(p).is_dir() or Path(p).suffix == ".mcap")]
+    for run in runs:      # pulled positive already: pull_sign, applied below, undone here
+        rows += [(d / pull_sign * 1e3, tip * 1e3, None)
+                 for d, tip in zip(run.displacements_m, run.tips_m, strict=True)]
+    for path in paths:
         with open(path, newline="") as f:
             reader = csv.DictReader(f)
             header = reader.fieldnames or []
@@ -89,6 +98,33 @@ def read_recording(paths: list[Path], cfg, pull_sign: float, tips: bool = True) 
     return Recording(pull_sign * np.array([r[0] for r in rows]) * 1e-3,
                      np.array([r[1] for r in rows]) * 1e-3,
                      labels if any(lab for lab in labels) else None)
+
+
+def read_run(path: Path, cfg) -> Recording:
+    """A simulated run (an experiment; the twin's too) as a recording with a known answer: a
+    row a cycle, where the simulated robot's motors were (/servo's true_motor_m: what its
+    servos would report) as displacements from lengths_at_zero_m, and its true tip
+    (/robot/shape's truth, the base frame) as the tracked one."""
+    from app.runs.lerobot_export import run_mcap_of
+    from app.runs.recorded_run import RecordedRun
+
+    mcap = run_mcap_of(path)
+    zero = lengths_at_zero_m(model_from_config(cfg))
+    displacements, tips = [], []
+    with RecordedRun(mcap) as run:
+        for k, msg in enumerate(run.servo):
+            motors = msg.get("true_motor_m")
+            truth = None if motors is None else run.cycle(k).shapes.get("truth")
+            if truth is None:
+                continue
+            motors = np.asarray(motors, float)
+            if motors.shape == zero.shape and np.all(np.isfinite(motors)):
+                displacements.append(zero - motors)
+                tips.append(np.asarray(truth[0], float)[-1])
+    if not tips:
+        raise ConfigError(f"{mcap}: no simulated robot's motors and true tip (an experiment "
+                          "in simulation records them; a real robot's come from a CSV)")
+    return Recording(np.array(displacements), np.array(tips), None)
 
 
 def lengths_at_zero_m(model) -> np.ndarray:

@@ -183,16 +183,21 @@ class RunMcap:
         with self._lock:
             self._send_if_open(("scene", reference, goal, tris))
 
-    def add(self, record: CycleRecord, true_backbone_m: np.ndarray | None = None) -> None:
+    def add(self, record: CycleRecord, true_backbone_m: np.ndarray | None = None,
+            true_motor_m: np.ndarray | None = None) -> None:
         """From the loop's listener: handed to the writer. true_backbone_m: (M, 3) the
-        simulated robot's backbone in the base frame (the truth), or None."""
+        simulated robot's backbone in the base frame (the truth), or None; true_motor_m: (N, T)
+        where its motors are (what servos would report), into /servo as true_motor_m: both
+        for identification and review, never the controller's."""
         with self._lock:
             slot = self._take_slot()
             if slot is None:
                 self.dropped += 1
                 return
-            self._send_if_open(("cycle", slot, self._cycle_message(record, true_backbone_m,
-                                                                   slot)))
+            message = self._cycle_message(record, true_backbone_m, slot)
+            if true_motor_m is not None:
+                message["servo"]["true_motor_m"] = _list(true_motor_m)
+            self._send_if_open(("cycle", slot, message))
 
     def event(self, time_s: float, text: str, error: bool = False) -> None:
         """An event in /events beside the mode changes: an operator's action (who pressed

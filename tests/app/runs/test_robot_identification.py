@@ -116,3 +116,37 @@ def test_a_recording_that_cannot_be_fitted_is_refused_by_name(tmp_path, capsys):
     code, err = run("few.csv")
     assert code == 2 and "rows for" in err and "parameters" in err
     assert not (tmp_path / "f.toml").exists()
+
+
+def test_identify_on_simulated_experiments_finds_the_plants_true_radius(tmp_path, capsys):
+    """The simulated robot's tendon radius is the model's x (1 + [sim] tendon_radius_error),
+    0.10 by default: identify on three experiments (where the motors were, the true tips)
+    finds it, and nothing else off."""
+    import dataclasses
+
+    from app.runs.experiment import run_experiment
+    from app.runs.paper_protocol import protocol_configs
+
+    runs = []
+    for i, cfg in enumerate(protocol_configs(2, 3, seed0=40)):
+        cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, duration_s=3.0))
+        (tmp_path / f"r{i}").mkdir()
+        run_experiment(cfg, mcap_path=tmp_path / f"r{i}" / "run.mcap")
+        runs.append(str(tmp_path / f"r{i}"))
+    robot = tmp_path / "robot.toml"
+    robot.write_text("[robot]\nsections = 2\n")
+    capsys.readouterr()
+    assert main(["identify", "--robot", str(robot), "--data", *runs, "--out",
+                 str(tmp_path / "fitted.toml"), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    p = report["parameters"]
+    np.testing.assert_allclose(p["tendon_radius_m"], [0.022, 0.022], rtol=0.005)
+    np.testing.assert_allclose(p["angle_offsets_deg"], [0.0, 0.0], atol=0.1)
+    np.testing.assert_allclose(p["zero_offsets_mm"], np.zeros((2, 3)), atol=0.1)
+    assert report["holdout"]["rms_mm"] < 0.1 and report["train"]["rms_mm"] < 0.1
+    capsys.readouterr()
+    # A real run has no true tips: said, not guessed.
+    (tmp_path / "csv_only").mkdir()
+    assert main(["identify", "--robot", str(robot), "--data", str(tmp_path / "csv_only"),
+                 "--out", str(tmp_path / "f.toml")]) == 2
+    assert "no run.mcap" in capsys.readouterr().err
