@@ -235,15 +235,19 @@ class ControlThread:
         # nothing: only a cycle stuck for seconds (a hang) is a fault there.
         limit = (3 * period if getattr(self.clock, "real_time", True)
                  else max(3 * period, self.stuck_wall_s_simulated))
-        held_for = None
+        held_for = slow_cycle = None
         while not self._halt.wait(period / 2):
             started = self._cycle_started
             if started is None:
                 continue
             late = time.perf_counter() - started
             # A slow operation the loop does while the robot holds (Recover's reboots, ~0.3 s
-            # a servo) is allowed its own limit: it is no driver stuck in I/O.
-            slow = getattr(self.loop, "slow_operation", None)
+            # a servo) is allowed its own limit: it is no driver stuck in I/O. The whole cycle
+            # that ran one keeps it: the cycle's rest comes after the operation (seen: a
+            # reboot answered after 0.35 s, then the cycle called stuck at 420 ms).
+            if getattr(self.loop, "slow_operation", None):
+                slow_cycle = started
+            slow = slow_cycle == started
             if late > (MAINTENANCE_LIMIT_S if slow else limit) and held_for != started:
                 held_for = started
                 why = (f"the control loop has not finished a cycle for {late * 1e3:.0f} ms (a "
