@@ -72,7 +72,7 @@ def assert_episode_is_the_run(ds: ReadDataset, episode: int, mcap_path: Path,
                               gripper: bool) -> None:
     """The episode's frames are the run's cycles: as many; the actions its commanded tendon
     lengths; the states its measured lengths and estimated arcs; the video frames its camera
-    frames (within AV1's loss: a mean absolute difference under 4 of 255, at half size)."""
+    frames (within H.264's loss: a mean absolute difference under 4 of 255, at half size)."""
     servo, rgb = recorded_cycles(mcap_path)
     row = ds.episodes[episode]
     lo, hi = row["dataset_from_index"], row["dataset_to_index"]
