@@ -13,6 +13,8 @@ the chained arcs, in the tracker's frame through the fitted base pose. Fitted:
                    frame's x axis is where the first section's angles put it)
   radius gains     each section's eyelet radius times a gain (the effective radius)
   zero offsets     each tendon's length at zero displacement, plus an offset (m)
+  marker offset    optionally (fit_marker_offset): where the tracked point sits in the last
+                   section's tip frame (a motion-capture marker on a stand-off), else the tip
 
 by robust least squares (scipy.optimize.least_squares, soft L1), within bounds, with each
 parameter's standard error from the Jacobian at the solution. Pure numpy/scipy: no I/O.
@@ -20,29 +22,32 @@ parameter's standard error from the Jacobian at the solution. Pure numpy/scipy: 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from core.pcc import tip_positions
+from core.pcc import chain_transforms
 from core.tendon_routing import TendonRouting
 
 MAX_ANGLE_OFFSET_RAD = np.deg2rad(30.0)
 RADIUS_GAIN_RANGE = (0.5, 1.5)
 MAX_ZERO_OFFSET_M = 0.03
+MAX_MARKER_OFFSET_M = 0.1
 
 
 @dataclass(frozen=True)
 class Kinematics:
     """The parameters. base_rotvec (3,), base_position_m (3,): tracker_T_base; angle_offsets_rad
-    (N,); radius_gains (N,); zero_offsets_m (N, T)."""
+    (N,); radius_gains (N,); zero_offsets_m (N, T); marker_offset_m (3,): the tracked point in
+    the last tip's frame."""
     base_rotvec: np.ndarray
     base_position_m: np.ndarray
     angle_offsets_rad: np.ndarray
     radius_gains: np.ndarray
     zero_offsets_m: np.ndarray
+    marker_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @classmethod
     def nominal(cls, sections: int, tendons: int) -> Kinematics:
@@ -51,13 +56,14 @@ class Kinematics:
 
     def vector(self) -> np.ndarray:
         return np.concatenate([self.base_rotvec, self.base_position_m, self.angle_offsets_rad,
-                               self.radius_gains, self.zero_offsets_m.ravel()])
+                               self.radius_gains, self.zero_offsets_m.ravel(),
+                               self.marker_offset_m])
 
     @classmethod
     def from_vector(cls, x: np.ndarray, sections: int, tendons: int) -> Kinematics:
         n = sections
         return cls(x[0:3].copy(), x[3:6].copy(), x[6:6 + n].copy(), x[6 + n:6 + 2 * n].copy(),
-                   x[6 + 2 * n:].reshape(n, tendons).copy())
+                   x[6 + 2 * n:-3].reshape(n, tendons).copy(), x[-3:].copy())
 
     def routing(self, drawn: TendonRouting) -> TendonRouting:
         """The drawn routing with these angles and radii."""
@@ -74,7 +80,8 @@ def predict_tips(kin: Kinematics, drawn: TendonRouting, lengths_at_zero_m: np.nd
     positive), lengths_at_zero_m (N, T) the drawn tendons' lengths at zero displacement."""
     lengths = lengths_at_zero_m + kin.zero_offsets_m - np.asarray(displacements_m, float)
     bends = kin.routing(drawn).bend_from_lengths(lengths)               # (R, N, 3)
-    tips = np.array([tip_positions(q)[-1] for q in bends])
+    poses = np.array([chain_transforms(q)[-1] for q in bends])          # (R, 4, 4)
+    tips = poses[:, :3, 3] + poses[:, :3, :3] @ np.asarray(kin.marker_offset_m, float)
     rotation = Rotation.from_rotvec(kin.base_rotvec)
     return rotation.apply(tips) + kin.base_position_m
 
@@ -90,17 +97,21 @@ class Fit:
 
 
 def fit(drawn: TendonRouting, lengths_at_zero_m: np.ndarray, displacements_m: np.ndarray,
-        tips_m: np.ndarray, noise_m: float = 0.001) -> Fit:
+        tips_m: np.ndarray, noise_m: float = 0.001, fit_marker_offset: bool = False) -> Fit:
     """Fit the parameters to rows of displacements (R, N, T) and tracked tips (R, 3) m.
     noise_m: the tracker's noise, where the robust loss turns from quadratic to linear
-    (three times it). ValueError when there are too few rows for the parameters."""
+    (three times it); fit_marker_offset: the tracked point is off the tip (else on it).
+    ValueError when there are too few rows for the parameters."""
     d = np.asarray(displacements_m, float)
     tips = np.asarray(tips_m, float)
     n, t = lengths_at_zero_m.shape
     start = Kinematics.nominal(n, t)
-    if 3 * len(tips) < 2 * len(start.vector()):
-        raise ValueError(f"{len(tips)} rows for {len(start.vector())} parameters: record at "
-                         f"least {int(np.ceil(2 * len(start.vector()) / 3))} poses")
+    free = np.ones(len(start.vector()), bool)
+    free[6] = False                      # the first section's angle offset: the gauge, 0
+    free[-3:] = fit_marker_offset
+    if 3 * len(tips) < 2 * int(free.sum()):
+        raise ValueError(f"{len(tips)} rows for {int(free.sum())} parameters: record at "
+                         f"least {int(np.ceil(2 * free.sum() / 3))} poses")
     # The base pose first, from the drawn robot's tips (a rigid fit, Kabsch): a start within
     # the basin of the robust fit, wherever the tracker's frame is.
     drawn_tips = predict_tips(start, drawn, lengths_at_zero_m, d)
@@ -108,9 +119,6 @@ def fit(drawn: TendonRouting, lengths_at_zero_m: np.ndarray, displacements_m: np
     position = tips.mean(0) - rotation.apply(drawn_tips.mean(0))
     start = Kinematics(rotation.as_rotvec(), position, start.angle_offsets_rad,
                        start.radius_gains, start.zero_offsets_m)
-
-    free = np.ones(len(start.vector()), bool)
-    free[6] = False                      # the first section's angle offset: the gauge, 0
 
     def full(x_free):
         x = np.zeros(free.size)
@@ -123,7 +131,7 @@ def fit(drawn: TendonRouting, lengths_at_zero_m: np.ndarray, displacements_m: np
 
     lower = np.concatenate([np.full(3, -2 * np.pi), np.full(3, -np.inf),
                             np.full(n, -MAX_ANGLE_OFFSET_RAD), np.full(n, RADIUS_GAIN_RANGE[0]),
-                            np.full(n * t, -MAX_ZERO_OFFSET_M)])
+                            np.full(n * t, -MAX_ZERO_OFFSET_M), np.full(3, -MAX_MARKER_OFFSET_M)])
     upper = -lower
     upper[6 + n:6 + 2 * n] = RADIUS_GAIN_RANGE[1]
     lower, upper = lower[free], upper[free]

@@ -32,6 +32,9 @@ def add_identify_parser(sub) -> None:
     ident.add_argument("--predict", type=Path, nargs="+", metavar="CSV",
                        help="write the tips the fitted --robot predicts for these rows")
     ident.add_argument("--seed", type=int, default=0, help="the hold-out split's seed")
+    ident.add_argument("--fit-marker-offset", action="store_true",
+                       help="the tracked point is off the tip (a marker on a stand-off): fit "
+                            "where it is in the last section's tip frame")
     ident.add_argument("--json", action="store_true",
                        help="print the report's figures as JSON (train, holdout, floor_mm)")
     ident.set_defaults(func=identify_command)
@@ -47,7 +50,8 @@ def identify_command(args) -> int:
     if not args.data:
         raise ConfigError("identify: --data CSV... (or --predict CSV...)")
     report = identify(args.robot, args.data, args.out, holdout=args.holdout, val=args.val,
-                      pull_sign=args.pull_sign, seed=args.seed)
+                      pull_sign=args.pull_sign, seed=args.seed,
+                      fit_marker_offset=args.fit_marker_offset)
     if args.json:
         keep = ("train", "holdout", "floor_mm", "by_label", "parameters")
         print(json.dumps({k: report[k] for k in keep if k in report}))

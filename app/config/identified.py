@@ -6,7 +6,7 @@ reader of the file)."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from app.config.errors import require as _require
 
@@ -17,13 +17,15 @@ class IdentifiedConfig:
     tracker_base_rotvec: list[float]            # ... its rotation, a rotation vector (rad)
     lengths_at_zero_m: list[list[float]]        # a section a list, base first
     pull_sign: float = 1.0                      # +1: a positive displacement pulls
+    # The tracked point in the last section's tip frame (a marker on a stand-off); 0: the tip.
+    marker_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     train_rms_mm: float | None = None
     holdout_rms_mm: float | None = None
     floor_mm: float | None = None               # the repeatability floor, where measured
 
 
 def validate_identified(i: IdentifiedConfig, sections: int, tendons: int) -> None:
-    for key in ("tracker_base_position_m", "tracker_base_rotvec"):
+    for key in ("tracker_base_position_m", "tracker_base_rotvec", "marker_offset_m"):
         value = getattr(i, key)
         _require(len(value) == 3 and all(math.isfinite(float(v)) for v in value),
                  f"identified.{key}", "must be 3 finite numbers")

@@ -135,8 +135,9 @@ def lengths_at_zero_m(model) -> np.ndarray:
 
 def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
              val: list[Path] | None = None, pull_sign: float = 1.0, seed: int = 0,
-             noise_m: float = 0.0005) -> dict:
-    """Fit, write out (the fitted robot file) and out's .report.json; returns the report."""
+             noise_m: float = 0.0005, fit_marker_offset: bool = False) -> dict:
+    """Fit, write out (the fitted robot file) and out's .report.json; returns the report.
+    fit_marker_offset: the tracked point is off the tip (a marker on a stand-off): fitted."""
     cfg = load_config(cfg_path)
     model = model_from_config(cfg)
     rec = read_recording(data, cfg, pull_sign)
@@ -151,7 +152,8 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
             else None
     zero = lengths_at_zero_m(model)
     try:
-        result = fit(model.tendons, zero, train.displacements_m, train.tips_m, noise_m)
+        result = fit(model.tendons, zero, train.displacements_m, train.tips_m, noise_m,
+                     fit_marker_offset)
     except ValueError as exc:
         raise ConfigError(f"identify: {exc}") from exc
     kin = result.kinematics
@@ -181,7 +183,7 @@ def predict(cfg_path: Path, data: list[Path], out: Path) -> int:
     n, t = model.sections, len(ident.lengths_at_zero_m[0])
     kin = Kinematics(np.array(ident.tracker_base_rotvec, float),
                      np.array(ident.tracker_base_position_m, float), np.zeros(n), np.ones(n),
-                     np.zeros((n, t)))
+                     np.zeros((n, t)), np.array(ident.marker_offset_m, float))
     tips = predict_tips(kin, model.tendons, np.array(ident.lengths_at_zero_m, float),
                         rec.displacements_m) * 1e3
     with open(out, "w", newline="") as f:
@@ -213,6 +215,8 @@ def _parameters(kin: Kinematics, se: Kinematics, model, zero: np.ndarray) -> dic
         "zero_offsets_mm": (kin.zero_offsets_m * 1e3).tolist(),
         "zero_offsets_se_mm": (se.zero_offsets_m * 1e3).tolist(),
         "base_rotvec": kin.base_rotvec.tolist(), "base_position_m": kin.base_position_m.tolist(),
+        "marker_offset_m": kin.marker_offset_m.tolist(),
+        "marker_offset_se_m": se.marker_offset_m.tolist(),
         "lengths_at_zero_m": (zero + kin.zero_offsets_m).tolist(),
         "gauge": "the first section's angle offset is 0: the base pose holds its turn",
     }
@@ -239,6 +243,7 @@ def _write_fitted(cfg_path: Path, out: Path, kin: Kinematics, zero: np.ndarray,
         "tracker_base_rotvec": [round(float(v), 8) for v in kin.base_rotvec],
         "lengths_at_zero_m": [[round(float(v), 6) for v in row]
                               for row in zero + kin.zero_offsets_m],
+        "marker_offset_m": [round(float(v), 6) for v in kin.marker_offset_m],
         "pull_sign": float(pull_sign), "train_rms_mm": round(report["train"]["rms_mm"], 4),
         **({} if holdout is None else {"holdout_rms_mm": round(holdout["rms_mm"], 4)}),
         **({} if report["floor_mm"] is None else {"floor_mm": round(report["floor_mm"], 4)}),

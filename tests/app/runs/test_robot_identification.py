@@ -150,3 +150,45 @@ def test_identify_on_simulated_experiments_finds_the_plants_true_radius(tmp_path
     assert main(["identify", "--robot", str(robot), "--data", str(tmp_path / "csv_only"),
                  "--out", str(tmp_path / "f.toml")]) == 2
     assert "no run.mcap" in capsys.readouterr().err
+
+
+def test_a_marker_off_the_tip_is_fitted_where_it_sits(tmp_path, capsys):
+    """The tracker follows a marker 30 mm out from the tip, 10 mm back along it: fitted with
+    --fit-marker-offset (as well as its standard errors say: along the tip's axis it trades
+    with the last section's length), and what --predict gives is that marker's path; without
+    it the same recording fits far worse."""
+    import dataclasses
+
+    global TRUE
+    robot = tmp_path / "robot.toml"
+    robot.write_text(ROBOT)
+    model = model_from_config(load_config(robot))
+    plain = TRUE
+    TRUE = dataclasses.replace(plain, marker_offset_m=np.array([0.0, 0.03, -0.01]))
+    try:
+        write_recording(tmp_path / "train.csv", model, 200, seed=5)
+        truth = write_recording(tmp_path / "val.csv", model, 40, seed=6)
+    finally:
+        TRUE = plain
+
+    def identify(*extra):
+        capsys.readouterr()
+        assert main(["identify", "--robot", str(robot), "--data", str(tmp_path / "train.csv"),
+                     "--val", str(tmp_path / "val.csv"), "--out", str(tmp_path / "f.toml"),
+                     "--json", *extra]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    without = identify()
+    report = identify("--fit-marker-offset")
+    p = report["parameters"]
+    off = np.abs(np.array(p["marker_offset_m"]) - [0.0, 0.03, -0.01])
+    assert np.all(off <= 3 * np.array(p["marker_offset_se_m"]) + 2e-4), (off, p)
+    assert off[:2].max() < 2e-3                            # across the tip: within 2 mm
+    assert report["holdout"]["rms_mm"] <= 1.2 * np.sqrt(3) * NOISE_M * 1e3
+    assert without["holdout"]["rms_mm"] > 2 * report["holdout"]["rms_mm"], without["holdout"]
+    assert main(["identify", "--robot", str(tmp_path / "f.toml"), "--predict",
+                 str(tmp_path / "val.csv"), "--out", str(tmp_path / "pred.csv")]) == 0
+    with open(tmp_path / "pred.csv") as f:
+        predicted = np.array([[float(r[c]) for c in ("tip_x", "tip_y", "tip_z")]
+                              for r in csv.DictReader(f)]) * 1e-3
+    assert np.sqrt(np.mean(np.sum((predicted - truth) ** 2, axis=1))) < 0.6e-3
