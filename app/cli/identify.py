@@ -72,7 +72,7 @@ def identify_command(args) -> int:
     print("tendon radii (mm): " + ", ".join(
         f"{r * 1e3:.2f} +- {s * 1e3:.2f}" for r, s in zip(p["tendon_radius_m"],
                                                          p["tendon_radius_se_m"], strict=True)))
-    print(f"wrote {args.out} and {args.out}.report.json")
+    print(f"wrote {args.out}, {args.out}.report.json and {args.out}.png")
     return 0
 
 

@@ -25,10 +25,12 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from app.config import ConfigError, load_config
 from app.config.robot_model import model_from_config
+from app.runs.identification_plot import predicted_against_measured
 from core.identification import (
     Kinematics,
     error_figures,
@@ -136,7 +138,8 @@ def lengths_at_zero_m(model) -> np.ndarray:
 def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
              val: list[Path] | None = None, pull_sign: float = 1.0, seed: int = 0,
              noise_m: float = 0.0005, fit_marker_offset: bool = False) -> dict:
-    """Fit, write out (the fitted robot file) and out's .report.json; returns the report.
+    """Fit, write out (the fitted robot file), out's .report.json and .png (the predicted
+    against the measured tips); returns the report.
     fit_marker_offset: the tracked point is off the tip (a marker on a stand-off): fitted."""
     cfg = load_config(cfg_path)
     model = model_from_config(cfg)
@@ -159,8 +162,10 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
     kin = result.kinematics
     length = float(np.sum(model.length_max_m))
     report = {"train": error_figures(result.residuals_m, length), "rows": len(train.tips_m)}
+    held = None
     if test is not None and len(test.tips_m):
         errors = tip_errors(kin, model.tendons, zero, test.displacements_m, test.tips_m)
+        held = (test.tips_m, predict_tips(kin, model.tendons, zero, test.displacements_m))
         report["holdout"] = error_figures(errors, length)
         report["by_label"] = _by_label(test, errors, length)
     floor = repeatability_floor_m(rec.displacements_m, rec.tips_m)
@@ -168,6 +173,11 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
     report["parameters"] = _parameters(kin, result.standard_errors, model, zero)
     _write_fitted(cfg_path, out, kin, zero, pull_sign, report)
     Path(f"{out}.report.json").write_text(json.dumps(report, indent=2) + "\n")
+    figure = predicted_against_measured(
+        (train.tips_m, predict_tips(kin, model.tendons, zero, train.displacements_m)), held,
+        f"identify: tip rms {report['train']['rms_mm']:.2f} mm training (grey)"
+        + ("" if held is None else f", {report['holdout']['rms_mm']:.2f} mm held out (blue)"))
+    cv2.imwrite(f"{out}.png", figure)
     return report
 
 

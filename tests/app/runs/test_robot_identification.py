@@ -78,6 +78,10 @@ def test_identify_recovers_the_angles_radii_and_zeros_and_predicts_held_out_tips
     assert report["holdout"]["rms_mm"] <= 1.2 * noise_rms_mm, report["holdout"]
     assert report["floor_mm"] == pytest.approx(noise_rms_mm, rel=0.25)
     assert set(report["by_label"]) == {"random"}
+    import cv2
+
+    figure = cv2.imread(str(tmp_path / "fitted.toml.png"))     # predicted against measured
+    assert figure is not None and figure.shape[1] > figure.shape[0] > 100
     # The fitted file is a robot file; --predict gives the model's tips from it alone.
     fitted = load_config(tmp_path / "fitted.toml")
     assert fitted.identified is not None and fitted.robot.routing == "from_base"
