@@ -151,13 +151,6 @@ def fit(drawn: TendonRouting, lengths_at_zero_m: np.ndarray, displacements_m: np
                float(result.cost))
 
 
-def tip_errors(kin: Kinematics, drawn: TendonRouting, lengths_at_zero_m: np.ndarray,
-               displacements_m: np.ndarray, tips_m: np.ndarray) -> np.ndarray:
-    """(R,) m: each row's distance between the predicted and the measured tip."""
-    return np.linalg.norm(predict_tips(kin, drawn, lengths_at_zero_m, displacements_m)
-                          - np.asarray(tips_m, float), axis=1)
-
-
 def error_figures(errors_m: np.ndarray, robot_length_m: float) -> dict:
     """mean_mm, rms_mm, p95_mm, max_mm and rms_percent (of the robot's length) of (R,) m."""
     e = np.asarray(errors_m, float) * 1e3

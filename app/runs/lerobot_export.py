@@ -26,7 +26,7 @@ import numpy as np
 
 from app.config import ConfigError
 from app.runs.lerobot_dataset import DatasetWriter, Episode
-from app.runs.recorded_run import RecordedRun
+from app.runs.recorded_run import RecordedRun, run_mcap_of
 from app.runs.run_mcap import TASK_EVENT
 
 DEFAULT_TASK = "reach the reference shape"
@@ -49,16 +49,6 @@ class RunEpisode:
     image_hw: tuple[int, int]
 
 
-def run_mcap_of(folder: Path) -> Path:
-    """A run's folder (or its run.mcap itself) -> its run.mcap."""
-    folder = Path(folder)
-    path = folder if folder.suffix == ".mcap" else folder / "run.mcap"
-    if not path.is_file():
-        raise ConfigError(f"{folder}: no run.mcap (every experiment, task trial and app "
-                          "recording writes one)")
-    return path
-
-
 def read_run(folder: Path, task: str | None = None) -> RunEpisode:
     """The run in folder as an episode. ConfigError when it cannot be one."""
     path = run_mcap_of(folder)
@@ -74,7 +64,11 @@ def read_run(folder: Path, task: str | None = None) -> RunEpisode:
     n, t = tendons
     fps = _fps(path, np.diff(times_ns) / 1e9)
     gripper = any(m.get("gripper_closed") is not None for m in servo)
-    state, action, jpegs, last, repeated = [], [], [], None, 0
+    if not frames:
+        raise ConfigError(f"{path}: no camera frame in /camera/color")
+    # A cycle without a frame repeats the last one (those before the first, the first).
+    last, repeated = next(iter(frames.values())), 0
+    state, action, jpegs = [], [], []
     for k, msg in enumerate(servo):
         setpoint = np.asarray(msg["setpoint_m"], float)
         measured = msg.get("measured_m")
@@ -86,19 +80,13 @@ def read_run(folder: Path, task: str | None = None) -> RunEpisode:
         state.append(np.concatenate([measured.ravel(), arcs.ravel(), closed]))
         action.append(np.concatenate([setpoint.ravel(), closed]))
         jpeg = frames.get(int(times_ns[k]))
-        if jpeg is None:
-            repeated += 1
-            jpeg = last
-        jpegs.append(jpeg)
-        last = jpeg if jpeg is not None else last
-    if last is None:
-        raise ConfigError(f"{path}: no camera frame in /camera/color")
-    first_jpeg = next(j for j in jpegs if j is not None)
-    jpegs = [first_jpeg if j is None else j for j in jpegs]      # the start, before a frame
+        repeated += jpeg is None
+        last = last if jpeg is None else jpeg
+        jpegs.append(last)
     if gripper:        # the command of a cycle is the state the gripper is in at the next
         action = np.array(action)
         action[:-1, -1] = action[1:, -1]
-    h, w = cv2.imdecode(np.frombuffer(first_jpeg, np.uint8), cv2.IMREAD_COLOR).shape[:2]
+    h, w = cv2.imdecode(np.frombuffer(jpegs[0], np.uint8), cv2.IMREAD_COLOR).shape[:2]
     said = [e.text[len(TASK_EVENT):] for e in events if e.text.startswith(TASK_EVENT)]
     return RunEpisode(path, n, t, np.array(state), np.array(action), jpegs, repeated, fps,
                       task or (said[0] if said else DEFAULT_TASK), gripper, (h, w))

@@ -59,6 +59,16 @@ class Cycle:
     goal_base_m: np.ndarray | None = None
 
 
+def run_mcap_of(folder: Path) -> Path:
+    """A run's folder (or its run.mcap itself) -> its run.mcap. ConfigError when none."""
+    folder = Path(folder)
+    path = folder if folder.suffix == ".mcap" else folder / "run.mcap"
+    if not path.is_file():
+        raise ConfigError(f"{folder}: no run.mcap (every experiment, task trial and app "
+                          "recording writes one)")
+    return path
+
+
 def reading_available() -> str | None:
     """None when run.mcap can be read; else why not, with the fix."""
     try:

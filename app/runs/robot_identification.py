@@ -37,7 +37,6 @@ from core.identification import (
     fit,
     predict_tips,
     repeatability_floor_m,
-    tip_errors,
 )
 from core.pcc import bend_from_arc
 
@@ -68,38 +67,44 @@ def tendon_columns(cfg, header: list[str]) -> list[list[str]]:
 
 
 def read_recording(paths: list[Path], cfg, pull_sign: float, tips: bool = True) -> Recording:
-    """The rows of every CSV in paths, in order. tips: the tip columns are required."""
-    rows, names = [], None
+    """The rows of every CSV (or simulated run: read_run) in paths, in order. tips: the tip
+    columns are required."""
+    parts = []
     for path in paths:
         if not Path(path).exists():
             raise ConfigError(f"{path}: no such file or folder")
-    runs = [read_run(p, cfg) for p in paths if Path(p).is_dir() or Path(p).suffix == ".mcap"]
-    paths = [p for p in paths if not (Path(p).is_dir() or Path(p).suffix == ".mcap")]
-    for run in runs:      # pulled positive already: pull_sign, applied below, undone here
-        rows += [(d / pull_sign * 1e3, tip * 1e3, None)
-                 for d, tip in zip(run.displacements_m, run.tips_m, strict=True)]
-    for path in paths:
-        with open(path, newline="") as f:
-            reader = csv.DictReader(f)
-            header = reader.fieldnames or []
-            names = tendon_columns(cfg, header)
-            if tips and not all(c in header for c in TIP_COLUMNS):
-                raise ConfigError(f"{path}: no tip_x, tip_y, tip_z columns (mm)")
-            for line, row in enumerate(reader, start=2):
-                try:
-                    d = [[float(row[c]) for c in r] for r in names]
-                    tip = [float(row[c]) for c in TIP_COLUMNS] if tips else [0.0] * 3
-                except (TypeError, ValueError) as exc:
-                    raise ConfigError(f"{path}:{line}: not a number ({exc})") from exc
-                if not all(math.isfinite(v) for v in (*np.ravel(d), *tip)):
-                    raise ConfigError(f"{path}:{line}: a value that is not finite")
-                rows.append((d, tip, row.get("pattern_label")))
-    if not rows:
+        is_run = Path(path).is_dir() or Path(path).suffix == ".mcap"
+        parts.append(read_run(path, cfg) if is_run else
+                     _read_csv(Path(path), cfg, pull_sign, tips))
+    displacements = np.concatenate([p.displacements_m for p in parts])
+    if not len(displacements):
         raise ConfigError("the recording has no rows")
-    labels = [r[2] for r in rows]
-    return Recording(pull_sign * np.array([r[0] for r in rows]) * 1e-3,
-                     np.array([r[1] for r in rows]) * 1e-3,
-                     labels if any(lab for lab in labels) else None)
+    labels = [lab for p in parts for lab in (p.labels or [None] * len(p.tips_m))]
+    return Recording(displacements, np.concatenate([p.tips_m for p in parts]),
+                     labels if any(labels) else None)
+
+
+def _read_csv(path: Path, cfg, pull_sign: float, tips: bool) -> Recording:
+    """A tracker's CSV: displacements in m, pulled positive (pull_sign), tips in m."""
+    rows = []
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        header = reader.fieldnames or []
+        names = tendon_columns(cfg, header)
+        if tips and not all(c in header for c in TIP_COLUMNS):
+            raise ConfigError(f"{path}: no tip_x, tip_y, tip_z columns (mm)")
+        for line, row in enumerate(reader, start=2):
+            try:
+                d = [[float(row[c]) for c in r] for r in names]
+                tip = [float(row[c]) for c in TIP_COLUMNS] if tips else [0.0] * 3
+            except (TypeError, ValueError) as exc:
+                raise ConfigError(f"{path}:{line}: not a number ({exc})") from exc
+            if not all(math.isfinite(v) for v in (*np.ravel(d), *tip)):
+                raise ConfigError(f"{path}:{line}: a value that is not finite")
+            rows.append((d, tip, row.get("pattern_label")))
+    n, t = cfg.robot.sections, cfg.robot.value(0, "tendons")
+    return Recording(pull_sign * np.reshape([r[0] for r in rows], (-1, n, t)) * 1e-3,
+                     np.reshape([r[1] for r in rows], (-1, 3)) * 1e-3, [r[2] for r in rows])
 
 
 def read_run(path: Path, cfg) -> Recording:
@@ -107,8 +112,7 @@ def read_run(path: Path, cfg) -> Recording:
     row a cycle, where the simulated robot's motors were (/servo's true_motor_m: what its
     servos would report) as displacements from lengths_at_zero_m, and its true tip
     (/robot/shape's truth, the base frame) as the tracked one."""
-    from app.runs.lerobot_export import run_mcap_of
-    from app.runs.recorded_run import RecordedRun
+    from app.runs.recorded_run import RecordedRun, run_mcap_of
 
     mcap = run_mcap_of(path)
     zero = lengths_at_zero_m(model_from_config(cfg))
@@ -164,14 +168,14 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
     report = {"train": error_figures(result.residuals_m, length), "rows": len(train.tips_m)}
     held = None
     if test is not None and len(test.tips_m):
-        errors = tip_errors(kin, model.tendons, zero, test.displacements_m, test.tips_m)
         held = (test.tips_m, predict_tips(kin, model.tendons, zero, test.displacements_m))
+        errors = np.linalg.norm(held[1] - held[0], axis=1)
         report["holdout"] = error_figures(errors, length)
         report["by_label"] = _by_label(test, errors, length)
     floor = repeatability_floor_m(rec.displacements_m, rec.tips_m)
     report["floor_mm"] = None if floor is None else floor * 1e3
     report["parameters"] = _parameters(kin, result.standard_errors, model, zero)
-    _write_fitted(cfg_path, out, kin, zero, pull_sign, report)
+    _write_fitted(cfg_path, model, out, kin, zero, pull_sign, report)
     Path(f"{out}.report.json").write_text(json.dumps(report, indent=2) + "\n")
     figure = predicted_against_measured(
         (train.tips_m, predict_tips(kin, model.tendons, zero, train.displacements_m)), held,
@@ -232,12 +236,11 @@ def _parameters(kin: Kinematics, se: Kinematics, model, zero: np.ndarray) -> dic
     }
 
 
-def _write_fitted(cfg_path: Path, out: Path, kin: Kinematics, zero: np.ndarray,
+def _write_fitted(cfg_path: Path, model, out: Path, kin: Kinematics, zero: np.ndarray,
                   pull_sign: float, report: dict) -> None:
-    """The robot file with the fitted radii and tendon angles per section, and [identified]."""
+    """The robot file (cfg_path's, of model) with the fitted radii and tendon angles per
+    section, and [identified]."""
     data = tomllib.loads(Path(cfg_path).read_text())
-    cfg = load_config(cfg_path)
-    model = model_from_config(cfg)
     robot = data.setdefault("robot", {})
     sections = robot.get("section") or [{} for _ in range(model.sections)]
     for k, section in enumerate(sections):

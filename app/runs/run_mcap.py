@@ -90,13 +90,14 @@ class RunMcap:
 
     def __init__(self, path: Path | None, model: RobotModel, epoch_s: float,
                  wait_when_behind: bool = True, live_port: int | None = None,
-                 depth_hz: float = 2.0, jpeg_quality: int = JPEG_QUALITY):
+                 depth_hz: float = 2.0, jpeg_quality: int = JPEG_QUALITY, gripper=None):
         """path: the file (None: none, only the live view); wait_when_behind: on a simulated
         clock the loop waits for the writer (the file then has every cycle); on the wall clock
         a cycle never waits: what the writer cannot take is dropped and counted (`dropped`).
         live_port: the same topics served live to Foxglove on 127.0.0.1 (foxglove.start_server,
         WebSocket subprotocol foxglove.sdk.v1; 0: a free port, `live_port` after). depth_hz,
-        jpeg_quality: [record] (app.config.record)."""
+        jpeg_quality: [record] (app.config.record). gripper: the run's
+        (drivers.interfaces.Gripper) or None: its `closed` goes in /servo."""
         self._model = model
         self._lock = threading.Lock()        # the listener, the UI's threads and close()
         self._depth_period_s = np.inf if depth_hz <= 0 else 1.0 / depth_hz
@@ -104,7 +105,7 @@ class RunMcap:
         self._wait = wait_when_behind
         self.error: str | None = None
         self.dropped = 0
-        self.gripper = None                  # its `closed` goes in /servo (for_loop)
+        self.gripper = gripper
         self.live_port: int | None = None
         self._closed = self._closing = False
         intr = model.intrinsics
@@ -164,12 +165,9 @@ class RunMcap:
         time and a cycle never waits. record: the [record] table (app.config.record);
         gripper: the run's (drivers.interfaces.Gripper) or None: its state goes in /servo."""
         real_time = getattr(clock, "real_time", True)
-        recording = cls(path, model,
-                        time.time() - clock.now() if real_time else SIMULATED_EPOCH_S,
-                        wait_when_behind=not real_time, live_port=live_port,
-                        depth_hz=record.depth_hz, jpeg_quality=record.jpeg_quality)
-        recording.gripper = gripper
-        return recording
+        return cls(path, model, time.time() - clock.now() if real_time else SIMULATED_EPOCH_S,
+                   wait_when_behind=not real_time, live_port=live_port,
+                   depth_hz=record.depth_hz, jpeg_quality=record.jpeg_quality, gripper=gripper)
 
     def set_scene(self, reference_bend: np.ndarray | None = None,
                   goal_base_m: np.ndarray | None = None, obstacles=()) -> None:
