@@ -1,10 +1,19 @@
 """A robot's kinematic parameters fitted to its own data: tendon displacements and the tip
 positions a tracker (motion capture, a camera) measured with them (`python -m app identify`).
 
-The model is the project's PCC tendon map (core.tendon_routing): each tendon's length is its
-length at zero displacement, plus its fitted zero offset, less its displacement (pulled
-positive); the sections' bend is the least-squares shape of those lengths; the tip is the end of
-the chained arcs, in the tracker's frame through the fitted base pose. Fitted:
+Each tendon's length is its length at zero displacement, plus its fitted zero offset, less its
+displacement (pulled positive). Two models of the sections:
+
+  extensible    the project's PCC tendon map (core.tendon_routing): the sections' bend and
+                length are the least-squares shape of those lengths (the paper's robots)
+  inextensible  section_lengths_m given: every section keeps its length and takes the bend of
+                least energy its tendons allow (core.tendon_statics): a tendon longer than its
+                path is slack and pulls nothing, so a zero offset is the tendon's slack
+                (positive) or its pretension (negative); the sections' bending stiffnesses
+                relative to the first's and the tendons' relative to that are fitted too
+
+The tip is the end of the chained arcs, in the tracker's frame through the fitted base pose.
+Fitted:
 
   base pose        tracker_T_base: rotation (a rotation vector) and translation
   angle offsets    each section's tendon angles turned by one angle (rad), but the first
@@ -13,6 +22,8 @@ the chained arcs, in the tracker's frame through the fitted base pose. Fitted:
                    frame's x axis is where the first section's angles put it)
   radius gains     each section's eyelet radius times a gain (the effective radius)
   zero offsets     each tendon's length at zero displacement, plus an offset (m)
+  stiffnesses      inextensible only: log K_k / K_1 of each section but the first (the gauge:
+                   only ratios shape the robot) and log k d_1^2 / K_1 of the tendons
   marker offset    optionally (fit_marker_offset): where the tracked point sits in the last
                    section's tip frame (a motion-capture marker on a stand-off), else the tip
 
@@ -22,32 +33,59 @@ parameter's standard error from the Jacobian at the solution. Pure numpy/scipy: 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from core.pcc import chain_transforms
 from core.tendon_routing import TendonRouting
+from core.tendon_statics import bend_of_lengths
 
 MAX_ANGLE_OFFSET_RAD = np.deg2rad(30.0)
 RADIUS_GAIN_RANGE = (0.5, 1.5)
 MAX_ZERO_OFFSET_M = 0.03
 MAX_MARKER_OFFSET_M = 0.1
+# The tendons' stiffness over the first section's bending stiffness, k d_1^2 / K_1: from
+# tendons barely stiffer than the backbone to nearly inextensible ones (a taut tendon then
+# holds its path within a few um); the start, 30, is a NiTi rod of 1 mm and a stiff line.
+TENDON_STIFFNESS_RANGE = (0.3, 3000.0)
+TENDON_STIFFNESS_START = 30.0
+MAX_LOG_STIFFNESS_RATIO = np.log(30.0)
+
+
+def layout(sections: int, tendons: int) -> dict[str, slice]:
+    """Where each parameter sits in Kinematics.vector(): base_rotvec, base_position, angles
+    (N), gains (N), zeros (N T), bending (N), tendon (one), marker (3)."""
+    sizes = {"base_rotvec": 3, "base_position": 3, "angles": sections, "gains": sections,
+             "zeros": sections * tendons, "bending": sections, "tendon": 1, "marker": 3}
+    out, start = {}, 0
+    for name, size in sizes.items():
+        out[name] = slice(start, start + size)
+        start += size
+    return out
 
 
 @dataclass(frozen=True)
 class Kinematics:
     """The parameters. base_rotvec (3,), base_position_m (3,): tracker_T_base; angle_offsets_rad
     (N,); radius_gains (N,); zero_offsets_m (N, T); marker_offset_m (3,): the tracked point in
-    the last tip's frame."""
+    the last tip's frame; log_bending_stiffness (N,): log K_k / K_1 (the first 0), and
+    log_tendon_stiffness: log k d_1^2 / K_1 (inextensible sections only)."""
     base_rotvec: np.ndarray
     base_position_m: np.ndarray
     angle_offsets_rad: np.ndarray
     radius_gains: np.ndarray
     zero_offsets_m: np.ndarray
     marker_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    log_bending_stiffness: np.ndarray | None = None
+    log_tendon_stiffness: float = float(np.log(TENDON_STIFFNESS_START))
+
+    def __post_init__(self):
+        if self.log_bending_stiffness is None:
+            object.__setattr__(self, "log_bending_stiffness", np.zeros(len(self.radius_gains)))
 
     @classmethod
     def nominal(cls, sections: int, tendons: int) -> Kinematics:
@@ -55,15 +93,26 @@ class Kinematics:
                    np.zeros((sections, tendons)))
 
     def vector(self) -> np.ndarray:
-        return np.concatenate([self.base_rotvec, self.base_position_m, self.angle_offsets_rad,
-                               self.radius_gains, self.zero_offsets_m.ravel(),
-                               self.marker_offset_m])
+        return np.concatenate([self.base_rotvec, self.base_position_m,
+                               np.ravel(self.angle_offsets_rad), self.radius_gains,
+                               self.zero_offsets_m.ravel(), self.log_bending_stiffness,
+                               [self.log_tendon_stiffness], self.marker_offset_m])
 
     @classmethod
     def from_vector(cls, x: np.ndarray, sections: int, tendons: int) -> Kinematics:
-        n = sections
-        return cls(x[0:3].copy(), x[3:6].copy(), x[6:6 + n].copy(), x[6 + n:6 + 2 * n].copy(),
-                   x[6 + 2 * n:-3].reshape(n, tendons).copy(), x[-3:].copy())
+        at = layout(sections, tendons)
+        return cls(x[at["base_rotvec"]].copy(), x[at["base_position"]].copy(),
+                   x[at["angles"]].copy(),
+                   x[at["gains"]].copy(), x[at["zeros"]].reshape(sections, tendons).copy(),
+                   x[at["marker"]].copy(), x[at["bending"]].copy(), float(x[at["tendon"]][0]))
+
+    def stiffnesses(self, drawn: TendonRouting) -> tuple[np.ndarray, float]:
+        """(K (N,) in units of K_1, k in K_1 / m^2): the statics' stiffnesses, d_1 the first
+        section's effective radius (so that a fitted file, which holds that radius as drawn,
+        predicts the same)."""
+        d_1 = drawn.radii_m[0] * self.radius_gains[0]
+        tendon = float(np.exp(self.log_tendon_stiffness)) / d_1 ** 2
+        return np.exp(self.log_bending_stiffness), tendon
 
     def routing(self, drawn: TendonRouting) -> TendonRouting:
         """The drawn routing with these angles and radii."""
@@ -75,11 +124,18 @@ class Kinematics:
 
 
 def predict_tips(kin: Kinematics, drawn: TendonRouting, lengths_at_zero_m: np.ndarray,
-                 displacements_m: np.ndarray) -> np.ndarray:
+                 displacements_m: np.ndarray, section_lengths_m=None) -> np.ndarray:
     """The tips (R, 3) m in the tracker's frame for displacements (R, N, T) m (pulled
-    positive), lengths_at_zero_m (N, T) the drawn tendons' lengths at zero displacement."""
+    positive), lengths_at_zero_m (N, T) the drawn tendons' lengths at zero displacement;
+    section_lengths_m (N,): the sections are inextensible, at these lengths (else None)."""
     lengths = lengths_at_zero_m + kin.zero_offsets_m - np.asarray(displacements_m, float)
-    bends = kin.routing(drawn).bend_from_lengths(lengths)               # (R, N, 3)
+    routing = kin.routing(drawn)
+    if section_lengths_m is None:
+        bends = routing.bend_from_lengths(lengths)                      # (R, N, 3)
+    else:
+        bending, tendon = kin.stiffnesses(drawn)
+        bends, _ = bend_of_lengths(routing, section_lengths_m,
+                                   lengths.reshape(len(lengths), -1), bending, tendon)
     poses = np.array([chain_transforms(q)[-1] for q in bends])          # (R, 4, 4)
     tips = poses[:, :3, 3] + poses[:, :3, :3] @ np.asarray(kin.marker_offset_m, float)
     rotation = Rotation.from_rotvec(kin.base_rotvec)
@@ -97,43 +153,51 @@ class Fit:
 
 
 def fit(drawn: TendonRouting, lengths_at_zero_m: np.ndarray, displacements_m: np.ndarray,
-        tips_m: np.ndarray, noise_m: float = 0.001, fit_marker_offset: bool = False) -> Fit:
+        tips_m: np.ndarray, noise_m: float = 0.001, fit_marker_offset: bool = False,
+        section_lengths_m=None) -> Fit:
     """Fit the parameters to rows of displacements (R, N, T) and tracked tips (R, 3) m.
     noise_m: the tracker's noise, where the robust loss turns from quadratic to linear
-    (three times it); fit_marker_offset: the tracked point is off the tip (else on it).
+    (three times it); fit_marker_offset: the tracked point is off the tip (else on it);
+    section_lengths_m (N,): the sections are inextensible, at these lengths (else None).
     ValueError when there are too few rows for the parameters."""
     d = np.asarray(displacements_m, float)
     tips = np.asarray(tips_m, float)
     n, t = lengths_at_zero_m.shape
+    at = layout(n, t)
     start = Kinematics.nominal(n, t)
     free = np.ones(len(start.vector()), bool)
-    free[6] = False                      # the first section's angle offset: the gauge, 0
-    free[-3:] = fit_marker_offset
+    free[at["angles"].start] = False     # the first section's angle offset: the gauge, 0
+    free[at["bending"]] = free[at["tendon"]] = section_lengths_m is not None
+    free[at["bending"].start] = False    # K_1 / K_1 = 1: only ratios shape the robot
+    free[at["marker"]] = fit_marker_offset
     if 3 * len(tips) < 2 * int(free.sum()):
         raise ValueError(f"{len(tips)} rows for {int(free.sum())} parameters: record at "
                          f"least {int(np.ceil(2 * free.sum() / 3))} poses")
     # The base pose first, from the drawn robot's tips (a rigid fit, Kabsch): a start within
     # the basin of the robust fit, wherever the tracker's frame is.
-    drawn_tips = predict_tips(start, drawn, lengths_at_zero_m, d)
+    drawn_tips = predict_tips(start, drawn, lengths_at_zero_m, d, section_lengths_m)
     rotation, _ = Rotation.align_vectors(tips - tips.mean(0), drawn_tips - drawn_tips.mean(0))
     position = tips.mean(0) - rotation.apply(drawn_tips.mean(0))
-    start = Kinematics(rotation.as_rotvec(), position, start.angle_offsets_rad,
-                       start.radius_gains, start.zero_offsets_m)
+    start = replace(start, base_rotvec=rotation.as_rotvec(), base_position_m=position)
 
     def full(x_free):
-        x = np.zeros(free.size)
+        x = np.zeros(free.size)          # the fixed parameters are all 0 (see free)
         x[free] = x_free
-        return x
+        return Kinematics.from_vector(x, n, t)
 
     def residuals(x_free):
-        kin = Kinematics.from_vector(full(x_free), n, t)
-        return (predict_tips(kin, drawn, lengths_at_zero_m, d) - tips).ravel()
+        return (predict_tips(full(x_free), drawn, lengths_at_zero_m, d, section_lengths_m)
+                - tips).ravel()
 
-    lower = np.concatenate([np.full(3, -2 * np.pi), np.full(3, -np.inf),
-                            np.full(n, -MAX_ANGLE_OFFSET_RAD), np.full(n, RADIUS_GAIN_RANGE[0]),
-                            np.full(n * t, -MAX_ZERO_OFFSET_M), np.full(3, -MAX_MARKER_OFFSET_M)])
-    upper = -lower
-    upper[6 + n:6 + 2 * n] = RADIUS_GAIN_RANGE[1]
+    lower, upper = np.full(free.size, -np.inf), np.full(free.size, np.inf)
+    for name, (low, high) in {
+            "base_rotvec": (-2 * np.pi, 2 * np.pi),
+            "angles": (-MAX_ANGLE_OFFSET_RAD, MAX_ANGLE_OFFSET_RAD),
+            "gains": RADIUS_GAIN_RANGE, "zeros": (-MAX_ZERO_OFFSET_M, MAX_ZERO_OFFSET_M),
+            "bending": (-MAX_LOG_STIFFNESS_RATIO, MAX_LOG_STIFFNESS_RATIO),
+            "tendon": tuple(np.log(TENDON_STIFFNESS_RANGE)),
+            "marker": (-MAX_MARKER_OFFSET_M, MAX_MARKER_OFFSET_M)}.items():
+        lower[at[name]], upper[at[name]] = low, high
     lower, upper = lower[free], upper[free]
     x0 = np.clip(start.vector()[free], lower + 1e-12, upper - 1e-12)
     result = least_squares(residuals, x0, bounds=(lower, upper), loss="soft_l1",
@@ -146,8 +210,7 @@ def fit(drawn: TendonRouting, lengths_at_zero_m: np.ndarray, displacements_m: np
         errors = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     except np.linalg.LinAlgError:
         errors = np.full(result.x.size, np.nan)
-    return Fit(Kinematics.from_vector(full(result.x), n, t),
-               Kinematics.from_vector(full(errors), n, t), np.linalg.norm(res, axis=1),
+    return Fit(full(result.x), full(errors), np.linalg.norm(res, axis=1),
                float(result.cost))
 
 
@@ -159,19 +222,25 @@ def error_figures(errors_m: np.ndarray, robot_length_m: float) -> dict:
             "max_mm": float(e.max()), "rms_percent": rms / (robot_length_m * 1e3) * 100.0}
 
 
+def repeated_pairs(displacements_m: np.ndarray, tolerance_m: float = 1e-5) -> np.ndarray:
+    """(M, 2) the pairs of rows (i < j) whose displacements (R, N, T) m all agree within
+    tolerance_m: the same command, repeated (a servo reads within a tick of it)."""
+    d = np.asarray(displacements_m, float).reshape(len(displacements_m), -1)
+    if len(d) < 2:
+        return np.zeros((0, 2), int)
+    return cKDTree(d).query_pairs(tolerance_m, p=np.inf, output_type="ndarray")
+
+
 def repeatability_floor_m(displacements_m: np.ndarray, tips_m: np.ndarray,
                           tolerance_m: float = 1e-5) -> float | None:
-    """The RMS scatter (m) of the tip over rows that repeat the same command (displacements
-    equal within tolerance_m), about each group's mean and unbiased (n / (n - 1)): what no
-    model of the commands can beat. None when no command is repeated."""
-    keys = np.round(np.asarray(displacements_m, float).reshape(len(tips_m), -1) / tolerance_m)
-    _, group = np.unique(keys, axis=0, return_inverse=True)
-    group = np.ravel(group)
-    squares, count = 0.0, 0
-    for g in np.unique(group):
-        pts = np.asarray(tips_m, float)[group == g]
-        if len(pts) < 2:
-            continue
-        squares += float(np.sum((pts - pts.mean(0)) ** 2)) * len(pts) / (len(pts) - 1)
-        count += len(pts)
-    return None if count == 0 else float(np.sqrt(squares / count))
+    """The RMS scatter (m) of the tip over rows that repeat the same command (repeated_pairs):
+    the root of half the mean square tip difference of the pairs (over a group of exact
+    repeats, that is the group's unbiased variance), what no model of the commands can beat.
+    A tolerance wider than the servos' reading noise counts the commands' own differences in:
+    an upper bound. None when no command is repeated."""
+    pairs = repeated_pairs(displacements_m, tolerance_m)
+    if not len(pairs):
+        return None
+    tips = np.asarray(tips_m, float)
+    squares = np.sum((tips[pairs[:, 0]] - tips[pairs[:, 1]]) ** 2, axis=1)
+    return float(np.sqrt(np.mean(squares) / 2.0))

@@ -12,7 +12,9 @@ from app.config import ConfigError
 def add_identify_parser(sub) -> None:
     ident = sub.add_parser(
         "identify", help="fit the robot's kinematic parameters (base pose, tendon angles and "
-                         "radii, zero offsets) to recorded tendon pulls and tracked tips")
+                         "radii, zero offsets; for sections of fixed length, each tendon's "
+                         "slack and the stiffness ratios) to recorded tendon pulls and "
+                         "tracked tips")
     ident.add_argument("--robot", type=Path, required=True, metavar="ROBOT.toml",
                        help="the drawn robot (fitting), or the fitted one (--predict)")
     ident.add_argument("--data", type=Path, nargs="+", metavar="CSV",
@@ -35,6 +37,10 @@ def add_identify_parser(sub) -> None:
     ident.add_argument("--fit-marker-offset", action="store_true",
                        help="the tracked point is off the tip (a marker on a stand-off): fit "
                             "where it is in the last section's tip frame")
+    ident.add_argument("--repeat-tolerance-mm", type=float, default=0.01, metavar="MM",
+                       help="rows whose displacements all agree within this repeat a command, "
+                            "for the repeatability floor (default 0.01; a servo's reading "
+                            "noise: a wider one counts the commands' differences in)")
     ident.add_argument("--json", action="store_true",
                        help="print the report's figures as JSON (train, holdout, floor_mm)")
     ident.set_defaults(func=identify_command)
@@ -51,9 +57,10 @@ def identify_command(args) -> int:
         raise ConfigError("identify: --data CSV... (or --predict CSV...)")
     report = identify(args.robot, args.data, args.out, holdout=args.holdout, val=args.val,
                       pull_sign=args.pull_sign, seed=args.seed,
-                      fit_marker_offset=args.fit_marker_offset)
+                      fit_marker_offset=args.fit_marker_offset,
+                      repeat_tolerance_m=args.repeat_tolerance_mm * 1e-3)
     if args.json:
-        keep = ("train", "holdout", "floor_mm", "by_label", "parameters")
+        keep = ("train", "holdout", "floor_mm", "floor_pairs", "by_label", "parameters")
         print(json.dumps({k: report[k] for k in keep if k in report}))
         return 0
     for part in ("train", "holdout"):
@@ -63,8 +70,10 @@ def identify_command(args) -> int:
                   f"({f['rms_percent']:.2f} % of the length), p95 {f['p95_mm']:.2f}, max "
                   f"{f['max_mm']:.2f}")
     floor = report["floor_mm"]
-    print("repeatability floor: " + ("no command repeated" if floor is None
-                                     else f"{floor:.2f} mm rms"))
+    within = f"displacements within {report['floor_tolerance_mm']:g} mm"
+    print("repeatability floor: " + (f"no command repeated ({within})" if floor is None
+                                     else f"{floor:.2f} mm rms over {report['floor_pairs']} "
+                                          f"pairs of rows ({within})"))
     p = report["parameters"]
     print("angle offsets (deg): " + ", ".join(
         f"{a:+.2f} +- {s:.2f}" for a, s in zip(p["angle_offsets_deg"],
@@ -72,6 +81,12 @@ def identify_command(args) -> int:
     print("tendon radii (mm): " + ", ".join(
         f"{r * 1e3:.2f} +- {s * 1e3:.2f}" for r, s in zip(p["tendon_radius_m"],
                                                          p["tendon_radius_se_m"], strict=True)))
+    if p["sections"] == "inextensible":
+        print("slack (mm, negative: pretension): " + "; ".join(
+            ", ".join(f"{z:+.2f}" for z in row) for row in p["zero_offsets_mm"]))
+        print("bending stiffness over the first section's: " + ", ".join(
+            f"{k:.2f}" for k in p["bending_stiffness_ratio"])
+            + f"; tendons' k d^2 / K_1: {p['tendon_stiffness_ratio']:.1f}")
     print(f"wrote {args.out}, {args.out}.report.json and {args.out}.png")
     return 0
 

@@ -19,6 +19,10 @@ class IdentifiedConfig:
     pull_sign: float = 1.0                      # +1: a positive displacement pulls
     # The tracked point in the last section's tip frame (a marker on a stand-off); 0: the tip.
     marker_offset_m: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # Inextensible sections only (core.tendon_statics): each section's bending stiffness over
+    # the first's, and the tendons' stiffness k d_1^2 / K_1 (only these ratios shape it).
+    bending_stiffness_ratio: list[float] | None = None
+    tendon_stiffness_ratio: float | None = None
     train_rms_mm: float | None = None
     holdout_rms_mm: float | None = None
     floor_mm: float | None = None               # the repeatability floor, where measured
@@ -35,3 +39,12 @@ def validate_identified(i: IdentifiedConfig, sections: int, tendons: int) -> Non
              "identified.lengths_at_zero_m",
              f"must be {sections} lists of {tendons} positive lengths (m)")
     _require(i.pull_sign in (1, -1, 1.0, -1.0), "identified.pull_sign", "must be 1 or -1")
+    _require((i.bending_stiffness_ratio is None) == (i.tendon_stiffness_ratio is None),
+             "identified.tendon_stiffness_ratio", "give both stiffness ratios, or neither")
+    if i.bending_stiffness_ratio is not None:
+        _require(len(i.bending_stiffness_ratio) == sections
+                 and all(math.isfinite(v) and v > 0 for v in i.bending_stiffness_ratio),
+                 "identified.bending_stiffness_ratio",
+                 f"must be {sections} positive numbers (the first section's is 1)")
+        _require(math.isfinite(i.tendon_stiffness_ratio) and i.tendon_stiffness_ratio > 0,
+                 "identified.tendon_stiffness_ratio", "must be a positive number")

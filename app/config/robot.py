@@ -41,6 +41,8 @@ class SectionConfig:
     marker_offset_m: list[float] | None = None
     tendons: int | None = None
     tendon_angles_deg: list[float] | None = None
+    extensible: bool | None = None
+    length_m: float | None = None
 
 
 @dataclass
@@ -70,6 +72,12 @@ class RobotConfig:
     # paper's modules); "from_base": every tendon runs from its motor at the robot's base
     # through the sections below its own (its length is the sum of its parts).
     routing: str = "per_section"
+    # false: a backbone of fixed length (a NiTi or spring-steel rod with spacer disks), at
+    # length_m: pulling every tendon of a section takes up slack and stretches them, and
+    # shortens nothing (core.tendon_statics). So far `python -m app identify` models such
+    # sections; the controller, the estimators and the plants are of extensible ones.
+    extensible: bool = True
+    length_m: float | None = None
     section: list[SectionConfig] = field(default_factory=list)
 
     def value(self, k: int, name: str):
@@ -99,6 +107,17 @@ class RobotConfig:
             out.append(list(angles) if angles is not None
                        else [90.0 + 360.0 * j / t for j in range(t)])
         return out
+
+    def inextensible_lengths_m(self) -> list[float] | None:
+        """Every section's fixed length when none is extensible, None when all are; a mix is
+        refused (ConfigError)."""
+        flags = self.values("extensible")
+        if all(flags):
+            return None
+        if any(flags):
+            _require(False, self.key_of(flags.index(True), "extensible"),
+                     "every section extensible or none, so far (a mix is not modelled)")
+        return [float(v) for v in self.values("length_m")]
 
     @property
     def is_uniform(self) -> bool:
@@ -135,6 +154,16 @@ def _validate_section(r: RobotConfig, k: int) -> None:
     _require(0 < low < high, key("length_min_m"),
              f"must be > 0 and below the length_max_m ({high}) of section {k + 1}")
     _require(high <= 1.0, key("length_max_m"), "must be at most 1 m")
+    if r.value(k, "extensible"):
+        _require(r.value(k, "length_m") is None, key("length_m"),
+                 "is the length of an inextensible section (extensible = false); an extensible "
+                 "one's range is length_min_m..length_max_m")
+    else:
+        length = r.value(k, "length_m")
+        _require(length is not None,
+                 f"robot.section[{k}].length_m" if r.section else "robot.length_m",
+                 f"section {k + 1} is inextensible (extensible = false): give its length")
+        _require(0 < length <= 1.0, key("length_m"), "must be in (0, 1] m")
     _require(0 < r.value(k, "body_radius_m") <= 0.2, key("body_radius_m"),
              "must be in (0, 0.2] m")
     offset = r.value(k, "marker_offset_m")

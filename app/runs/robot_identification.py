@@ -13,7 +13,9 @@ A simulated experiment's folder (or its run.mcap) is a recording with a known an
 (read_run): where its motors were and its true tips, every cycle.
 
 The drawn robot's tendons at zero displacement are each section straight at its longest
-(`length_max_m`: nothing pulled), the zero offsets fitted from there.
+(`length_max_m`: nothing pulled), or, for sections of fixed length (`extensible = false`), at
+their `length_m`; the zero offsets are fitted from there (for those, each tendon's slack: positive,
+a pull it takes up before it bends anything; negative, a pretension).
 """
 
 from __future__ import annotations
@@ -22,14 +24,14 @@ import csv
 import json
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from app.config import ConfigError, load_config
-from app.config.robot_model import model_from_config
+from app.config.robot_model import model_from_config, robot_geometry
 from app.runs.identification_plot import predicted_against_measured
 from core.identification import (
     Kinematics,
@@ -37,6 +39,7 @@ from core.identification import (
     fit,
     predict_tips,
     repeatability_floor_m,
+    repeated_pairs,
 )
 from core.pcc import bend_from_arc
 
@@ -133,20 +136,26 @@ def read_run(path: Path, cfg) -> Recording:
     return Recording(np.array(displacements), np.array(tips), None)
 
 
-def lengths_at_zero_m(model) -> np.ndarray:
-    """(N, T) the drawn tendons' lengths with every section straight at its longest."""
-    straight = bend_from_arc(np.asarray(model.length_max_m, float), 0.0, 0.0)
+def lengths_at_zero_m(model, section_lengths_m=None) -> np.ndarray:
+    """(N, T) the drawn tendons' lengths with every section straight at its longest, or at
+    section_lengths_m (N,) (sections of fixed length)."""
+    lengths = model.length_max_m if section_lengths_m is None else section_lengths_m
+    straight = bend_from_arc(np.asarray(lengths, float), 0.0, 0.0)
     return model.tendons.lengths(straight).reshape(model.sections, -1)
 
 
 def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
              val: list[Path] | None = None, pull_sign: float = 1.0, seed: int = 0,
-             noise_m: float = 0.0005, fit_marker_offset: bool = False) -> dict:
+             noise_m: float = 0.0005, fit_marker_offset: bool = False,
+             repeat_tolerance_m: float = 1e-5) -> dict:
     """Fit, write out (the fitted robot file), out's .report.json and .png (the predicted
     against the measured tips); returns the report.
-    fit_marker_offset: the tracked point is off the tip (a marker on a stand-off): fitted."""
+    fit_marker_offset: the tracked point is off the tip (a marker on a stand-off): fitted;
+    repeat_tolerance_m: rows whose displacements agree within it repeat a command (the
+    repeatability floor's)."""
     cfg = load_config(cfg_path)
-    model = model_from_config(cfg)
+    model = robot_geometry(cfg.robot, inextensible=True)
+    fixed = cfg.robot.inextensible_lengths_m()
     rec = read_recording(data, cfg, pull_sign)
     if val:
         train, test = rec, read_recording(val, cfg, pull_sign)
@@ -157,28 +166,33 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
         cut = len(order) - int(round(holdout * len(order)))
         train, test = _rows(rec, order[:cut]), _rows(rec, order[cut:]) if cut < len(order) \
             else None
-    zero = lengths_at_zero_m(model)
+    zero = lengths_at_zero_m(model, fixed)
     try:
         result = fit(model.tendons, zero, train.displacements_m, train.tips_m, noise_m,
-                     fit_marker_offset)
+                     fit_marker_offset, fixed)
     except ValueError as exc:
         raise ConfigError(f"identify: {exc}") from exc
     kin = result.kinematics
-    length = float(np.sum(model.length_max_m))
+    length = float(np.sum(model.length_max_m if fixed is None else fixed))
     report = {"train": error_figures(result.residuals_m, length), "rows": len(train.tips_m)}
     held = None
     if test is not None and len(test.tips_m):
-        held = (test.tips_m, predict_tips(kin, model.tendons, zero, test.displacements_m))
+        held = (test.tips_m, predict_tips(kin, model.tendons, zero, test.displacements_m,
+                                          fixed))
         errors = np.linalg.norm(held[1] - held[0], axis=1)
         report["holdout"] = error_figures(errors, length)
+        report["holdout_rows"] = len(test.tips_m)
         report["by_label"] = _by_label(test, errors, length)
-    floor = repeatability_floor_m(rec.displacements_m, rec.tips_m)
+    floor = repeatability_floor_m(rec.displacements_m, rec.tips_m, repeat_tolerance_m)
     report["floor_mm"] = None if floor is None else floor * 1e3
-    report["parameters"] = _parameters(kin, result.standard_errors, model, zero)
-    _write_fitted(cfg_path, model, out, kin, zero, pull_sign, report)
+    report["floor_pairs"] = len(repeated_pairs(rec.displacements_m, repeat_tolerance_m))
+    report["floor_tolerance_mm"] = repeat_tolerance_m * 1e3
+    report["parameters"] = _parameters(kin, result.standard_errors, model, zero, fixed)
+    _write_fitted(cfg_path, model, out, kin, zero, pull_sign, report, fixed)
     Path(f"{out}.report.json").write_text(json.dumps(report, indent=2) + "\n")
     figure = predicted_against_measured(
-        (train.tips_m, predict_tips(kin, model.tendons, zero, train.displacements_m)), held,
+        (train.tips_m, predict_tips(kin, model.tendons, zero, train.displacements_m, fixed)),
+        held,
         f"identify: tip rms {report['train']['rms_mm']:.2f} mm training (grey)"
         + ("" if held is None else f", {report['holdout']['rms_mm']:.2f} mm held out (blue)"))
     cv2.imwrite(f"{out}.png", figure)
@@ -191,15 +205,23 @@ def predict(cfg_path: Path, data: list[Path], out: Path) -> int:
     cfg = load_config(cfg_path)
     if cfg.identified is None:
         raise ConfigError(f"{cfg_path}: no [identified] table (write one with identify)")
-    model = model_from_config(cfg)
+    model = robot_geometry(cfg.robot, inextensible=True)
+    fixed = cfg.robot.inextensible_lengths_m()
     ident = cfg.identified
+    if (fixed is None) != (ident.bending_stiffness_ratio is None):
+        raise ConfigError(f"{cfg_path}: identified.bending_stiffness_ratio and "
+                          "tendon_stiffness_ratio are for sections of fixed length (robot."
+                          "extensible = false), and only for those")
     rec = read_recording(data, cfg, ident.pull_sign, tips=False)
     n, t = model.sections, len(ident.lengths_at_zero_m[0])
     kin = Kinematics(np.array(ident.tracker_base_rotvec, float),
                      np.array(ident.tracker_base_position_m, float), np.zeros(n), np.ones(n),
                      np.zeros((n, t)), np.array(ident.marker_offset_m, float))
+    if fixed is not None:
+        kin = replace(kin, log_bending_stiffness=np.log(ident.bending_stiffness_ratio),
+                      log_tendon_stiffness=float(np.log(ident.tendon_stiffness_ratio)))
     tips = predict_tips(kin, model.tendons, np.array(ident.lengths_at_zero_m, float),
-                        rec.displacements_m) * 1e3
+                        rec.displacements_m, fixed) * 1e3
     with open(out, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(TIP_COLUMNS)
@@ -219,9 +241,19 @@ def _by_label(rec: Recording, errors: np.ndarray, length: float) -> dict:
     return {str(lab): error_figures(errors[labels == lab], length) for lab in sorted(set(labels))}
 
 
-def _parameters(kin: Kinematics, se: Kinematics, model, zero: np.ndarray) -> dict:
+def _parameters(kin: Kinematics, se: Kinematics, model, zero: np.ndarray, fixed) -> dict:
     radii = np.asarray(model.tendons.radii_m)
+    statics = {} if fixed is None else {
+        "bending_stiffness_ratio": np.exp(kin.log_bending_stiffness).tolist(),
+        # The standard error of log K is K's relative one.
+        "bending_stiffness_ratio_se": (np.exp(kin.log_bending_stiffness)
+                                       * se.log_bending_stiffness).tolist(),
+        "tendon_stiffness_ratio": float(np.exp(kin.log_tendon_stiffness)),
+        "tendon_stiffness_ratio_se": float(np.exp(kin.log_tendon_stiffness)
+                                           * se.log_tendon_stiffness)}
     return {
+        "sections": "extensible" if fixed is None else "inextensible",
+        **statics,
         "angle_offsets_deg": np.rad2deg(kin.angle_offsets_rad).tolist(),
         "angle_offsets_se_deg": np.rad2deg(se.angle_offsets_rad).tolist(),
         "tendon_radius_m": (radii * kin.radius_gains).tolist(),
@@ -237,7 +269,7 @@ def _parameters(kin: Kinematics, se: Kinematics, model, zero: np.ndarray) -> dic
 
 
 def _write_fitted(cfg_path: Path, model, out: Path, kin: Kinematics, zero: np.ndarray,
-                  pull_sign: float, report: dict) -> None:
+                  pull_sign: float, report: dict, fixed) -> None:
     """The robot file (cfg_path's, of model) with the fitted radii and tendon angles per
     section, and [identified]."""
     data = tomllib.loads(Path(cfg_path).read_text())
@@ -257,6 +289,10 @@ def _write_fitted(cfg_path: Path, model, out: Path, kin: Kinematics, zero: np.nd
         "lengths_at_zero_m": [[round(float(v), 6) for v in row]
                               for row in zero + kin.zero_offsets_m],
         "marker_offset_m": [round(float(v), 6) for v in kin.marker_offset_m],
+        **({} if fixed is None else {
+            "bending_stiffness_ratio": [round(float(v), 6)
+                                        for v in np.exp(kin.log_bending_stiffness)],
+            "tendon_stiffness_ratio": round(float(np.exp(kin.log_tendon_stiffness)), 6)}),
         "pull_sign": float(pull_sign), "train_rms_mm": round(report["train"]["rms_mm"], 4),
         **({} if holdout is None else {"holdout_rms_mm": round(holdout["rms_mm"], 4)}),
         **({} if report["floor_mm"] is None else {"floor_mm": round(report["floor_mm"], 4)}),

@@ -332,8 +332,32 @@ def markerless_tracker() -> str:
     return _source(r) + "\n" + "\n".join(out) + "\n"
 
 
+def identify() -> str:
+    r = read_result("identify")
+    real, sim = r["real"], r["simulated"]
+    out = ["| the robot drawn | held out: rms mm (% of the length) | mean / p95 / max mm | "
+           "training rms mm | fit |", "|---|---|---|---|---|"]
+    for name, label in (("inextensible", "inextensible (core.tendon_statics), as it is"),
+                        ("extensible", "extensible (the paper's PCC tendon map)")):
+        x = real[name]
+        h = x["holdout"]
+        out.append(f"| {label} | {h['rms_mm']:.2f} ({h['rms_percent']:.2f} %) | "
+                   f"{h['mean_mm']:.2f} / {h['p95_mm']:.2f} / {h['max_mm']:.2f} | "
+                   f"{x['train']['rms_mm']:.2f} | {x['fit_s']:.1f} s |")
+    x = real["inextensible"]
+    return (_source(r) + "\n" + "\n".join(out) + "\n\n"
+            f"{x['rows']} rows trained, {x['holdout_rows']} held out. The repeatability floor: "
+            f"{x['floor_mm']:.2f} mm rms, over {x['floor_pairs']} pairs of rows whose nine "
+            "servos read within 0.1 mm of each other. On the simulated recording with a known "
+            f"answer, the angles came back within {sim['angle_error_deg']:.2f} deg, the radii "
+            f"within {sim['radius_error_percent']:.2f} %, the slack within "
+            f"{sim['slack_error_mm']:.3f} mm, and the held-out error was "
+            f"{sim['holdout_rms_mm']:.3f} mm rms against {sim['noise_rms_mm']:.3f} mm of "
+            "noise.\n")
+
+
 TABLES = {"speed": speed, "solver": solver, "tapered": tapered, "paper": paper,
           "paper_realistic": paper_realistic,
           "compare": compare, "markerless_loop": markerless_loop, "twin": twin, "tasks": tasks,
           "plant": plant, "app": app_in_a_browser, "faults": faults,
-          "markerless_tracker": markerless_tracker}
+          "markerless_tracker": markerless_tracker, "identify": identify}

@@ -1,0 +1,154 @@
+"""`identify` for sections of fixed length (robot.extensible = false, core.tendon_statics): on a
+simulated recording with a known answer, and on a real robot's (the Continuum Robotics Lab's
+FTDCR v4, tests/data/crl_ftdcr_v4)."""
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.cli.main import main
+from app.config import ConfigError, load_config
+from app.config.robot_model import model_from_config, robot_geometry
+from app.runs.robot_identification import lengths_at_zero_m
+from core.identification import Kinematics, predict_tips
+from tests.benchmarks.bench_identify import drawn_extensible
+
+pytestmark = pytest.mark.sim_clock
+
+REPO = Path(__file__).resolve().parents[3]
+CRL = REPO / "tests" / "data" / "crl_ftdcr_v4"
+NITI = REPO / "static" / "robots" / "niti_three_sections_from_base.toml"
+
+ROBOT = """[robot]
+sections = 3
+routing = "from_base"
+extensible = false
+tendon_radius_m = 0.0045
+
+[[robot.section]]
+length_m = 0.06
+tendon_angles_deg = [90.0, 210.0, 330.0]
+
+[[robot.section]]
+length_m = 0.065
+tendon_angles_deg = [120.0, 240.0, 0.0]
+
+[[robot.section]]
+length_m = 0.07
+tendon_angles_deg = [150.0, 270.0, 30.0]
+
+[devices.actuator]
+ids = [[1, 2, 3], [4, 5, 6], [7, 8, 9]]
+"""
+LENGTHS_M = np.array([0.06, 0.065, 0.07])
+NOISE_M = 0.0005
+# Angle offsets of a few degrees, radii 5-10 % off, each tendon's slack (positive) or
+# pretension (negative) within a mm or so, the middle section softer and the last stiffer.
+TRUE = Kinematics(np.array([0.4, -0.3, 1.9]), np.array([0.12, 0.35, 0.8]),
+                  np.deg2rad([2.0, -3.0, 4.0]), np.array([1.07, 0.93, 1.09]),
+                  np.array([[0.8, -0.3, 1.2], [0.1, 1.4, -0.4], [0.6, -0.2, 0.9]]) * 1e-3,
+                  np.zeros(3), np.log([1.0, 0.8, 1.3]), float(np.log(40.0)))
+
+
+def write_recording(path, model, rows: int, seed: int) -> np.ndarray:
+    """rows of a lab's bending patterns: each section's tendons pulled as cos(psi - phi) up to
+    4 mm, all of them by -1 to 1.5 mm more (paid out or pretensioned: some go slack); returns
+    the true tips (R, 3) m, noise-free."""
+    rng = np.random.default_rng(seed)
+    angles = np.array(model.tendons.angles_rad)[None]
+    amplitude = rng.uniform(0.0, 4e-3, (rows, 3, 1))
+    direction = rng.uniform(0.0, 2 * np.pi, (rows, 3, 1))
+    pulls = amplitude * np.cos(angles - direction) + rng.uniform(-1e-3, 1.5e-3, (rows, 3, 1))
+    tips = predict_tips(TRUE, model.tendons, lengths_at_zero_m(model, LENGTHS_M), pulls,
+                        LENGTHS_M)
+    measured = tips + rng.normal(0, NOISE_M, tips.shape)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([f"servo_{i}_mm" for i in range(1, 10)] + ["tip_x", "tip_y", "tip_z"])
+        for d, tip in zip(pulls, measured, strict=True):
+            w.writerow([f"{v * 1e3:.4f}" for v in d.ravel()] + [f"{v * 1e3:.4f}" for v in tip])
+    return tips
+
+
+def test_identify_recovers_the_angles_radii_and_slack_of_an_inextensible_robot(tmp_path,
+                                                                              capsys):
+    robot = tmp_path / "robot.toml"
+    robot.write_text(ROBOT)
+    model = robot_geometry(load_config(robot).robot, inextensible=True)
+    write_recording(tmp_path / "train.csv", model, 300, seed=1)
+    truth = write_recording(tmp_path / "val.csv", model, 80, seed=2)
+    capsys.readouterr()
+    assert main(["identify", "--robot", str(robot), "--data", str(tmp_path / "train.csv"),
+                 "--val", str(tmp_path / "val.csv"), "--out", str(tmp_path / "fitted.toml"),
+                 "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    p = report["parameters"]
+    assert p["sections"] == "inextensible"
+    want = np.rad2deg(TRUE.angle_offsets_rad - TRUE.angle_offsets_rad[0])
+    np.testing.assert_allclose(p["angle_offsets_deg"], want, atol=1.0)
+    np.testing.assert_allclose(p["tendon_radius_m"], 0.0045 * TRUE.radius_gains, rtol=0.03)
+    # The slack, where the extensible model's zero offsets traded with the base pose: a pull
+    # all three of a section's tendons share is slack taken up, not length.
+    np.testing.assert_allclose(p["zero_offsets_mm"], TRUE.zero_offsets_m * 1e3, atol=0.3)
+    np.testing.assert_allclose(p["bending_stiffness_ratio"], [1.0, 0.8, 1.3], rtol=0.1)
+    noise_rms_mm = np.sqrt(3) * NOISE_M * 1e3
+    assert report["holdout"]["rms_mm"] <= 1.2 * noise_rms_mm, report["holdout"]
+    # The fitted file predicts alone (its effective radii, stiffness ratios, slack).
+    fitted = load_config(tmp_path / "fitted.toml")
+    assert fitted.identified.bending_stiffness_ratio[0] == 1.0
+    assert not fitted.robot.extensible
+    assert main(["identify", "--robot", str(tmp_path / "fitted.toml"), "--predict",
+                 str(tmp_path / "val.csv"), "--out", str(tmp_path / "pred.csv")]) == 0
+    with open(tmp_path / "pred.csv") as f:
+        predicted = np.array([[float(r[c]) for c in ("tip_x", "tip_y", "tip_z")]
+                              for r in csv.DictReader(f)]) * 1e-3
+    assert np.sqrt(np.mean(np.sum((predicted - truth) ** 2, axis=1))) < 0.4e-3
+
+
+def test_a_real_robot_is_predicted_within_4_percent_of_its_length_held_out(tmp_path, capsys):
+    """The lab's recording: trained on its single-section and pair sweeps, held out on its
+    three-section ones. The same robot drawn extensible (a section as long as its tendons
+    say) predicts it almost twice as badly."""
+    def identify(robot, *extra):
+        capsys.readouterr()
+        assert main(["identify", "--robot", str(robot), "--data", str(CRL / "train.csv"),
+                     "--val", str(CRL / "val.csv"), "--out", str(tmp_path / "f.toml"),
+                     "--fit-marker-offset", "--json", *extra]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    report = identify(NITI, "--repeat-tolerance-mm", "0.1")
+    held = report["holdout"]
+    assert held["rms_percent"] <= 4.0, held
+    assert report["train"]["rms_mm"] < held["rms_mm"]
+    # The floor: the tip's scatter over rows whose nine servos read within 0.1 mm of each
+    # other (the recording repeats no command exactly); some 4 mm, beside the 7.3 held out.
+    assert report["floor_pairs"] > 50 and 2.0 < report["floor_mm"] < held["rms_mm"]
+    assert set(report["by_label"]) >= {"rep1_all3_spiral_dir0", "rep1_all3_scurve_dir0"}
+    drawn = load_config(NITI)
+    extensible = tmp_path / "extensible.toml"
+    extensible.write_text(drawn_extensible(NITI.read_text()))
+    other = identify(extensible)
+    assert other["holdout"]["rms_percent"] > 1.5 * held["rms_percent"], other["holdout"]
+    assert drawn.robot.inextensible_lengths_m() == [0.06, 0.0625, 0.064]
+
+
+def test_an_inextensible_robot_is_refused_where_it_is_not_modelled_yet(tmp_path):
+    cfg = load_config(NITI)
+    with pytest.raises(ConfigError, match="robot.extensible = false.*identify"):
+        model_from_config(cfg)
+    assert robot_geometry(cfg.robot, inextensible=True).sections == 3
+    robot = tmp_path / "robot.toml"
+    for text, key in (
+            (ROBOT.replace("length_m = 0.065\n", ""), "robot.section\\[1\\].length_m: section 2 "
+                                                      "is inextensible"),
+            (ROBOT.replace("length_m = 0.065\n", "extensible = true\n"),
+             "robot.section\\[1\\].extensible: every section extensible or none"),
+            ("[robot]\nsections = 2\nlength_m = 0.1\n", "robot.length_m: is the length of an "
+                                                       "inextensible section"),
+            ("[robot]\nsections = 1\nextensible = false\nlength_m = 1.5\n", "robot.length_m")):
+        robot.write_text(text)
+        with pytest.raises(ConfigError, match=key):
+            load_config(robot).robot.inextensible_lengths_m()
