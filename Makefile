@@ -62,6 +62,7 @@ bench: $(STAMP)
 	$(PY) tests/benchmarks/bench_sweep.py
 	$(PY) tests/benchmarks/bench_tapered.py
 	$(PY) tests/benchmarks/bench_tapered.py --profile realistic
+	$(PY) tests/benchmarks/bench_tapered.py --profile niti --references 10
 	$(PY) tests/benchmarks/bench_markerless.py
 	$(PY) tests/benchmarks/bench_markerless_loop.py
 	$(PY) tests/benchmarks/bench_markerless_loop.py --profile realistic --references 10

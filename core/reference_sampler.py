@@ -71,13 +71,18 @@ def sample_reference(rng: np.random.Generator, space: ReferenceSpace, *, s_shape
     """A random acceptable reference: returns (tendon lengths (N, T), bends (N, 3)).
 
     s_shape: consecutive sections bend in opposite directions. near_limit: in each section,
-    one tendon's part within 5 mm of the section's range."""
+    one tendon's part within 5 mm of the section's range (extensible sections only: the length
+    moves every part alike). Sections of fixed length are sampled at their lengths."""
     robot = space.robot
     n = robot.sections
+    fixed = robot.fixed_lengths_m
+    if near_limit and fixed is not None:
+        raise ValueError("near_limit shifts a section's length: its sections' are fixed")
     rows, where = robot.tendons.parts()
     lo_range, hi_range = robot.length_min_m, robot.length_max_m
     for _ in range(max_tries):
-        s = rng.uniform(lo_range + 0.01, hi_range - 0.01, n)
+        s = (rng.uniform(lo_range + 0.01, hi_range - 0.01, n) if fixed is None
+             else np.asarray(fixed, float))
         theta = rng.uniform(0.0, space.max_bend_rad, n)
         phi = rng.uniform(-np.pi, np.pi, n)
         if s_shape:

@@ -59,6 +59,11 @@ class RobotModel:
     # 210 and 330 (the paper's). Every section has as many tendons.
     tendon_angles_deg: tuple | None = None
     routing: str = "per_section"     # core.tendon_routing.ROUTINGS
+    # (N,) each section's fixed length (m): a NiTi or steel backbone (core.tendon_routing),
+    # whose length range (length_min_m..length_max_m) is then that of its tendons' parts as it
+    # bends; None: extensible sections. pretension_m: the pull its tendons share at rest.
+    fixed_lengths_m: tuple | None = None
+    pretension_m: float = 0.0
     base_T_cam: np.ndarray = field(init=False, repr=False)   # 4x4: camera -> base
     tendons: TendonRouting = field(init=False, repr=False)  # the tendon map
 
@@ -73,11 +78,13 @@ class RobotModel:
         angles = (tuple(evenly_spaced_angles_rad(3) for _ in range(n))
                   if self.tendon_angles_deg is None
                   else tuple(np.deg2rad(a) for a in self.tendon_angles_deg))
-        routing = TendonRouting(tuple(self.tendon_radius_m), angles, self.routing)
+        routing = TendonRouting(tuple(self.tendon_radius_m), angles, self.routing,
+                                self.fixed_lengths_m, self.pretension_m)
         if not routing.is_uniform:
             raise ValueError("every section needs as many tendons (lengths are (N, T) arrays)")
         if self.reach is not None and routing != TendonRouting(
                 routing.radii_m, tuple(evenly_spaced_angles_rad(3) for _ in range(n))):
+            # (a section of fixed length is not the reach model's either: its routing differs)
             raise ValueError("the reach model (core.reach) holds for three tendons a section at "
                              "90, 210 and 330 deg, routed per section")
         object.__setattr__(self, "tendons", routing)
@@ -125,9 +132,10 @@ class RobotModel:
         return TendonLimits(low, high, self.max_tendon_speed_mps)
 
     def straight_bend(self, section_lengths_m) -> np.ndarray:
-        """(N, 3) every section straight, at section_lengths_m (one number, or (N,))."""
+        """(N, 3) every section straight, at section_lengths_m (one number, or (N,)); sections
+        of fixed length at their own."""
         q = np.zeros((self.sections, 3))
-        q[:, 0] = section_lengths_m
+        q[:, 0] = section_lengths_m if self.fixed_lengths_m is None else self.fixed_lengths_m
         return q
 
     def straight_lengths(self, section_lengths_m) -> np.ndarray:

@@ -20,6 +20,14 @@ Jacobian in tendon lengths is the one in bend coordinates times R's pseudo-inver
 tendons R has more rows than columns: tendon motions in its left null space change no shape
 (pretension), and bend_from_lengths is the least-squares inverse. shape_jacobian gives the
 robot-shape Jacobian in these tendons' velocities.
+
+Sections of fixed length (fixed_lengths_m: a NiTi or steel backbone) keep s_k = L_k: their
+state is the bend w alone, a tendon's length is l = S L + A w - p (S, A: R's length and bend
+columns; p: the pretension pull every tendon shares at rest, in the tendon motions that bend
+nothing), and the inverse is the least-squares w = A^+ (l - S L), blind to the pretension: a
+common pull of a section's tendons bends nothing (the slack-aware statics of such sections are
+core.tendon_statics). The null space is then the tendon motions that bend nothing: the
+pretension, which the laws hold at p (LawContext.taut).
 """
 
 from __future__ import annotations
@@ -47,6 +55,9 @@ class TendonRouting:
     radii_m: tuple
     angles_rad: tuple
     routing: str = "per_section"
+    # (N,) each section's fixed length (m), or None: extensible sections (the paper's).
+    fixed_lengths_m: tuple | None = None
+    pretension_m: float = 0.0          # fixed lengths only: the pull every tendon shares at rest
 
     def __post_init__(self):
         if self.routing not in ROUTINGS:
@@ -60,12 +71,43 @@ class TendonRouting:
         object.__setattr__(self, "radii_m", tuple(float(d) for d in self.radii_m))
         object.__setattr__(self, "angles_rad", tuple(tuple(float(a) for a in angles)
                                                      for angles in self.angles_rad))
+        if self.fixed_lengths_m is not None:
+            fixed = tuple(float(v) for v in self.fixed_lengths_m)
+            if len(fixed) != len(self.radii_m) or min(fixed) <= 0:
+                raise ValueError("fixed_lengths_m: one positive length a section")
+            object.__setattr__(self, "fixed_lengths_m", fixed)
+        elif self.pretension_m:
+            raise ValueError("pretension_m: for sections of fixed length only")
 
     @classmethod
     def uniform(cls, sections: int, radius_m: float, tendons: int = 3,
-                routing: str = "per_section") -> TendonRouting:
+                routing: str = "per_section", fixed_lengths_m=None,
+                pretension_m: float = 0.0) -> TendonRouting:
         angles = tuple(evenly_spaced_angles_rad(tendons) for _ in range(sections))
-        return cls(tuple([float(radius_m)] * sections), angles, routing)
+        return cls(tuple([float(radius_m)] * sections), angles, routing,
+                   None if fixed_lengths_m is None else tuple(fixed_lengths_m), pretension_m)
+
+    @property
+    def is_fixed_length(self) -> bool:
+        return self.fixed_lengths_m is not None
+
+    def _bend_columns(self) -> np.ndarray:
+        """The indices of R's bend columns (wx_k, wy_k of every section)."""
+        return np.ravel([[3 * k + 1, 3 * k + 2] for k in range(self.sections)])
+
+    @cached_property
+    def _rest(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q0 (3N,), l0 (J,)): fixed lengths only, the straight robot's bend coordinates and
+        its tendons' lengths (S L - p: every path straight, less the shared pretension pull,
+        projected on the motions that bend nothing); read-only."""
+        q0 = np.zeros(3 * self.sections)
+        q0[0::3] = self.fixed_lengths_m
+        pull = self.null_space_basis @ (self.null_space_basis.T
+                                        @ np.full(self._matrix.shape[0], self.pretension_m))
+        l0 = self._matrix @ q0 - pull
+        for a in (q0, l0):
+            a.flags.writeable = False
+        return q0, l0
 
     @property
     def sections(self) -> int:
@@ -123,15 +165,26 @@ class TendonRouting:
     @cached_property
     def pinv(self) -> np.ndarray:
         """R^+ (3N, sum T_i): tendon lengths or velocities -> bend coordinates (least squares,
-        blind to the pretension). Read-only."""
-        out = np.linalg.pinv(self._matrix)
+        blind to the pretension); with fixed lengths, its length rows are 0 (a tendon motion
+        changes the bend only). Read-only."""
+        if self.is_fixed_length:
+            out = np.zeros(self._matrix.shape[::-1])
+            bend = self._bend_columns()
+            out[bend] = np.linalg.pinv(self._matrix[:, bend])
+        else:
+            out = np.linalg.pinv(self._matrix)
         out.flags.writeable = False
         return out
 
     def lengths(self, q) -> np.ndarray:
-        """Every tendon's length (..., sum T_i) m of shapes q (..., N, 3)."""
+        """Every tendon's length (..., sum T_i) m of shapes q (..., N, 3) (with fixed lengths,
+        q's own lengths are the sections' whatever they say)."""
         q = np.asarray(q, float)
-        return q.reshape(*q.shape[:-2], -1) @ self._matrix.T
+        flat = q.reshape(*q.shape[:-2], -1)
+        if not self.is_fixed_length:
+            return flat @ self._matrix.T
+        bend = self._bend_columns()
+        return self._rest[1] + flat[..., bend] @ self._matrix[:, bend].T
 
     def bend_from_lengths(self, lengths_m) -> np.ndarray:
         """The shapes q (..., N, 3) whose tendons are closest to lengths_m (..., sum T_i), or
@@ -142,6 +195,10 @@ class TendonRouting:
         # (1, T) too), else (..., sum T_i).
         if self.is_uniform and lengths.shape[-2:] == (self.sections, self.tendons[0]):
             lengths = lengths.reshape(*lengths.shape[:-2], total)
+        if self.is_fixed_length:
+            q0, l0 = self._rest
+            return ((lengths - l0) @ self.pinv.T + q0).reshape(*lengths.shape[:-1],
+                                                               self.sections, 3)
         return (lengths @ self.pinv.T).reshape(*lengths.shape[:-1], self.sections, 3)
 
     def parts(self) -> tuple[np.ndarray, np.ndarray]:
@@ -161,17 +218,18 @@ class TendonRouting:
         """The same map with every eyelet radius times factor (a calibration's effective
         radius)."""
         return TendonRouting(tuple(d * factor for d in self.radii_m), self.angles_rad,
-                             self.routing)
+                             self.routing, self.fixed_lengths_m, self.pretension_m)
 
     def null_space(self) -> np.ndarray:
         """(sum T_i, K) an orthonormal basis of the tendon motions that change no shape (K = 0
-        with three tendons a section)."""
+        with three tendons a section; with fixed lengths, the pretension too: K >= N)."""
         return self.null_space_basis.copy()
 
     @cached_property
     def null_space_basis(self) -> np.ndarray:
         """null_space(), computed once; read-only."""
-        u, sv, _ = np.linalg.svd(self._matrix, full_matrices=True)
+        m = self._matrix[:, self._bend_columns()] if self.is_fixed_length else self._matrix
+        u, sv, _ = np.linalg.svd(m, full_matrices=True)
         rank = int(np.sum(sv > sv[0] * 1e-12))
         out = u[:, rank:]
         out.flags.writeable = False
@@ -185,6 +243,14 @@ class TendonRouting:
         tendons a section anchored per section it is core.shape_jacobian.shape_jacobian."""
         q = self.bend_from_lengths(lengths_m)
         return feature_point_jacobian_bend(q, marker_offset_m) @ self.pinv
+
+    def rest_null_m(self) -> np.ndarray:
+        """(K,) where the laws hold the lengths' part in the null space: 0 for extensible
+        sections (four tendons: no pretension), the straight robot's, less the pretension pull,
+        for fixed lengths."""
+        if not self.is_fixed_length:
+            return np.zeros(self.null_space_basis.shape[1])
+        return self.null_space_basis.T @ self._rest[1]
 
     def section_of_tendon(self) -> np.ndarray:
         """(sum T_i,) the section each tendon belongs to (0-based)."""

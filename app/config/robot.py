@@ -78,6 +78,11 @@ class RobotConfig:
     # sections; the controller, the estimators and the plants are of extensible ones.
     extensible: bool = True
     length_m: float | None = None
+    # Fixed lengths only: how far a section may bend (its tendons' parts then range over
+    # length_m -+ radius x this), and the pull every tendon keeps at rest (taut, whatever its
+    # slack).
+    max_bend_deg: float = 90.0
+    pretension_m: float = 0.001
     section: list[SectionConfig] = field(default_factory=list)
 
     def value(self, k: int, name: str):
@@ -119,11 +124,21 @@ class RobotConfig:
                      "every section extensible or none, so far (a mix is not modelled)")
         return [float(v) for v in self.values("length_m")]
 
+    def length_ranges_m(self) -> tuple[list[float], list[float]]:
+        """(low, high) each section's range of its tendons' parts: length_min_m..length_max_m,
+        or for fixed lengths length_m -+ tendon_radius_m x max_bend_deg."""
+        fixed = self.inextensible_lengths_m()
+        if fixed is None:
+            return self.values("length_min_m"), self.values("length_max_m")
+        reach = [d * math.radians(self.max_bend_deg) for d in self.values("tendon_radius_m")]
+        return ([v - r for v, r in zip(fixed, reach, strict=True)],
+                [v + r for v, r in zip(fixed, reach, strict=True)])
+
     @property
     def is_uniform(self) -> bool:
         """Every section has [robot]'s geometry and the paper's three tendons a section."""
         return (not self.section and self.tendons == 3 and self.tendon_angles_deg is None
-                and self.routing == "per_section")
+                and self.routing == "per_section" and self.extensible)
 
 
 
@@ -142,6 +157,16 @@ def validate_robot(r: RobotConfig) -> None:
              "tendon lengths are one row of T a section")
     _validate_extra_markers(r)
     _validate_reach(r)
+    fixed = r.inextensible_lengths_m()
+    if fixed is not None:
+        _require(0 < r.max_bend_deg <= 180, "robot.max_bend_deg", "must be in (0, 180] deg")
+        _require(0 <= r.pretension_m <= 0.01, "robot.pretension_m", "must be in [0, 0.01] m")
+        _require(r.reach_bend_coupling is None, "robot.reach_bend_coupling",
+                 "the reach model is of extensible sections (a section of fixed length keeps "
+                 "its length)")
+        low, _ = r.length_ranges_m()
+        _require(min(low) > 0, "robot.max_bend_deg", "bends a tendon's part below zero length: "
+                 "lower it")
 
 
 def _validate_section(r: RobotConfig, k: int) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.config import Config, ConfigError
+from app.config import Config
 from app.config.controller import MAX_TENDON_SPEED_MPS
 from app.config.robot import RobotConfig
 from core.camera_model import Intrinsics
@@ -18,11 +18,10 @@ __all__ = ["model_from_config", "motor_stops_m", "robot_geometry"]
 _NO_CAMERA = Intrinsics(2, 2, 1.0, 1.0, 1.0, 1.0)
 
 
-def robot_geometry(r: RobotConfig, inextensible: bool = False) -> RobotModel:
+def robot_geometry(r: RobotConfig) -> RobotModel:
     """The model of a [robot] table alone (its tendon map, stops and sections), for checks
-    made before the camera is known; its camera is a placeholder. inextensible: sections of
-    fixed length are fine (the caller models them: `identify`), else refused."""
-    return _model(r, _NO_CAMERA, np.eye(4), MAX_TENDON_SPEED_MPS, inextensible)
+    made before the camera is known; its camera is a placeholder."""
+    return _model(r, _NO_CAMERA, np.eye(4), MAX_TENDON_SPEED_MPS)
 
 
 def motor_stops_m(r: RobotConfig, model: RobotModel):
@@ -40,17 +39,15 @@ def model_from_config(cfg: Config) -> RobotModel:
                   cfg.controller.max_tendon_speed_mps)
 
 
-def _model(r: RobotConfig, intrinsics: Intrinsics, cam_T_base, max_tendon_speed_mps: float,
-           inextensible: bool = False) -> RobotModel:
-    if not inextensible and r.inextensible_lengths_m() is not None:
-        # Refused here, where every part that would control, estimate or simulate the robot
-        # takes its model: each of them reads a section's length from its tendons.
-        raise ConfigError("robot.extensible = false: sections of fixed length are modelled by "
-                          "`python -m app identify` only, so far; the controller, the state "
-                          "estimators and the simulated plants are of extensible sections")
+def _model(r: RobotConfig, intrinsics: Intrinsics, cam_T_base, max_tendon_speed_mps: float
+           ) -> RobotModel:
+    low, high = r.length_ranges_m()
+    fixed = r.inextensible_lengths_m()
     return RobotModel(
         sections=r.sections, tendon_radius_m=r.values("tendon_radius_m"),
-        length_min_m=r.values("length_min_m"), length_max_m=r.values("length_max_m"),
+        length_min_m=low, length_max_m=high,
+        fixed_lengths_m=None if fixed is None else tuple(fixed),
+        pretension_m=0.0 if fixed is None else r.pretension_m,
         marker_offset_m=r.values("marker_offset_m"),
         tendon_angles_deg=tuple(tuple(a) for a in r.tendon_angles()), routing=r.routing,
         extra_markers=tuple((m.section - 1, tuple(m.offset_m),

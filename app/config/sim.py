@@ -43,6 +43,12 @@ class SimConfig:
     # False: the simulated robot carries no markers ([camera] tracking = "markerless" servoes on
     # its depth; any other tracking then sees no marker and holds, as with every marker lost).
     draw_markers: bool = True
+    # A robot of fixed-length sections (robot.extensible = false) on the PCC plant: the
+    # backbone's E I, the tendons' stiffness and each tendon's slack, one number for all or a
+    # list a section (drivers.sim.pcc_plant, core.tendon_statics).
+    backbone_bending_stiffness_nm2: float = 2.45e-3
+    tendon_stiffness_n_per_m: float = 1.0e4
+    tendon_slack_m: float | list[list[float]] = 0.0
 
 
 
@@ -74,6 +80,15 @@ def validate_sim(s: SimConfig, rate_hz: float) -> None:
              "must have 3 numbers")
     _require(len(s.camera_rotation_error_deg) == 3, "sim.camera_rotation_error_deg",
              "must have 3 numbers")
+    _require(math.isfinite(s.backbone_bending_stiffness_nm2)
+             and 0 < s.backbone_bending_stiffness_nm2 <= 10,
+             "sim.backbone_bending_stiffness_nm2", "must be in (0, 10] N m^2")
+    _require(math.isfinite(s.tendon_stiffness_n_per_m) and 0 < s.tendon_stiffness_n_per_m <= 1e7,
+             "sim.tendon_stiffness_n_per_m", "must be in (0, 1e7] N/m")
+    slack = s.tendon_slack_m
+    values = [slack] if isinstance(slack, int | float) else [v for row in slack for v in row]
+    _require(all(math.isfinite(v) and -0.005 <= v <= 0.01 for v in values), "sim.tendon_slack_m",
+             "every slack must be in [-0.005, 0.01] m (negative: shorter than its motor holds)")
     _validate_cosserat(s.cosserat)
 
 

@@ -67,7 +67,11 @@ def sim_robot_params(cfg: Config, model: RobotModel, servo_driven: bool = False
         section_length_max_m=tuple(model.length_max_m.tolist()),
         section_body_radius_m=tuple(model.body_radius_m.tolist()), gravity_sag=s.gravity_sag,
         motor_deadband_m=0.0 if servo_driven else s.motor_deadband_m,
-        tendon_backlash_m=s.tendon_backlash_m)
+        tendon_backlash_m=s.tendon_backlash_m,
+        backbone_bending_stiffness_nm2=s.backbone_bending_stiffness_nm2,
+        tendon_stiffness_n_per_m=s.tendon_stiffness_n_per_m,
+        tendon_slack_m=(float(s.tendon_slack_m) if isinstance(s.tendon_slack_m, int | float)
+                        else tuple(map(tuple, s.tendon_slack_m))))
 
 
 def make_sim_plant(cfg: Config, model: RobotModel, start_lengths_m: np.ndarray | None = None,

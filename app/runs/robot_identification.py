@@ -141,7 +141,13 @@ def lengths_at_zero_m(model, section_lengths_m=None) -> np.ndarray:
     section_lengths_m (N,) (sections of fixed length)."""
     lengths = model.length_max_m if section_lengths_m is None else section_lengths_m
     straight = bend_from_arc(np.asarray(lengths, float), 0.0, 0.0)
-    return model.tendons.lengths(straight).reshape(model.sections, -1)
+    return tendon_paths(model).lengths(straight).reshape(model.sections, -1)
+
+
+def tendon_paths(model):
+    """The model's tendon map as paths alone (core.identification's: its own statics for
+    sections of fixed length, no pretension)."""
+    return replace(model.tendons, fixed_lengths_m=None, pretension_m=0.0)
 
 
 def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
@@ -154,7 +160,7 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
     repeat_tolerance_m: rows whose displacements agree within it repeat a command (the
     repeatability floor's)."""
     cfg = load_config(cfg_path)
-    model = robot_geometry(cfg.robot, inextensible=True)
+    model = robot_geometry(cfg.robot)
     fixed = cfg.robot.inextensible_lengths_m()
     rec = read_recording(data, cfg, pull_sign)
     if val:
@@ -168,7 +174,7 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
             else None
     zero = lengths_at_zero_m(model, fixed)
     try:
-        result = fit(model.tendons, zero, train.displacements_m, train.tips_m, noise_m,
+        result = fit(tendon_paths(model), zero, train.displacements_m, train.tips_m, noise_m,
                      fit_marker_offset, fixed)
     except ValueError as exc:
         raise ConfigError(f"identify: {exc}") from exc
@@ -177,7 +183,7 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
     report = {"train": error_figures(result.residuals_m, length), "rows": len(train.tips_m)}
     held = None
     if test is not None and len(test.tips_m):
-        held = (test.tips_m, predict_tips(kin, model.tendons, zero, test.displacements_m,
+        held = (test.tips_m, predict_tips(kin, tendon_paths(model), zero, test.displacements_m,
                                           fixed))
         errors = np.linalg.norm(held[1] - held[0], axis=1)
         report["holdout"] = error_figures(errors, length)
@@ -191,7 +197,8 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
     _write_fitted(cfg_path, model, out, kin, zero, pull_sign, report, fixed)
     Path(f"{out}.report.json").write_text(json.dumps(report, indent=2) + "\n")
     figure = predicted_against_measured(
-        (train.tips_m, predict_tips(kin, model.tendons, zero, train.displacements_m, fixed)),
+        (train.tips_m, predict_tips(kin, tendon_paths(model), zero, train.displacements_m,
+                                    fixed)),
         held,
         f"identify: tip rms {report['train']['rms_mm']:.2f} mm training (grey)"
         + ("" if held is None else f", {report['holdout']['rms_mm']:.2f} mm held out (blue)"))
@@ -205,7 +212,7 @@ def predict(cfg_path: Path, data: list[Path], out: Path) -> int:
     cfg = load_config(cfg_path)
     if cfg.identified is None:
         raise ConfigError(f"{cfg_path}: no [identified] table (write one with identify)")
-    model = robot_geometry(cfg.robot, inextensible=True)
+    model = robot_geometry(cfg.robot)
     fixed = cfg.robot.inextensible_lengths_m()
     ident = cfg.identified
     if (fixed is None) != (ident.bending_stiffness_ratio is None):
@@ -220,7 +227,7 @@ def predict(cfg_path: Path, data: list[Path], out: Path) -> int:
     if fixed is not None:
         kin = replace(kin, log_bending_stiffness=np.log(ident.bending_stiffness_ratio),
                       log_tendon_stiffness=float(np.log(ident.tendon_stiffness_ratio)))
-    tips = predict_tips(kin, model.tendons, np.array(ident.lengths_at_zero_m, float),
+    tips = predict_tips(kin, tendon_paths(model), np.array(ident.lengths_at_zero_m, float),
                         rec.displacements_m, fixed) * 1e3
     with open(out, "w", newline="") as f:
         writer = csv.writer(f)

@@ -131,6 +131,10 @@ def solve(goal: Goal, robot: RobotModel, options: SolverOptions | None = None) -
 
 
 def _solve(goal: Goal, robot: RobotModel, opts: SolverOptions) -> Solution:
+    if robot.fixed_lengths_m is not None:
+        raise InvalidGoal("the reference-shape solver is of extensible sections so far: give "
+                          "this robot of fixed-length sections its reference as arcs or tendon "
+                          "lengths")
     if opts.balance not in BALANCE_MODES:
         raise InvalidGoal(f"balance must be one of {', '.join(BALANCE_MODES)}")
     budget = _Budget(opts.time_budget_ms)

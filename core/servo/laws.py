@@ -84,11 +84,13 @@ class LawContext:
 
     def taut(self, raw_mps: np.ndarray, previous_m: np.ndarray) -> np.ndarray:
         """raw plus the motion that takes the setpoint's part in the null space (pretension,
-        four tendons a section) back to zero at the gain (the module's docstring)."""
+        four tendons a section; a fixed-length section's shared pull) back to its rest at the
+        gain (the module's docstring; TendonRouting.rest_null_m)."""
         null = self.tendons.null_space_basis
         if not null.shape[1]:
             return raw_mps
-        drift = null @ (null.T @ np.asarray(previous_m, float).ravel())
+        drift = null @ (null.T @ np.asarray(previous_m, float).ravel()
+                        - self.tendons.rest_null_m())
         return raw_mps - self.gain * drift.reshape(raw_mps.shape)
 
 

@@ -5,6 +5,12 @@ It is deliberately not the controller's model: the true tendon radius differs fr
 each tendon follows its setpoint with a first-order lag (time constant tau) under the motor's
 speed limit and its length stops, and an optional gravity sag straightens bent sections in
 proportion to the load they carry.
+
+Sections of fixed length (the tendon map's fixed_lengths_m: a NiTi or steel backbone) take the
+bend of least energy their tendons allow (core.tendon_statics): each tendon's own length is its
+motor's plus its slack, a slack tendon pulls nothing, a taut one stretches and pulls, and the
+backbone's bending stiffness resists, so a common pull bends nothing and the bend falls short of
+the model's tendon map by the tendons' stretch.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import numpy as np
 from core.backbone import Backbone, pcc_backbone
 from core.pcc import chain_transforms
 from core.tendon_routing import TendonRouting
+from core.tendon_statics import bend_of_lengths
 from drivers.sim.motors import motor_step, play
 
 PAPER_BODY_RADIUS_M = 0.025
@@ -45,6 +52,12 @@ class SimRobotParams:
     # Each section's body radius (N,) m (the Cosserat plant scales its stiffness with it);
     # None: the paper's 0.025 m.
     section_body_radius_m: tuple | None = None
+    # Sections of fixed length only (core.tendon_statics): the backbone's E I (N m^2), the
+    # tendons' stiffness (N/m: their stretch and the backbone's compression), and each tendon's
+    # slack (m: one number for every tendon, or (N, T); its length beyond its motor's).
+    backbone_bending_stiffness_nm2: float = 2.45e-3      # a NiTi rod of 1 mm (E = 50 GPa)
+    tendon_stiffness_n_per_m: float = 1.0e4
+    tendon_slack_m: float | tuple = 0.0
 
     @property
     def rest_lengths_m(self) -> np.ndarray:
@@ -106,8 +119,13 @@ class PccPlant:
 
     def _reset(self, lengths_m) -> None:
         p = self.params
-        start = (np.broadcast_to(p.length_min_m, p.lengths_shape) if lengths_m is None
-                 else np.array(lengths_m, float).reshape(p.lengths_shape))
+        if lengths_m is None:        # retracted: or, for fixed lengths, straight and taut
+            rest = p.model_tendons
+            start = (np.broadcast_to(p.length_min_m, p.lengths_shape)
+                     if not rest.is_fixed_length else rest.lengths(
+                         np.zeros((p.sections, 3))).reshape(p.lengths_shape))
+        else:
+            start = np.array(lengths_m, float).reshape(p.lengths_shape)
         self.lengths_m = np.clip(start, p.length_min_m, p.length_max_m)
         self.motor_m = self.lengths_m.copy()
         self.setpoint_m = self.lengths_m.copy()
@@ -139,11 +157,25 @@ class PccPlant:
         """True bend coordinates (N, 3) of every section, sag included."""
         p = self.params
         with self.lock:
-            q = self._true_map().bend_from_lengths(self.lengths_m)
+            routing = self._true_map()
+            if routing.is_fixed_length:
+                q = self._statics(routing, self.lengths_m)
+            else:
+                q = routing.bend_from_lengths(self.lengths_m)
         if p.gravity_sag:
             load = (p.sections - np.arange(p.sections)) / p.sections
             q = q.copy()
             q[:, 1:] *= (1.0 - p.gravity_sag * load)[:, None]
+        return q
+
+    def _statics(self, routing: TendonRouting, lengths_m: np.ndarray) -> np.ndarray:
+        """The bend (N, 3) of fixed-length sections whose motors hold lengths_m (N, T)."""
+        p = self.params
+        fixed = np.asarray(routing.fixed_lengths_m)
+        own = lengths_m + np.broadcast_to(np.asarray(p.tendon_slack_m, float), p.lengths_shape)
+        paths = TendonRouting(routing.radii_m, routing.angles_rad, routing.routing)
+        q, _ = bend_of_lengths(paths, fixed, own.ravel(), p.backbone_bending_stiffness_nm2
+                               / fixed, p.tendon_stiffness_n_per_m)
         return q
 
     def _true_map(self) -> TendonRouting:

@@ -70,7 +70,7 @@ def simulated(folder: Path) -> dict:
 
     robot = folder / "robot.toml"
     robot.write_text(known.ROBOT)
-    model = robot_geometry(load_config(robot).robot, inextensible=True)
+    model = robot_geometry(load_config(robot).robot)
     known.write_recording(folder / "train.csv", model, 300, seed=1)
     known.write_recording(folder / "val.csv", model, 80, seed=2)
     start = time.perf_counter()

@@ -43,7 +43,16 @@ from tests.benchmarks.machine_unit import BareDetection  # noqa: E402
 from tests.benchmarks.result_files import read_result, result_header, write_result  # noqa: E402
 
 SCENARIOS = {"pcc": ROOT / "static" / "scenarios" / "tapered_three_sections.toml",
-             "realistic": ROOT / "static" / "scenarios" / "realistic_tapered_three_sections.toml"}
+             "realistic": ROOT / "static" / "scenarios" / "realistic_tapered_three_sections.toml",
+             # Not tapered: the NiTi robot of fixed-length sections (issue 33), on the same
+             # protocol and table.
+             "niti": ROOT / "static" / "scenarios" / "niti_three_sections.toml"}
+TITLES = {"pcc": "tapered 3 sections, 4 tendons a section routed from the base, PCC plant, "
+                 "sampled references",
+          "realistic": "tapered 3 sections, 4 tendons a section routed from the base, "
+                       "realistic Cosserat profile, taught references",
+          "niti": "NiTi 3 sections of fixed length, 3 tendons a section routed from the base, "
+                  "PCC plant (slack-aware statics), sampled references"}
 
 
 def run_one(params: dict, folder: Path) -> dict:
@@ -99,10 +108,7 @@ def main() -> None:
     # Imported by name, not as __main__: the sweep's workers import the run's module.
     from tests.benchmarks.bench_tapered import run_one as worker_run
 
-    plant = {"pcc": "PCC plant, sampled references",
-             "realistic": "realistic Cosserat profile, taught references"}[args.profile]
-    print(f"tapered 3 sections, 4 tendons a section routed from the base, {plant}: "
-          f"{args.references} references of {args.duration_s:g} s")
+    print(f"{TITLES[args.profile]}: {args.references} references of {args.duration_s:g} s")
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         calibration = calibrate(args.profile, Path(tmp))

@@ -85,7 +85,9 @@ def solver() -> str:
 def tapered() -> str:
     r = read_result("tapered")
     labels = {"pcc": "PCC plant, sampled references",
-              "realistic": "realistic Cosserat profile, taught references, camera calibrated"}
+              "realistic": "realistic Cosserat profile, taught references, camera calibrated",
+              "niti": "NiTi robot of fixed-length sections (3 tendons a section from the base), "
+                      "PCC plant with slack-aware statics, sampled references"}
     out = ["| bench | converged | task space (px / mm) | configuration space (px / mm) | "
            "settling, 10 % (s) | true tip, mean / max (mm) | wall |",
            "|---|---|---|---|---|---|---|"]

@@ -155,3 +155,57 @@ def test_lengths_come_back_as_shapes_one_row_a_section_a_one_section_robot_too()
     np.testing.assert_allclose(two.bend_from_lengths(l2), q2)
     np.testing.assert_allclose(two.bend_from_lengths(l2.reshape(2, 4)), q2)
     assert two.bend_from_lengths(np.stack([l2.reshape(2, 4)] * 5)).shape == (5, 2, 3)
+
+
+NITI = TendonRouting(radii_m=(0.0045,) * 3,
+                     angles_rad=tuple(evenly_spaced_angles_rad(3) + np.deg2rad(30.0 * k)
+                                      for k in range(3)),
+                     routing="from_base", fixed_lengths_m=(0.06, 0.0625, 0.064),
+                     pretension_m=0.001)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(-1.2, 1.2), min_size=6, max_size=6),
+       st.lists(st.floats(-0.005, 0.005), min_size=9, max_size=9))
+def test_sections_of_fixed_length_keep_it_and_their_pretension_bends_nothing(w, pull):
+    """A bend's lengths are its paths (the independent polylines) less the shared pretension
+    pull, and give the bend back at the sections' lengths; a motion in the null space (a
+    section's tendons pulled together) bends nothing, and every other one is seen."""
+    q = np.column_stack([NITI.fixed_lengths_m, np.reshape(w, (3, 2))])
+    lengths = NITI.lengths(q)
+    np.testing.assert_allclose(lengths, path_lengths(NITI, q) - 0.001, atol=2e-6)
+    np.testing.assert_allclose(NITI.bend_from_lengths(lengths), q, atol=1e-12)
+    # A section's own lengths are its, whatever q says of them.
+    stretched = q.copy()
+    stretched[:, 0] += 0.01
+    np.testing.assert_allclose(NITI.lengths(stretched), lengths, atol=1e-15)
+    null = NITI.null_space()
+    assert null.shape == (9, 3)
+    np.testing.assert_allclose(NITI.bend_from_lengths(lengths + null @ (null.T @ pull)), q,
+                               atol=1e-12)
+    np.testing.assert_allclose(null.T @ lengths, NITI.rest_null_m(), atol=1e-12)
+    bending = np.asarray(pull) - null @ (null.T @ pull)
+    moved = NITI.bend_from_lengths(lengths + bending)
+    np.testing.assert_allclose(moved[:, 0], NITI.fixed_lengths_m)
+    np.testing.assert_allclose(NITI.lengths(moved), lengths + bending, atol=1e-12)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6),
+       st.lists(st.floats(-1.0, 1.0), min_size=9, max_size=9))
+def test_the_shape_jacobian_of_fixed_lengths_is_the_feature_points_finite_differences(w, v):
+    from core.pcc import feature_points
+
+    offset = (0.0, 0.0125, 0.0)
+    q = np.column_stack([NITI.fixed_lengths_m, np.reshape(w, (3, 2))])
+    lengths, v, h = NITI.lengths(q), np.array(v), 1e-7
+
+    def points(tendon_lengths):
+        return feature_points(NITI.bend_from_lengths(tendon_lengths), offset).ravel()
+
+    numeric = (points(lengths + h * v) - points(lengths - h * v)) / (2 * h)
+    jac = NITI.shape_jacobian(lengths, offset)
+    np.testing.assert_allclose(jac @ v, numeric, atol=1e-6 * max(1.0, np.abs(numeric).max()))
+    np.testing.assert_allclose(jac @ NITI.null_space(), 0.0, atol=1e-9)
+    with pytest.raises(ValueError, match="for sections of fixed length only"):
+        TendonRouting.uniform(2, 0.01, pretension_m=0.001)

@@ -70,6 +70,28 @@ def test_a_tapered_robot_with_four_tendons_routed_from_the_base_converges(tmp_pa
     assert np.abs(commands @ model.tendons.null_space()).max() < 1e-5
 
 
+def test_a_niti_robot_of_fixed_length_sections_converges_and_holds_its_pretension():
+    """static/scenarios/niti_three_sections.toml through rendered images: three sections that
+    keep their length, nine tendons from the base, each with its own slack, on the PCC plant's
+    slack-aware statics. The shape converges; every command keeps the sections' shared
+    pretension (its null-space part at rest), every tendon taut."""
+    from app.runs.experiment import run_experiment
+
+    cfg = load_config(ROOT / "static/scenarios/niti_three_sections.toml", need_reference=True)
+    cfg.run.duration_s = 12.0
+    result = run_experiment(cfg)
+    m = result.metrics
+    assert m["converged"] and m["markers_lost"] == 0, m["steady_state"]
+    assert m["steady_state"]["task_px"] < 3 and m["steady_state"]["task_mm"] < 3
+    assert m["truth"]["tip_error_mm"] < 3.0
+    model = model_from_config(cfg)
+    commands = np.array([rec.setpoint_m for rec in result.records]).reshape(
+        len(result.records), -1)
+    null = model.tendons.null_space()
+    np.testing.assert_allclose(commands @ null, np.broadcast_to(model.tendons.rest_null_m(),
+                                                                (len(commands), 3)), atol=1e-5)
+
+
 def test_cli_refuses_unknown_key_with_status_2_and_runs_nothing(tmp_path):
     scenario = tmp_path / "bad.toml"
     scenario.write_text("[controller]\ngian = 0.5\n[reference]\n"

@@ -12,7 +12,7 @@ import pytest
 from app.cli.main import main
 from app.config import ConfigError, load_config
 from app.config.robot_model import model_from_config, robot_geometry
-from app.runs.robot_identification import lengths_at_zero_m
+from app.runs.robot_identification import lengths_at_zero_m, tendon_paths
 from core.identification import Kinematics, predict_tips
 from tests.benchmarks.bench_identify import drawn_extensible
 
@@ -62,7 +62,7 @@ def write_recording(path, model, rows: int, seed: int) -> np.ndarray:
     amplitude = rng.uniform(0.0, 4e-3, (rows, 3, 1))
     direction = rng.uniform(0.0, 2 * np.pi, (rows, 3, 1))
     pulls = amplitude * np.cos(angles - direction) + rng.uniform(-1e-3, 1.5e-3, (rows, 3, 1))
-    tips = predict_tips(TRUE, model.tendons, lengths_at_zero_m(model, LENGTHS_M), pulls,
+    tips = predict_tips(TRUE, tendon_paths(model), lengths_at_zero_m(model, LENGTHS_M), pulls,
                         LENGTHS_M)
     measured = tips + rng.normal(0, NOISE_M, tips.shape)
     with open(path, "w", newline="") as f:
@@ -77,7 +77,7 @@ def test_identify_recovers_the_angles_radii_and_slack_of_an_inextensible_robot(t
                                                                               capsys):
     robot = tmp_path / "robot.toml"
     robot.write_text(ROBOT)
-    model = robot_geometry(load_config(robot).robot, inextensible=True)
+    model = robot_geometry(load_config(robot).robot)
     write_recording(tmp_path / "train.csv", model, 300, seed=1)
     truth = write_recording(tmp_path / "val.csv", model, 80, seed=2)
     capsys.readouterr()
@@ -136,10 +136,22 @@ def test_a_real_robot_is_predicted_within_4_percent_of_its_length_held_out(tmp_p
 
 
 def test_an_inextensible_robot_is_refused_where_it_is_not_modelled_yet(tmp_path):
-    cfg = load_config(NITI)
-    with pytest.raises(ConfigError, match="robot.extensible = false.*identify"):
-        model_from_config(cfg)
-    assert robot_geometry(cfg.robot, inextensible=True).sections == 3
+    """The Cosserat plant, markerless tracking and the reference-shape solver are of extensible
+    sections so far: each refused by the key that asks for it, or by the solver's reason."""
+    from app.config import loads_config
+    from core.amorph.solver import Goal, solve
+
+    text = NITI.read_text()
+    for extra, key in (("[sim]\nplant = \"cosserat\"\n", "sim.plant: the Cosserat plant"),
+                       ("[camera]\ntracking = \"markerless\"\n", "camera.tracking")):
+        merged = text.replace("[camera]\n", "[camera]\n" + extra.split("\n", 1)[1]) \
+            if extra.startswith("[camera]") else text + extra
+        with pytest.raises(ConfigError, match=key):
+            loads_config(merged)
+    model = model_from_config(load_config(NITI))
+    assert model.fixed_lengths_m == (0.06, 0.0625, 0.064)
+    solution = solve(Goal(point_camera_m=(0.0, 0.0, 0.4)), model)
+    assert not solution.reachable and "extensible sections so far" in solution.reason
     robot = tmp_path / "robot.toml"
     for text, key in (
             (ROBOT.replace("length_m = 0.065\n", ""), "robot.section\\[1\\].length_m: section 2 "
