@@ -76,6 +76,12 @@ class _Problem:
             e = np.cross([0.0, 0.0, 1.0], plane_normal)[:2]
             e /= np.linalg.norm(e)
             blocks = [np.array([[_S_SCALE, 0.0], [0.0, e[0]], [0.0, e[1]]])] * n
+        # Sections of fixed length: their lengths are no unknowns, q = P x + q0 with q0 the
+        # straight robot at its lengths (its s rows), P's length columns dropped.
+        self.q0 = np.zeros(3 * n)
+        if robot.fixed_lengths_m is not None:
+            blocks = [b[:, 1:] for b in blocks]
+            self.q0[0::3] = robot.fixed_lengths_m
         self.P = _block_diag(blocks)                          # (3N, m)
         # P's columns are orthogonal (one per block row pattern), so its pseudo-inverse is P^T
         # with each row divided by that column's squared norm: least squares, x of a q.
@@ -90,10 +96,12 @@ class _Problem:
         # when routed per section) is bounded by that section's length range: l = L x.
         parts, where = robot.tendons.parts()
         self.L = parts @ self.P
+        self._l0 = parts @ self.q0          # the parts are L x + l0
         self._part_min, self._part_max = robot.length_min_m[where], robot.length_max_m[where]
         if robot.reach is not None:     # what the tendons can hold: linear in l (core.reach)
             g, h = robot.reach.linear_rows(n)
-            self._reach_rows, self._reach_offset = g @ self.L, h - opts.length_margin_m
+            self._reach_rows = g @ self.L
+            self._reach_offset = h - opts.length_margin_m + g @ self._l0
         else:
             self._reach_rows, self._reach_offset = np.zeros((0, self.L.shape[1])), np.zeros(0)
         self.fractions = np.arange(1, opts.samples_per_section + 1) / opts.samples_per_section
@@ -106,10 +114,10 @@ class _Problem:
         self.ftol = _FTOL
 
     def q(self, x) -> np.ndarray:
-        return (self.P @ x).reshape(self.n, 3)
+        return (self.P @ x + self.q0).reshape(self.n, 3)
 
     def x_of(self, q) -> np.ndarray:
-        return self._P_pinv @ np.asarray(q, float).ravel()
+        return self._P_pinv @ (np.asarray(q, float).ravel() - self.q0)
 
     def _eval(self, x):
         """The tip poses at x (cached); the Jacobians are made when first asked for."""
@@ -240,7 +248,7 @@ class _Problem:
 
     def limits(self, x):
         m = self.opts.length_margin_m
-        l = self.L @ x
+        l = self.L @ x + self._l0
         q = self.q(x)
         bend = self.opts.max_bend_rad**2 - np.sum(q[:, 1:] ** 2, axis=1)
         return np.concatenate([l - (self._part_min + m), (self._part_max - m) - l, bend,
@@ -259,7 +267,7 @@ class _Problem:
         reach = self.robot.reach
         if reach is None or not (reach.gravity_coupling_m_per_nm and reach.section_mass_kg):
             return np.zeros(len(self._reach_offset))
-        return reach.gravity_terms_m((self.L @ x).reshape(self.n, 3),
+        return reach.gravity_terms_m((self.L @ x + self._l0).reshape(self.n, 3),
                                      self.robot.tendon_radius_m).ravel()
 
     def _gravity_jac(self, x) -> np.ndarray:

@@ -107,13 +107,24 @@ class ReachBound:
 def reach_bound_for(robot: RobotModel, max_bend_rad: float,
                     length_margin_m: float) -> ReachBound | None:
     """The robot's ReachBound under these limits, made once for each distinct robot (the last
-    32 kept); None when section_chord_bounds cannot bound its map."""
+    32 kept); None when section_chord_bounds cannot bound its map. Sections of fixed length:
+    each chord is its length's at the cell's smallest bend (its parts' limits left out: the
+    bound is only looser)."""
+    if robot.fixed_lengths_m is not None:
+        return _fixed(tuple(robot.fixed_lengths_m), float(max_bend_rad))
     parts, where = robot.tendons.parts()
     parts = np.ascontiguousarray(parts, dtype=float)
     return _cached(parts.tobytes(), parts.shape,
                    np.ascontiguousarray(where, dtype=np.int64).tobytes(),
                    np.ascontiguousarray(robot.length_max_m, dtype=float).tobytes(),
                    float(max_bend_rad), float(length_margin_m))
+
+
+@functools.lru_cache(maxsize=32)
+def _fixed(lengths_m: tuple, max_bend_rad: float) -> ReachBound:
+    cells = max(1, int(np.ceil(max_bend_rad / _CELL_RAD - 1e-9)))
+    lo = np.arange(cells) * _CELL_RAD
+    return ReachBound(np.asarray(lengths_m)[:, None] * np.sinc(lo / (2 * np.pi))[None, :])
 
 
 @functools.lru_cache(maxsize=32)

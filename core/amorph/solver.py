@@ -131,10 +131,6 @@ def solve(goal: Goal, robot: RobotModel, options: SolverOptions | None = None) -
 
 
 def _solve(goal: Goal, robot: RobotModel, opts: SolverOptions) -> Solution:
-    if robot.fixed_lengths_m is not None:
-        raise InvalidGoal("the reference-shape solver is of extensible sections so far: give "
-                          "this robot of fixed-length sections its reference as arcs or tendon "
-                          "lengths")
     if opts.balance not in BALANCE_MODES:
         raise InvalidGoal(f"balance must be one of {', '.join(BALANCE_MODES)}")
     budget = _Budget(opts.time_budget_ms)
@@ -261,7 +257,8 @@ def _plain_reason(problem: _Problem, goal_base) -> str | None:
     """Why the goal cannot be reached, when a glance shows it (no program to run), else None."""
     r = problem.robot
     opts = problem.opts
-    reach = float(np.sum(r.length_max_m - opts.length_margin_m))
+    reach = float(np.sum(r.length_max_m - opts.length_margin_m) if r.fixed_lengths_m is None
+                  else np.sum(r.fixed_lengths_m))
     dist = float(np.linalg.norm(goal_base))
     if dist > reach:
         return (f"the goal is {dist * 1e3:.0f} mm from the robot's base, beyond its reach of "

@@ -58,6 +58,33 @@ def random_goals(n, count, seed):
     return goals
 
 
+def test_sections_of_fixed_length_reach_goals_at_their_lengths():
+    """The NiTi robot's three sections keep their lengths (the solver's unknowns are the bends):
+    goals at the tips of random bends are reached exactly, every part inside its range; one
+    beyond the straight robot is refused at a glance, saying how far it reaches."""
+    from tests.core.test_amorph_reach_bound import niti
+
+    r = niti()
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        q = np.column_stack([r.fixed_lengths_m, rng.uniform(-0.6, 0.6, (3, 2))])
+        goal = transform_points(r.cam_T_base, tip_positions(q)[-1])
+        sol = solve(Goal(point_camera_m=tuple(goal)), r)
+        assert sol.reachable, sol.reason
+        np.testing.assert_allclose(sol.bend[:, 0], r.fixed_lengths_m)
+        arcs = arcs_array(sol)
+        tip_cam = transform_points(r.cam_T_base, pup_chain_transforms(arcs)[-1, :3, 3])
+        assert np.linalg.norm(tip_cam - goal) < 0.5e-3
+        rows, where = r.tendons.parts()
+        parts = rows @ sol.bend.ravel()
+        assert np.all(parts >= r.length_min_m[where]) and np.all(parts <= r.length_max_m[where])
+        np.testing.assert_allclose(r.bend_from_lengths(sol.tendon_lengths_m), sol.bend,
+                                   atol=1e-12)
+    far = transform_points(r.cam_T_base, np.array([0.0, 0.0, 0.19]))
+    sol = solve(Goal(point_camera_m=tuple(far)), r)
+    assert not sol.reachable and "beyond its reach of 186 mm" in sol.reason
+
+
 @pytest.mark.parametrize("n", [2, 3])
 def test_random_reachable_goals_in_3d(n):
     r = robot(n)

@@ -35,7 +35,21 @@ def tapered():
                       routing="from_base")
 
 
-ROBOTS = {"paper 2": paper(2), "paper 3": paper(3), "tapered from the base": tapered()}
+def niti():
+    """Three sections of fixed length (the NiTi robot's), three tendons each from the base:
+    the parts range over the length -+ 4.5 mm x 90 deg."""
+    lengths = (0.06, 0.0625, 0.064)
+    reach = 0.0045 * np.pi / 2
+    return RobotModel(3, 0.0045, tuple(v - reach for v in lengths),
+                      tuple(v + reach for v in lengths), (0.0, 0.0125, 0.0), Intrinsics(),
+                      CAM_T_BASE, tendon_angles_deg=tuple(tuple(90.0 + 120.0 * t + 30.0 * k
+                                                                for t in range(3))
+                                                          for k in range(3)),
+                      routing="from_base", fixed_lengths_m=lengths, pretension_m=0.001)
+
+
+ROBOTS = {"paper 2": paper(2), "paper 3": paper(3), "tapered from the base": tapered(),
+          "fixed lengths": niti()}
 
 
 @st.composite
@@ -45,7 +59,8 @@ def shapes_near_the_limits(draw, robot: RobotModel, max_bend_rad: float):
     rows = []
     for k in range(n):
         lo, hi = robot.length_min_m[k], robot.length_max_m[k] - MARGIN_M
-        s = draw(st.one_of(st.floats(lo, hi), st.floats(hi - 0.02, hi)))
+        s = (draw(st.one_of(st.floats(lo, hi), st.floats(hi - 0.02, hi)))
+             if robot.fixed_lengths_m is None else robot.fixed_lengths_m[k])
         theta = draw(st.one_of(st.floats(0.0, max_bend_rad),
                                st.floats(0.8 * max_bend_rad, max_bend_rad)))
         phi = draw(st.floats(-np.pi, np.pi))
@@ -85,7 +100,8 @@ def test_the_bound_is_tight_along_the_axis_and_falls_with_the_angle(name):
     robot = ROBOTS[name]
     bound = reach_bound_for(robot, np.deg2rad(90.0), MARGIN_M)
     along = bound.bound_m(0.0)
-    straight = float(np.sum(robot.length_max_m - MARGIN_M))   # every section straight, longest
+    straight = float(np.sum(robot.length_max_m - MARGIN_M)   # every section straight, longest
+                     if robot.fixed_lengths_m is None else np.sum(robot.fixed_lengths_m))
     assert straight <= along <= straight + 1e-3
     values = [bound.bound_m(b) for b in np.linspace(0.0, np.pi, 37)]
     assert np.all(np.diff(values) <= 1e-12)

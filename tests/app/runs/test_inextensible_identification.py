@@ -136,10 +136,9 @@ def test_a_real_robot_is_predicted_within_4_percent_of_its_length_held_out(tmp_p
 
 
 def test_an_inextensible_robot_is_refused_where_it_is_not_modelled_yet(tmp_path):
-    """The Cosserat plant, markerless tracking and the reference-shape solver are of extensible
-    sections so far: each refused by the key that asks for it, or by the solver's reason."""
+    """The Cosserat plant and markerless tracking are of extensible sections so far: each
+    refused by the key that asks for it."""
     from app.config import loads_config
-    from core.amorph.solver import Goal, solve
 
     text = NITI.read_text()
     for extra, key in (("[sim]\nplant = \"cosserat\"\n", "sim.plant: the Cosserat plant"),
@@ -150,8 +149,6 @@ def test_an_inextensible_robot_is_refused_where_it_is_not_modelled_yet(tmp_path)
             loads_config(merged)
     model = model_from_config(load_config(NITI))
     assert model.fixed_lengths_m == (0.06, 0.0625, 0.064)
-    solution = solve(Goal(point_camera_m=(0.0, 0.0, 0.4)), model)
-    assert not solution.reachable and "extensible sections so far" in solution.reason
     robot = tmp_path / "robot.toml"
     for text, key in (
             (ROBOT.replace("length_m = 0.065\n", ""), "robot.section\\[1\\].length_m: section 2 "
