@@ -49,7 +49,6 @@ def _validate_fixed_lengths(cfg: Config) -> None:
         t = cfg.robot.value(0, "tendons")
         _require(len(slack) == cfg.robot.sections and all(len(row) == t for row in slack),
                  "sim.tendon_slack_m", f"one number, or {cfg.robot.sections} lists of {t}")
-    _require(cfg.sim.plant == "pcc", "sim.plant", f"the Cosserat plant {why}: use \"pcc\"")
     _require(cfg.camera.tracking != "markerless", "camera.tracking",
              f"markerless tracking {why}: track markers")
 

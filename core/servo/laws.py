@@ -27,6 +27,9 @@ Four tendons a section (or any more than three) leave tendon motions that change
 part there; the setpoint's own part there (left by a length stop that clipped one tendon and
 not its antagonist) is brought back to zero at the law's gain: each tendon is then as long as
 its path in the model, none longer (slack) and none shorter (pulling against the others).
+Sections of fixed length have such motions with three tendons too (a section's tendons pulled
+together bend nothing): there the setpoint's part is held against the shape the image shows
+(LawContext.take_up), every tendon taut.
 
 A reference that moves (Follow mode, a timed trajectory) gives every law its own motion as a
 feedforward: feedforward_mps (N, T), the reference's tendon lengths' change since the last command
@@ -82,16 +85,42 @@ class LawContext:
         """J_shape (3N, N T) at the shape the tendon lengths (N, T) hold."""
         return self.tendons.shape_jacobian(lengths_m, self.marker_offset_m)
 
-    def taut(self, raw_mps: np.ndarray, previous_m: np.ndarray) -> np.ndarray:
+    def taut(self, raw_mps: np.ndarray, previous_m: np.ndarray,
+             estimated_m: np.ndarray | None = None) -> np.ndarray:
         """raw plus the motion that takes the setpoint's part in the null space (pretension,
-        four tendons a section; a fixed-length section's shared pull) back to its rest at the
-        gain (the module's docstring; TendonRouting.rest_null_m)."""
+        four tendons a section) back to its rest at the gain (the module's docstring); for
+        sections of fixed length, estimated_m (the lengths of the shape the image shows) given,
+        take_up's."""
         null = self.tendons.null_space_basis
         if not null.shape[1]:
             return raw_mps
+        if self.tendons.is_fixed_length and estimated_m is not None:
+            return raw_mps + self.gain * self.take_up(previous_m, estimated_m).reshape(
+                raw_mps.shape)
         drift = null @ (null.T @ np.asarray(previous_m, float).ravel()
                         - self.tendons.rest_null_m())
         return raw_mps - self.gain * drift.reshape(raw_mps.shape)
+
+    def take_up(self, previous_m, estimated_m) -> np.ndarray:
+        """(sum T_i,) m: the motion, in the null space, of each section's own tendons
+        together toward the rest pretension, but no further than keeps every one of them
+        taut on the shape the image shows. A fixed-length robot's tendons stretch, so its
+        bends fall short of the model's, and an antagonist paid out by the model's amount
+        goes slack: a section left with one taut tendon bends only toward it. Taut here: the
+        setpoint no longer than the observed shape's length (which is its path less the
+        pretension pull), so a slack tendon is taken up by pulling its section's tendons in."""
+        prev = np.asarray(previous_m, float).ravel()
+        gap = np.asarray(estimated_m, float).ravel() - prev     # > 0: taut by this much more
+        rest = self.tendons.lengths(np.zeros((self.tendons.sections, 3)))
+        section = self.tendons.section_of_tendon()
+        shift = np.zeros_like(prev)
+        for k in range(self.tendons.sections):
+            mine = section == k
+            # Toward rest (on average over the section's tendons), but not past the point
+            # where the least taut one would go slack; pulled in where one is slack already.
+            shift[mine] = min(float(np.mean(rest[mine] - prev[mine])), float(gap[mine].min()))
+        null = self.tendons.null_space_basis
+        return null @ (null.T @ shift)
 
 
 def _inputs(ctx: LawContext, features, reference, lengths_m, previous_m, dt_s: float):
@@ -135,7 +164,7 @@ class PaperLaw:
         j_pinv, singular = dls_pinv_with_singular_values(j_shape, ctx.damping)
         error = solve_blocks(blocks, f - f_ref)
         raw = _fed_forward(ctx.taut(self.shape_velocity(ctx, j_pinv, error, dt_s)
-                                    .reshape(prev.shape), prev), feedforward_mps)
+                                    .reshape(prev.shape), prev, lengths), feedforward_mps)
         step = finish_step(raw, prev, dt_s, ctx.limits, blocks, j_shape, singular)
         self.after(step, error, dt_s)
         return step
@@ -201,8 +230,8 @@ class EndEffectorLaw:
         j_tip = j_shape[-3:]                                   # (3, N T): the tip's point
         j_pinv, _ = dls_pinv_with_singular_values(j_tip, ctx.damping)
         error = solve_blocks(blocks[-1:], (f - f_ref)[-1:])
-        raw = _fed_forward(ctx.taut((-ctx.gain * (j_pinv @ error)).reshape(prev.shape), prev),
-                           feedforward_mps)
+        raw = _fed_forward(ctx.taut((-ctx.gain * (j_pinv @ error)).reshape(prev.shape), prev,
+                                    lengths), feedforward_mps)
         return finish_step(raw, prev, dt_s, ctx.limits, blocks, j_shape, singular)
 
 

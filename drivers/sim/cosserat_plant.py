@@ -1,6 +1,9 @@
 """A plant the controller was not built on: the robot as a soft, extensible Cosserat rod
 (PyElastica 1.0), hanging from its base, each section bent and compressed by the tendons that
-length-controlled motors pull.
+length-controlled motors pull. A robot of fixed-length sections (the tendon map's
+fixed_lengths_m) is a stiff rod instead (NiTi or steel with spacer disks): each section's rest
+length its own, [sim.cosserat]'s stiffnesses the rod's, not scaled with the disks' radius;
+every tendon's slack ([sim] tendon_slack_m) is its length beyond what its motor holds.
 
 - One rod, `elements_per_section` elements per section, each section's rest length its longest
   (an origami module springs open when its tendons go slack), its radius the section's body
@@ -111,7 +114,7 @@ class _Loads(ea.NoForces):
         w.path_m -= steps
         rate = (w.path_m - w.last_path_m) / w.rod.time_step_s
         w.last_path_m[:] = w.path_m
-        stretch = w.path_m - w.tendon_m.reshape(-1)
+        stretch = w.path_m - w.tendon_m.reshape(-1) - w.slack_m
         w.tension_n[:] = np.maximum(0.0, w.rod.servo_stiffness_n_per_m * stretch
                                     + w.rod.servo_damping_ns_per_m * rate)
         apply_tendon_loads(system.position_collection, system.director_collection, first, nodes,
@@ -140,6 +143,7 @@ class CosseratPlant:
         self.path_m = np.zeros(tendons)
         self.last_path_m = np.zeros(tendons)
         self.tension_n = np.zeros(tendons)
+        self.slack_m = params.slack_m.reshape(-1).copy()   # a tendon's length beyond its motor's
         self.time_s = 0.0
         self._reset(start_lengths_m)
 
@@ -168,8 +172,11 @@ class CosseratPlant:
             youngs_modulus=1.0, shear_modulus=1.0, position=nodes)
         # A thin-walled module: a section's stretch and shear stiffness grow with its radius,
         # its bending and torsion stiffness with the radius cubed (the defaults are the paper's
-        # 25 mm module's); on the joints between elements, the mean of the two.
-        scale = radius / PAPER_BODY_RADIUS_M
+        # 25 mm module's); on the joints between elements, the mean of the two. Sections of
+        # fixed length are a rod (NiTi, steel) with spacer disks: [sim.cosserat]'s stiffnesses
+        # are the rod's own, whatever the disks' radius.
+        fixed = p.model_tendons.is_fixed_length
+        scale = np.ones_like(radius) if fixed else radius / PAPER_BODY_RADIUS_M
         joint = (scale[1:] ** 3 + scale[:-1] ** 3) / 2
         rod.shear_matrix[0, 0, :] = rod.shear_matrix[1, 1, :] = c.shear_stiffness_n * scale
         rod.shear_matrix[2, 2, :] = c.axial_stiffness_n * scale
@@ -204,8 +211,8 @@ class CosseratPlant:
 
     def _reset(self, lengths_m) -> None:
         p = self.params
-        start = (np.broadcast_to(p.length_min_m, p.lengths_shape) if lengths_m is None
-                 else np.array(lengths_m, float).reshape(p.lengths_shape))
+        start = p.start_lengths_m() if lengths_m is None else \
+            np.array(lengths_m, float).reshape(p.lengths_shape)
         self.motor_m = np.clip(start, p.length_min_m, p.length_max_m)
         self.tendon_m = self.motor_m.copy()     # the motor's end of the tendon, after backlash
         self.setpoint_m = self.motor_m.copy()

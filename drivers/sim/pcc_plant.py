@@ -61,12 +61,28 @@ class SimRobotParams:
 
     @property
     def rest_lengths_m(self) -> np.ndarray:
-        """(N,) each section's longest length."""
+        """(N,) each section's longest length (its own, for sections of fixed length)."""
+        fixed = self.model_tendons.fixed_lengths_m
+        if fixed is not None:
+            return np.asarray(fixed, float)
         if self.section_length_max_m is not None:
             return np.asarray(self.section_length_max_m, float)
         if np.ndim(self.length_max_m) != 0:
             raise ValueError("SimRobotParams: give section_length_max_m with a motor's own stops")
         return np.full(self.sections, float(self.length_max_m))
+
+    def start_lengths_m(self) -> np.ndarray:
+        """(N, T) where the motors start when nothing says: retracted (each tendon at its
+        shortest), or for fixed lengths straight and taut (the model's rest)."""
+        rest = self.model_tendons
+        if rest.is_fixed_length:
+            return rest.lengths(np.zeros((self.sections, 3))).reshape(self.lengths_shape)
+        return np.broadcast_to(self.length_min_m, self.lengths_shape).copy()
+
+    @property
+    def slack_m(self) -> np.ndarray:
+        """(N, T) each tendon's slack: its length beyond what its motor holds."""
+        return np.broadcast_to(np.asarray(self.tendon_slack_m, float), self.lengths_shape)
 
     @property
     def body_radii_m(self) -> np.ndarray:
@@ -119,13 +135,8 @@ class PccPlant:
 
     def _reset(self, lengths_m) -> None:
         p = self.params
-        if lengths_m is None:        # retracted: or, for fixed lengths, straight and taut
-            rest = p.model_tendons
-            start = (np.broadcast_to(p.length_min_m, p.lengths_shape)
-                     if not rest.is_fixed_length else rest.lengths(
-                         np.zeros((p.sections, 3))).reshape(p.lengths_shape))
-        else:
-            start = np.array(lengths_m, float).reshape(p.lengths_shape)
+        start = p.start_lengths_m() if lengths_m is None else \
+            np.array(lengths_m, float).reshape(p.lengths_shape)
         self.lengths_m = np.clip(start, p.length_min_m, p.length_max_m)
         self.motor_m = self.lengths_m.copy()
         self.setpoint_m = self.lengths_m.copy()
@@ -172,7 +183,7 @@ class PccPlant:
         """The bend (N, 3) of fixed-length sections whose motors hold lengths_m (N, T)."""
         p = self.params
         fixed = np.asarray(routing.fixed_lengths_m)
-        own = lengths_m + np.broadcast_to(np.asarray(p.tendon_slack_m, float), p.lengths_shape)
+        own = lengths_m + p.slack_m
         paths = TendonRouting(routing.radii_m, routing.angles_rad, routing.routing)
         q, _ = bend_of_lengths(paths, fixed, own.ravel(), p.backbone_bending_stiffness_nm2
                                / fixed, p.tendon_stiffness_n_per_m)

@@ -46,13 +46,17 @@ SCENARIOS = {"pcc": ROOT / "static" / "scenarios" / "tapered_three_sections.toml
              "realistic": ROOT / "static" / "scenarios" / "realistic_tapered_three_sections.toml",
              # Not tapered: the NiTi robot of fixed-length sections (issue 33), on the same
              # protocol and table.
-             "niti": ROOT / "static" / "scenarios" / "niti_three_sections.toml"}
+             "niti": ROOT / "static" / "scenarios" / "niti_three_sections.toml",
+             "niti_cosserat": ROOT / "static" / "scenarios" / "niti_three_sections_cosserat.toml"}
 TITLES = {"pcc": "tapered 3 sections, 4 tendons a section routed from the base, PCC plant, "
                  "sampled references",
           "realistic": "tapered 3 sections, 4 tendons a section routed from the base, "
                        "realistic Cosserat profile, taught references",
           "niti": "NiTi 3 sections of fixed length, 3 tendons a section routed from the base, "
-                  "PCC plant (slack-aware statics), sampled references"}
+                  "PCC plant (slack-aware statics), sampled references",
+          "niti_cosserat": "NiTi 3 sections of fixed length, 3 tendons a section routed from "
+                           "the base, Cosserat plant (a stiff rod under gravity), sampled "
+                           "references"}
 
 
 def run_one(params: dict, folder: Path) -> dict:

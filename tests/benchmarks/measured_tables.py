@@ -87,7 +87,9 @@ def tapered() -> str:
     labels = {"pcc": "PCC plant, sampled references",
               "realistic": "realistic Cosserat profile, taught references, camera calibrated",
               "niti": "NiTi robot of fixed-length sections (3 tendons a section from the base), "
-                      "PCC plant with slack-aware statics, sampled references"}
+                      "PCC plant with slack-aware statics, sampled references",
+              "niti_cosserat": "the same NiTi robot on the Cosserat plant (a stiff rod under "
+                               "gravity, tendons of 10 kN/m, gain 1), sampled references"}
     out = ["| bench | converged | task space (px / mm) | configuration space (px / mm) | "
            "settling, 10 % (s) | true tip, mean / max (mm) | wall |",
            "|---|---|---|---|---|---|---|"]

@@ -42,6 +42,20 @@ def test_the_loop_converges_on_the_cosserat_plant(scenario, truth_mm):
         assert dropped >= 1 and unseen >= 1, (dropped, unseen)   # the seed's draw met both
 
 
+def test_a_niti_robot_of_fixed_length_sections_converges_on_the_cosserat_plant():
+    """static/scenarios/niti_three_sections_cosserat.toml: a stiff rod hanging under gravity,
+    nine tendons from the base, each with its slack and its stretch; the loop takes the slack
+    up (core.servo.laws.LawContext.take_up) and converges through rendered images."""
+    pytest.importorskip("elastica")
+    cfg = load_config(ROOT / "static" / "scenarios" / "niti_three_sections_cosserat.toml",
+                      need_reference=True)
+    cfg.run = dataclasses.replace(cfg.run, duration_s=10.0)
+    m = run_experiment(cfg).metrics
+    assert m["converged"] and m["markers_lost"] == 0, m["steady_state"]
+    assert m["steady_state"]["task_px"] < 3 and m["steady_state"]["config_px"] < 3
+    assert m["truth"]["tip_error_mm"] < 3.0
+
+
 def test_a_missing_pyelastica_is_named_with_its_fix(monkeypatch):
     import builtins
 

@@ -73,8 +73,8 @@ def test_a_tapered_robot_with_four_tendons_routed_from_the_base_converges(tmp_pa
 def test_a_niti_robot_of_fixed_length_sections_converges_and_holds_its_pretension():
     """static/scenarios/niti_three_sections.toml through rendered images: three sections that
     keep their length, nine tendons from the base, each with its own slack, on the PCC plant's
-    slack-aware statics. The shape converges; every command keeps the sections' shared
-    pretension (its null-space part at rest), every tendon taut."""
+    slack-aware statics. The shape converges, and at the end every tendon is taut on the plant
+    (the law takes a slack one up against the shape the image shows)."""
     from app.runs.experiment import run_experiment
 
     cfg = load_config(ROOT / "static/scenarios/niti_three_sections.toml", need_reference=True)
@@ -84,12 +84,19 @@ def test_a_niti_robot_of_fixed_length_sections_converges_and_holds_its_pretensio
     assert m["converged"] and m["markers_lost"] == 0, m["steady_state"]
     assert m["steady_state"]["task_px"] < 3 and m["steady_state"]["task_mm"] < 3
     assert m["truth"]["tip_error_mm"] < 3.0
+    from app.devices.sim import sim_robot_params
+    from core.tendon_routing import TendonRouting
+    from core.tendon_statics import bend_of_lengths
+
     model = model_from_config(cfg)
-    commands = np.array([rec.setpoint_m for rec in result.records]).reshape(
-        len(result.records), -1)
-    null = model.tendons.null_space()
-    np.testing.assert_allclose(commands @ null, np.broadcast_to(model.tendons.rest_null_m(),
-                                                                (len(commands), 3)), atol=1e-5)
+    params = sim_robot_params(cfg, model)
+    true = params.true_tendons
+    fixed = np.array(true.fixed_lengths_m)
+    own = result.records[-1].setpoint_m + params.slack_m
+    _, tension = bend_of_lengths(TendonRouting(true.radii_m, true.angles_rad, true.routing),
+                                 fixed, own.ravel(), params.backbone_bending_stiffness_nm2
+                                 / fixed, params.tendon_stiffness_n_per_m)
+    assert np.all(tension > 0.5), tension
 
 
 def test_cli_refuses_unknown_key_with_status_2_and_runs_nothing(tmp_path):

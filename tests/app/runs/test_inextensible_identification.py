@@ -136,17 +136,12 @@ def test_a_real_robot_is_predicted_within_4_percent_of_its_length_held_out(tmp_p
 
 
 def test_an_inextensible_robot_is_refused_where_it_is_not_modelled_yet(tmp_path):
-    """The Cosserat plant and markerless tracking are of extensible sections so far: each
-    refused by the key that asks for it."""
+    """Markerless tracking is of extensible sections so far: refused by its key."""
     from app.config import loads_config
 
-    text = NITI.read_text()
-    for extra, key in (("[sim]\nplant = \"cosserat\"\n", "sim.plant: the Cosserat plant"),
-                       ("[camera]\ntracking = \"markerless\"\n", "camera.tracking")):
-        merged = text.replace("[camera]\n", "[camera]\n" + extra.split("\n", 1)[1]) \
-            if extra.startswith("[camera]") else text + extra
-        with pytest.raises(ConfigError, match=key):
-            loads_config(merged)
+    merged = NITI.read_text().replace("[camera]\n", "[camera]\ntracking = \"markerless\"\n")
+    with pytest.raises(ConfigError, match="camera.tracking: markerless tracking"):
+        loads_config(merged)
     model = model_from_config(load_config(NITI))
     assert model.fixed_lengths_m == (0.06, 0.0625, 0.064)
     robot = tmp_path / "robot.toml"

@@ -233,3 +233,42 @@ def test_the_feedforward_keeps_up_with_a_moving_reference_that_feedback_alone_la
         lags[fed] = np.max(np.abs(setpoint - ref_lengths))
     assert lags[False] > 0.5 * 0.004 / 0.5          # feedback alone: about speed / gain
     assert lags[True] < 0.004 * 0.1                  # within a cycle's motion
+
+
+NITI = TendonRouting(radii_m=(0.0045,) * 3,
+                     angles_rad=tuple(np.deg2rad([90.0, 210.0, 330.0]) + np.deg2rad(30.0 * k)
+                                      for k in range(3)),
+                     routing="from_base", fixed_lengths_m=(0.06, 0.0625, 0.064),
+                     pretension_m=0.001)
+NITI_REACH = 0.0045 * np.pi / 2
+NITI_LIMITS = TendonLimits(*(NITI.lengths(np.zeros((3, 3))).reshape(3, 3) + sign * np.cumsum(
+    [NITI_REACH] * 3)[:, None] for sign in (-1, 1)), 0.02)
+NITI_CTX = LawContext(INTR, CAM_T_BASE[:3, :3], NITI, OFFSET, 0.5, NITI_LIMITS)
+
+
+@pytest.mark.parametrize("name", ["paper", "integral", "end_effector"])
+def test_a_slack_tendon_of_a_fixed_length_section_is_taken_up_and_the_shape_stays(name):
+    """At the reference, sections of fixed length: the setpoint's tendons of the second
+    section paid out 2 mm beyond what the image shows (slack: its bend would come from two of
+    its tendons, or one). The law pulls them in together, in the null space (the model's shape
+    does not move), until the least taut is as taut as the pretension: its length the shape's,
+    at (1 - gain dt) a cycle. Every tendon pulled 2 mm past that: paid back out to the rest's
+    pretension (here the shape's), no further."""
+    q = np.column_stack([NITI.fixed_lengths_m, [[0.3, -0.2], [0.1, 0.4], [-0.3, 0.2]]])
+    shown = NITI.lengths(q).reshape(3, 3)                   # the shape the image shows
+    pts = transform_points(CAM_T_BASE, feature_points(q, OFFSET))
+    ref = features_from_points(pts, INTR)
+    slack = np.zeros((3, 3))
+    slack[1] = 0.002
+    setpoint = shown + slack
+    law = make_law(name)
+    for _ in range(40):
+        setpoint = law.step(NITI_CTX, ref, ref, shown, setpoint, 0.1).setpoint_m
+    np.testing.assert_allclose(NITI.bend_from_lengths(setpoint), q, atol=1e-9)
+    np.testing.assert_allclose(setpoint, shown, atol=0.002 * 0.95 ** 40 + 1e-9)
+    setpoint = shown - 0.002
+    for _ in range(40):
+        setpoint = law.step(NITI_CTX, ref, ref, shown, setpoint, 0.1).setpoint_m
+        assert np.all(setpoint <= shown + 1e-12)               # never past taut
+    np.testing.assert_allclose(NITI.bend_from_lengths(setpoint), q, atol=1e-9)
+    np.testing.assert_allclose(setpoint, shown, atol=0.002 * 0.95 ** 40 + 1e-9)
