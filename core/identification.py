@@ -145,11 +145,74 @@ def predict_tips(kin: Kinematics, drawn: TendonRouting, lengths_at_zero_m: np.nd
 @dataclass(frozen=True)
 class Fit:
     """kinematics: the fitted parameters; standard_errors: the same shape, each parameter's;
-    residuals_m (R,): each row's tip error; cost: the robust cost at the solution."""
+    residuals_m (R,): each row's tip error; cost: the robust cost at the solution;
+    undetermined: the combinations of parameters the recording does not determine (each a
+    tuple of parameter names, parameter_names'), which their standard errors do not show."""
     kinematics: Kinematics
     standard_errors: Kinematics
     residuals_m: np.ndarray
     cost: float
+    undetermined: tuple = ()
+
+
+def parameter_names(sections: int, tendons: int) -> list[str]:
+    """Kinematics.vector()'s entries in words, 1-based (layout's order)."""
+    at = layout(sections, tendons)
+    names = [""] * at["marker"].stop
+    for i, axis in enumerate("xyz"):
+        names[at["base_rotvec"].start + i] = f"the base's rotation ({axis})"
+        names[at["base_position"].start + i] = f"the base's position ({axis})"
+        names[at["marker"].start + i] = f"the marker offset ({axis})"
+    for k in range(sections):
+        names[at["angles"].start + k] = f"section {k + 1}'s angle offset"
+        names[at["gains"].start + k] = f"section {k + 1}'s radius"
+        names[at["bending"].start + k] = f"section {k + 1}'s bending stiffness"
+        for j in range(tendons):
+            names[at["zeros"].start + k * tendons + j] = \
+                f"section {k + 1} tendon {j + 1}'s zero offset"
+    names[at["tendon"].start] = "the tendons' stiffness"
+    return names
+
+
+def undetermined_combinations(jac: np.ndarray, names: list[str],
+                              relative: float = 1e-6) -> tuple:
+    """The parameter combinations a fit's Jacobian (M, P) leaves flat: its right singular
+    vectors whose singular value (the columns scaled to one) is below relative x the largest,
+    each as the names (P,) of the parameters with a part of at least 0.2 in it."""
+    norms = np.linalg.norm(jac, axis=0)
+    scaled = jac / np.where(norms > 0, norms, 1.0)
+    _, sv, vt = np.linalg.svd(scaled, full_matrices=False)
+    flat = [vt[i] for i in range(len(sv)) if sv[i] < relative * sv[0]]
+    flat += [np.eye(len(names))[i] for i in np.flatnonzero(norms == 0)]
+    out = []
+    for v in _reduced(np.array(flat).reshape(-1, len(names))):
+        out.append(tuple(names[j] for j in np.flatnonzero(np.abs(v) >= 0.2 * np.abs(v).max())))
+    return tuple(out)
+
+
+def _reduced(basis: np.ndarray) -> np.ndarray:
+    """The reduced row echelon form of a few rows (K, P): the same span, each row as sparse as
+    the span allows (a section's common slack apart from the next section's, where the SVD mixes
+    them). Written here: a Gauss-Jordan elimination of a handful of rows."""
+    rows = basis.copy()
+    # A singular vector's parts off the flat combination are rounding (1e-6 of it, or less):
+    # not pivots.
+    tiny = 1e-3 * (np.abs(rows).max() if rows.size else 1.0)
+    rows[np.abs(rows) < tiny] = 0.0
+    lead = 0
+    for r in range(len(rows)):
+        while lead < rows.shape[1] and np.max(np.abs(rows[r:, lead])) < tiny:
+            lead += 1
+        if lead == rows.shape[1]:
+            return rows[:r]
+        pivot = r + int(np.argmax(np.abs(rows[r:, lead])))
+        rows[[r, pivot]] = rows[[pivot, r]]
+        rows[r] /= rows[r, lead]
+        for other in range(len(rows)):
+            if other != r:
+                rows[other] -= rows[other, lead] * rows[r]
+        lead += 1
+    return rows
 
 
 def fit(drawn: TendonRouting, lengths_at_zero_m: np.ndarray, displacements_m: np.ndarray,
@@ -210,8 +273,9 @@ def fit(drawn: TendonRouting, lengths_at_zero_m: np.ndarray, displacements_m: np
         errors = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     except np.linalg.LinAlgError:
         errors = np.full(result.x.size, np.nan)
+    names = [name for name, f in zip(parameter_names(n, t), free, strict=True) if f]
     return Fit(full(result.x), full(errors), np.linalg.norm(res, axis=1),
-               float(result.cost))
+               float(result.cost), undetermined_combinations(jac, names))
 
 
 def error_figures(errors_m: np.ndarray, robot_length_m: float) -> dict:

@@ -135,11 +135,11 @@ def body_points(depth_m: np.ndarray, predicted_bend, intrinsics: Intrinsics,
 
 def fit_arcs(points, prior_bend, start_bend, body_radius_m,
              settings: MarkerlessSettings = MarkerlessSettings(), rng=None, anchors=None,
-             marker_offset_m=(0.0, 0.0, 0.0)) -> MarkerlessFit:
+             marker_offset_m=(0.0, 0.0, 0.0), fixed_lengths_m=None) -> MarkerlessFit:
     """The arcs (N, 3) whose tube best holds the body points (P, 3, base frame), near
     prior_bend, from start_bend. anchors: (N, 3) base-frame points of the markers seen (NaN
     rows: none), each at marker_offset_m ((3,) or (N, 3)) in its section's tip frame: a strong
-    term each."""
+    term each. fixed_lengths_m (N,): sections of fixed length, their bends alone fitted."""
     s = settings
     points = np.asarray(points, float)
     anchored = np.zeros(len(prior_bend), bool) if anchors is None else \
@@ -152,27 +152,37 @@ def fit_arcs(points, prior_bend, start_bend, body_radius_m,
     prior = np.asarray(prior_bend, float)
     n = len(prior)
     weights = np.tile([s.length_prior_weight, s.prior_weight, s.prior_weight], n)
+    # The unknowns: every bend coordinate, or for fixed lengths the bends (the lengths held).
+    free = np.ones(3 * n, bool)
+    base = np.asarray(start_bend, float).ravel().copy()
+    if fixed_lengths_m is not None:
+        free[0::3] = False
+        base[0::3] = fixed_lengths_m
     rows = np.flatnonzero(np.repeat(anchored, 3))          # the anchored sections' x, y, z
     targets = np.zeros((0, 3)) if anchors is None else np.asarray(anchors, float)
     last: dict = {}
 
-    def both(x):
-        # least_squares asks for the residuals and then the Jacobian at the same x: one pass.
-        if last.get("x") is None or not np.array_equal(last["x"], x):
+    def both(y):
+        # least_squares asks for the residuals and then the Jacobian at the same y: one pass.
+        if last.get("y") is None or not np.array_equal(last["y"], y):
+            x = base.copy()
+            x[free] = y
             q = x.reshape(n, 3)
             r, j = tube_residuals(q, points, body_radius_m, s.tube_samples)
-            parts = [r, weights * (x - prior.ravel())]
-            jacs = [j, np.diag(weights)]
+            parts = [r, (weights * (x - prior.ravel()))[free]]
+            jacs = [j[:, free], np.diag(weights)[free][:, free]]
             if len(rows):
                 gap = feature_points(q, marker_offset_m) - targets
                 parts.append(s.anchor_weight * gap[anchored].ravel())
                 jacs.append(s.anchor_weight * feature_point_jacobian_bend(
-                    q, marker_offset_m)[rows])
-            last.update(x=x.copy(), out=(np.concatenate(parts), np.vstack(jacs)))
+                    q, marker_offset_m)[rows][:, free])
+            last.update(y=y.copy(), out=(np.concatenate(parts), np.vstack(jacs)))
         return last["out"]
 
-    result = least_squares(lambda x: both(x)[0], np.asarray(start_bend, float).ravel(),
+    result = least_squares(lambda y: both(y)[0], base[free],
                            jac=lambda x: both(x)[1], loss="soft_l1", f_scale=s.loss_scale_m,
                            max_nfev=s.max_evaluations, xtol=s.tolerance, ftol=s.tolerance,
                            gtol=s.tolerance)
-    return MarkerlessFit(result.x.reshape(n, 3), len(points))
+    x = base.copy()
+    x[free] = result.x
+    return MarkerlessFit(x.reshape(n, 3), len(points))

@@ -165,7 +165,7 @@ class MarkerlessTracker:
         settings = dataclasses.replace(self.settings, max_evaluations=(
             self.settings.warm_evaluations if warm else self.settings.max_evaluations))
         bend = fit_arcs(points, prior, start, radius, settings, self._rng, anchors,
-                        offsets).bend
+                        offsets, m.fixed_lengths_m).bend
         return self._judge(bend, prior, points, anchors, offsets)
 
     def _judge(self, bend, prior, points, anchors=None, offsets=None) -> MarkerlessObservation:

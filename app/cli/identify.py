@@ -60,7 +60,8 @@ def identify_command(args) -> int:
                       fit_marker_offset=args.fit_marker_offset,
                       repeat_tolerance_m=args.repeat_tolerance_mm * 1e-3)
     if args.json:
-        keep = ("train", "holdout", "floor_mm", "floor_pairs", "by_label", "parameters")
+        keep = ("train", "holdout", "floor_mm", "floor_pairs", "by_label", "parameters",
+                "undetermined")
         print(json.dumps({k: report[k] for k in keep if k in report}))
         return 0
     for part in ("train", "holdout"):
@@ -87,6 +88,10 @@ def identify_command(args) -> int:
         print("bending stiffness over the first section's: " + ", ".join(
             f"{k:.2f}" for k in p["bending_stiffness_ratio"])
             + f"; tendons' k d^2 / K_1: {p['tendon_stiffness_ratio']:.1f}")
+    for combination in report["undetermined"]:
+        print("the recording leaves a combination of these free (changed together, they move "
+              "no tip; a tendon's slack shows where it goes slack or pulls alone): "
+              + ", ".join(combination))
     print(f"wrote {args.out}, {args.out}.report.json and {args.out}.png")
     return 0
 

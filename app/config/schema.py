@@ -38,19 +38,13 @@ class Config:
 
 
 
-def _validate_fixed_lengths(cfg: Config) -> None:
-    """What a robot of fixed-length sections (robot.extensible = false) is not modelled in yet,
-    refused by the key that asks for it."""
-    if cfg.robot.inextensible_lengths_m() is None:
-        return
-    why = "is of extensible sections so far (robot.extensible = false here)"
+def _validate_slack(cfg: Config) -> None:
+    """[sim] tendon_slack_m: one number, or one a tendon."""
     slack = cfg.sim.tendon_slack_m
     if not isinstance(slack, int | float):
         t = cfg.robot.value(0, "tendons")
         _require(len(slack) == cfg.robot.sections and all(len(row) == t for row in slack),
                  "sim.tendon_slack_m", f"one number, or {cfg.robot.sections} lists of {t}")
-    _require(cfg.camera.tracking != "markerless", "camera.tracking",
-             f"markerless tracking {why}: track markers")
 
 
 def validate(cfg: Config, *, need_reference: bool) -> Config:
@@ -64,7 +58,7 @@ def validate(cfg: Config, *, need_reference: bool) -> Config:
                      cfg.robot.value(0, "tendons"))
     validate_app(cfg.app)
     validate_record(cfg.record)
-    _validate_fixed_lengths(cfg)
+    _validate_slack(cfg)
     if cfg.identified is not None:
         validate_identified(cfg.identified, cfg.robot.sections, cfg.robot.value(0, "tendons"))
     if need_reference:

@@ -44,8 +44,9 @@ class SimConfig:
     # its depth; any other tracking then sees no marker and holds, as with every marker lost).
     draw_markers: bool = True
     # A robot of fixed-length sections (robot.extensible = false) on the PCC plant: the
-    # backbone's E I, the tendons' stiffness and each tendon's slack, one number for all or a
-    # list a section (drivers.sim.pcc_plant, core.tendon_statics).
+    # backbone's E I and the tendons' stiffness (drivers.sim.pcc_plant, core.tendon_statics);
+    # and each tendon's slack, its length beyond its motor's, one number for all or a list a
+    # section (on the Cosserat plant too, every robot's).
     backbone_bending_stiffness_nm2: float = 2.45e-3
     tendon_stiffness_n_per_m: float = 1.0e4
     tendon_slack_m: float | list[list[float]] = 0.0

@@ -118,7 +118,7 @@ def read_run(path: Path, cfg) -> Recording:
     from app.runs.recorded_run import RecordedRun, run_mcap_of
 
     mcap = run_mcap_of(path)
-    zero = lengths_at_zero_m(model_from_config(cfg))
+    zero = lengths_at_zero_m(model_from_config(cfg), cfg.robot.inextensible_lengths_m())
     displacements, tips = [], []
     with RecordedRun(mcap) as run:
         for k, msg in enumerate(run.servo):
@@ -194,6 +194,9 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
     report["floor_pairs"] = len(repeated_pairs(rec.displacements_m, repeat_tolerance_m))
     report["floor_tolerance_mm"] = repeat_tolerance_m * 1e3
     report["parameters"] = _parameters(kin, result.standard_errors, model, zero, fixed)
+    # What the recording leaves free: a common slack of a section whose tendons were all taut in
+    # every row (a common pull is then a pretension, which bends nothing), for one.
+    report["undetermined"] = [list(c) for c in result.undetermined]
     _write_fitted(cfg_path, model, out, kin, zero, pull_sign, report, fixed)
     Path(f"{out}.report.json").write_text(json.dumps(report, indent=2) + "\n")
     figure = predicted_against_measured(

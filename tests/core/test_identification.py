@@ -72,3 +72,18 @@ def test_the_floor_is_the_scatter_of_repeated_commands():
     tips = np.repeat(rng.uniform(-1, 1, (50, 3)), 4, axis=0) + rng.normal(0, 0.001, (200, 3))
     assert repeatability_floor_m(d, tips) == pytest.approx(np.sqrt(3) * 0.001, rel=0.1)
     assert repeatability_floor_m(d[::4], tips[::4]) is None         # nothing repeated
+
+
+def test_a_combination_the_jacobian_leaves_flat_is_named_apart_from_the_others():
+    """Columns 1 and 2 move the residuals alike (their difference is flat), column 5 as 3 and
+    4 together (3 + 4 - 5 is flat): two flat combinations, each named by its own parameters,
+    though the SVD mixes them; a column that moves nothing is one alone."""
+    from core.identification import undetermined_combinations
+
+    rng = np.random.default_rng(0)
+    r0, a, b, c, r6 = rng.normal(size=(5, 40))
+    jac = np.column_stack([r0, a, a, b, c, b + c, r6, np.zeros(40)])
+    names = [f"p{i}" for i in range(8)]
+    found = undetermined_combinations(jac, names)
+    assert sorted(found) == [("p1", "p2"), ("p3", "p4", "p5"), ("p7",)], found
+    assert undetermined_combinations(rng.normal(size=(40, 5)), names[:5]) == ()

@@ -138,3 +138,30 @@ def test_a_robot_curled_back_past_its_tip_keeps_the_points_of_its_body():
     far = np.linalg.norm(uncut - tip[:3, 3], axis=1) > radius + 0.003
     assert np.sum(past & far) > 50, np.sum(past & far)      # the case is met
     assert len(kept) == len(uncut)
+
+
+def test_sections_of_fixed_length_are_fitted_at_their_lengths():
+    """The NiTi robot (5.5 mm disks at 0.42 m, sections of fixed length): its bends fitted from
+    the depth of a rendered body, each section held at its length; from a prior that bends
+    10 % too much the backbone comes back within a millimetre, nearer the truth on the whole."""
+    model = model_from_config(load_config(SCENARIOS / "niti_three_sections.toml"))
+    radius = float(model.body_radius_m[0])
+    renderer = SceneRenderer(model.intrinsics, model.cam_T_base, model.sections,
+                             RenderParams(body_radius_m=radius, draw_markers=False, seed=1))
+    rng = np.random.default_rng(3)
+    space = ReferenceSpace(model)
+    errors = []
+    for _ in range(4):
+        _, truth = sample_reference(rng, space)
+        _, depth = renderer.render(truth)
+        prior = truth.copy()
+        prior[:, 1:] *= 1.1
+        points = body_points(depth * 0.001, prior, model.intrinsics, model.cam_T_base, radius)
+        fit = fit_arcs(points, prior, prior, radius, fixed_lengths_m=model.fixed_lengths_m)
+        np.testing.assert_array_equal(fit.bend[:, 0], model.fixed_lengths_m)
+        error = mean_backbone_distance_m(backbone_points(fit.bend, 20),
+                                         backbone_points(truth, 20))
+        before = mean_backbone_distance_m(backbone_points(prior, 20), backbone_points(truth, 20))
+        errors.append((before, error))
+    errors = np.array(errors)
+    assert errors[:, 1].max() < 1e-3 and errors[:, 1].mean() < errors[:, 0].mean(), errors

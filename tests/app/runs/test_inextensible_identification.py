@@ -4,13 +4,14 @@ FTDCR v4, tests/data/crl_ftdcr_v4)."""
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from app.cli.main import main
-from app.config import ConfigError, load_config
+from app.config import ConfigError, load_config, loads_config
 from app.config.robot_model import model_from_config, robot_geometry
 from app.runs.robot_identification import lengths_at_zero_m, tendon_paths
 from core.identification import Kinematics, predict_tips
@@ -93,6 +94,7 @@ def test_identify_recovers_the_angles_radii_and_slack_of_an_inextensible_robot(t
     # The slack, where the extensible model's zero offsets traded with the base pose: a pull
     # all three of a section's tendons share is slack taken up, not length.
     np.testing.assert_allclose(p["zero_offsets_mm"], TRUE.zero_offsets_m * 1e3, atol=0.3)
+    assert report["undetermined"] == []        # paid out and pulled: each slack shows
     np.testing.assert_allclose(p["bending_stiffness_ratio"], [1.0, 0.8, 1.3], rtol=0.1)
     noise_rms_mm = np.sqrt(3) * NOISE_M * 1e3
     assert report["holdout"]["rms_mm"] <= 1.2 * noise_rms_mm, report["holdout"]
@@ -135,13 +137,20 @@ def test_a_real_robot_is_predicted_within_4_percent_of_its_length_held_out(tmp_p
     assert drawn.robot.inextensible_lengths_m() == [0.06, 0.0625, 0.064]
 
 
-def test_an_inextensible_robot_is_refused_where_it_is_not_modelled_yet(tmp_path):
-    """Markerless tracking is of extensible sections so far: refused by its key."""
+def test_a_robot_of_fixed_length_sections_loads_with_every_plant_and_tracking(tmp_path):
+    """Both plants and every tracking take it; the reach model (of extensible sections: what
+    the tendons hold as a section shortens) and a mix of sections are refused by their keys."""
     from app.config import loads_config
 
-    merged = NITI.read_text().replace("[camera]\n", "[camera]\ntracking = \"markerless\"\n")
-    with pytest.raises(ConfigError, match="camera.tracking: markerless tracking"):
-        loads_config(merged)
+    text = NITI.read_text()
+    for camera in ("windows", "full_frame", "markerless"):
+        for plant in ("pcc", "cosserat"):
+            loads_config(text.replace("[camera]\n", f"[camera]\ntracking = \"{camera}\"\n")
+                         + f"\n[sim]\nplant = \"{plant}\"\n")
+    with pytest.raises(ConfigError, match="robot.reach_bend_coupling: the reach model"):
+        loads_config(text.replace("extensible = false\n", "extensible = false\n"
+                                  "reach_rest_length_m = 0.1\nreach_bend_coupling = 0.5\n"
+                                  "length_min_m = 0.05\n"))
     model = model_from_config(load_config(NITI))
     assert model.fixed_lengths_m == (0.06, 0.0625, 0.064)
     robot = tmp_path / "robot.toml"
@@ -156,3 +165,43 @@ def test_an_inextensible_robot_is_refused_where_it_is_not_modelled_yet(tmp_path)
         robot.write_text(text)
         with pytest.raises(ConfigError, match=key):
             load_config(robot).robot.inextensible_lengths_m()
+
+
+def test_identify_on_simulated_runs_of_a_fixed_length_robot_finds_the_plants_parameters(
+        tmp_path, capsys):
+    """Three experiments of static/scenarios/niti_three_sections.toml (the PCC plant's statics:
+    radii 10 % over the model's, E I / L of each section, tendons of 10 kN/m, each tendon's
+    slack): identify from where its motors were and its true tips finds the radii, the
+    stiffness ratios (L_1 / L_k) and the tendons' k d^2 / K_1, and each tendon's slack but for a
+    common shift of each section's three, which it says the recording leaves free: the laws
+    kept every tendon taut, and a common pull of three taut tendons bends nothing."""
+    from app.runs.experiment import run_experiment
+
+    base = (REPO / "static/scenarios/niti_three_sections.toml").read_text()
+    directions = ([20.0, 200.0, 90.0], [120.0, 300.0, 250.0], [240.0, 20.0, 160.0])
+    runs = []
+    for i, (a, b, c) in enumerate(directions):
+        turns = iter((a, b, c))
+        text = re.sub(r"direction_deg = [0-9.]+", lambda m, it=turns: f"direction_deg = "
+                      f"{next(it)}", base).replace("duration_s = 20", "duration_s = 8")
+        cfg = loads_config(text, need_reference=True)
+        (tmp_path / f"r{i}").mkdir()
+        run_experiment(cfg, mcap_path=tmp_path / f"r{i}" / "run.mcap")
+        runs.append(str(tmp_path / f"r{i}"))
+    capsys.readouterr()
+    assert main(["identify", "--robot", str(NITI), "--data", *runs, "--out",
+                 str(tmp_path / "fitted.toml"), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    p = report["parameters"]
+    np.testing.assert_allclose(p["tendon_radius_m"], [0.00495] * 3, rtol=0.005)
+    lengths = np.array([0.06, 0.0625, 0.064])
+    np.testing.assert_allclose(p["bending_stiffness_ratio"], lengths[0] / lengths, rtol=0.01)
+    stiffness = 1e4 * 0.00495 ** 2 / (2.45e-3 / 0.06)              # k d_1^2 / K_1
+    assert p["tendon_stiffness_ratio"] == pytest.approx(stiffness, rel=0.02)
+    slack = np.array(loads_config(base, need_reference=True).sim.tendon_slack_m) * 1e3
+    found = np.array(p["zero_offsets_mm"])
+    np.testing.assert_allclose(found - found.mean(1, keepdims=True),
+                               slack - slack.mean(1, keepdims=True), atol=0.02)
+    assert report["undetermined"] == [[f"section {k} tendon {j}'s zero offset"
+                                       for j in (1, 2, 3)] for k in (1, 2, 3)]
+    assert report["holdout"]["rms_mm"] < 0.05
