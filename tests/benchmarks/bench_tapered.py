@@ -142,8 +142,16 @@ def main() -> None:
         for key in ("task_px", "task_mm", "config_px", "config_mm"):
             values = np.array([m["steady_state"][key] for m in converged])
             row[key] = [float(values.mean()), float(values.std())]
-            print(f"  steady state {key:>9}: {values.mean():5.2f} +- {values.std():4.2f} "
-                  f"(paper's hardware, 3 sections: {paper[key][0]} +- {paper[key][1]})")
+            row[f"{key}_max"] = float(values.max())
+            print(f"  steady state {key:>9}: {values.mean():5.2f} +- {values.std():4.2f}, max "
+                  f"{values.max():5.2f} (paper's hardware, 3 sections: {paper[key][0]} +- "
+                  f"{paper[key][1]})")
+        # Within the paper's 3 px / 3 mm, in task and in configuration space, each reference.
+        row["within_3px_3mm"] = {space: int(sum(
+            m["steady_state"][f"{space}_px"] <= 3.0 and m["steady_state"][f"{space}_mm"] <= 3.0
+            for m in converged)) for space in ("task", "config")}
+        print(f"  within 3 px and 3 mm: task space {row['within_3px_3mm']['task']}, "
+              f"configuration space {row['within_3px_3mm']['config']} of {len(metrics)}")
         settle = np.array([m["settling_time_s"]["relaxed"] for m in converged
                            if m["settling_time_s"]["relaxed"] is not None])
         tips = np.array([m["truth"]["tip_error_mm"] for m in converged])

@@ -88,8 +88,9 @@ def tapered() -> str:
               "realistic": "realistic Cosserat profile, taught references, camera calibrated",
               "niti": "NiTi robot of fixed-length sections (3 tendons a section from the base), "
                       "PCC plant with slack-aware statics, sampled references",
-              "niti_cosserat": "the same NiTi robot on the Cosserat plant (a stiff rod under "
-                               "gravity, tendons of 10 kN/m, gain 1), sampled references"}
+              "niti_cosserat": "the same NiTi robot on the Cosserat plant (a stiff rod, 4 g of "
+                               "disks a section, under gravity, tendons of 10 kN/m, gain 1), "
+                               "sampled references"}
     out = ["| bench | converged | task space (px / mm) | configuration space (px / mm) | "
            "settling, 10 % (s) | true tip, mean / max (mm) | wall |",
            "|---|---|---|---|---|---|---|"]
@@ -110,6 +111,13 @@ def tapered() -> str:
         out.append(f"| {label} | {x['converged']} / {x['references']} "
                    f"({100 * x['converged'] / x['references']:.0f} %) | {task} | {config} | "
                    f"{pm('settling_s')} | {tip} | {x['wall_s']:.0f} s |")
+        if "within_3px_3mm" in x:
+            w = x["within_3px_3mm"]
+            notes.append(f"- {label}: within 3 px and 3 mm at the end, task space {w['task']}, "
+                         f"configuration space {w['config']} of {x['references']} (max "
+                         f"{x['task_px_max']:.2f} px / {x['task_mm_max']:.2f} mm task, "
+                         f"{x['config_px_max']:.2f} px / {x['config_mm_max']:.2f} mm "
+                         "configuration)")
         notes += [f"- not converged ({label}): {u['reference']}, task {u['task_px']:.1f} px / "
                   f"{u['task_mm']:.1f} mm; {u['fault'] or 'no fault'}" for u in x["unconverged"]]
     return ("\n".join(sources) + "\n\n" + "\n".join(out) + "\n"

@@ -49,7 +49,7 @@ def test_a_niti_robot_of_fixed_length_sections_converges_on_the_cosserat_plant()
     pytest.importorskip("elastica")
     cfg = load_config(ROOT / "static" / "scenarios" / "niti_three_sections_cosserat.toml",
                       need_reference=True)
-    cfg.run = dataclasses.replace(cfg.run, duration_s=10.0)
+    cfg.run = dataclasses.replace(cfg.run, duration_s=7.0)
     m = run_experiment(cfg).metrics
     assert m["converged"] and m["markers_lost"] == 0, m["steady_state"]
     assert m["steady_state"]["task_px"] < 3 and m["steady_state"]["config_px"] < 3
