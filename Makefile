@@ -68,6 +68,7 @@ bench: $(STAMP)
 	$(PY) tests/benchmarks/bench_markerless_loop.py --profile realistic --references 10
 	$(PY) tests/benchmarks/bench_markerless_tasks.py
 	$(PY) tests/benchmarks/bench_identify.py
+	$(PY) tests/benchmarks/bench_identified_model.py
 	$(PY) tests/benchmarks/bench_app.py --split-cores
 	$(PY) tests/benchmarks/bench_app.py --realtime-priority 0
 

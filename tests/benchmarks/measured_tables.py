@@ -368,8 +368,27 @@ def identify() -> str:
             "noise.\n")
 
 
+def identified_model() -> str:
+    r = read_result("identified_model")
+    out = ["| the controller's model | converged | settling, 10 % (s) | task space (px / mm) | "
+           "configuration space (px / mm) | true tip (mm) |", "|---|---|---|---|---|---|"]
+    for name, label in (("drawn", f"drawn (eyelets at {r['drawn_radius_m'] * 1e3:.2f} mm)"),
+                        ("identified", f"identified ({r['identified_radius_m'] * 1e3:.2f} mm)")):
+        x = r[name]
+        settle = "-" if x["settling_s"] is None else f"{x['settling_s']:.1f}"
+        out.append(f"| {label} | {x['converged']} / {x['references']} | {settle} | "
+                   f"{x['task_px']:.2f} / {x['task_mm']:.2f} | {x['config_px']:.2f} / "
+                   f"{x['config_mm']:.2f} | {x['tip_mean_mm']:.2f} |")
+    return (_source(r) + "\n" + "\n".join(out) + "\n\n"
+            f"The twin's eyelets are at {r['true_radius_m'] * 1e3:.2f} mm; identified from "
+            f"{r['train_runs']} recorded twin runs of {r['duration_s']:g} s with the drawn "
+            f"model; every reference run with both models, {r['duration_s']:g} s each, on the "
+            f"wall clock ({r['wall_s']:.0f} s in all).\n")
+
+
 TABLES = {"speed": speed, "solver": solver, "tapered": tapered, "paper": paper,
           "paper_realistic": paper_realistic,
           "compare": compare, "markerless_loop": markerless_loop, "twin": twin, "tasks": tasks,
           "plant": plant, "app": app_in_a_browser, "faults": faults,
-          "markerless_tracker": markerless_tracker, "identify": identify}
+          "markerless_tracker": markerless_tracker, "identify": identify,
+          "identified_model": identified_model}

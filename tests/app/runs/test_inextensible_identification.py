@@ -147,6 +147,13 @@ def test_a_robot_of_fixed_length_sections_loads_with_every_plant_and_tracking(tm
         for plant in ("pcc", "cosserat"):
             loads_config(text.replace("[camera]\n", f"[camera]\ntracking = \"{camera}\"\n")
                          + f"\n[sim]\nplant = \"{plant}\"\n")
+    # The twin's file: its spools' zero is the straight robot, taut (the pretension pulled).
+    from app.devices.tendon_calibration import load_tendon_calibration
+
+    twin = load_config(REPO / "static" / "robots" / "twin_niti_three_sections.toml")
+    spools = load_tendon_calibration(twin)
+    np.testing.assert_allclose(spools.length_at_zero_m,
+                               model_from_config(twin).retracted_lengths())
     with pytest.raises(ConfigError, match="robot.reach_bend_coupling: the reach model"):
         loads_config(text.replace("extensible = false\n", "extensible = false\n"
                                   "reach_rest_length_m = 0.1\nreach_bend_coupling = 0.5\n"
