@@ -127,3 +127,29 @@ def record_faulting_run(path, running_cycles: int = 30, covered_cycles: int = 13
     finally:
         recording.close()
     return records
+
+
+def identify_report(capsys, *args) -> dict:
+    """`python -m app identify ARGS... --json`'s report (it exits 0)."""
+    import json
+
+    from app.cli.main import main
+
+    capsys.readouterr()
+    assert main(["identify", *map(str, args), "--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def predicted_tips_m(robot: Path, data: Path, out: Path):
+    """The tips (R, 3) m that `identify --robot ROBOT --predict DATA --out OUT` writes."""
+    import csv
+
+    import numpy as np
+
+    from app.cli.main import main
+
+    assert main(["identify", "--robot", str(robot), "--predict", str(data), "--out",
+                 str(out)]) == 0
+    with open(out) as f:
+        return np.array([[float(r[c]) for c in ("tip_x", "tip_y", "tip_z")]
+                         for r in csv.DictReader(f)]) * 1e-3

@@ -15,6 +15,7 @@ from app.config import ConfigError, load_config, loads_config
 from app.config.robot_model import model_from_config, robot_geometry
 from app.runs.robot_identification import lengths_at_zero_m, tendon_paths
 from core.identification import Kinematics, predict_tips
+from tests.app.runs.conftest import identify_report, predicted_tips_m
 from tests.benchmarks.bench_identify import drawn_extensible
 
 pytestmark = pytest.mark.sim_clock
@@ -81,11 +82,8 @@ def test_identify_recovers_the_angles_radii_and_slack_of_an_inextensible_robot(t
     model = robot_geometry(load_config(robot).robot)
     write_recording(tmp_path / "train.csv", model, 300, seed=1)
     truth = write_recording(tmp_path / "val.csv", model, 80, seed=2)
-    capsys.readouterr()
-    assert main(["identify", "--robot", str(robot), "--data", str(tmp_path / "train.csv"),
-                 "--val", str(tmp_path / "val.csv"), "--out", str(tmp_path / "fitted.toml"),
-                 "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    report = identify_report(capsys, "--robot", robot, "--data", tmp_path / "train.csv",
+                             "--val", tmp_path / "val.csv", "--out", tmp_path / "fitted.toml")
     p = report["parameters"]
     assert p["sections"] == "inextensible"
     want = np.rad2deg(TRUE.angle_offsets_rad - TRUE.angle_offsets_rad[0])
@@ -102,11 +100,8 @@ def test_identify_recovers_the_angles_radii_and_slack_of_an_inextensible_robot(t
     fitted = load_config(tmp_path / "fitted.toml")
     assert fitted.identified.bending_stiffness_ratio[0] == 1.0
     assert not fitted.robot.extensible
-    assert main(["identify", "--robot", str(tmp_path / "fitted.toml"), "--predict",
-                 str(tmp_path / "val.csv"), "--out", str(tmp_path / "pred.csv")]) == 0
-    with open(tmp_path / "pred.csv") as f:
-        predicted = np.array([[float(r[c]) for c in ("tip_x", "tip_y", "tip_z")]
-                              for r in csv.DictReader(f)]) * 1e-3
+    predicted = predicted_tips_m(tmp_path / "fitted.toml", tmp_path / "val.csv",
+                                 tmp_path / "pred.csv")
     assert np.sqrt(np.mean(np.sum((predicted - truth) ** 2, axis=1))) < 0.4e-3
 
 

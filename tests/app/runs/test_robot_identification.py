@@ -13,6 +13,7 @@ from app.config import load_config
 from app.config.robot_model import model_from_config
 from app.runs.robot_identification import lengths_at_zero_m
 from core.identification import Kinematics, predict_tips
+from tests.app.runs.conftest import identify_report, predicted_tips_m
 
 pytestmark = pytest.mark.sim_clock
 
@@ -58,11 +59,8 @@ def test_identify_recovers_the_angles_radii_and_zeros_and_predicts_held_out_tips
     model = model_from_config(load_config(robot))
     write_recording(tmp_path / "train.csv", model, 200, seed=1, repeats=20)
     truth = write_recording(tmp_path / "val.csv", model, 60, seed=2)
-    capsys.readouterr()
-    assert main(["identify", "--robot", str(robot), "--data", str(tmp_path / "train.csv"),
-                 "--val", str(tmp_path / "val.csv"), "--out", str(tmp_path / "fitted.toml"),
-                 "--json"]) == 0
-    report = json.loads(capsys.readouterr().out)
+    report = identify_report(capsys, "--robot", robot, "--data", tmp_path / "train.csv",
+                             "--val", tmp_path / "val.csv", "--out", tmp_path / "fitted.toml")
     p = report["parameters"]
     # The angles relative to the first section's (the gauge: the base pose holds a common turn).
     want = np.rad2deg(TRUE.angle_offsets_rad - TRUE.angle_offsets_rad[0])
@@ -85,11 +83,8 @@ def test_identify_recovers_the_angles_radii_and_zeros_and_predicts_held_out_tips
     # The fitted file is a robot file; --predict gives the model's tips from it alone.
     fitted = load_config(tmp_path / "fitted.toml")
     assert fitted.identified is not None and fitted.robot.routing == "from_base"
-    assert main(["identify", "--robot", str(tmp_path / "fitted.toml"), "--predict",
-                 str(tmp_path / "val.csv"), "--out", str(tmp_path / "pred.csv")]) == 0
-    with open(tmp_path / "pred.csv") as f:
-        predicted = np.array([[float(r[c]) for c in ("tip_x", "tip_y", "tip_z")]
-                              for r in csv.DictReader(f)]) * 1e-3
+    predicted = predicted_tips_m(tmp_path / "fitted.toml", tmp_path / "val.csv",
+                                 tmp_path / "pred.csv")
     errors = np.linalg.norm(predicted - truth, axis=1) * 1e3
     assert np.sqrt(np.mean(errors ** 2)) < 0.6, errors      # against the noise-free truth
 
@@ -190,9 +185,6 @@ def test_a_marker_off_the_tip_is_fitted_where_it_sits(tmp_path, capsys):
     assert off[:2].max() < 2e-3                            # across the tip: within 2 mm
     assert report["holdout"]["rms_mm"] <= 1.2 * np.sqrt(3) * NOISE_M * 1e3
     assert without["holdout"]["rms_mm"] > 2 * report["holdout"]["rms_mm"], without["holdout"]
-    assert main(["identify", "--robot", str(tmp_path / "f.toml"), "--predict",
-                 str(tmp_path / "val.csv"), "--out", str(tmp_path / "pred.csv")]) == 0
-    with open(tmp_path / "pred.csv") as f:
-        predicted = np.array([[float(r[c]) for c in ("tip_x", "tip_y", "tip_z")]
-                              for r in csv.DictReader(f)]) * 1e-3
+    predicted = predicted_tips_m(tmp_path / "f.toml", tmp_path / "val.csv",
+                                 tmp_path / "pred.csv")
     assert np.sqrt(np.mean(np.sum((predicted - truth) ** 2, axis=1))) < 0.6e-3
