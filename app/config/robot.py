@@ -74,8 +74,8 @@ class RobotConfig:
     routing: str = "per_section"
     # false: a backbone of fixed length (a NiTi or spring-steel rod with spacer disks), at
     # length_m: pulling every tendon of a section takes up slack and stretches them, and
-    # shortens nothing (core.tendon_statics). So far `python -m app identify` models such
-    # sections; the controller, the estimators and the plants are of extensible ones.
+    # shortens nothing (core.tendon_statics); the model's state is each section's bend
+    # (core.tendon_routing's fixed_lengths_m).
     extensible: bool = True
     length_m: float | None = None
     # Fixed lengths only: how far a section may bend (its tendons' parts then range over
