@@ -143,11 +143,21 @@ class CosseratPlant:
         self.path_m = np.zeros(tendons)
         self.last_path_m = np.zeros(tendons)
         self.tension_n = np.zeros(tendons)
-        self.slack_m = params.slack_m.reshape(-1).copy()   # a tendon's length beyond its motor's
+        self._slack = (None, None)          # (the params it is of, each tendon's slack)
         self.time_s = 0.0
         self._reset(start_lengths_m)
 
     # ------------------------------------------------------------------ the rod
+
+    @property
+    def slack_m(self) -> np.ndarray:
+        """(sum T_i,) each tendon's slack, its length beyond its motor's (made again when the
+        params change, as eyelets)."""
+        of, slack = self._slack
+        if of is not self.params:
+            slack = self.params.slack_m.reshape(-1).copy()
+            self._slack = (self.params, slack)
+        return slack
 
     @property
     def eyelets(self) -> tuple:

@@ -124,6 +124,7 @@ class PccPlant:
                  objects=None):
         self.params = params
         self._true_tendons = (None, None)   # (the params it is of, the true tendon map)
+        self._paths = (None, None)          # (the true map, its paths: fixed lengths only)
         self.objects = objects          # drivers.sim.objects.TaskObjects, or None
         self.lock = threading.RLock()
         self.time_s = 0.0
@@ -184,7 +185,10 @@ class PccPlant:
         p = self.params
         fixed = np.asarray(routing.fixed_lengths_m)
         own = lengths_m + p.slack_m
-        paths = TendonRouting(routing.radii_m, routing.angles_rad, routing.routing)
+        of, paths = self._paths
+        if of is not routing:          # the paths alone (no pretension), made once a map
+            paths = TendonRouting(routing.radii_m, routing.angles_rad, routing.routing)
+            self._paths = (routing, paths)
         q, _ = bend_of_lengths(paths, fixed, own.ravel(), p.backbone_bending_stiffness_nm2
                                / fixed, p.tendon_stiffness_n_per_m)
         return q
