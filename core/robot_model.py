@@ -64,6 +64,7 @@ class RobotModel:
     # bends; None: extensible sections. pretension_m: the pull its tendons share at rest.
     fixed_lengths_m: tuple | None = None
     pretension_m: float = 0.0
+    stiffness_ratios: tuple | None = None    # fixed lengths: core.tendon_routing's
     base_T_cam: np.ndarray = field(init=False, repr=False)   # 4x4: camera -> base
     tendons: TendonRouting = field(init=False, repr=False)  # the tendon map
 
@@ -79,7 +80,7 @@ class RobotModel:
                   if self.tendon_angles_deg is None
                   else tuple(np.deg2rad(a) for a in self.tendon_angles_deg))
         routing = TendonRouting(tuple(self.tendon_radius_m), angles, self.routing,
-                                self.fixed_lengths_m, self.pretension_m)
+                                self.fixed_lengths_m, self.pretension_m, self.stiffness_ratios)
         if not routing.is_uniform:
             raise ValueError("every section needs as many tendons (lengths are (N, T) arrays)")
         if self.reach is not None and routing != TendonRouting(

@@ -58,6 +58,10 @@ class TendonRouting:
     # (N,) each section's fixed length (m), or None: extensible sections (the paper's).
     fixed_lengths_m: tuple | None = None
     pretension_m: float = 0.0          # fixed lengths only: the pull every tendon shares at rest
+    # Fixed lengths only, optional: (each section's bending stiffness over the first's (N,),
+    # the tendons' k d_1^2 / K_1), what `identify` fits; the shape Jacobian is then the taut
+    # statics' (response), not the stiff tendons' map.
+    stiffness_ratios: tuple | None = None
 
     def __post_init__(self):
         if self.routing not in ROUTINGS:
@@ -76,8 +80,14 @@ class TendonRouting:
             if len(fixed) != len(self.radii_m) or min(fixed) <= 0:
                 raise ValueError("fixed_lengths_m: one positive length a section")
             object.__setattr__(self, "fixed_lengths_m", fixed)
-        elif self.pretension_m:
-            raise ValueError("pretension_m: for sections of fixed length only")
+        elif self.pretension_m or self.stiffness_ratios is not None:
+            raise ValueError("pretension_m, stiffness_ratios: for sections of fixed length only")
+        if self.stiffness_ratios is not None:
+            bending, tendon = self.stiffness_ratios
+            bending = tuple(float(v) for v in bending)
+            if len(bending) != len(self.radii_m) or min(bending) <= 0 or float(tendon) <= 0:
+                raise ValueError("stiffness_ratios: a positive ratio a section, and the tendons'")
+            object.__setattr__(self, "stiffness_ratios", (bending, float(tendon)))
 
     @classmethod
     def uniform(cls, sections: int, radius_m: float, tendons: int = 3,
@@ -176,6 +186,25 @@ class TendonRouting:
         out.flags.writeable = False
         return out
 
+    @cached_property
+    def response(self) -> np.ndarray:
+        """(3N, sum T_i): tendon velocities -> bend velocities as the robot answers them: the
+        pseudo-inverse, or with stiffness_ratios the statics of taut tendons that stretch
+        (core.tendon_statics: K w + k A^T (A w - b) = 0, so dw/dl = (K / k + A^T A)^-1 A^T,
+        K / k = each section's ratio x d_1^2 / (k d_1^2 / K_1)): a bend short of the stiff
+        map's by the stretch. Its null space is the pinv's (a common pull bends nothing).
+        Read-only."""
+        if self.stiffness_ratios is None:
+            return self.pinv
+        bending, tendon = self.stiffness_ratios
+        bend = self._bend_columns()
+        a = self._matrix[:, bend]
+        soft = np.repeat(bending, 2) * self.radii_m[0] ** 2 / tendon
+        out = np.zeros(self._matrix.shape[::-1])
+        out[bend] = np.linalg.solve(np.diag(soft) + a.T @ a, a.T)
+        out.flags.writeable = False
+        return out
+
     def lengths(self, q) -> np.ndarray:
         """Every tendon's length (..., sum T_i) m of shapes q (..., N, 3) (with fixed lengths,
         q's own lengths are the sections' whatever they say)."""
@@ -218,7 +247,8 @@ class TendonRouting:
         """The same map with every eyelet radius times factor (a calibration's effective
         radius)."""
         return TendonRouting(tuple(d * factor for d in self.radii_m), self.angles_rad,
-                             self.routing, self.fixed_lengths_m, self.pretension_m)
+                             self.routing, self.fixed_lengths_m, self.pretension_m,
+                             self.stiffness_ratios)
 
     def null_space(self) -> np.ndarray:
         """(sum T_i, K) an orthonormal basis of the tendon motions that change no shape (K = 0
@@ -239,10 +269,11 @@ class TendonRouting:
         """J_shape (3N, sum T_i): tendon velocities (m/s, in the order of matrix()'s rows) ->
         feature point velocities (m/s, base frame), at the shape these lengths hold: the
         Jacobian in bend coordinates (core.shape_jacobian) times R's pseudo-inverse, which is
-        blind to the pretension (a null-space motion moves no feature point). For three
+        blind to the pretension (a null-space motion moves no feature point); with
+        stiffness_ratios, times the taut statics' response. For three
         tendons a section anchored per section it is core.shape_jacobian.shape_jacobian."""
         q = self.bend_from_lengths(lengths_m)
-        return feature_point_jacobian_bend(q, marker_offset_m) @ self.pinv
+        return feature_point_jacobian_bend(q, marker_offset_m) @ self.response
 
     def rest_null_m(self) -> np.ndarray:
         """(K,) where the laws hold the lengths' part in the null space: 0 for extensible

@@ -32,18 +32,25 @@ def motor_stops_m(r: RobotConfig, model: RobotModel):
 
 
 def model_from_config(cfg: Config) -> RobotModel:
+    """The controller's model; a file `identify` fitted to a robot of fixed-length sections
+    gives it the statics it identified too ([identified] stiffness ratios: the shape Jacobian
+    of tendons that stretch, core.tendon_routing.TendonRouting.response)."""
     c = cfg.camera
     position, wxyz = c.pose()
+    ident = cfg.identified
+    stiffness = None if ident is None or ident.bending_stiffness_ratio is None else (
+        tuple(ident.bending_stiffness_ratio), ident.tendon_stiffness_ratio)
     return _model(cfg.robot, Intrinsics(c.width, c.height, c.fx, c.fy, c.cx, c.cy),
                   make_transform(wxyz_to_matrix(wxyz), position),
-                  cfg.controller.max_tendon_speed_mps)
+                  cfg.controller.max_tendon_speed_mps, stiffness)
 
 
-def _model(r: RobotConfig, intrinsics: Intrinsics, cam_T_base, max_tendon_speed_mps: float
-           ) -> RobotModel:
+def _model(r: RobotConfig, intrinsics: Intrinsics, cam_T_base, max_tendon_speed_mps: float,
+           stiffness_ratios=None) -> RobotModel:
     low, high = r.length_ranges_m()
     fixed = r.inextensible_lengths_m()
     return RobotModel(
+        stiffness_ratios=None if fixed is None else stiffness_ratios,
         sections=r.sections, tendon_radius_m=r.values("tendon_radius_m"),
         length_min_m=low, length_max_m=high,
         fixed_lengths_m=None if fixed is None else tuple(fixed),

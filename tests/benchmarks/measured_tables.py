@@ -373,7 +373,8 @@ def identified_model() -> str:
     out = ["| the controller's model | converged | settling, 10 % (s) | task space (px / mm) | "
            "configuration space (px / mm) | true tip (mm) |", "|---|---|---|---|---|---|"]
     for name, label in (("drawn", f"drawn (eyelets at {r['drawn_radius_m'] * 1e3:.2f} mm)"),
-                        ("identified", f"identified ({r['identified_radius_m'] * 1e3:.2f} mm)")):
+                        ("identified", f"identified ({r['identified_radius_m'] * 1e3:.2f} mm, "
+                                       "its statics in the Jacobian)")):
         x = r[name]
         settle = "-" if x["settling_s"] is None else f"{x['settling_s']:.1f}"
         out.append(f"| {label} | {x['converged']} / {x['references']} | {settle} | "

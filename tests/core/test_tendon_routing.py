@@ -209,3 +209,38 @@ def test_the_shape_jacobian_of_fixed_lengths_is_the_feature_points_finite_differ
     np.testing.assert_allclose(jac @ NITI.null_space(), 0.0, atol=1e-9)
     with pytest.raises(ValueError, match="for sections of fixed length only"):
         TendonRouting.uniform(2, 0.01, pretension_m=0.001)
+
+
+def test_the_response_of_stretching_tendons_is_the_statics_finite_differences():
+    """With stiffness ratios (a section's bending stiffness over the first's, the tendons'
+    k d_1^2 / K_1), the shape Jacobian's tendon-to-bend part is the slack-aware statics'
+    (core.tendon_statics, every tendon taut) by central differences; a common pull of a
+    section's tendons still bends nothing, and stiff tendons give back the stiff map."""
+    from core.tendon_statics import bend_of_lengths, bending_columns
+
+    ratios = ((1.0, 0.8, 1.3), 6.0)
+    soft = TendonRouting(NITI.radii_m, NITI.angles_rad, NITI.routing, NITI.fixed_lengths_m,
+                         0.003, ratios)
+    paths = TendonRouting(NITI.radii_m, NITI.angles_rad, NITI.routing)
+    k1 = 0.04
+    bending = np.array(ratios[0]) * k1
+    tendon = ratios[1] * k1 / NITI.radii_m[0] ** 2
+    q0 = np.column_stack([NITI.fixed_lengths_m, [[0.2, -0.1], [0.1, 0.2], [-0.2, 0.1]]])
+    lengths = soft.lengths(q0)            # 3 mm of pretension: every tendon taut
+
+    def bend(tendon_lengths):
+        q, tension = bend_of_lengths(paths, np.array(NITI.fixed_lengths_m), tendon_lengths,
+                                     bending, tendon)
+        assert np.all(tension > 0)
+        return q[:, 1:].ravel()
+
+    h = 1e-7
+    numeric = np.column_stack([(bend(lengths + h * e) - bend(lengths - h * e)) / (2 * h)
+                               for e in np.eye(9)])
+    columns = bending_columns(paths)[0].shape[1]
+    assert columns == 6
+    np.testing.assert_allclose(soft.response[NITI._bend_columns()], numeric, atol=1e-5)
+    np.testing.assert_allclose(soft.response @ soft.null_space(), 0.0, atol=1e-9)
+    stiff = TendonRouting(NITI.radii_m, NITI.angles_rad, NITI.routing, NITI.fixed_lengths_m,
+                          0.003, (ratios[0], 1e9))
+    np.testing.assert_allclose(stiff.response, stiff.pinv, atol=1e-4)

@@ -100,6 +100,12 @@ def test_identify_recovers_the_angles_radii_and_slack_of_an_inextensible_robot(t
     fitted = load_config(tmp_path / "fitted.toml")
     assert fitted.identified.bending_stiffness_ratio[0] == 1.0
     assert not fitted.robot.extensible
+    # The controller's model of the fitted file servoes on the statics identified (its shape
+    # Jacobian that of tendons that stretch), the drawn file's on the stiff map.
+    ratios = model_from_config(fitted).tendons.stiffness_ratios
+    np.testing.assert_allclose(ratios[0], p["bending_stiffness_ratio"], rtol=1e-5)
+    assert ratios[1] == pytest.approx(p["tendon_stiffness_ratio"], rel=1e-5)
+    assert model_from_config(load_config(robot)).tendons.stiffness_ratios is None
     predicted = predicted_tips_m(tmp_path / "fitted.toml", tmp_path / "val.csv",
                                  tmp_path / "pred.csv")
     assert np.sqrt(np.mean(np.sum((predicted - truth) ** 2, axis=1))) < 0.4e-3
