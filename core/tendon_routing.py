@@ -101,9 +101,15 @@ class TendonRouting:
     def is_fixed_length(self) -> bool:
         return self.fixed_lengths_m is not None
 
-    def _bend_columns(self) -> np.ndarray:
+    def bend_columns(self) -> np.ndarray:
         """The indices of R's bend columns (wx_k, wy_k of every section)."""
         return np.ravel([[3 * k + 1, 3 * k + 2] for k in range(self.sections)])
+
+    def paths(self) -> TendonRouting:
+        """The same tendons as paths alone: extensible, no pretension, no stiffness ratios
+        (core.tendon_statics and core.identification take the lengths, the slack and the
+        stiffnesses as their own)."""
+        return TendonRouting(self.radii_m, self.angles_rad, self.routing)
 
     @cached_property
     def _rest(self) -> tuple[np.ndarray, np.ndarray]:
@@ -179,7 +185,7 @@ class TendonRouting:
         changes the bend only). Read-only."""
         if self.is_fixed_length:
             out = np.zeros(self._matrix.shape[::-1])
-            bend = self._bend_columns()
+            bend = self.bend_columns()
             out[bend] = np.linalg.pinv(self._matrix[:, bend])
         else:
             out = np.linalg.pinv(self._matrix)
@@ -197,7 +203,7 @@ class TendonRouting:
         if self.stiffness_ratios is None:
             return self.pinv
         bending, tendon = self.stiffness_ratios
-        bend = self._bend_columns()
+        bend = self.bend_columns()
         a = self._matrix[:, bend]
         soft = np.repeat(bending, 2) * self.radii_m[0] ** 2 / tendon
         out = np.zeros(self._matrix.shape[::-1])
@@ -212,7 +218,7 @@ class TendonRouting:
         flat = q.reshape(*q.shape[:-2], -1)
         if not self.is_fixed_length:
             return flat @ self._matrix.T
-        bend = self._bend_columns()
+        bend = self.bend_columns()
         return self._rest[1] + flat[..., bend] @ self._matrix[:, bend].T
 
     def bend_from_lengths(self, lengths_m) -> np.ndarray:
@@ -258,7 +264,7 @@ class TendonRouting:
     @cached_property
     def null_space_basis(self) -> np.ndarray:
         """null_space(), computed once; read-only."""
-        m = self._matrix[:, self._bend_columns()] if self.is_fixed_length else self._matrix
+        m = self._matrix[:, self.bend_columns()] if self.is_fixed_length else self._matrix
         u, sv, _ = np.linalg.svd(m, full_matrices=True)
         rank = int(np.sum(sv > sv[0] * 1e-12))
         out = u[:, rank:]

@@ -41,9 +41,7 @@ def bending_columns(routing: TendonRouting) -> tuple[np.ndarray, np.ndarray]:
     """(A (J, 2N), S (J, N)): the routing's rows split into their bending columns (wx_k, wy_k
     of every section) and their length columns (s_k): a path is S L + A w."""
     m = routing.matrix()
-    n = routing.sections
-    bend = np.ravel([[3 * k + 1, 3 * k + 2] for k in range(n)])
-    return m[:, bend], m[:, 0::3]
+    return m[:, routing.bend_columns()], m[:, 0::3]
 
 
 def energy(routing: TendonRouting, section_lengths_m, tendon_lengths_m, bending_stiffness_nm,
@@ -53,10 +51,15 @@ def energy(routing: TendonRouting, section_lengths_m, tendon_lengths_m, bending_
     a, s = bending_columns(routing)
     w = np.asarray(bend_w, float).reshape(*np.shape(bend_w)[:-2], -1)
     b = np.asarray(tendon_lengths_m, float) - s @ np.asarray(section_lengths_m, float)
-    k_bend = np.repeat(np.asarray(bending_stiffness_nm, float), 2)
+    return _energy(w, a, b, np.repeat(np.asarray(bending_stiffness_nm, float), 2),
+                   np.broadcast_to(np.asarray(tendon_stiffness_n_per_m, float), (a.shape[0],)))
+
+
+def _energy(w, a, b, k_bend, k_tendon) -> np.ndarray:
+    """E (...,) of bends w (..., 2N), A (J, 2N), b (..., J) (e = max(0, A w - b)), K (2N,) and
+    k (J,)."""
     stretch = np.maximum(0.0, w @ a.T - b)
-    return 0.5 * (w ** 2 @ k_bend) + 0.5 * (stretch ** 2 @ np.broadcast_to(
-        np.asarray(tendon_stiffness_n_per_m, float), (a.shape[0],)))
+    return 0.5 * (w ** 2 @ k_bend) + 0.5 * (stretch ** 2 @ k_tendon)
 
 
 def bend_of_lengths(routing: TendonRouting, section_lengths_m, tendon_lengths_m,
@@ -80,12 +83,8 @@ def bend_of_lengths(routing: TendonRouting, section_lengths_m, tendon_lengths_m,
     if np.any(k_bend <= 0) or np.any(k_tendon <= 0):
         raise ValueError("the stiffnesses must be > 0")
 
-    def energy_of(w, b):
-        stretch = np.maximum(0.0, w @ a.T - b)
-        return 0.5 * (w ** 2 @ k_bend) + 0.5 * (stretch ** 2 @ k_tendon)
-
     w = np.zeros((len(b), 2 * n))
-    e_w = energy_of(w, b)
+    e_w = _energy(w, a, b, k_bend, k_tendon)
     active = np.ones(len(b), bool)
     for _ in range(MAX_NEWTON_STEPS):
         rows = np.flatnonzero(active)
@@ -100,13 +99,14 @@ def bend_of_lengths(routing: TendonRouting, section_lengths_m, tendon_lengths_m,
         # Backtrack where the full step does not lower E (a taut set that changes across it).
         t = np.ones(len(rows))
         e_old = e_w[rows]
-        e_new = energy_of(wr + step, br)
+        e_new = _energy(wr + step, a, br, k_bend, k_tendon)
         for _ in range(MAX_HALVINGS):
             worse = e_new > e_old + 1e-15 * np.maximum(1.0, np.abs(e_old))
             if not np.any(worse):
                 break
             t[worse] *= 0.5
-            e_new[worse] = energy_of(wr[worse] + t[worse, None] * step[worse], br[worse])
+            e_new[worse] = _energy(wr[worse] + t[worse, None] * step[worse], a, br[worse],
+                                   k_bend, k_tendon)
         w[rows] = wr + t[:, None] * step
         e_w[rows] = e_new
         # Done where the full Newton step kept the taut set: the exact minimiser.

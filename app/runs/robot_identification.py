@@ -141,13 +141,7 @@ def lengths_at_zero_m(model, section_lengths_m=None) -> np.ndarray:
     section_lengths_m (N,) (sections of fixed length)."""
     lengths = model.length_max_m if section_lengths_m is None else section_lengths_m
     straight = bend_from_arc(np.asarray(lengths, float), 0.0, 0.0)
-    return tendon_paths(model).lengths(straight).reshape(model.sections, -1)
-
-
-def tendon_paths(model):
-    """The model's tendon map as paths alone (core.identification's: its own statics for
-    sections of fixed length, no pretension)."""
-    return replace(model.tendons, fixed_lengths_m=None, pretension_m=0.0)
+    return model.tendons.paths().lengths(straight).reshape(model.sections, -1)
 
 
 def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
@@ -173,8 +167,9 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
         train, test = _rows(rec, order[:cut]), _rows(rec, order[cut:]) if cut < len(order) \
             else None
     zero = lengths_at_zero_m(model, fixed)
+    paths = model.tendons.paths()        # core.identification's own statics and zero offsets
     try:
-        result = fit(tendon_paths(model), zero, train.displacements_m, train.tips_m, noise_m,
+        result = fit(paths, zero, train.displacements_m, train.tips_m, noise_m,
                      fit_marker_offset, fixed)
     except ValueError as exc:
         raise ConfigError(f"identify: {exc}") from exc
@@ -183,7 +178,7 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
     report = {"train": error_figures(result.residuals_m, length), "rows": len(train.tips_m)}
     held = None
     if test is not None and len(test.tips_m):
-        held = (test.tips_m, predict_tips(kin, tendon_paths(model), zero, test.displacements_m,
+        held = (test.tips_m, predict_tips(kin, paths, zero, test.displacements_m,
                                           fixed))
         errors = np.linalg.norm(held[1] - held[0], axis=1)
         report["holdout"] = error_figures(errors, length)
@@ -200,7 +195,7 @@ def identify(cfg_path: Path, data: list[Path], out: Path, holdout: float = 0.2,
     _write_fitted(cfg_path, model, out, kin, zero, pull_sign, report, fixed)
     Path(f"{out}.report.json").write_text(json.dumps(report, indent=2) + "\n")
     figure = predicted_against_measured(
-        (train.tips_m, predict_tips(kin, tendon_paths(model), zero, train.displacements_m,
+        (train.tips_m, predict_tips(kin, paths, zero, train.displacements_m,
                                     fixed)),
         held,
         f"identify: tip rms {report['train']['rms_mm']:.2f} mm training (grey)"
@@ -230,7 +225,7 @@ def predict(cfg_path: Path, data: list[Path], out: Path) -> int:
     if fixed is not None:
         kin = replace(kin, log_bending_stiffness=np.log(ident.bending_stiffness_ratio),
                       log_tendon_stiffness=float(np.log(ident.tendon_stiffness_ratio)))
-    tips = predict_tips(kin, tendon_paths(model), np.array(ident.lengths_at_zero_m, float),
+    tips = predict_tips(kin, model.tendons.paths(), np.array(ident.lengths_at_zero_m, float),
                         rec.displacements_m, fixed) * 1e3
     with open(out, "w", newline="") as f:
         writer = csv.writer(f)

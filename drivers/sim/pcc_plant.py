@@ -187,7 +187,7 @@ class PccPlant:
         own = lengths_m + p.slack_m
         of, paths = self._paths
         if of is not routing:          # the paths alone (no pretension), made once a map
-            paths = TendonRouting(routing.radii_m, routing.angles_rad, routing.routing)
+            paths = routing.paths()
             self._paths = (routing, paths)
         q, _ = bend_of_lengths(paths, fixed, own.ravel(), p.backbone_bending_stiffness_nm2
                                / fixed, p.tendon_stiffness_n_per_m)

@@ -221,7 +221,7 @@ def test_the_response_of_stretching_tendons_is_the_statics_finite_differences():
     ratios = ((1.0, 0.8, 1.3), 6.0)
     soft = TendonRouting(NITI.radii_m, NITI.angles_rad, NITI.routing, NITI.fixed_lengths_m,
                          0.003, ratios)
-    paths = TendonRouting(NITI.radii_m, NITI.angles_rad, NITI.routing)
+    paths = NITI.paths()
     k1 = 0.04
     bending = np.array(ratios[0]) * k1
     tendon = ratios[1] * k1 / NITI.radii_m[0] ** 2
@@ -239,7 +239,7 @@ def test_the_response_of_stretching_tendons_is_the_statics_finite_differences():
                                for e in np.eye(9)])
     columns = bending_columns(paths)[0].shape[1]
     assert columns == 6
-    np.testing.assert_allclose(soft.response[NITI._bend_columns()], numeric, atol=1e-5)
+    np.testing.assert_allclose(soft.response[NITI.bend_columns()], numeric, atol=1e-5)
     np.testing.assert_allclose(soft.response @ soft.null_space(), 0.0, atol=1e-9)
     stiff = TendonRouting(NITI.radii_m, NITI.angles_rad, NITI.routing, NITI.fixed_lengths_m,
                           0.003, (ratios[0], 1e9))

@@ -85,7 +85,6 @@ def test_a_niti_robot_of_fixed_length_sections_converges_and_holds_its_pretensio
     assert m["steady_state"]["task_px"] < 3 and m["steady_state"]["task_mm"] < 3
     assert m["truth"]["tip_error_mm"] < 3.0
     from app.devices.sim import sim_robot_params
-    from core.tendon_routing import TendonRouting
     from core.tendon_statics import bend_of_lengths
 
     model = model_from_config(cfg)
@@ -93,7 +92,7 @@ def test_a_niti_robot_of_fixed_length_sections_converges_and_holds_its_pretensio
     true = params.true_tendons
     fixed = np.array(true.fixed_lengths_m)
     own = result.records[-1].setpoint_m + params.slack_m
-    _, tension = bend_of_lengths(TendonRouting(true.radii_m, true.angles_rad, true.routing),
+    _, tension = bend_of_lengths(true.paths(),
                                  fixed, own.ravel(), params.backbone_bending_stiffness_nm2
                                  / fixed, params.tendon_stiffness_n_per_m)
     assert np.all(tension > 0.5), tension

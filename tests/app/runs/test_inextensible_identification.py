@@ -13,7 +13,7 @@ import pytest
 from app.cli.main import main
 from app.config import ConfigError, load_config, loads_config
 from app.config.robot_model import model_from_config, robot_geometry
-from app.runs.robot_identification import lengths_at_zero_m, tendon_paths
+from app.runs.robot_identification import lengths_at_zero_m
 from core.identification import Kinematics, predict_tips
 from tests.app.runs.conftest import identify_report, predicted_tips_m
 from tests.benchmarks.bench_identify import drawn_extensible
@@ -64,7 +64,7 @@ def write_recording(path, model, rows: int, seed: int) -> np.ndarray:
     amplitude = rng.uniform(0.0, 4e-3, (rows, 3, 1))
     direction = rng.uniform(0.0, 2 * np.pi, (rows, 3, 1))
     pulls = amplitude * np.cos(angles - direction) + rng.uniform(-1e-3, 1.5e-3, (rows, 3, 1))
-    tips = predict_tips(TRUE, tendon_paths(model), lengths_at_zero_m(model, LENGTHS_M), pulls,
+    tips = predict_tips(TRUE, model.tendons.paths(), lengths_at_zero_m(model, LENGTHS_M), pulls,
                         LENGTHS_M)
     measured = tips + rng.normal(0, NOISE_M, tips.shape)
     with open(path, "w", newline="") as f:
@@ -213,3 +213,8 @@ def test_identify_on_simulated_runs_of_a_fixed_length_robot_finds_the_plants_par
     assert report["undetermined"] == [[f"section {k} tendon {j}'s zero offset"
                                        for j in (1, 2, 3)] for k in (1, 2, 3)]
     assert report["holdout"]["rms_mm"] < 0.05
+    # The fitted file (its model with the identified statics) identifies again from the runs.
+    again = identify_report(capsys, "--robot", tmp_path / "fitted.toml", "--data", *runs,
+                            "--out", tmp_path / "again.toml")
+    np.testing.assert_allclose(again["parameters"]["tendon_radius_m"], [0.00495] * 3,
+                               rtol=0.005)
